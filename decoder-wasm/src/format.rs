@@ -1,0 +1,125 @@
+//! Format constants shared by the encoder and the decoder, named after `format-spec/SPEC.md`.
+//!
+//! Everything a writer and a reader must agree on byte for byte lives here, so that the two
+//! sides cannot drift apart.
+
+/// File signature (SPEC §2): `\x89 C R B \r \n \x1a \n`, the PNG trick for catching text-mode
+/// transfers and truncated downloads early.
+pub const SIGNATURE: [u8; 8] = [0x89, b'C', b'R', b'B', 0x0D, 0x0A, 0x1A, 0x0A];
+/// Major version this decoder reads (SPEC §2). A different major is refused.
+pub const VERSION_MAJOR: u16 = 1;
+/// Minor version this crate writes. Readers accept any minor of their major.
+pub const VERSION_MINOR: u16 = 0;
+
+/// Bytes before the first section: signature + major + minor.
+pub const PREAMBLE_BYTES: usize = 8 + 2 + 2;
+/// Bytes of framing around each section payload: length, type, CRC-32.
+pub const SECTION_OVERHEAD_BYTES: usize = 4 + 4 + 4;
+
+/// Section types (SPEC §3). A type whose first letter is lower case is ancillary: a reader
+/// that does not know it skips it. Upper case is critical: an unknown one is an error.
+pub mod tag {
+    /// Header: counts, ε, bounding box, quantisation steps (SPEC §4).
+    pub const HEAD: [u8; 4] = *b"HEAD";
+    /// Reference (frame-0) node positions (SPEC §5).
+    pub const NODE: [u8; 4] = *b"NODE";
+    /// Per-node colours, RGB8 (SPEC §6).
+    pub const COLR: [u8; 4] = *b"COLR";
+    /// Triangle connectivity (SPEC §7).
+    pub const FACE: [u8; 4] = *b"FACE";
+    /// Rigid bodies and their nodes (SPEC §8).
+    pub const RBOD: [u8; 4] = *b"RBOD";
+    /// Composite rigid body tree (SPEC §9).
+    pub const CRBT: [u8; 4] = *b"CRBT";
+    /// Unassigned nodes: CRB path, rigid end frame, predictor (SPEC §10).
+    pub const UNOD: [u8; 4] = *b"UNOD";
+    /// One block of frames: CRB transforms and UN positions (SPEC §11).
+    pub const FRAM: [u8; 4] = *b"FRAM";
+    /// End of file (SPEC §3).
+    pub const END: [u8; 4] = *b"END_";
+}
+
+/// How a section body is stored (SPEC §3.1).
+pub mod codec {
+    /// Body stored as is.
+    pub const STORED: u8 = 0;
+    /// Body compressed with raw deflate (RFC 1951).
+    pub const DEFLATE: u8 = 1;
+}
+
+/// Deflate cannot expand data by more than about 1032:1; a section whose declared body is
+/// larger than this many times its compressed size is hostile (SPEC §3.1).
+pub const DEFLATE_MAX_RATIO: u64 = 1032;
+
+/// Encoding profile (SPEC §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Profile {
+    /// Quantised, delta-coded and deflated: the product's default.
+    Default = 0,
+    /// What Ma et al. 2014 store: raw float transforms, raw float UN and initial positions.
+    Paper = 1,
+}
+
+impl Profile {
+    /// The profile with this header code, if any.
+    pub fn from_code(code: u8) -> Option<Profile> {
+        match code {
+            0 => Some(Profile::Default),
+            1 => Some(Profile::Paper),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name, as used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Default => "default",
+            Profile::Paper => "paper",
+        }
+    }
+}
+
+/// Header flag bits (SPEC §4).
+pub mod flags {
+    /// The file has a `FACE` section.
+    pub const HAS_FACES: u8 = 1 << 0;
+    /// The file has a `COLR` section.
+    pub const HAS_COLORS: u8 = 1 << 1;
+}
+
+/// How an unassigned node's stored positions are predicted (SPEC §10.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Predictor {
+    /// Raw little-endian f32 triples (paper profile only).
+    RawFloat = 0,
+    /// Previous position.
+    Order1 = 1,
+    /// Linear extrapolation from the two previous positions.
+    Order2 = 2,
+    /// Previous position plus the reference node's displacement at this frame.
+    NeighborVelocity = 3,
+    /// Linear extrapolation plus the reference node's acceleration at this frame.
+    NeighborAcceleration = 4,
+}
+
+impl Predictor {
+    /// The predictor with this code, if any.
+    pub fn from_code(code: u8) -> Option<Predictor> {
+        match code {
+            0 => Some(Predictor::RawFloat),
+            1 => Some(Predictor::Order1),
+            2 => Some(Predictor::Order2),
+            3 => Some(Predictor::NeighborVelocity),
+            4 => Some(Predictor::NeighborAcceleration),
+            _ => None,
+        }
+    }
+
+    /// Whether this predictor names a reference node.
+    pub fn has_reference(self) -> bool {
+        matches!(self, Predictor::NeighborVelocity | Predictor::NeighborAcceleration)
+    }
+}
+
+/// Longest unit string in the header, in bytes (SPEC §4).
+pub const MAX_UNITS_BYTES: usize = 32;

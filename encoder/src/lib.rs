@@ -1,0 +1,4 @@
+//! crb encoder library.
+#![deny(missing_docs)]
+
+pub mod scene;

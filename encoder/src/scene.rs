@@ -1,0 +1,92 @@
+//! The scene: what every input format is read into and every pipeline stage reads from.
+
+/// A time-varying set of nodes (mesh vertices or particles) with optional mesh data.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// Number of time steps.
+    pub frames: usize,
+    /// Number of nodes; the same in every frame.
+    pub nodes: usize,
+    /// Positions, frame-major: node `i` at frame `f` is `positions[(f * nodes + i) * 3..][..3]`.
+    pub positions: Vec<f32>,
+    /// Triangles as node indices, if the input had faces.
+    pub faces: Option<Vec<[u32; 3]>>,
+    /// Per-node RGB colours, if the input had them.
+    pub colors: Option<Vec<[u8; 3]>>,
+    /// Playback rate, frames per second.
+    pub frame_rate: f32,
+    /// Largest coordinate change made when the input was narrowed from float64 to float32
+    /// (0 for float32 input). The encoder takes it off ε so the bound holds against the input.
+    pub narrowing_error: f64,
+}
+
+impl Scene {
+    /// Node `i` at frame `f`.
+    #[inline(always)]
+    pub fn position(&self, f: usize, i: usize) -> [f32; 3] {
+        let o = (f * self.nodes + i) * 3;
+        [self.positions[o], self.positions[o + 1], self.positions[o + 2]]
+    }
+
+    /// All nodes of frame `f`, as a flat `[x, y, z, x, y, z, ...]` slice.
+    pub fn frame(&self, f: usize) -> &[f32] {
+        &self.positions[f * self.nodes * 3..(f + 1) * self.nodes * 3]
+    }
+
+    /// Axis-aligned bounding box over all frames: (min, max).
+    pub fn bounding_box(&self) -> ([f32; 3], [f32; 3]) {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for p in self.positions.chunks_exact(3) {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Length of the bounding-box diagonal over all frames.
+    pub fn diagonal(&self) -> f64 {
+        let (lo, hi) = self.bounding_box();
+        (0..3).map(|a| f64::from(hi[a] - lo[a]).powi(2)).sum::<f64>().sqrt()
+    }
+
+    /// Size of the scene as raw float32 triples: frames × nodes × 12 bytes.
+    pub fn raw_bytes(&self) -> u64 {
+        (self.frames * self.nodes * 12) as u64
+    }
+
+    /// A copy holding only frames `frames` and nodes `nodes` (in that order), for tests and
+    /// quick benchmarks. Faces are kept when every corner survives, renumbered.
+    pub fn subset(&self, frames: std::ops::Range<usize>, nodes: &[usize]) -> Scene {
+        let mut positions = Vec::with_capacity(frames.len() * nodes.len() * 3);
+        for f in frames.clone() {
+            for &i in nodes {
+                positions.extend_from_slice(&self.position(f, i));
+            }
+        }
+        let mut new_index = vec![u32::MAX; self.nodes];
+        for (k, &i) in nodes.iter().enumerate() {
+            new_index[i] = k as u32;
+        }
+        let faces = self.faces.as_ref().map(|faces| {
+            faces
+                .iter()
+                .filter_map(|t| {
+                    let m = t.map(|v| new_index[v as usize]);
+                    m.iter().all(|&v| v != u32::MAX).then_some(m)
+                })
+                .collect()
+        });
+        Scene {
+            frames: frames.len(),
+            nodes: nodes.len(),
+            positions,
+            faces,
+            colors: self.colors.as_ref().map(|c| nodes.iter().map(|&i| c[i]).collect()),
+            frame_rate: self.frame_rate,
+            narrowing_error: self.narrowing_error,
+        }
+    }
+}
