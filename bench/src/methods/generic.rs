@@ -148,10 +148,23 @@ impl Method for Generic {
         let limit = (shape.nodes + shape.len() * 10) as u64;
         let mut payload = Vec::new();
         match backend {
-            0 => zstd::stream::read::Decoder::new(body)?.take(limit + 1).read_to_end(&mut payload)?,
-            1 => flate2::read::DeflateDecoder::new(body).take(limit + 1).read_to_end(&mut payload)?,
+            0 => {
+                // One frame, exactly filling the body: trailing bytes are an error.
+                match zstd::zstd_safe::find_frame_compressed_size(body) {
+                    Ok(n) if n == body.len() => {}
+                    _ => bail!("zstd body is not exactly one frame"),
+                }
+                zstd::stream::read::Decoder::new(body)?.take(limit + 1).read_to_end(&mut payload)?;
+            }
+            1 => {
+                let mut d = flate2::bufread::DeflateDecoder::new(body);
+                (&mut d).take(limit + 1).read_to_end(&mut payload)?;
+                if !d.into_inner().is_empty() {
+                    bail!("trailing bytes after the deflate stream");
+                }
+            }
             b => bail!("unknown backend {b}"),
-        };
+        }
         if payload.len() as u64 > limit {
             bail!("payload larger than any valid stream");
         }

@@ -6,7 +6,7 @@ use std::io::{Read, Write};
 
 use anyhow::{bail, Result};
 use crb_encoder::scene::Scene;
-use flate2::{read::ZlibDecoder, write::ZlibEncoder, Compression};
+use flate2::{bufread::ZlibDecoder, write::ZlibEncoder, Compression};
 
 use super::{Budget, Encoded, Method, Shape};
 
@@ -37,9 +37,13 @@ impl Method for Zlib {
         let mut raw = Vec::with_capacity(want);
         // Read one byte past the expected size so that trailing data is noticed, and never
         // inflate more than that (a zlib bomb stops here).
-        ZlibDecoder::new(bytes).take(want as u64 + 1).read_to_end(&mut raw)?;
+        let mut dec = ZlibDecoder::new(bytes);
+        (&mut dec).take(want as u64 + 1).read_to_end(&mut raw)?;
         if raw.len() != want {
             bail!("zlib stream holds {} bytes, expected {want}", raw.len());
+        }
+        if !dec.into_inner().is_empty() {
+            bail!("trailing bytes after the zlib stream");
         }
         Ok(raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect())
     }
