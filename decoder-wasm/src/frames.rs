@@ -1,0 +1,248 @@
+//! Frame blocks (SPEC §11): per frame, the transforms of the live CRBs, then the stored
+//! positions of the unassigned nodes, each as a residual against a prediction that only
+//! looks back in time, so blocks decode in order as they stream in.
+
+use crate::bytes::Reader;
+use crate::error::{Error, Result};
+use crate::format::{Predictor, Profile};
+use crate::header::Header;
+use crate::limits::Budget;
+use crate::tables::Tables;
+use crate::transform::{Affine, QuantTransform};
+
+/// Transforms and stored positions decoded so far.
+#[derive(Clone, Debug, Default)]
+pub struct FrameData {
+    /// Per CRB, its transform at frames `ts..` (as far as decoded).
+    pub crb_affine: Vec<Vec<Affine>>,
+    /// Per CRB, the same transforms on their integer grid (default profile).
+    pub crb_quant: Vec<Vec<QuantTransform>>,
+    /// Per UN, grid positions at frames `rigid_end..` (default profile).
+    pub un_grid: Vec<Vec<[i32; 3]>>,
+    /// Per UN, float positions at frames `rigid_end..` (paper profile).
+    pub un_raw: Vec<Vec<[f32; 3]>>,
+    /// Frames `0..frames_ready` can be reconstructed.
+    pub frames_ready: u32,
+    /// CRBs live at the last decoded frame, in index order.
+    live: Vec<u32>,
+    /// First CRB (in start order) not yet live.
+    next_crb: usize,
+}
+
+/// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`.
+/// `own(g)` and `reference(g)` give the grid positions of the node and of its reference node
+/// at frame `g ≥ f - 2` (frame −1 is the reference position; see [`grid_position_at`]).
+pub fn predict_position(
+    predictor: Predictor,
+    f: u32,
+    own: impl Fn(i64) -> Result<[i64; 3]>,
+    reference: impl Fn(i64) -> Result<[i64; 3]>,
+) -> Result<[i64; 3]> {
+    let f = i64::from(f);
+    let p1 = own(f - 1)?;
+    let mut out = p1;
+    match predictor {
+        Predictor::RawFloat | Predictor::Order1 => {}
+        Predictor::Order2 => {
+            if f >= 1 {
+                let p2 = own(f - 2)?;
+                for a in 0..3 {
+                    out[a] = 2 * p1[a] - p2[a];
+                }
+            }
+        }
+        Predictor::NeighborVelocity | Predictor::NeighborAcceleration => {
+            let (r0, r1) = (reference(f)?, reference(f - 1)?);
+            if predictor == Predictor::NeighborAcceleration && f >= 1 {
+                let (p2, r2) = (own(f - 2)?, reference(f - 2)?);
+                for a in 0..3 {
+                    out[a] = 2 * p1[a] - p2[a] + r0[a] - 2 * r1[a] + r2[a];
+                }
+            } else {
+                for a in 0..3 {
+                    out[a] = p1[a] + r0[a] - r1[a];
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// SPEC §10.1: the grid position of UN `u` at frame `g ≥ -1`: stored from its rigid end on,
+/// the rounded rigid reconstruction before it, the rounded reference position at −1.
+pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
+    let un = &t.uns[u];
+    let end = i64::from(un.rigid_end);
+    if g >= end {
+        let q = d.un_grid[u][(g - end) as usize];
+        return Ok(q.map(i64::from));
+    }
+    let n = un.node as usize;
+    let p = [t.reference[n * 3], t.reference[n * 3 + 1], t.reference[n * 3 + 2]];
+    let x = if g >= 0 {
+        let c = t.un_crb_at(u, g as u32) as usize;
+        d.crb_affine[c][(g as u32 - t.crbs[c].ts) as usize].apply(p)
+    } else {
+        p
+    };
+    h.un_grid
+        .nearest(x)
+        .map(|q| q.map(i64::from))
+        .ok_or_else(|| Error::malformed(format!("UN {u}: position outside the UN grid (SPEC §12.3)")))
+}
+
+/// The grid transform of CRB `c` or of its ancestor live at frame `g` (SPEC §11.2).
+pub fn lineage_quant(t: &Tables, d: &FrameData, mut c: usize, g: u32) -> QuantTransform {
+    while t.crbs[c].ts > g {
+        c = t.crbs[c].parent.expect("a CRB starting after frame 0 has a parent") as usize;
+    }
+    d.crb_quant[c][(g - t.crbs[c].ts) as usize]
+}
+
+/// SPEC §11.2: second-order prediction of CRB `c`'s grid transform at frame `f ≥ 1`.
+pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> [i64; 7] {
+    let flat = |q: QuantTransform| {
+        let mut v = [0i64; 7];
+        for k in 0..4 {
+            v[k] = i64::from(q.rot[k]);
+        }
+        for k in 0..3 {
+            v[4 + k] = i64::from(q.trans[k]);
+        }
+        v
+    };
+    let p1 = flat(lineage_quant(t, d, c, f - 1));
+    if f < 2 {
+        return p1;
+    }
+    let p2 = flat(lineage_quant(t, d, c, f - 2));
+    let mut out = [0i64; 7];
+    for k in 0..7 {
+        out[k] = 2 * p1[k] - p2[k];
+    }
+    out
+}
+
+fn to_i32(v: i64, what: &str) -> Result<i32> {
+    i32::try_from(v).map_err(|_| Error::malformed(format!("{what} outside 32 bits (SPEC §11)")))
+}
+
+impl FrameData {
+    /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2).
+    pub fn new(h: &Header, t: &Tables, budget: &mut Budget) -> Result<FrameData> {
+        budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 48)?;
+        let mut d = FrameData {
+            crb_affine: vec![Vec::new(); t.crbs.len()],
+            crb_quant: vec![Vec::new(); t.crbs.len()],
+            un_grid: vec![Vec::new(); t.uns.len()],
+            un_raw: vec![Vec::new(); t.uns.len()],
+            ..FrameData::default()
+        };
+        for (c, crb) in t.crbs.iter().enumerate() {
+            if crb.parent.is_none() {
+                d.crb_affine[c].push(Affine::IDENTITY);
+                d.crb_quant[c].push(h.transform_grid.identity());
+            }
+        }
+        Ok(d)
+    }
+
+    /// Decodes one `FRAM` body, which must start at frame [`FrameData::frames_ready`].
+    pub fn parse_block(&mut self, body: &[u8], h: &Header, t: &Tables, budget: &mut Budget) -> Result<()> {
+        let mut r = Reader::new(body, "FRAM section");
+        let first = r.count(u64::from(h.frames), "block first frame")?;
+        if first != self.frames_ready {
+            return Err(Error::malformed(format!("FRAM: block starts at frame {first}, expected {} (SPEC §11)", self.frames_ready)));
+        }
+        let count = r.count(u64::from(h.frames), "block frame count")?;
+        if count != h.block_frames.min(h.frames - first) {
+            return Err(Error::malformed(format!("FRAM: block of {count} frames, expected {} (SPEC §11)", h.block_frames.min(h.frames - first))));
+        }
+        for f in first..first + count {
+            self.advance_live(t, f);
+            if f >= 1 {
+                for i in 0..self.live.len() {
+                    let c = self.live[i] as usize;
+                    self.read_transform(&mut r, h, t, budget, c, f)?;
+                }
+            }
+            for u in 0..t.uns.len() {
+                if t.uns[u].rigid_end <= f {
+                    self.read_position(&mut r, h, t, budget, u, f)?;
+                }
+            }
+            self.frames_ready = f + 1;
+        }
+        r.finish()
+    }
+
+    /// Updates the live CRB list for frame `f` (CRBs are stored in start order).
+    fn advance_live(&mut self, t: &Tables, f: u32) {
+        self.live.retain(|&c| t.crbs[c as usize].te >= f);
+        while self.next_crb < t.crbs.len() && t.crbs[self.next_crb].ts == f {
+            self.live.push(self.next_crb as u32);
+            self.next_crb += 1;
+        }
+    }
+
+    fn read_transform(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
+        budget.reserve(48 + 28)?;
+        let affine = match h.profile {
+            Profile::Paper => {
+                let mut rows = [0f32; 12];
+                for v in &mut rows {
+                    *v = r.f32()?;
+                    if !v.is_finite() {
+                        return Err(Error::malformed(format!("FRAM: CRB {c} transform at frame {f} is not finite (SPEC §11.1)")));
+                    }
+                }
+                Affine::from_rows(&rows)
+            }
+            Profile::Default => {
+                let pred = predict_transform(t, self, c, f);
+                let mut v = [0i32; 7];
+                for k in 0..7 {
+                    v[k] = to_i32(pred[k] + r.svarint()?, "transform component")?;
+                }
+                let q = QuantTransform { rot: [v[0], v[1], v[2], v[3]], trans: [v[4], v[5], v[6]] };
+                let affine = h
+                    .transform_grid
+                    .affine(&q)
+                    .ok_or_else(|| Error::malformed(format!("FRAM: CRB {c} has a zero rotation at frame {f} (SPEC §12.1)")))?;
+                self.crb_quant[c].push(q);
+                affine
+            }
+        };
+        self.crb_affine[c].push(affine);
+        Ok(())
+    }
+
+    fn read_position(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
+        budget.reserve(12)?;
+        match h.profile {
+            Profile::Paper => {
+                let p = [r.f32()?, r.f32()?, r.f32()?];
+                if !p.iter().all(|v| v.is_finite()) {
+                    return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.3)")));
+                }
+                self.un_raw[u].push(p);
+            }
+            Profile::Default => {
+                let un = &t.uns[u];
+                let reference = un.reference as usize;
+                let pred = predict_position(
+                    un.predictor,
+                    f,
+                    |g| grid_position_at(h, t, self, u, g),
+                    |g| grid_position_at(h, t, self, reference, g),
+                )?;
+                let mut q = [0i32; 3];
+                for a in 0..3 {
+                    q[a] = to_i32(pred[a] + r.svarint()?, "UN grid position")?;
+                }
+                self.un_grid[u].push(q);
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,351 @@
+//! The static tables between the header and the first frame block (SPEC §5–§10): reference
+//! positions, colours, faces, rigid bodies, the CRB tree and the unassigned nodes.
+
+use std::ops::Range;
+
+use crate::bytes::Reader;
+use crate::error::{Error, Result};
+use crate::format::{Predictor, Profile};
+use crate::header::Header;
+use crate::limits::Budget;
+
+/// Marks a node that belongs to no rigid body (an unassigned node) in [`Tables::node_rb`].
+pub const NO_RB: u32 = u32::MAX;
+
+/// One composite rigid body (SPEC §9).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Crb {
+    /// The CRB this one was divided from; `None` for a root.
+    pub parent: Option<u32>,
+    /// First frame it is live.
+    pub ts: u32,
+    /// Last frame it is live.
+    pub te: u32,
+    /// Its rigid bodies: a range into [`Tables::crb_rbs`].
+    pub rbs: Range<u32>,
+}
+
+/// One unassigned node (SPEC §10).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Un {
+    /// Node index.
+    pub node: u32,
+    /// CRBs it follows, root first: a range into [`Tables::un_paths`].
+    pub path: Range<u32>,
+    /// Frames `0..rigid_end` follow the path; frames `rigid_end..` are stored.
+    pub rigid_end: u32,
+    /// How the stored positions are predicted.
+    pub predictor: Predictor,
+    /// Index of the reference UN for the neighbour predictors (earlier in UN order).
+    pub reference: u32,
+}
+
+/// Everything before the frame blocks, decoded and cross-checked.
+#[derive(Clone, Debug, Default)]
+pub struct Tables {
+    /// Reference (frame-0) positions, nodes × 3.
+    pub reference: Vec<f32>,
+    /// Per-node colours.
+    pub colors: Option<Vec<[u8; 3]>>,
+    /// Triangles.
+    pub faces: Option<Vec<[u32; 3]>>,
+    /// Rigid body of each node, or [`NO_RB`].
+    pub node_rb: Vec<u32>,
+    /// Start of each RB's node list in [`Tables::rb_members`]; one extra entry at the end.
+    pub rb_offsets: Vec<u32>,
+    /// Node indices of all RBs, each RB's list increasing.
+    pub rb_members: Vec<u32>,
+    /// The CRB tree, ordered by start frame.
+    pub crbs: Vec<Crb>,
+    /// RB lists of all CRBs.
+    pub crb_rbs: Vec<u32>,
+    /// Unassigned nodes.
+    pub uns: Vec<Un>,
+    /// CRB paths of all UNs.
+    pub un_paths: Vec<u32>,
+}
+
+impl Tables {
+    /// Nodes of rigid body `rb`.
+    pub fn rb_nodes(&self, rb: u32) -> &[u32] {
+        let (a, b) = (self.rb_offsets[rb as usize], self.rb_offsets[rb as usize + 1]);
+        &self.rb_members[a as usize..b as usize]
+    }
+
+    /// RBs of CRB `c`.
+    pub fn crb_rb_list(&self, c: u32) -> &[u32] {
+        let r = &self.crbs[c as usize].rbs;
+        &self.crb_rbs[r.start as usize..r.end as usize]
+    }
+
+    /// The CRB path of UN `u`.
+    pub fn un_path(&self, u: usize) -> &[u32] {
+        let r = &self.uns[u].path;
+        &self.un_paths[r.start as usize..r.end as usize]
+    }
+
+    /// The CRB on UN `u`'s path that is live at frame `f` (which must be `< rigid_end`).
+    pub fn un_crb_at(&self, u: usize, f: u32) -> u32 {
+        let path = self.un_path(u);
+        // Paths are short (the depth of the CRB tree); the live one is the last started.
+        *path.iter().rev().find(|&&c| self.crbs[c as usize].ts <= f).unwrap_or(&path[0])
+    }
+}
+
+/// SPEC §5: reference positions.
+pub fn parse_nodes(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+    let n = h.nodes as usize;
+    let min_bytes = if h.profile == Profile::Paper { 12 * n } else { 3 * n };
+    if body.len() < min_bytes {
+        return Err(Error::truncated(format!("NODE section holds {} bytes, {n} nodes need at least {min_bytes} (SPEC §5)", body.len())));
+    }
+    budget.reserve_items(n as u64, 12)?;
+    let mut r = Reader::new(body, "NODE section");
+    t.reference = Vec::with_capacity(n * 3);
+    match h.profile {
+        Profile::Paper => {
+            for _ in 0..n * 3 {
+                let v = r.f32()?;
+                if !v.is_finite() {
+                    return Err(Error::malformed("NODE: reference position is not finite (SPEC §5)"));
+                }
+                t.reference.push(v);
+            }
+        }
+        Profile::Default => {
+            let mut q = [0i64; 3];
+            for _ in 0..n {
+                let mut g = [0i32; 3];
+                for a in 0..3 {
+                    q[a] += r.svarint()?;
+                    g[a] = i32::try_from(q[a]).map_err(|_| Error::malformed("NODE: grid coordinate outside 32 bits (SPEC §5)"))?;
+                }
+                t.reference.extend_from_slice(&h.node_grid.position(g));
+            }
+        }
+    }
+    r.finish()
+}
+
+/// SPEC §6: colours, three bytes per node.
+pub fn parse_colors(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+    let n = h.nodes as usize;
+    if body.len() != 3 * n {
+        return Err(Error::malformed(format!("COLR holds {} bytes, {n} nodes need {} (SPEC §6)", body.len(), 3 * n)));
+    }
+    budget.reserve_items(n as u64, 3)?;
+    t.colors = Some(body.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect());
+    Ok(())
+}
+
+/// SPEC §7: triangles, each index a signed delta from the previous index.
+pub fn parse_faces(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+    let mut r = Reader::new(body, "FACE section");
+    let count = r.count(body.len() as u64 / 3, "triangle count")? as usize;
+    budget.reserve_items(count as u64, 12)?;
+    let mut faces = Vec::with_capacity(count);
+    let mut prev = 0i64;
+    for _ in 0..count {
+        let mut tri = [0u32; 3];
+        for v in &mut tri {
+            prev += r.svarint()?;
+            if prev < 0 || prev >= i64::from(h.nodes) {
+                return Err(Error::malformed(format!("FACE: vertex index {prev} outside 0..{} (SPEC §7)", h.nodes)));
+            }
+            *v = prev as u32;
+        }
+        faces.push(tri);
+    }
+    r.finish()?;
+    t.faces = Some(faces);
+    Ok(())
+}
+
+/// Reads `count` strictly increasing indices below `bound`: the first as is, then gaps − 1.
+fn increasing_list(r: &mut Reader<'_>, count: u32, bound: u32, what: &str, out: &mut Vec<u32>) -> Result<()> {
+    let mut prev: i64 = -1;
+    for _ in 0..count {
+        let gap = r.uvarint()?;
+        let v = prev.checked_add(gap as i64).and_then(|v| v.checked_add(1)).filter(|_| gap < u64::from(u32::MAX));
+        match v {
+            Some(v) if v < i64::from(bound) => {
+                out.push(v as u32);
+                prev = v;
+            }
+            _ => return Err(Error::malformed(format!("{what}: index past {bound}"))),
+        }
+    }
+    Ok(())
+}
+
+/// SPEC §8: rigid bodies, each a node count and an increasing node list.
+pub fn parse_rigid_bodies(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+    let mut r = Reader::new(body, "RBOD section");
+    budget.reserve_items(u64::from(h.nodes), 4)?;
+    t.node_rb = vec![NO_RB; h.nodes as usize];
+    budget.reserve_items(u64::from(h.rb_count) + 1, 4)?;
+    t.rb_offsets = Vec::with_capacity(h.rb_count as usize + 1);
+    t.rb_offsets.push(0);
+    for rb in 0..h.rb_count {
+        let n = r.count(u64::from(h.nodes), "rigid body size")?;
+        if n == 0 || n as usize > r.remaining() {
+            return Err(Error::malformed(format!("RBOD: rigid body {rb} has {n} nodes (SPEC §8)")));
+        }
+        budget.reserve_items(u64::from(n), 4)?;
+        let start = t.rb_members.len();
+        increasing_list(&mut r, n, h.nodes, "RBOD node list (SPEC §8)", &mut t.rb_members)?;
+        for &node in &t.rb_members[start..] {
+            if t.node_rb[node as usize] != NO_RB {
+                return Err(Error::malformed(format!("RBOD: node {node} is in two rigid bodies (SPEC §8)")));
+            }
+            t.node_rb[node as usize] = rb;
+        }
+        t.rb_offsets.push(t.rb_members.len() as u32);
+    }
+    r.finish()
+}
+
+/// SPEC §9: the CRB tree. Checks that at every frame each RB is in exactly one live CRB.
+pub fn parse_crb_tree(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+    let mut r = Reader::new(body, "CRBT section");
+    let crb_count = h.crb_count;
+    // Each CRB takes at least four bytes, so the count is bounded by the data before allocating.
+    if u64::from(crb_count) * 4 > body.len() as u64 {
+        return Err(Error::truncated(format!("CRBT holds {} bytes for {crb_count} CRBs (SPEC §9)", body.len())));
+    }
+    budget.reserve_items(u64::from(crb_count), 24)?;
+    budget.reserve_items(u64::from(h.rb_count), 4)?;
+    // holder[rb]: the deepest CRB seen so far that contains rb.
+    let mut holder = vec![u32::MAX; h.rb_count as usize];
+    let mut children_rbs = vec![0u64; crb_count as usize];
+    let mut root_rbs = 0u64;
+    let last = h.frames - 1;
+    for c in 0..crb_count {
+        let parent_plus1 = r.count(u64::from(c), "CRB parent")?;
+        let parent = parent_plus1.checked_sub(1);
+        let ts = r.count(u64::from(last), "CRB start frame")?;
+        let te = r.count(u64::from(last), "CRB end frame")?;
+        if te < ts {
+            return Err(Error::malformed(format!("CRBT: CRB {c} ends at {te} before it starts at {ts} (SPEC §9)")));
+        }
+        if let Some(prev) = t.crbs.last() {
+            if prev.ts > ts {
+                return Err(Error::malformed(format!("CRBT: CRB {c} is out of start-frame order (SPEC §9)")));
+            }
+        }
+        match parent {
+            None if ts != 0 => return Err(Error::malformed(format!("CRBT: root CRB {c} starts at frame {ts}, not 0 (SPEC §9)"))),
+            Some(p) if ts != t.crbs[p as usize].te + 1 => {
+                return Err(Error::malformed(format!("CRBT: CRB {c} does not start right after its parent {p} ends (SPEC §9)")))
+            }
+            _ => {}
+        }
+        let m = r.count(u64::from(h.rb_count), "CRB size")?;
+        if m == 0 || m as usize > r.remaining() {
+            return Err(Error::malformed(format!("CRBT: CRB {c} has {m} rigid bodies (SPEC §9)")));
+        }
+        budget.reserve_items(u64::from(m), 4)?;
+        let start = t.crb_rbs.len();
+        increasing_list(&mut r, m, h.rb_count, "CRBT rigid body list (SPEC §9)", &mut t.crb_rbs)?;
+        let expected_holder = parent.unwrap_or(u32::MAX);
+        for &rb in &t.crb_rbs[start..] {
+            if holder[rb as usize] != expected_holder {
+                return Err(Error::malformed(format!(
+                    "CRBT: rigid body {rb} of CRB {c} is not in its parent or is in two siblings (SPEC §9)"
+                )));
+            }
+            holder[rb as usize] = c;
+        }
+        match parent {
+            Some(p) => children_rbs[p as usize] += u64::from(m),
+            None => root_rbs += u64::from(m),
+        }
+        t.crbs.push(Crb { parent, ts, te, rbs: start as u32..t.crb_rbs.len() as u32 });
+    }
+    r.finish()?;
+    if root_rbs != u64::from(h.rb_count) {
+        return Err(Error::malformed("CRBT: the root CRBs do not hold every rigid body (SPEC §9)"));
+    }
+    for (c, crb) in t.crbs.iter().enumerate() {
+        let size = u64::from(crb.rbs.end - crb.rbs.start);
+        let expected = if crb.te < last { size } else { 0 };
+        if children_rbs[c] != expected {
+            return Err(Error::malformed(format!("CRBT: the children of CRB {c} do not partition it (SPEC §9)")));
+        }
+    }
+    Ok(())
+}
+
+/// SPEC §10: unassigned nodes. Checks that every node is in exactly one RB or is a UN.
+pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+    let mut r = Reader::new(body, "UNOD section");
+    let un_count = h.un_count as usize;
+    if un_count * 4 > body.len() {
+        return Err(Error::truncated(format!("UNOD holds {} bytes for {un_count} UNs (SPEC §10)", body.len())));
+    }
+    budget.reserve_items(un_count as u64, 28)?;
+    t.uns = Vec::with_capacity(un_count);
+    let mut node = 0i64;
+    let mut seen_un = vec![false; h.nodes as usize];
+    for u in 0..un_count {
+        node += r.svarint()?;
+        if node < 0 || node >= i64::from(h.nodes) {
+            return Err(Error::malformed(format!("UNOD: UN {u} names node {node}, outside 0..{} (SPEC §10)", h.nodes)));
+        }
+        let n = node as usize;
+        if t.node_rb[n] != NO_RB || seen_un[n] {
+            return Err(Error::malformed(format!("UNOD: node {n} is listed twice (SPEC §10)")));
+        }
+        seen_un[n] = true;
+        let len = r.count(u64::from(h.crb_count), "CRB path length")?;
+        if len as usize > r.remaining() {
+            return Err(Error::truncated(format!("UNOD: UN {u} path of {len} CRBs (SPEC §10)")));
+        }
+        budget.reserve_items(u64::from(len), 4)?;
+        let start = t.un_paths.len();
+        for i in 0..len {
+            let c = r.count(u64::from(h.crb_count.saturating_sub(1)), "CRB index")?;
+            if h.crb_count == 0 {
+                return Err(Error::malformed("UNOD: path names a CRB but the file has none (SPEC §10)"));
+            }
+            let parent = t.crbs[c as usize].parent;
+            let ok = if i == 0 { parent.is_none() } else { parent == Some(t.un_paths[start + i as usize - 1]) };
+            if !ok {
+                return Err(Error::malformed(format!("UNOD: UN {u} path does not descend the CRB tree (SPEC §10)")));
+            }
+            t.un_paths.push(c);
+        }
+        let rigid_end = r.count(u64::from(h.frames), "rigid end frame")?;
+        let covered = match t.un_paths[start..].last() {
+            None => rigid_end == 0,
+            Some(&c) => {
+                let crb = &t.crbs[c as usize];
+                rigid_end >= crb.ts + 1 && rigid_end <= crb.te + 1
+            }
+        };
+        if !covered {
+            return Err(Error::malformed(format!("UNOD: UN {u} rigid end {rigid_end} does not match its CRB path (SPEC §10)")));
+        }
+        let code = r.u8()?;
+        let predictor = Predictor::from_code(code)
+            .ok_or_else(|| Error::malformed(format!("UNOD: unknown predictor {code} (SPEC §10.1)")))?;
+        if (predictor == Predictor::RawFloat) != (h.profile == Profile::Paper) {
+            return Err(Error::malformed(format!("UNOD: predictor {code} is not allowed in the {} profile (SPEC §10.1)", h.profile.name())));
+        }
+        let reference = if predictor.has_reference() {
+            if u == 0 {
+                return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10.1)"));
+            }
+            r.count(u as u64 - 1, "reference UN")?
+        } else {
+            0
+        };
+        t.uns.push(Un { node: n as u32, path: start as u32..t.un_paths.len() as u32, rigid_end, predictor, reference });
+    }
+    r.finish()?;
+    let assigned = t.node_rb.iter().filter(|&&rb| rb != NO_RB).count() + un_count;
+    if assigned != h.nodes as usize {
+        return Err(Error::malformed(format!("{} nodes are neither in a rigid body nor unassigned (SPEC §10)", h.nodes as usize - assigned)));
+    }
+    Ok(())
+}
