@@ -128,6 +128,13 @@ fn to_i32(v: i64, what: &str) -> Result<i32> {
 }
 
 impl FrameData {
+    /// State holding complete tracks, as an encoder has them before writing: per CRB its grid
+    /// transforms from `ts` on (with the affine forms), per UN its grid positions from its
+    /// rigid end on. The prediction functions of this module then give what a decoder will.
+    pub fn from_tracks(crb_affine: Vec<Vec<Affine>>, crb_quant: Vec<Vec<QuantTransform>>, un_grid: Vec<Vec<[i32; 3]>>, frames: u32) -> FrameData {
+        FrameData { crb_affine, crb_quant, un_grid, frames_ready: frames, ..FrameData::default() }
+    }
+
     /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2).
     pub fn new(h: &Header, t: &Tables, budget: &mut Budget) -> Result<FrameData> {
         budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 48)?;

@@ -1,4 +1,45 @@
-//! crb encoder library.
+//! # Brief overview
+//!
+//! `crb-encoder` compresses time-varying 3D data (mesh vertices or particles over time) by
+//! composite rigid body construction (Ma et al. 2014): KD-tree leaves → small rigid bodies
+//! built in parallel → SRB combination by disjoint union on a grid → UN compression 1 →
+//! composite rigid bodies split over time → UN compression 2 → a `.crb` file, verified by
+//! decoding it before it is returned. Every decoded position is within ε of the input.
+//!
+//! One module per stage, in pipeline order: [`kd_tree`], [`srb_construction`],
+//! [`srb_combination`], [`un_compression1`], [`crb_generation`], [`un_compression2`],
+//! [`un_prediction`] and [`file_writer`] (entropy coding), [`verify`]; [`pipeline`] runs them.
+//!
+//! # Example
+//!
+//! ```no_run
+//! use crb_encoder::{encode, EncodeOptions, input};
+//! let scene = input::load("scene.npy".as_ref(), &input::InputOptions::default()).unwrap();
+//! let out = encode(&scene, &EncodeOptions { eps: 0.01, ..Default::default() }).unwrap();
+//! std::fs::write("scene.crb", &out.bytes).unwrap();
+//! ```
 #![deny(missing_docs)]
 
+pub mod context;
+pub mod crb_generation;
+pub mod error_eval;
+pub mod file_writer;
+pub mod kd_tree;
+pub mod pipeline;
+pub mod procedural;
+pub mod rigid_fit;
 pub mod scene;
+pub mod spatial_hash;
+pub mod srb_combination;
+pub mod srb_construction;
+pub mod un_compression1;
+pub mod un_compression2;
+pub mod un_prediction;
+pub mod verify;
+
+#[cfg(test)]
+mod stage_tests;
+
+pub use crb_decoder::Profile;
+pub use pipeline::{encode, EncodeOptions, EncodeReport, Encoded};
+pub use scene::Scene;

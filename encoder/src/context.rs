@@ -1,0 +1,128 @@
+//! What every stage reads: the scene's trajectories laid out per node, the reference
+//! positions as the decoder will see them, the working error bound and the transform grid.
+
+use crb_decoder::transform::{PositionGrid, TransformGrid};
+use crb_decoder::Profile;
+use rayon::prelude::*;
+
+use crate::scene::Scene;
+
+/// Share of ε spent on quantising reference positions (default profile). The rest is left
+/// for the rigid fit: a position is stored once, but its error shows at every frame.
+pub const NODE_ERROR_SHARE: f64 = 1.0 / 8.0;
+/// Share of ε one quantisation unit of a transform may move a node (default profile).
+pub const TRANSFORM_ERROR_SHARE: f64 = 1.0 / 32.0;
+
+/// Read-only state shared by all stages.
+pub struct Context {
+    /// Number of frames.
+    pub frames: usize,
+    /// Number of nodes.
+    pub nodes: usize,
+    /// Trajectories, node-major: node `i` at frame `f` is `trajectories[i * frames + f]`.
+    /// Error tests walk one node over all frames, so this keeps them on contiguous memory.
+    pub trajectories: Vec<[f32; 3]>,
+    /// Frame-0 positions as the decoder reconstructs them (quantised in the default profile).
+    pub reference: Vec<[f32; 3]>,
+    /// The bound every decision is tested against: ε less the float64→32 narrowing of the
+    /// input and the rounding of grid positions to float32.
+    pub eps: f64,
+    /// `eps²`.
+    pub eps2: f64,
+    /// Default or paper.
+    pub profile: Profile,
+    /// Grid of the reference positions.
+    pub node_grid: PositionGrid,
+    /// Grid of stored UN positions.
+    pub un_grid: PositionGrid,
+    /// Grid of transforms.
+    pub transform_grid: TransformGrid,
+    /// Frames `1..` in coarse-to-fine order, so a failing error test fails early.
+    pub probe_order: Vec<u32>,
+}
+
+impl Context {
+    /// Prepares the shared state for `scene` at bound `eps` (scene units).
+    pub fn new(scene: &Scene, eps: f64, profile: Profile) -> anyhow::Result<Context> {
+        let (frames, nodes) = (scene.frames, scene.nodes);
+        let (lo, hi) = scene.bounding_box();
+        let max_abs = lo.iter().chain(&hi).fold(0f64, |m, &v| m.max(f64::from(v).abs()));
+        // A binary32 rounding moves a coordinate by at most 2^-24 of its magnitude; three axes.
+        let rounding = max_abs * 3f64.sqrt() * 2f64.powi(-23);
+        let eps_work = eps - scene.narrowing_error - rounding;
+        if !(eps_work > 0.0) {
+            anyhow::bail!(
+                "error bound {eps} is too small for this scene: float32 coordinates of magnitude {max_abs:.3} are only exact to {rounding:.2e}"
+            );
+        }
+        let mut trajectories = vec![[0f32; 3]; frames * nodes];
+        trajectories.par_chunks_mut(frames).enumerate().for_each(|(i, traj)| {
+            for (f, p) in traj.iter_mut().enumerate() {
+                *p = scene.position(f, i);
+            }
+        });
+        let center = [0, 1, 2].map(|a| ((f64::from(lo[a]) + f64::from(hi[a])) / 2.0).round());
+        // Grid steps so that rounding to the grid moves a point by at most the share of ε:
+        // half a step per axis is √3/2 of a step in all.
+        let node_step = 2.0 * eps_work * NODE_ERROR_SHARE / 3f64.sqrt();
+        let un_step = 2.0 * eps_work / 3f64.sqrt();
+        let node_grid = PositionGrid { origin: center, step: node_step };
+        let un_grid = PositionGrid { origin: center, step: un_step };
+        // Lever arm of a rotation about the pivot: the farthest frame-0 point.
+        let frame0 = scene.frame(0);
+        let pivot = [0, 1, 2].map(|a| {
+            let (mut l, mut h) = (f32::INFINITY, f32::NEG_INFINITY);
+            for p in frame0.chunks_exact(3) {
+                l = l.min(p[a]);
+                h = h.max(p[a]);
+            }
+            ((f64::from(l) + f64::from(h)) / 2.0 * 1024.0).round() / 1024.0
+        });
+        let lever = frame0
+            .chunks_exact(3)
+            .map(|p| (0..3).map(|a| (f64::from(p[a]) - pivot[a]).powi(2)).sum::<f64>().sqrt())
+            .fold(1e-6f64, f64::max);
+        // A unit of quaternion component turns a point at distance L by about 2L.
+        let transform_grid = TransformGrid {
+            rotation_step: (eps_work * TRANSFORM_ERROR_SHARE / (2.0 * lever)).min(1.0 / 64.0),
+            translation_step: eps_work * TRANSFORM_ERROR_SHARE,
+            pivot,
+        };
+        for (what, extent, step) in [("positions", max_abs + lever, un_step.min(node_step)), ("rotations", 1.0, transform_grid.rotation_step)] {
+            if extent / step > f64::from(i32::MAX) / 4.0 {
+                anyhow::bail!("error bound {eps} is too small for this scene: {what} would need more than 30 bits");
+            }
+        }
+        let reference = (0..nodes)
+            .map(|i| {
+                let x = trajectories[i * frames];
+                match profile {
+                    Profile::Paper => x,
+                    Profile::Default => node_grid.position(node_grid.nearest(x).expect("range checked above")),
+                }
+            })
+            .collect();
+        let mut probe_order: Vec<u32> = (1..frames as u32).collect();
+        probe_order.sort_by_key(|&f| std::cmp::Reverse(f.trailing_zeros()));
+        Ok(Context {
+            frames,
+            nodes,
+            trajectories,
+            reference,
+            eps: eps_work,
+            eps2: eps_work * eps_work,
+            profile,
+            node_grid,
+            un_grid,
+            transform_grid,
+            probe_order,
+        })
+    }
+
+    /// Trajectory of node `i`, one position per frame.
+    #[inline(always)]
+    pub fn trajectory(&self, i: u32) -> &[[f32; 3]] {
+        let f = self.frames;
+        &self.trajectories[i as usize * f..(i as usize + 1) * f]
+    }
+}

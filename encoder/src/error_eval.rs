@@ -1,0 +1,56 @@
+//! Err(i, Q) of the paper (equations 2 and 3): how far a node's reconstruction under a body's
+//! transforms strays from its input trajectory. Every keep-or-split decision of every stage
+//! comes down to these tests, evaluated on the decoder's own arithmetic ([`Affine::apply`]
+//! on the quantised reference position), so a passing test is a kept promise.
+
+use crb_decoder::transform::Affine;
+
+use crate::context::Context;
+
+/// Squared distance in binary64 between two binary32 points.
+#[inline(always)]
+pub fn dist2(a: [f32; 3], b: [f32; 3]) -> f64 {
+    let dx = f64::from(a[0]) - f64::from(b[0]);
+    let dy = f64::from(a[1]) - f64::from(b[1]);
+    let dz = f64::from(a[2]) - f64::from(b[2]);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// Whether node `i` stays within ε at every frame under `motion` (one transform per frame,
+/// frame 0 the identity). Frames are probed coarse to fine so misfits are found early.
+pub fn node_fits(ctx: &Context, i: u32, motion: &[Affine]) -> bool {
+    let traj = ctx.trajectory(i);
+    let p = ctx.reference[i as usize];
+    if dist2(p, traj[0]) > ctx.eps2 {
+        return false;
+    }
+    ctx.probe_order.iter().all(|&f| dist2(motion[f as usize].apply(p), traj[f as usize]) <= ctx.eps2)
+}
+
+/// Whether node `i` is within ε at frame `f` under transform `a`.
+#[inline]
+pub fn node_fits_frame(ctx: &Context, i: u32, a: &Affine, f: usize) -> bool {
+    dist2(a.apply(ctx.reference[i as usize]), ctx.trajectory(i)[f]) <= ctx.eps2
+}
+
+/// The first frame of `first..first + motion.len()` at which node `i` leaves ε under `motion`
+/// (`motion[k]` applies at frame `first + k`), or `None` if it never does.
+pub fn first_miss(ctx: &Context, i: u32, motion: &[Affine], first: usize) -> Option<usize> {
+    let traj = &ctx.trajectory(i)[first..first + motion.len()];
+    let p = ctx.reference[i as usize];
+    traj.iter().zip(motion).position(|(x, a)| dist2(a.apply(p), *x) > ctx.eps2).map(|k| first + k)
+}
+
+/// Largest error of node `i` over all frames under `motion` (for reports, not decisions).
+pub fn max_error(ctx: &Context, i: u32, motion: &[Affine]) -> f64 {
+    let p = ctx.reference[i as usize];
+    ctx.trajectory(i).iter().zip(motion).map(|(x, a)| dist2(a.apply(p), *x)).fold(0.0, f64::max).sqrt()
+}
+
+/// Whether the distance between nodes `i` and `j` stays within ε of its frame-0 value at every
+/// frame: the paper's test for growing a seed body (Section 3.2).
+pub fn pair_rigid(ctx: &Context, i: u32, j: u32) -> bool {
+    let (a, b) = (ctx.trajectory(i), ctx.trajectory(j));
+    let d0 = dist2(a[0], b[0]).sqrt();
+    ctx.probe_order.iter().all(|&f| (dist2(a[f as usize], b[f as usize]).sqrt() - d0).abs() <= ctx.eps)
+}

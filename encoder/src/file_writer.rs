@@ -1,0 +1,220 @@
+//! Entropy coding: the pipeline's result serialised as a `.crb` file (format-spec/SPEC.md).
+//! Default profile: grid positions and transforms as zigzag varint residuals against the
+//! decoder's own predictions, deflated per section. Paper profile: the raw floats the paper
+//! stores, uncompressed.
+
+use crb_decoder::bytes::{put_svarint, put_uvarint};
+use crb_decoder::container::{pack_body, write_section};
+use crb_decoder::format::{flags, tag, Predictor, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
+use crb_decoder::frames::{predict_position, predict_transform, FrameData};
+use crb_decoder::transform::Affine;
+use crb_decoder::{Crb, Header, Tables, Un};
+
+use crate::context::Context;
+use crate::crb_generation::CrbTree;
+use crate::scene::Scene;
+use crate::srb_construction::Body;
+use crate::un_prediction::CodedUn;
+
+/// Everything the file is made from.
+pub struct FileParts<'a> {
+    /// Shared encoder state.
+    pub ctx: &'a Context,
+    /// The input (faces, colours, frame rate, bounding box).
+    pub scene: &'a Scene,
+    /// Rigid bodies, in file order.
+    pub rbs: &'a [Body],
+    /// The CRB tree.
+    pub tree: &'a CrbTree,
+    /// Unassigned nodes in coding order.
+    pub uns: &'a [CodedUn],
+    /// Frames per `FRAM` block.
+    pub block_frames: u32,
+    /// Name of the scene unit.
+    pub units: &'a str,
+    /// The bound promised in the header (the requested ε).
+    pub eps: f64,
+}
+
+/// Appends `values` (increasing) as the first value, then gaps − 1 (SPEC §8).
+fn put_increasing(out: &mut Vec<u8>, values: &[u32]) {
+    let mut prev: i64 = -1;
+    for &v in values {
+        put_uvarint(out, (i64::from(v) - prev - 1) as u64);
+        prev = i64::from(v);
+    }
+}
+
+fn put_f32s(out: &mut Vec<u8>, values: &[f32]) {
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+/// Serialises the file.
+pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
+    let ctx = parts.ctx;
+    let scene = parts.scene;
+    let deflate = ctx.profile == Profile::Default;
+    let (bbox_min, bbox_max) = scene.bounding_box();
+    let header = Header {
+        version_minor: VERSION_MINOR,
+        profile: ctx.profile,
+        frames: ctx.frames as u32,
+        nodes: ctx.nodes as u32,
+        eps: parts.eps,
+        frame_rate: scene.frame_rate,
+        units: parts.units.to_string(),
+        bbox_min,
+        bbox_max,
+        node_grid: ctx.node_grid,
+        un_grid: ctx.un_grid,
+        transform_grid: ctx.transform_grid,
+        rb_count: parts.rbs.len() as u32,
+        crb_count: parts.tree.crbs.len() as u32,
+        un_count: parts.uns.len() as u32,
+        block_frames: parts.block_frames,
+        flags: if scene.faces.is_some() { flags::HAS_FACES } else { 0 } | if scene.colors.is_some() { flags::HAS_COLORS } else { 0 },
+    };
+    let mut out = Vec::new();
+    out.extend_from_slice(&SIGNATURE);
+    out.extend_from_slice(&VERSION_MAJOR.to_le_bytes());
+    out.extend_from_slice(&VERSION_MINOR.to_le_bytes());
+    let mut body = Vec::new();
+    header.write(&mut body);
+    write_section(&mut out, tag::HEAD, &body);
+    let section = |out: &mut Vec<u8>, t: [u8; 4], raw: &[u8]| write_section(out, t, &pack_body(raw, deflate));
+
+    // NODE (SPEC §5).
+    let mut raw = Vec::new();
+    match ctx.profile {
+        Profile::Paper => ctx.reference.iter().for_each(|p| put_f32s(&mut raw, p)),
+        Profile::Default => {
+            let mut prev = [0i64; 3];
+            for p in &ctx.reference {
+                let q = ctx.node_grid.nearest(*p).expect("reference positions lie on the grid");
+                for a in 0..3 {
+                    put_svarint(&mut raw, i64::from(q[a]) - prev[a]);
+                    prev[a] = i64::from(q[a]);
+                }
+            }
+        }
+    }
+    section(&mut out, tag::NODE, &raw);
+    // COLR (SPEC §6) and FACE (SPEC §7).
+    if let Some(colors) = &scene.colors {
+        section(&mut out, tag::COLR, colors.as_flattened());
+    }
+    if let Some(faces) = &scene.faces {
+        let mut raw = Vec::new();
+        put_uvarint(&mut raw, faces.len() as u64);
+        let mut prev = 0i64;
+        for &v in faces.as_flattened() {
+            put_svarint(&mut raw, i64::from(v) - prev);
+            prev = i64::from(v);
+        }
+        section(&mut out, tag::FACE, &raw);
+    }
+    // RBOD (SPEC §8).
+    let mut raw = Vec::new();
+    for body in parts.rbs {
+        let mut nodes = body.nodes.clone();
+        nodes.sort_unstable();
+        put_uvarint(&mut raw, nodes.len() as u64);
+        put_increasing(&mut raw, &nodes);
+    }
+    section(&mut out, tag::RBOD, &raw);
+    // CRBT (SPEC §9), and the decoder-side tables the predictions read.
+    let mut tables = Tables { reference: ctx.reference.as_flattened().to_vec(), ..Tables::default() };
+    let mut raw = Vec::new();
+    for crb in &parts.tree.crbs {
+        let mut rbs = crb.rbs.clone();
+        rbs.sort_unstable();
+        put_uvarint(&mut raw, crb.parent.map_or(0, |p| u64::from(p) + 1));
+        put_uvarint(&mut raw, u64::from(crb.ts));
+        put_uvarint(&mut raw, u64::from(crb.te));
+        put_uvarint(&mut raw, rbs.len() as u64);
+        put_increasing(&mut raw, &rbs);
+        let start = tables.crb_rbs.len() as u32;
+        tables.crb_rbs.extend_from_slice(&rbs);
+        tables.crbs.push(Crb { parent: crb.parent, ts: crb.ts, te: crb.te, rbs: start..tables.crb_rbs.len() as u32 });
+    }
+    section(&mut out, tag::CRBT, &raw);
+    // UNOD (SPEC §10).
+    let mut raw = Vec::new();
+    let mut prev_node = 0i64;
+    for un in parts.uns {
+        let p = &un.plan;
+        put_svarint(&mut raw, i64::from(p.node) - prev_node);
+        prev_node = i64::from(p.node);
+        put_uvarint(&mut raw, p.path.len() as u64);
+        for &c in &p.path {
+            put_uvarint(&mut raw, u64::from(c));
+        }
+        put_uvarint(&mut raw, u64::from(p.rigid_end));
+        raw.push(un.predictor as u8);
+        if un.predictor.has_reference() {
+            put_uvarint(&mut raw, u64::from(un.reference));
+        }
+        let start = tables.un_paths.len() as u32;
+        tables.un_paths.extend_from_slice(&p.path);
+        tables.uns.push(Un { node: p.node, path: start..tables.un_paths.len() as u32, rigid_end: p.rigid_end, predictor: un.predictor, reference: un.reference });
+    }
+    section(&mut out, tag::UNOD, &raw);
+
+    // FRAM blocks (SPEC §11).
+    let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
+        let m = &parts.rbs[crb.seed as usize].motion;
+        let range = crb.ts as usize..=crb.te as usize;
+        (m.affine[range.clone()].to_vec(), if m.quant.is_empty() { Vec::new() } else { m.quant[range].to_vec() })
+    };
+    let (crb_affine, crb_quant): (Vec<_>, Vec<_>) = parts.tree.crbs.iter().map(seed_track).unzip();
+    let tracks = FrameData::from_tracks(crb_affine, crb_quant, Vec::new(), ctx.frames as u32);
+    let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
+    let frames = ctx.frames as u32;
+    let mut first = 0u32;
+    while first < frames {
+        let count = parts.block_frames.min(frames - first);
+        let mut raw = Vec::new();
+        put_uvarint(&mut raw, u64::from(first));
+        put_uvarint(&mut raw, u64::from(count));
+        for f in first..first + count {
+            if f >= 1 {
+                for (c, crb) in tables.crbs.iter().enumerate() {
+                    if crb.ts > f || crb.te < f {
+                        continue;
+                    }
+                    let k = (f - crb.ts) as usize;
+                    match ctx.profile {
+                        Profile::Paper => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
+                        Profile::Default => {
+                            let pred = predict_transform(&tables, &tracks, c, f);
+                            let q = tracks.crb_quant[c][k];
+                            let actual = [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]];
+                            for i in 0..7 {
+                                put_svarint(&mut raw, i64::from(actual[i]) - pred[i]);
+                            }
+                        }
+                    }
+                }
+            }
+            for un in parts.uns.iter().filter(|u| u.plan.rigid_end <= f) {
+                match un.predictor {
+                    Predictor::RawFloat => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
+                    predictor => {
+                        let reference = &parts.uns[un.reference as usize].track;
+                        let pred = predict_position(predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
+                        let q = un.track[f as usize + 1];
+                        for a in 0..3 {
+                            put_svarint(&mut raw, i64::from(q[a]) - pred[a]);
+                        }
+                    }
+                }
+            }
+        }
+        section(&mut out, tag::FRAM, &raw);
+        first += count;
+    }
+    write_section(&mut out, tag::END, &[]);
+    out
+}

@@ -1,0 +1,205 @@
+//! The whole encoder: input scene → stages → verified file bytes.
+
+use std::time::Instant;
+
+use crb_decoder::format::Predictor;
+use crb_decoder::{CrbFile, Profile};
+use serde::Serialize;
+
+use crate::context::Context;
+use crate::file_writer::{write_file, FileParts};
+use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
+use crate::scene::Scene;
+use crate::srb_combination::DEFAULT_GRID;
+use crate::un_prediction::CodedUn;
+use crate::verify::{measure, ErrorStats};
+use crate::{crb_generation, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
+
+/// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
+/// second of data, large enough that deflate has material to work with.
+pub const DEFAULT_BLOCK_FRAMES: u32 = 16;
+
+/// How to encode.
+#[derive(Clone, Debug)]
+pub struct EncodeOptions {
+    /// Maximum Euclidean error of any decoded node at any frame, scene units.
+    pub eps: f64,
+    /// Default (quantised, entropy coded) or paper (what the paper stores).
+    pub profile: Profile,
+    /// KD-tree leaf size k.
+    pub leaf_size: usize,
+    /// Cells per axis of the SRB-combination grid.
+    pub grid: usize,
+    /// Frames per `FRAM` block.
+    pub block_frames: u32,
+    /// Name of the scene unit written to the header.
+    pub units: String,
+    /// Called with the name of each stage as it starts.
+    pub on_stage: Option<fn(&str)>,
+}
+
+impl Default for EncodeOptions {
+    fn default() -> EncodeOptions {
+        EncodeOptions {
+            eps: 0.01,
+            profile: Profile::Default,
+            leaf_size: DEFAULT_LEAF_SIZE,
+            grid: DEFAULT_GRID,
+            block_frames: DEFAULT_BLOCK_FRAMES,
+            units: "m".to_string(),
+            on_stage: None,
+        }
+    }
+}
+
+/// Names of the timed stages, in order.
+pub const STAGES: [&str; 7] =
+    ["srb_construction", "srb_combination", "un_compression_1", "crb_construction", "un_compression_2", "entropy_coding", "verification"];
+
+/// What an encode did.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct EncodeReport {
+    /// Nodes of the scene.
+    pub nodes: usize,
+    /// Frames of the scene.
+    pub frames: usize,
+    /// Rigid bodies.
+    pub rbs: usize,
+    /// Composite rigid bodies.
+    pub crbs: usize,
+    /// Unassigned nodes.
+    pub uns: usize,
+    /// Node-frames stored as UN positions.
+    pub un_stored_node_frames: u64,
+    /// SRBs built from the KD-tree leaves.
+    pub srbs: usize,
+    /// File size.
+    pub bytes: usize,
+    /// frames × nodes × 12 over the file size.
+    pub compression_factor: f64,
+    /// Measured by decoding the file.
+    pub errors: ErrorStats,
+    /// Seconds per stage, in [`STAGES`] order.
+    pub stage_seconds: Vec<(&'static str, f64)>,
+    /// Wall time of the whole encode.
+    pub total_seconds: f64,
+    /// Live CRBs at each frame.
+    pub live_crbs_per_frame: Vec<u32>,
+}
+
+/// A finished encode.
+pub struct Encoded {
+    /// The `.crb` file.
+    pub bytes: Vec<u8>,
+    /// What happened.
+    pub report: EncodeReport,
+}
+
+/// Radius of UN compression 1's searches: the median diagonal of the KD-tree leaves, i.e. the
+/// size of the neighbourhood an SRB would have come from.
+fn search_radius(ctx: &Context, leaves: &[Vec<u32>]) -> f32 {
+    let mut diagonals: Vec<f32> = leaves
+        .iter()
+        .filter(|l| l.len() >= 3)
+        .map(|leaf| {
+            let mut lo = [f32::INFINITY; 3];
+            let mut hi = [f32::NEG_INFINITY; 3];
+            for &n in leaf {
+                let p = ctx.reference[n as usize];
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+            (0..3).map(|a| (hi[a] - lo[a]).powi(2)).sum::<f32>().sqrt()
+        })
+        .collect();
+    if diagonals.is_empty() {
+        return 1.0;
+    }
+    let mid = diagonals.len() / 2;
+    *diagonals.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
+/// Encodes `scene` and verifies the result: the returned bytes decode to within `opts.eps` of
+/// the scene at every node and frame, or this returns an error.
+pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
+    let start = Instant::now();
+    if scene.frames == 0 || scene.nodes == 0 {
+        anyhow::bail!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes);
+    }
+    if !(opts.eps > 0.0 && opts.eps.is_finite()) {
+        anyhow::bail!("the error bound must be a positive number, not {}", opts.eps);
+    }
+    if opts.block_frames == 0 {
+        anyhow::bail!("blocks must hold at least one frame");
+    }
+    let mut times = Vec::with_capacity(STAGES.len());
+    let mut clock = Instant::now();
+    let mut lap = |times: &mut Vec<(&'static str, f64)>, next: Option<&str>| {
+        times.push((STAGES[times.len()], clock.elapsed().as_secs_f64()));
+        clock = Instant::now();
+        if let (Some(cb), Some(n)) = (opts.on_stage, next) {
+            cb(n);
+        }
+    };
+    if let Some(cb) = opts.on_stage {
+        cb(STAGES[0]);
+    }
+    let ctx = Context::new(scene, opts.eps, opts.profile)?;
+    let leaves = build_leaves(&ctx.reference, opts.leaf_size);
+    let srbs = srb_construction::build_srbs(&ctx, &leaves);
+    let srb_count = srbs.srbs.len();
+    lap(&mut times, Some(STAGES[1]));
+    let radius = search_radius(&ctx, &leaves);
+    let combined = srb_combination::combine(&ctx, srbs.srbs, opts.grid);
+    let combined_rbs = srb_combination::union_neighbours(&ctx, combined.rbs, radius);
+    let mut unassigned = srbs.unassigned;
+    unassigned.extend(combined.unassigned);
+    lap(&mut times, Some(STAGES[2]));
+    let un1 = un_compression1::compress(&ctx, combined_rbs, unassigned, radius);
+    let mut rbs = srb_combination::union_neighbours(&ctx, un1.rbs, radius);
+    // Largest first: the first RB of a CRB lends it its transforms.
+    rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
+    lap(&mut times, Some(STAGES[3]));
+    let tree = crb_generation::generate(&ctx, &rbs);
+    lap(&mut times, Some(STAGES[4]));
+    let mut plans = un_compression2::compress(&ctx, &rbs, &tree, &un1.unassigned);
+    plans.sort_by_key(|p| p.node);
+    lap(&mut times, Some(STAGES[5]));
+    let uns: Vec<CodedUn> = match opts.profile {
+        Profile::Default => un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?,
+        Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0, track: Vec::new() }).collect(),
+    };
+    let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
+    let bytes = write_file(&FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps });
+    lap(&mut times, Some(STAGES[6]));
+    let file = CrbFile::parse(&bytes).map_err(|e| anyhow::anyhow!("internal error: the encoder wrote a file its decoder rejects: {e}"))?;
+    let errors = measure(&file, scene)?;
+    if errors.max_error > opts.eps {
+        anyhow::bail!(
+            "internal error: verification found an error of {:.6} > ε = {} at frame {}, node {}; no file written",
+            errors.max_error,
+            opts.eps,
+            errors.worst.0,
+            errors.worst.1
+        );
+    }
+    lap(&mut times, None);
+    let report = EncodeReport {
+        nodes: scene.nodes,
+        frames: scene.frames,
+        rbs: rbs.len(),
+        crbs: tree.crbs.len(),
+        uns: uns.len(),
+        un_stored_node_frames,
+        srbs: srb_count,
+        bytes: bytes.len(),
+        compression_factor: scene.raw_bytes() as f64 / bytes.len() as f64,
+        errors,
+        stage_seconds: times,
+        total_seconds: start.elapsed().as_secs_f64(),
+        live_crbs_per_frame: tree.live_per_frame(scene.frames),
+    };
+    Ok(Encoded { bytes, report })
+}

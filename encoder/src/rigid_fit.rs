@@ -1,0 +1,116 @@
+//! Per-frame rigid transforms of a body, fitted by least squares over all its nodes.
+//!
+//! The paper (after Rosen & Popescu) takes a body's transform from three of its nodes; one
+//! noisy node then tilts the whole body. A least-squares fit over every node (Kabsch: the
+//! rotation of the polar decomposition of the cross-covariance) spreads the misfit, so more
+//! nodes stay within ε and bodies grow larger. The rotation is found with the iteration of
+//! Müller et al. 2016 ("A robust method to extract the rotational part of deformations"),
+//! warm-started from the previous frame: one or two steps per frame, no SVD, and a stable
+//! answer for degenerate (flat or collinear) bodies.
+
+use crb_decoder::transform::{Affine, QuantTransform};
+use crb_decoder::Profile;
+use glam::{DMat3, DQuat, DVec3};
+
+use crate::context::Context;
+
+/// A body's transform at every frame (frame 0 is the identity).
+#[derive(Clone, Debug, Default)]
+pub struct Motion {
+    /// The transforms as the decoder applies them.
+    pub affine: Vec<Affine>,
+    /// The same on the integer grid (default profile; empty in the paper profile).
+    pub quant: Vec<QuantTransform>,
+}
+
+/// Most rotation-refinement steps per frame.
+const MAX_ITERATIONS: usize = 24;
+
+/// Rotation nearest to `a` in the least-squares sense, refined from `q`.
+fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
+    for _ in 0..MAX_ITERATIONS {
+        let r = DMat3::from_quat(q);
+        let num = r.x_axis.cross(a.x_axis) + r.y_axis.cross(a.y_axis) + r.z_axis.cross(a.z_axis);
+        let den = (r.x_axis.dot(a.x_axis) + r.y_axis.dot(a.y_axis) + r.z_axis.dot(a.z_axis)).abs() + 1e-12;
+        let omega = num / den;
+        let w = omega.length();
+        if !(w > 1e-12) {
+            break;
+        }
+        q = (DQuat::from_axis_angle(omega / w, w) * q).normalize();
+    }
+    q
+}
+
+fn v64(p: [f32; 3]) -> DVec3 {
+    DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+}
+
+/// Fits the motion of the body made of `nodes` over all frames.
+pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
+    let n = nodes.len() as f64;
+    let refs: Vec<DVec3> = nodes.iter().map(|&i| v64(ctx.reference[i as usize])).collect();
+    let p_mean = refs.iter().copied().sum::<DVec3>() / n;
+    let grid = &ctx.transform_grid;
+    let pivot = DVec3::from_array(grid.pivot);
+    let mut motion = Motion { affine: Vec::with_capacity(ctx.frames), quant: Vec::new() };
+    motion.affine.push(Affine::IDENTITY);
+    if ctx.profile == Profile::Default {
+        motion.quant.reserve(ctx.frames);
+        motion.quant.push(grid.identity());
+    }
+    let mut q = DQuat::IDENTITY;
+    for f in 1..ctx.frames {
+        let mut x_mean = DVec3::ZERO;
+        for &i in nodes {
+            x_mean += v64(ctx.trajectory(i)[f]);
+        }
+        x_mean /= n;
+        let mut a = DMat3::ZERO;
+        for (k, &i) in nodes.iter().enumerate() {
+            let x = v64(ctx.trajectory(i)[f]) - x_mean;
+            let p = refs[k] - p_mean;
+            a += DMat3::from_cols(x * p.x, x * p.y, x * p.z);
+        }
+        q = extract_rotation(&a, q);
+        let r = DMat3::from_quat(q);
+        match ctx.profile {
+            Profile::Paper => {
+                let t = x_mean - r * p_mean;
+                let m = r.transpose().to_cols_array().map(|v| v as f32);
+                motion.affine.push(Affine { m, t: [t.x as f32, t.y as f32, t.z as f32] });
+            }
+            Profile::Default => {
+                // x = R (p - pivot) + pivot + d, so d = x̄ - pivot + R (pivot - p̄).
+                let d = x_mean - pivot + r * (pivot - p_mean);
+                let s = 1.0 / grid.rotation_step;
+                let prev = motion.quant[f - 1].rot;
+                let mut rot = [q.w, q.x, q.y, q.z].map(|c| (c * s).round() as i32);
+                // q and -q are the same rotation: keep the sign that continues the previous
+                // frame, so the delta coding sees small steps.
+                let dot: i64 = (0..4).map(|k| i64::from(rot[k]) * i64::from(prev[k])).sum();
+                if dot < 0 {
+                    rot = rot.map(|c| -c);
+                }
+                let t = 1.0 / grid.translation_step;
+                let quant = QuantTransform { rot, trans: [d.x, d.y, d.z].map(|c| (c * t).round() as i32) };
+                motion.affine.push(grid.affine(&quant).expect("a unit quaternion is not zero"));
+                motion.quant.push(quant);
+            }
+        }
+    }
+    motion
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_extraction_recovers_a_pure_rotation_from_a_cold_start() {
+        let truth = DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 2.5);
+        let a = DMat3::from_quat(truth) * DMat3::from_diagonal(DVec3::new(3.0, 2.0, 1.0));
+        let q = extract_rotation(&a, DQuat::IDENTITY);
+        assert!(q.dot(truth).abs() > 1.0 - 1e-9, "{q:?} vs {truth:?}");
+    }
+}

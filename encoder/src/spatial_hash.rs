@@ -1,0 +1,47 @@
+//! A uniform hash grid over frame-0 positions, for the radius-limited searches of the UN
+//! compressions.
+
+use std::collections::HashMap;
+
+/// Points bucketed by a cubic cell of side `cell`.
+pub struct SpatialHash {
+    cell: f32,
+    buckets: HashMap<[i32; 3], Vec<u32>>,
+}
+
+impl SpatialHash {
+    /// Buckets `ids`, whose positions are `points[id]`.
+    pub fn new(points: &[[f32; 3]], ids: impl IntoIterator<Item = u32>, cell: f32) -> SpatialHash {
+        let mut hash = SpatialHash { cell: cell.max(f32::MIN_POSITIVE), buckets: HashMap::new() };
+        for id in ids {
+            let key = hash.key(points[id as usize]);
+            hash.buckets.entry(key).or_default().push(id);
+        }
+        hash
+    }
+
+    fn key(&self, p: [f32; 3]) -> [i32; 3] {
+        p.map(|v| (v / self.cell).floor() as i32)
+    }
+
+    /// Ids within one cell of `p` on each axis (a superset of those within `cell`), nearest first.
+    pub fn near(&self, points: &[[f32; 3]], p: [f32; 3]) -> Vec<u32> {
+        let k = self.key(p);
+        let mut out = Vec::new();
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(ids) = self.buckets.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                        out.extend_from_slice(ids);
+                    }
+                }
+            }
+        }
+        let d2 = |id: &u32| {
+            let q = points[*id as usize];
+            (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>()
+        };
+        out.sort_by(|a, b| d2(a).total_cmp(&d2(b)).then(a.cmp(b)));
+        out
+    }
+}

@@ -1,0 +1,162 @@
+//! SRB combination (paper Section 4.1.2, Algorithms 1–3): SRBs are mapped to the cells of a
+//! uniform grid by the frame-0 position of their representative node; SRBs that share a cell
+//! are merged into the first one there or dropped to the unassigned nodes; then a disjoint
+//! union over each cell's +x, +y and +z neighbours merges the smaller-ranked root into the
+//! larger wherever every node of the smaller stays within ε under the larger's transforms.
+
+use crate::context::Context;
+use crate::error_eval::node_fits;
+use crate::srb_construction::Body;
+
+/// Default grid resolution per axis (the paper's 64³).
+pub const DEFAULT_GRID: usize = 64;
+
+/// Algorithm 1: whether every node of `other` fits `body`'s transforms.
+pub fn can_merge(ctx: &Context, body: &Body, other: &Body) -> bool {
+    other.nodes.iter().all(|&n| node_fits(ctx, n, &body.motion.affine))
+}
+
+/// Output of SRB combination.
+pub struct Combination {
+    /// The rigid bodies.
+    pub rbs: Vec<Body>,
+    /// Nodes of SRBs that lost their cell to another SRB they could not join.
+    pub unassigned: Vec<u32>,
+}
+
+/// Runs Algorithms 1–3 on `srbs` with a `grid`³ grid over the frame-0 bounding box.
+pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
+    let grid = grid.max(1);
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in &ctx.reference {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let cell_of = |p: [f32; 3]| -> [usize; 3] {
+        [0, 1, 2].map(|a| {
+            let span = (hi[a] - lo[a]).max(f32::MIN_POSITIVE);
+            (((p[a] - lo[a]) / span * grid as f32) as usize).min(grid - 1)
+        })
+    };
+    let index = |c: [usize; 3]| (c[0] * grid + c[1]) * grid + c[2];
+
+    // Step 1: one SRB per cell, others merged into it or dropped (Algorithm 1).
+    let mut cell_body: std::collections::HashMap<usize, usize> = std::collections::HashMap::new();
+    let mut bodies: Vec<Option<Body>> = Vec::with_capacity(srbs.len());
+    let mut unassigned = Vec::new();
+    for srb in srbs {
+        let cell = index(cell_of(ctx.reference[srb.nodes[0] as usize]));
+        match cell_body.get(&cell) {
+            None => {
+                cell_body.insert(cell, bodies.len());
+                bodies.push(Some(srb));
+            }
+            Some(&b) => {
+                let first = bodies[b].as_mut().expect("cells hold live bodies");
+                if can_merge(ctx, first, &srb) {
+                    first.nodes.extend_from_slice(&srb.nodes);
+                } else {
+                    unassigned.extend_from_slice(&srb.nodes);
+                }
+            }
+        }
+    }
+
+    // Step 2: disjoint union over neighbouring cells (Algorithms 2 and 3), rank = node count.
+    let mut parent: Vec<usize> = (0..bodies.len()).collect();
+    let mut rank: Vec<usize> = bodies.iter().map(|b| b.as_ref().map_or(0, |b| b.nodes.len())).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    let mut cells: Vec<(usize, usize)> = cell_body.iter().map(|(&c, &b)| (c, b)).collect();
+    cells.sort_unstable();
+    for &(cell, b) in &cells {
+        let (x, y, z) = (cell / (grid * grid), cell / grid % grid, cell % grid);
+        let neighbours = [(x + 1 < grid).then(|| cell + grid * grid), (y + 1 < grid).then(|| cell + grid), (z + 1 < grid).then(|| cell + 1)];
+        for n in neighbours.into_iter().flatten() {
+            let Some(&nb) = cell_body.get(&n) else { continue };
+            let (r1, r2) = (find(&mut parent, b), find(&mut parent, nb));
+            if r1 == r2 {
+                continue;
+            }
+            let (big, small) = if rank[r1] >= rank[r2] { (r1, r2) } else { (r2, r1) };
+            let ok = can_merge(ctx, bodies[big].as_ref().expect("roots are live"), bodies[small].as_ref().expect("roots are live"));
+            if ok {
+                let moved = bodies[small].take().expect("roots are live").nodes;
+                bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
+                rank[big] += rank[small];
+                rank[small] = 0;
+                parent[small] = big;
+            }
+        }
+    }
+    Combination { rbs: bodies.into_iter().flatten().collect(), unassigned }
+}
+
+/// Beyond the paper: a second disjoint union whose neighbourhoods come from the bodies' nodes
+/// rather than from one representative node each. Bodies are bucketed by all their frame-0
+/// positions into cells of side `cell`; bodies meeting in a cell or in a forward neighbour are
+/// merged, smaller into larger, when Algorithm 1 allows. On surface meshes the 64³ grid leaves
+/// most representative nodes without an occupied neighbour cell, so one rigid object would
+/// otherwise stay split into many RBs.
+pub fn union_neighbours(ctx: &Context, bodies: Vec<Body>, cell: f32) -> Vec<Body> {
+    use std::collections::{BTreeSet, HashMap};
+    let cell = cell.max(f32::MIN_POSITIVE);
+    let mut cells: HashMap<[i32; 3], BTreeSet<u32>> = HashMap::new();
+    for (b, body) in bodies.iter().enumerate() {
+        for &n in &body.nodes {
+            let key = ctx.reference[n as usize].map(|v| (v / cell).floor() as i32);
+            cells.entry(key).or_default().insert(b as u32);
+        }
+    }
+    let mut pairs: BTreeSet<(u32, u32)> = BTreeSet::new();
+    for (key, here) in &cells {
+        for dx in 0..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if (dx, dy, dz) < (0, 0, 0) {
+                        continue;
+                    }
+                    let Some(there) = cells.get(&[key[0] + dx, key[1] + dy, key[2] + dz]) else { continue };
+                    for &a in here {
+                        for &b in there {
+                            if a != b {
+                                pairs.insert((a.min(b), a.max(b)));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut bodies: Vec<Option<Body>> = bodies.into_iter().map(Some).collect();
+    let mut parent: Vec<usize> = (0..bodies.len()).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    for (a, b) in pairs {
+        let (ra, rb) = (find(&mut parent, a as usize), find(&mut parent, b as usize));
+        if ra == rb {
+            continue;
+        }
+        let size = |r: usize| bodies[r].as_ref().map_or(0, |b| b.nodes.len());
+        let (big, small) = if size(ra) >= size(rb) { (ra, rb) } else { (rb, ra) };
+        if can_merge(ctx, bodies[big].as_ref().expect("roots are live"), bodies[small].as_ref().expect("roots are live")) {
+            let moved = bodies[small].take().expect("roots are live").nodes;
+            bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
+            parent[small] = big;
+        }
+    }
+    bodies.into_iter().flatten().collect()
+}

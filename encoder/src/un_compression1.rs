@@ -1,0 +1,87 @@
+//! UN compression 1 (paper Section 4.1.2, step 3): unassigned nodes are first merged into
+//! existing rigid bodies nearby; the rest go through RBD, with the search for seed partners
+//! limited to a radius so it stays local instead of scanning the whole scene.
+
+use rayon::prelude::*;
+
+use crate::context::Context;
+use crate::error_eval::node_fits;
+use crate::spatial_hash::SpatialHash;
+use crate::srb_construction::{grow_body, Body};
+
+/// Rigid bodies tried per unassigned node, nearest first.
+const MAX_CANDIDATE_BODIES: usize = 8;
+/// Most neighbours considered when seeding a body around an unassigned node.
+const MAX_SEED_NEIGHBOURS: usize = 32;
+
+/// Output of UN compression 1.
+pub struct Un1Output {
+    /// Rigid bodies, old ones grown and new ones appended.
+    pub rbs: Vec<Body>,
+    /// Nodes still unassigned.
+    pub unassigned: Vec<u32>,
+}
+
+/// Runs UN compression 1 with search radius `radius` (scene units, frame 0).
+pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> Un1Output {
+    let points = &ctx.reference;
+    let mut node_rb = vec![u32::MAX; ctx.nodes];
+    for (b, body) in rbs.iter().enumerate() {
+        for &n in &body.nodes {
+            node_rb[n as usize] = b as u32;
+        }
+    }
+    // Merge into existing bodies: each test reads only the body's fixed transforms, so all
+    // nodes are tested in parallel and merged afterwards.
+    let hash = SpatialHash::new(points, (0..ctx.nodes as u32).filter(|&n| node_rb[n as usize] != u32::MAX), radius);
+    let joins: Vec<Option<u32>> = unassigned
+        .par_iter()
+        .map(|&n| {
+            let mut tried: Vec<u32> = Vec::with_capacity(MAX_CANDIDATE_BODIES);
+            for m in hash.near(points, points[n as usize]) {
+                let b = node_rb[m as usize];
+                if tried.contains(&b) {
+                    continue;
+                }
+                if node_fits(ctx, n, &rbs[b as usize].motion.affine) {
+                    return Some(b);
+                }
+                tried.push(b);
+                if tried.len() == MAX_CANDIDATE_BODIES {
+                    break;
+                }
+            }
+            None
+        })
+        .collect();
+    let mut rest = Vec::new();
+    for (&n, join) in unassigned.iter().zip(joins) {
+        match join {
+            Some(b) => rbs[b as usize].nodes.push(n),
+            None => rest.push(n),
+        }
+    }
+
+    // RBD on what is left, each search limited to the neighbours within the radius. A node
+    // whose own search fails may still join a body seeded from a later neighbour.
+    let hash = SpatialHash::new(points, rest.iter().copied(), radius);
+    let mut taken = vec![false; ctx.nodes];
+    for &n in &rest {
+        if taken[n as usize] {
+            continue;
+        }
+        let mut pool: Vec<u32> = vec![n];
+        pool.extend(hash.near(points, points[n as usize]).into_iter().filter(|&m| m != n && !taken[m as usize]).take(MAX_SEED_NEIGHBOURS));
+        if pool.len() < 3 {
+            continue;
+        }
+        if let Some(body) = grow_body(ctx, &pool) {
+            for &m in &body.nodes {
+                taken[m as usize] = true;
+            }
+            rbs.push(body);
+        }
+    }
+    let still = rest.into_iter().filter(|&n| !taken[n as usize]).collect();
+    Un1Output { rbs, unassigned: still }
+}
