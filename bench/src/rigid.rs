@@ -1,11 +1,7 @@
-//! Least-squares rigid fit (Horn's closed form, the quaternion twin of Kabsch) and the stored
-//! rigid transform of RBD+ITS as its decoder evaluates it.
-//!
-//! In: two point sets in correspondence. Out: the rotation (unit quaternion `w, x, y, z`) and
-//! the centroids such that `dst ≈ R (src − c_src) + c_dst` in the least-squares sense.
-//!
-//! This is the bench's own copy for the RBD+ITS baseline; it does not depend on the encoder
-//! crate's internals, so the baseline stays what the paper describes whatever crb does.
+//! The stored rigid transform of RBD+ITS as its decoder evaluates it: a float32 unit
+//! quaternion and translation about a float32 reference point. The fit itself is the
+//! encoder's ([`crb_encoder::rigid_fit`]); this module only fixes how the baseline stores and
+//! applies the result, so that encoder check and decoder agree bit for bit.
 
 /// Centroid of `pts` (the origin for an empty slice).
 pub fn centroid(pts: &[[f64; 3]]) -> [f64; 3] {
@@ -17,84 +13,6 @@ pub fn centroid(pts: &[[f64; 3]]) -> [f64; 3] {
     }
     let n = pts.len().max(1) as f64;
     c.map(|v| v / n)
-}
-
-/// Eigenvector of the largest eigenvalue of a symmetric 4×4 matrix (cyclic Jacobi).
-fn top_eigenvector(mut a: [[f64; 4]; 4]) -> [f64; 4] {
-    let mut v = [[0f64; 4]; 4];
-    for (i, row) in v.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
-    for _sweep in 0..32 {
-        let off: f64 = (0..4).flat_map(|i| (0..4).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
-        let scale: f64 = (0..4).map(|i| a[i][i] * a[i][i]).sum::<f64>() + off;
-        if off <= 1e-30 * scale.max(1e-300) {
-            break;
-        }
-        for p in 0..3 {
-            for q in p + 1..4 {
-                if a[p][q].abs() < 1e-300 {
-                    continue;
-                }
-                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for k in 0..4 {
-                    let (akp, akq) = (a[k][p], a[k][q]);
-                    a[k][p] = c * akp - s * akq;
-                    a[k][q] = s * akp + c * akq;
-                }
-                for k in 0..4 {
-                    let (apk, aqk) = (a[p][k], a[q][k]);
-                    a[p][k] = c * apk - s * aqk;
-                    a[q][k] = s * apk + c * aqk;
-                }
-                for row in v.iter_mut() {
-                    let (vp, vq) = (row[p], row[q]);
-                    row[p] = c * vp - s * vq;
-                    row[q] = s * vp + c * vq;
-                }
-            }
-        }
-    }
-    let best = (0..4).max_by(|&i, &j| a[i][i].total_cmp(&a[j][j])).unwrap();
-    [v[0][best], v[1][best], v[2][best], v[3][best]]
-}
-
-/// Least-squares rotation taking `src` to `dst` (both of the same length ≥ 1):
-/// `(q, c_src, c_dst)` with `dst ≈ R(q)(src − c_src) + c_dst`. `q` is `(w, x, y, z)`, unit,
-/// with `w ≥ 0`.
-pub fn fit(src: &[[f64; 3]], dst: &[[f64; 3]]) -> ([f64; 4], [f64; 3], [f64; 3]) {
-    assert_eq!(src.len(), dst.len());
-    let (cs, cd) = (centroid(src), centroid(dst));
-    let mut s = [[0f64; 3]; 3];
-    for (p, q) in src.iter().zip(dst) {
-        let a = [p[0] - cs[0], p[1] - cs[1], p[2] - cs[2]];
-        let b = [q[0] - cd[0], q[1] - cd[1], q[2] - cd[2]];
-        for i in 0..3 {
-            for j in 0..3 {
-                s[i][j] += a[i] * b[j];
-            }
-        }
-    }
-    let [[sxx, sxy, sxz], [syx, syy, syz], [szx, szy, szz]] = s;
-    let n = [
-        [sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
-        [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
-        [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
-        [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz],
-    ];
-    let mut q = top_eigenvector(n);
-    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    if !(norm > 0.0) {
-        q = [1.0, 0.0, 0.0, 0.0];
-    } else {
-        let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
-        q = q.map(|v| sign * v / norm);
-    }
-    (q, cs, cd)
 }
 
 /// Rotation matrix (row-major) of quaternion `(w, x, y, z)`, normalised in f64 first.
@@ -146,25 +64,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn fit_recovers_a_rotation() {
-        let src = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.3, 0.1, 1.5]];
-        let q = {
-            let (h, ax) = (0.7f64 / 2.0, [0.2f64, -0.5, 0.84]);
-            let n = ax.iter().map(|v| v * v).sum::<f64>().sqrt();
-            [h.cos(), h.sin() * ax[0] / n, h.sin() * ax[1] / n, h.sin() * ax[2] / n]
-        };
-        let m = matrix(q);
-        let dst: Vec<[f64; 3]> = src
-            .iter()
-            .map(|p| [0, 1, 2].map(|r| m[r * 3] * p[0] + m[r * 3 + 1] * p[1] + m[r * 3 + 2] * p[2] + [5.0, -1.0, 2.0][r]))
-            .collect();
-        let (fq, cs, cd) = fit(&src, &dst);
-        let fm = matrix(fq);
-        for (p, d) in src.iter().zip(&dst) {
-            for r in 0..3 {
-                let x = fm[r * 3] * (p[0] - cs[0]) + fm[r * 3 + 1] * (p[1] - cs[1]) + fm[r * 3 + 2] * (p[2] - cs[2]) + cd[r];
-                assert!((x - d[r]).abs() < 1e-9, "{x} vs {}", d[r]);
-            }
-        }
+    fn stored_transform_turns_about_its_reference_point() {
+        // 90° about z: (w, z) = (cos 45°, sin 45°).
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        let s = Stored::new([h, 0.0, 0.0, h], [1.0, 0.0, 0.0], [1.0, 0.0, 5.0]);
+        let p = s.apply([2.0, 0.0, 0.0]);
+        assert!((p[0] - 1.0).abs() < 1e-6 && (p[1] - 1.0).abs() < 1e-6 && (p[2] - 5.0).abs() < 1e-6, "{p:?}");
+        assert_eq!(s.apply([1.0, 0.0, 0.0]), [1.0, 0.0, 5.0]);
     }
 }

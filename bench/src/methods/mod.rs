@@ -10,7 +10,7 @@ use anyhow::Result;
 use crb_encoder::scene::Scene;
 use serde::Serialize;
 
-// pub mod crb; // enabled once `main` (crb_encoder::encode) is merged
+pub mod crb;
 pub mod generic;
 pub mod its;
 pub mod rbd_its;
@@ -143,6 +143,8 @@ pub fn all() -> Vec<Box<dyn Method>> {
         Box::new(its::Its),
         Box::new(tc_its::TcIts),
         Box::new(rbd_its::RbdIts),
+        Box::new(crb::Crb::paper()),
+        Box::new(crb::Crb::default_profile()),
     ]
 }
 

@@ -9,7 +9,7 @@
 //!    then for `k` whose distances to both `i` and `j` do likewise; the triple must not be
 //!    degenerate (|ij| > ε and `k` more than ε off the line `ij` at frame 0, else the rotation
 //!    about `ij` is undetermined). Per-frame transforms are fitted to the triple by least
-//!    squares (Horn / Kabsch, [`crate::rigid`]), stored as float32 and checked: the triple
+//!    squares (the encoder's `rigid_fit`), stored as float32 and checked: the triple
 //!    becomes a new body if all three nodes decode within ε, otherwise the search goes on;
 //! 3. a node for which no triple is found is left over and coded with ITS.
 //!
@@ -29,9 +29,12 @@ use crb_encoder::scene::Scene;
 use rayon::prelude::*;
 
 use super::its::{read_track, simplify, write_track};
-use super::{dist, node_major, probe_order, Budget, Encoded, Method, Shape};
+use super::{dist, probe_order, Budget, Encoded, Method, Shape};
 use crate::bytes::{expect_header, write_header, Reader, Writer};
-use crate::rigid::{fit, Stored};
+use crate::rigid::Stored;
+use crb_encoder::context::Context;
+use crb_encoder::rigid_fit::fit_motion;
+use glam::{DMat3, DQuat, DVec3};
 
 const MAGIC: &[u8; 4] = b"RBD1";
 const NONE: u32 = u32::MAX;
@@ -52,6 +55,7 @@ struct Body {
 }
 
 struct Search<'a> {
+    ctx: &'a Context,
     traj: &'a [[f32; 3]],
     frames: usize,
     eps: f64,
@@ -88,21 +92,23 @@ impl Search<'_> {
         self.order.iter().all(|&f| f == 0 || dist(body.tf[f - 1].apply(t[0]), t[f]) <= self.eps)
     }
 
-    /// Transforms fitted to `seeds`, as stored (float32).
+    /// Transforms fitted to `seeds` by the encoder's least-squares fit
+    /// ([`crb_encoder::rigid_fit::fit_motion`]), stored as float32 quaternion + translation
+    /// about the seeds' frame-0 centroid.
     fn body(&self, seeds: &[usize]) -> Body {
-        let at = |f: usize| -> Vec<[f64; 3]> { seeds.iter().map(|&s| self.tr(s)[f].map(f64::from)).collect() };
-        let src = at(0);
+        let ids: Vec<u32> = seeds.iter().map(|&s| s as u32).collect();
+        let motion = fit_motion(self.ctx, &ids);
+        let src: Vec<[f64; 3]> = seeds.iter().map(|&s| self.tr(s)[0].map(f64::from)).collect();
         let c0 = crate::rigid::centroid(&src).map(|v| v as f32);
-        let mut b = Body { c0, q: Vec::new(), t: Vec::new(), tf: Vec::new(), members: seeds.iter().map(|&s| s as u32).collect() };
-        // Fit about the stored (float32) reference point so the decoder's `p − c0` is the
-        // same offset the fit used.
-        let src: Vec<[f64; 3]> = src.iter().map(|p| [0, 1, 2].map(|a| p[a] - f64::from(c0[a]))).collect();
-        for f in 1..self.frames {
-            let (q, cs, cd) = fit(&src, &at(f));
-            // dst ≈ R (src' − cs) + cd  ⇒  t = cd − R cs.
-            let m = crate::rigid::matrix(q);
-            let t = [0, 1, 2].map(|r| (cd[r] - (m[r * 3] * cs[0] + m[r * 3 + 1] * cs[1] + m[r * 3 + 2] * cs[2])) as f32);
-            let q = q.map(|v| v as f32);
+        let c = DVec3::from_array(c0.map(f64::from));
+        let mut b = Body { c0, q: Vec::new(), t: Vec::new(), tf: Vec::new(), members: ids };
+        for a in &motion.affine[1..] {
+            // Affine: x = M p + t, M row-major. As a rotation about c0: x = M (p − c0) + (M c0 + t).
+            let m = DMat3::from_cols_array(&a.m.map(f64::from)).transpose();
+            let q = DQuat::from_mat3(&m).normalize();
+            let t = m * c + DVec3::from_array(a.t.map(f64::from));
+            let q = [q.w, q.x, q.y, q.z].map(|v| v as f32);
+            let t = t.to_array().map(|v| v as f32);
             b.q.push(q);
             b.t.push(t);
             b.tf.push(Stored::new(q, c0, t));
@@ -151,9 +157,13 @@ impl Method for RbdIts {
     }
 
     fn encode(&self, scene: &Scene, eps: f64, budget: &Budget) -> Result<Encoded> {
-        let traj = node_major(scene);
+        if scene.frames == 0 {
+            bail!("no frames");
+        }
+        let ctx = Context::new(scene, eps, crb_encoder::Profile::Paper)?;
+        let traj = &ctx.trajectories;
         let (frames, nodes) = (scene.frames, scene.nodes);
-        let mut s = Search { traj: &traj, frames, eps, order: probe_order(frames), budget, steps: 0, nodes };
+        let mut s = Search { ctx: &ctx, traj, frames, eps, order: probe_order(frames), budget, steps: 0, nodes };
         let mut of = vec![NONE; nodes];
         let mut bodies: Vec<Body> = Vec::new();
         let mut left: Vec<usize> = Vec::new();
