@@ -1,0 +1,361 @@
+//! Writers for decoded frames: positions in, one frame at a time, files out, so a long decode
+//! never sits in memory.
+//!
+//! [`create_sink`] picks the format from the path:
+//! - `.npy`: float32 `[frames, nodes, 3]`, plus `faces.npy` (int32 `[F, 3]`) and `colors.npy`
+//!   (uint8 `[nodes, 3]`) beside it when the scene has them, which is the layout
+//!   [`crate::input::load`] picks up again;
+//! - `.pc2`: a point cache (start frame 0, one frame per sample);
+//! - a directory (an existing one, or a path without an extension), created, holding
+//!   `frame_00000.ply`, ... in binary little-endian PLY with colours and faces when present.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::input::{npy, pc2};
+
+/// A destination for decoded frames.
+pub trait FrameSink {
+    /// Writes the next frame: `nodes` positions as `[x, y, z, ...]`.
+    ///
+    /// Fails with [`io::ErrorKind::InvalidInput`] when `positions` is not `nodes * 3` long or
+    /// more frames are written than the sink was created for.
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()>;
+
+    /// Flushes everything; fails when fewer frames were written than the sink was created for
+    /// (the file's header already announced them).
+    fn finish(self: Box<Self>) -> io::Result<()>;
+}
+
+/// An error from [`create_sink`].
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum OutputError {
+    /// The path names no format crb writes.
+    #[error("{}: unknown output format (expected .npy, .pc2 or a directory for .ply frames)", .0.display())]
+    UnknownFormat(PathBuf),
+    /// The scene does not fit the format (the payload says why).
+    #[error("{}: {reason}", path.display())]
+    TooLarge {
+        /// The output path.
+        path: PathBuf,
+        /// Which count overflows which field.
+        reason: String,
+    },
+    /// A file or directory could not be created or written.
+    #[error("{}: cannot write: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The underlying error.
+        source: io::Error,
+    },
+}
+
+/// Opens a sink for `frames` frames of `nodes` nodes at `path` (format from the path, see the
+/// [module docs](self)), writing the headers and, for `.npy` and `.ply`, the mesh data now.
+/// `faces` must index below `nodes` and `colors` hold `nodes` entries, as a loaded scene's do.
+pub fn create_sink(
+    path: &Path,
+    frames: usize,
+    nodes: usize,
+    faces: Option<&[[u32; 3]]>,
+    colors: Option<&[[u8; 3]]>,
+) -> Result<Box<dyn FrameSink>, OutputError> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("npy") => Ok(Box::new(NpySink::create(path, frames, nodes, faces, colors)?)),
+        Some("pc2") => Ok(Box::new(Pc2Sink::create(path, frames, nodes)?)),
+        _ if ext.is_none() || path.is_dir() => Ok(Box::new(PlyDirSink::create(path, nodes, faces, colors)?)),
+        _ => Err(OutputError::UnknownFormat(path.to_path_buf())),
+    }
+}
+
+fn io_error(path: &Path) -> impl Fn(io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io { path: path.to_path_buf(), source }
+}
+
+/// Prefixes `e` with `path`, for errors from `write_frame`, which has only `io::Error`.
+fn with_path(path: &Path, e: io::Error) -> io::Error {
+    io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+}
+
+fn invalid(message: String) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidInput, message)
+}
+
+/// Appends `positions` as little-endian f32 to `out`.
+fn extend_f32_le(out: &mut Vec<u8>, positions: &[f32]) {
+    out.extend(positions.iter().flat_map(|v| v.to_le_bytes()));
+}
+
+/// Counts frames against the number announced up front and checks each frame's length.
+struct FrameCount {
+    nodes: usize,
+    written: usize,
+    expected: usize,
+}
+
+impl FrameCount {
+    fn next(&mut self, positions: &[f32]) -> io::Result<()> {
+        if positions.len() != self.nodes * 3 {
+            return Err(invalid(format!("frame of {} values, expected {} ({} nodes)", positions.len(), self.nodes * 3, self.nodes)));
+        }
+        if self.written == self.expected {
+            return Err(invalid(format!("more than the {} frames announced", self.expected)));
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    fn finish(&self) -> io::Result<()> {
+        if self.written != self.expected {
+            return Err(invalid(format!("{} frames written, {} announced", self.written, self.expected)));
+        }
+        Ok(())
+    }
+}
+
+/// A file of raw little-endian f32 frames after a fixed header (`.npy`, `.pc2`).
+struct RawSink {
+    path: PathBuf,
+    out: BufWriter<File>,
+    count: FrameCount,
+    /// Reused encoding buffer: one frame.
+    buf: Vec<u8>,
+}
+
+impl RawSink {
+    fn create(path: &Path, header: &[u8], frames: usize, nodes: usize) -> Result<RawSink, OutputError> {
+        let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
+        out.write_all(header).map_err(io_error(path))?;
+        let count = FrameCount { nodes, written: 0, expected: frames };
+        Ok(RawSink { path: path.to_path_buf(), out, count, buf: Vec::new() })
+    }
+
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
+        self.count.next(positions)?;
+        self.buf.clear();
+        extend_f32_le(&mut self.buf, positions);
+        self.out.write_all(&self.buf).map_err(|e| with_path(&self.path, e))
+    }
+
+    fn finish(mut self) -> io::Result<()> {
+        self.count.finish()?;
+        self.out.flush().map_err(|e| with_path(&self.path, e))
+    }
+}
+
+/// `.npy` output, with `faces.npy` and `colors.npy` written beside it on creation.
+struct NpySink(RawSink);
+
+impl NpySink {
+    fn create(path: &Path, frames: usize, nodes: usize, faces: Option<&[[u32; 3]]>, colors: Option<&[[u8; 3]]>) -> Result<NpySink, OutputError> {
+        if let Some(faces) = faces {
+            // int32, the type NumPy users and the datasets use; the reader also takes int64.
+            if nodes > i32::MAX as usize {
+                return Err(OutputError::TooLarge { path: path.to_path_buf(), reason: format!("{nodes} nodes do not fit int32 faces") });
+            }
+            let mut bytes = npy::header("<i4", &[faces.len(), 3]);
+            bytes.extend(faces.iter().flatten().flat_map(|&v| (v as i32).to_le_bytes()));
+            write_file(&path.with_file_name("faces.npy"), &bytes)?;
+        }
+        if let Some(colors) = colors {
+            let mut bytes = npy::header("|u1", &[colors.len(), 3]);
+            bytes.extend(colors.iter().flatten());
+            write_file(&path.with_file_name("colors.npy"), &bytes)?;
+        }
+        Ok(NpySink(RawSink::create(path, &npy::header("<f4", &[frames, nodes, 3]), frames, nodes)?))
+    }
+}
+
+impl FrameSink for NpySink {
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
+        self.0.write_frame(positions)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<()> {
+        self.0.finish()
+    }
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    std::fs::write(path, bytes).map_err(io_error(path))
+}
+
+/// `.pc2` output.
+struct Pc2Sink(RawSink);
+
+impl Pc2Sink {
+    fn create(path: &Path, frames: usize, nodes: usize) -> Result<Pc2Sink, OutputError> {
+        let header = pc2::header(nodes, frames).ok_or_else(|| OutputError::TooLarge {
+            path: path.to_path_buf(),
+            reason: format!("{frames} frames of {nodes} nodes do not fit .pc2's i32 counts"),
+        })?;
+        Ok(Pc2Sink(RawSink::create(path, &header, frames, nodes)?))
+    }
+}
+
+impl FrameSink for Pc2Sink {
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
+        self.0.write_frame(positions)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<()> {
+        self.0.finish()
+    }
+}
+
+/// A directory of binary little-endian `.ply` frames; header and faces are encoded once.
+struct PlyDirSink {
+    dir: PathBuf,
+    nodes: usize,
+    frame: usize,
+    colors: Option<Vec<[u8; 3]>>,
+    header: Vec<u8>,
+    /// The face element's bytes, the same in every frame.
+    faces: Vec<u8>,
+    /// Reused encoding buffer: one file.
+    buf: Vec<u8>,
+}
+
+impl PlyDirSink {
+    fn create(dir: &Path, nodes: usize, faces: Option<&[[u32; 3]]>, colors: Option<&[[u8; 3]]>) -> Result<PlyDirSink, OutputError> {
+        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+        let mut header = format!("ply\nformat binary_little_endian 1.0\ncomment written by crb\nelement vertex {nodes}\n");
+        header += "property float x\nproperty float y\nproperty float z\n";
+        if colors.is_some() {
+            header += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+        }
+        let mut face_bytes = Vec::new();
+        if let Some(faces) = faces {
+            header += &format!("element face {}\nproperty list uchar uint vertex_indices\n", faces.len());
+            for t in faces {
+                face_bytes.push(3);
+                face_bytes.extend(t.iter().flat_map(|v| v.to_le_bytes()));
+            }
+        }
+        header += "end_header\n";
+        Ok(PlyDirSink {
+            dir: dir.to_path_buf(),
+            nodes,
+            frame: 0,
+            colors: colors.map(<[_]>::to_vec),
+            header: header.into_bytes(),
+            faces: face_bytes,
+            buf: Vec::new(),
+        })
+    }
+}
+
+impl FrameSink for PlyDirSink {
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
+        if positions.len() != self.nodes * 3 {
+            return Err(invalid(format!("frame of {} values, expected {} ({} nodes)", positions.len(), self.nodes * 3, self.nodes)));
+        }
+        self.buf.clear();
+        self.buf.extend_from_slice(&self.header);
+        match &self.colors {
+            Some(colors) => {
+                for (p, c) in positions.chunks_exact(3).zip(colors) {
+                    extend_f32_le(&mut self.buf, p);
+                    self.buf.extend_from_slice(c);
+                }
+            }
+            None => extend_f32_le(&mut self.buf, positions),
+        }
+        self.buf.extend_from_slice(&self.faces);
+        let path = self.dir.join(format!("frame_{:05}.ply", self.frame));
+        std::fs::write(&path, &self.buf).map_err(|e| with_path(&path, e))?;
+        self.frame += 1;
+        Ok(())
+    }
+
+    /// Every frame is a complete file once written, so there is nothing left to flush.
+    fn finish(self: Box<Self>) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::tests::temp_dir;
+    use crate::input::{load, InputOptions};
+    use crate::scene::Scene;
+
+    fn scene() -> Scene {
+        let (frames, nodes) = (3, 4);
+        Scene {
+            frames,
+            nodes,
+            positions: (0..frames * nodes * 3).map(|i| i as f32 * 0.25 - 1.0).collect(),
+            faces: Some(vec![[0, 1, 2], [2, 3, 0]]),
+            colors: Some(vec![[1, 2, 3], [4, 5, 6], [7, 8, 9], [10, 11, 12]]),
+            frame_rate: 30.0,
+            narrowing_error: 0.0,
+        }
+    }
+
+    fn write(scene: &Scene, path: &Path) {
+        let mut sink = create_sink(path, scene.frames, scene.nodes, scene.faces.as_deref(), scene.colors.as_deref()).unwrap();
+        for f in 0..scene.frames {
+            sink.write_frame(scene.frame(f)).unwrap();
+        }
+        sink.finish().unwrap();
+    }
+
+    #[test]
+    fn npy_round_trips_with_faces_and_colors() {
+        let (dir, s) = (temp_dir("out-npy"), scene());
+        write(&s, &dir.join("decoded.npy"));
+        let back = load(&dir.join("decoded.npy"), &InputOptions::default()).unwrap();
+        assert_eq!((back.frames, back.nodes, &back.positions), (s.frames, s.nodes, &s.positions));
+        assert_eq!((back.faces, back.colors), (s.faces, s.colors));
+    }
+
+    #[test]
+    fn pc2_round_trips() {
+        let (dir, s) = (temp_dir("out-pc2"), scene());
+        write(&s, &dir.join("decoded.pc2"));
+        let back = load(&dir.join("decoded.pc2"), &InputOptions::default()).unwrap();
+        assert_eq!((back.frames, back.nodes, &back.positions), (s.frames, s.nodes, &s.positions));
+    }
+
+    #[test]
+    fn ply_directory_round_trips_with_faces_and_colors() {
+        let (dir, s) = (temp_dir("out-ply"), scene());
+        let frames = dir.join("frames");
+        write(&s, &frames);
+        assert!(frames.join("frame_00002.ply").is_file());
+        let back = load(&frames, &InputOptions::default()).unwrap();
+        assert_eq!((back.frames, back.nodes, &back.positions), (s.frames, s.nodes, &s.positions));
+        assert_eq!((&back.faces, &back.colors), (&s.faces, &s.colors));
+        let mut plain = s.clone();
+        (plain.faces, plain.colors) = (None, None);
+        write(&plain, &dir.join("plain"));
+        let back = load(&dir.join("plain/*.ply"), &InputOptions::default()).unwrap();
+        assert_eq!((&back.positions, back.faces, back.colors), (&s.positions, None, None));
+    }
+
+    #[test]
+    fn wrong_frame_length_and_count_are_refused() {
+        let dir = temp_dir("out-count");
+        let mut sink = create_sink(&dir.join("a.npy"), 2, 4, None, None).unwrap();
+        assert_eq!(sink.write_frame(&[0.0; 11]).unwrap_err().kind(), io::ErrorKind::InvalidInput);
+        sink.write_frame(&[0.0; 12]).unwrap();
+        let message = sink.finish().unwrap_err().to_string();
+        assert!(message.contains("1 frames written, 2 announced"), "{message}");
+        let mut sink = create_sink(&dir.join("a.pc2"), 1, 4, None, None).unwrap();
+        sink.write_frame(&[0.0; 12]).unwrap();
+        assert!(sink.write_frame(&[0.0; 12]).is_err());
+    }
+
+    #[test]
+    fn unknown_output_extension_is_refused() {
+        let dir = temp_dir("out-unknown");
+        let err = create_sink(&dir.join("a.obj"), 1, 1, None, None).err().unwrap();
+        assert!(err.to_string().contains("a.obj: unknown output format"), "{err}");
+    }
+}
