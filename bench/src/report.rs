@@ -184,6 +184,7 @@ pub fn markdown(res: &Results, meta: &Meta, fig_rel: &str, fig_prefix: &str) -> 
     for d in &res.datasets {
         let _ = writeln!(md, "| {} | {} × {} | {} × {} | {:.2} m |", d.name, d.frames, d.nodes, d.full_frames, d.full_nodes, d.diagonal);
     }
+    md.push('\n');
 
     let rows = |md: &mut String, head: &[String], row: &dyn Fn(&str, f64) -> Vec<String>| {
         let _ = writeln!(md, "| dataset | ε (mm) | {} |", head.join(" | "));
