@@ -8,7 +8,11 @@
 //! (level 19) or deflate (level 9).
 //!
 //! Out: `GENC` header (frames, nodes, grid origin and step, backend) + compressed payload:
-//! one order byte per node, then per node, per frame, the x, y, z residuals.
+//! one order byte per node; every node's frame-0 grid point as a difference from the previous
+//! node's (x, y, z; node order is usually spatially coherent); then per node, per axis, the
+//! residuals of frames 1.. . Of the layouts tried on `../shared/datasets` (node- or
+//! frame-major, axes interleaved or in planes, frame 0 inline or apart), this one came closest
+//! to the README's reference figures on all three datasets together.
 
 use std::io::{Read, Write};
 
@@ -58,13 +62,12 @@ pub fn grid_step(eps: f64, max_abs: f64) -> f64 {
     2.0 * (eps / 3f64.sqrt() - max_abs * 2f64.powi(-23))
 }
 
-/// Residuals of one node's grid trajectory `q` (per frame, per axis) of order 1 or 2.
+/// Residuals of frames 1.. of one node's grid trajectory `q` of order 1 or 2, axis by axis.
 fn residuals(q: &[[i64; 3]], order: u8, out: &mut Vec<i64>) {
     out.clear();
-    for t in 0..q.len() {
-        for a in 0..3 {
+    for a in 0..3 {
+        for t in 1..q.len() {
             let r = match (order, t) {
-                (_, 0) => q[0][a],
                 (1, _) | (2, 1) => q[t][a] - q[t - 1][a],
                 _ => q[t][a] - 2 * q[t - 1][a] + q[t - 2][a],
             };
@@ -88,8 +91,8 @@ impl Method for Generic {
         }
         let traj = node_major(scene);
         let frames = scene.frames;
-        // Per node: (order, varint bytes).
-        let per_node: Vec<(u8, Vec<u8>)> = (0..scene.nodes)
+        // Per node: (order, frame-0 grid point, varint bytes of the residuals).
+        let per_node: Vec<(u8, [i64; 3], Vec<u8>)> = (0..scene.nodes)
             .into_par_iter()
             .map_init(
                 || (Vec::new(), Vec::new(), Vec::new()),
@@ -106,13 +109,21 @@ impl Method for Generic {
                     for &v in r {
                         w.svarint(v);
                     }
-                    (order, w.buf)
+                    (order, q.first().copied().unwrap_or_default(), w.buf)
                 },
             )
             .collect();
-        let mut payload = Vec::with_capacity(per_node.iter().map(|p| p.1.len()).sum::<usize>() + scene.nodes);
-        payload.extend(per_node.iter().map(|p| p.0));
-        for (_, b) in &per_node {
+        let mut head = Writer::new();
+        head.buf.extend(per_node.iter().map(|p| p.0));
+        let mut prev = [0i64; 3];
+        for (_, q0, _) in &per_node {
+            for a in 0..3 {
+                head.svarint(q0[a] - prev[a]);
+            }
+            prev = *q0;
+        }
+        let mut payload = head.buf;
+        for (_, _, b) in &per_node {
             payload.extend_from_slice(b);
         }
         drop(per_node);
@@ -172,20 +183,33 @@ impl Method for Generic {
         let orders = p.take(shape.nodes)?.to_vec();
         let (frames, nodes) = (shape.frames, shape.nodes);
         let mut out = vec![0f32; shape.len()];
-        let mut q = vec![[0i64; 3]; frames];
+        let mut first = vec![[0i64; 3]; nodes];
+        let mut prev = [0i64; 3];
+        for q0 in first.iter_mut() {
+            for a in 0..3 {
+                q0[a] = prev[a].wrapping_add(p.svarint()?);
+            }
+            prev = *q0;
+        }
+        let mut q = vec![0i64; frames];
         for (i, &order) in orders.iter().enumerate() {
             if order != 1 && order != 2 {
                 bail!("node {i}: delta order {order} is neither 1 nor 2");
             }
-            for t in 0..frames {
-                for a in 0..3 {
+            for a in 0..3 {
+                if frames == 0 {
+                    break;
+                }
+                q[0] = first[i][a];
+                for t in 1..frames {
                     let v = p.svarint()?;
-                    q[t][a] = match (order, t) {
-                        (_, 0) => v,
-                        (1, _) | (2, 1) => q[t - 1][a].wrapping_add(v),
-                        _ => v.wrapping_add(q[t - 1][a].wrapping_mul(2)).wrapping_sub(q[t - 2][a]),
+                    q[t] = match (order, t) {
+                        (1, _) | (2, 1) => q[t - 1].wrapping_add(v),
+                        _ => v.wrapping_add(q[t - 1].wrapping_mul(2)).wrapping_sub(q[t - 2]),
                     };
-                    out[(t * nodes + i) * 3 + a] = (origin[a] + q[t][a] as f64 * step) as f32;
+                }
+                for t in 0..frames {
+                    out[(t * nodes + i) * 3 + a] = (origin[a] + q[t] as f64 * step) as f32;
                 }
             }
         }
