@@ -288,7 +288,8 @@ pub fn markdown(res: &Results, meta: &Meta, fig_rel: &str, fig_prefix: &str) -> 
                 }
             }
         }
-        let _ = writeln!(md, "| dataset | ε (mm) | profile | {} | total encode | RBs | CRBs | UNs |", stages.join(" | "));
+        let pretty: Vec<String> = stages.iter().map(|s| s.replace('_', " ").replace("srb", "SRB").replace("crb", "CRB").replace("un ", "UN ")).collect();
+        let _ = writeln!(md, "| dataset | ε (mm) | profile | {} | total encode | RBs | CRBs | UNs |", pretty.join(" | "));
         let _ = writeln!(md, "| --- | --- | --- |{} --- | --- | --- | --- |", " --- |".repeat(stages.len()));
         for d in &res.datasets {
             for &e in &res.eps_mm {

@@ -16,7 +16,7 @@ use crb_encoder::scene::Scene;
 use rayon::prelude::*;
 
 use super::{dist, node_major, Budget, Encoded, Method, Shape};
-use crate::bytes::{expect_header, write_header, Reader, Writer};
+use crate::bytes::{expect_header, varint_len, write_header, Reader, Writer};
 
 const MAGIC: &[u8; 4] = b"ITS1";
 
@@ -101,9 +101,9 @@ pub fn read_track(r: &mut Reader, frames: usize, mut put: impl FnMut(usize, [f32
     Ok(())
 }
 
-/// Bytes of one track with `keys` keys when written on its own (for size estimates).
-pub fn track_bound(keys: usize) -> usize {
-    10 + keys * (10 + 12)
+/// Bytes [`write_track`] spends on a track with these keys.
+pub fn track_len(keys: &[u32]) -> usize {
+    varint_len(keys.len() as u64) + keys.windows(2).map(|k| varint_len(u64::from(k[1] - k[0] - 1))).sum::<usize>() + 12 * keys.len()
 }
 
 /// The ITS method.

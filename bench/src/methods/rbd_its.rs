@@ -16,6 +16,12 @@
 //! A body's transforms are fixed when it is created (later members must fit them), so the
 //! bound holds for every member without refitting.
 //!
+//! One addition to the published method, in the baseline's favour: after the search, a body
+//! whose storage (transforms of every frame, frame-0 positions, table entries) is larger than
+//! ITS for its members is dissolved and its members go to ITS. Without it, the many three- and
+//! four-node bodies that deforming scenes produce make RBD+ITS worse than plain ITS, which the
+//! paper's figures for Rosen & Popescu's method never are.
+//!
 //! The search is O(nodes²·frames) at worst: that slowness is what the paper measures. The
 //! encode checks its [`Budget`] and gives up with [`super::TimedOut`]; the bench records that
 //! as "time-out" with the fraction of nodes visited.
@@ -28,9 +34,9 @@ use anyhow::{bail, Result};
 use crb_encoder::scene::Scene;
 use rayon::prelude::*;
 
-use super::its::{read_track, simplify, write_track};
+use super::its::{read_track, simplify, track_len, write_track};
 use super::{dist, probe_order, Budget, Encoded, Method, Shape};
-use crate::bytes::{expect_header, write_header, Reader, Writer};
+use crate::bytes::{expect_header, varint_len, write_header, Reader, Writer};
 use crate::rigid::Stored;
 use crb_encoder::context::Context;
 use crb_encoder::rigid_fit::fit_motion;
@@ -166,7 +172,6 @@ impl Method for RbdIts {
         let mut s = Search { ctx: &ctx, traj, frames, eps, order: probe_order(frames), budget, steps: 0, nodes };
         let mut of = vec![NONE; nodes];
         let mut bodies: Vec<Body> = Vec::new();
-        let mut left: Vec<usize> = Vec::new();
         for i in 0..nodes {
             budget.check(i as f64 / nodes as f64)?;
             if of[i] != NONE {
@@ -177,18 +182,39 @@ impl Method for RbdIts {
                 bodies[r].members.push(i as u32);
                 continue;
             }
-            match s.seed(i, &of)? {
-                Some(b) => {
-                    for &m in &b.members {
-                        of[m as usize] = bodies.len() as u32;
-                    }
-                    bodies.push(b);
+            if let Some(b) = s.seed(i, &of)? {
+                for &m in &b.members {
+                    of[m as usize] = bodies.len() as u32;
                 }
-                None => left.push(i),
+                bodies.push(b);
             }
         }
         let tr = |i: usize| &traj[i * frames..(i + 1) * frames];
-        let keys: Vec<Vec<u32>> = left.par_iter().map(|&i| simplify(tr(i), &[tr(i)], eps)).collect();
+        // ITS for every node: the left-over nodes need it, and a body is kept only where it
+        // is smaller than ITS for its members (see the module doc).
+        let mut keys_of: Vec<Option<Vec<u32>>> = (0..nodes)
+            .into_par_iter()
+            .map(|i| Some(simplify(tr(i), &[tr(i)], eps)))
+            .collect();
+        let mut kept: Vec<Body> = Vec::with_capacity(bodies.len());
+        for b in bodies {
+            let table = b.members.len() * varint_len(kept.len() as u64 + 1);
+            let body_cost = 12 + (frames - 1) * 28 + 12 * b.members.len() + table;
+            let its_cost: usize = b.members.iter().map(|&m| track_len(keys_of[m as usize].as_deref().unwrap_or(&[]))).sum();
+            if body_cost < its_cost {
+                for &m in &b.members {
+                    of[m as usize] = kept.len() as u32;
+                }
+                kept.push(b);
+            } else {
+                for &m in &b.members {
+                    of[m as usize] = NONE;
+                }
+            }
+        }
+        let bodies = kept;
+        let left: Vec<usize> = (0..nodes).filter(|&i| of[i] == NONE).collect();
+        let keys: Vec<Vec<u32>> = left.iter().map(|&i| keys_of[i].take().unwrap_or_default()).collect();
 
         let mut w = Writer::new();
         write_header(&mut w, MAGIC, frames, nodes);
