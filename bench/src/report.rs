@@ -321,7 +321,7 @@ pub fn markdown(res: &Results, meta: &Meta, fig_rel: &str, fig_prefix: &str) -> 
             if let Some(v) = i.clusters { p.push(format!("{v} clusters")); }
             if let Some(v) = i.rbs { p.push(format!("{v} RBs")); }
             if let Some(v) = i.crbs { p.push(format!("{v} CRBs")); }
-            if let Some(v) = i.uns { p.push(format!("{v} UNs")); }
+            if let Some(v) = i.uns { p.push(if r.method == RBD { format!("{v} nodes left to ITS") } else { format!("{v} UNs") }); }
             p.join(", ")
         })).collect()
     });
