@@ -21,7 +21,7 @@ pub fn unzigzag(v: u64) -> i64 {
 /// Number of bytes [`Writer::varint`] spends on `v`.
 #[inline(always)]
 pub fn varint_len(v: u64) -> usize {
-    ((64 - (v | 1).leading_zeros() as usize) + 6) / 7
+    (64 - (v | 1).leading_zeros() as usize).div_ceil(7)
 }
 
 /// Growable output buffer.

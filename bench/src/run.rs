@@ -217,8 +217,12 @@ fn progress(cfg: &Config, msg: std::fmt::Arguments) {
     }
 }
 
+/// What one finished encode and decode measured: bytes, encode and decode seconds, errors
+/// (scene units) and the method's report.
+pub type Measured = (u64, f64, f64, ErrorStats, MethodInfo);
+
 /// Encodes, decodes and measures one method on one scene.
-pub fn measure_one(m: &dyn Method, scene: &Scene, eps: f64, budget: Budget) -> (Status, Option<(u64, f64, f64, ErrorStats, MethodInfo)>) {
+pub fn measure_one(m: &dyn Method, scene: &Scene, eps: f64, budget: Budget) -> (Status, Option<Measured>) {
     let t0 = Instant::now();
     let enc = match m.encode(scene, eps, &budget) {
         Ok(e) => e,
