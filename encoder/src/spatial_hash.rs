@@ -24,8 +24,9 @@ impl SpatialHash {
         p.map(|v| (v / self.cell).floor() as i32)
     }
 
-    /// Ids within one cell of `p` on each axis (a superset of those within `cell`), nearest first.
-    pub fn near(&self, points: &[[f32; 3]], p: [f32; 3]) -> Vec<u32> {
+    /// Up to `limit` ids within one cell of `p` on each axis (a superset of those within
+    /// `cell`), nearest first.
+    pub fn near(&self, points: &[[f32; 3]], p: [f32; 3], limit: usize) -> Vec<u32> {
         let k = self.key(p);
         let mut out = Vec::new();
         for dx in -1..=1 {
@@ -41,7 +42,12 @@ impl SpatialHash {
             let q = points[*id as usize];
             (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>()
         };
-        out.sort_by(|a, b| d2(a).total_cmp(&d2(b)).then(a.cmp(b)));
+        let order = |a: &u32, b: &u32| d2(a).total_cmp(&d2(b)).then(a.cmp(b));
+        if out.len() > limit && limit > 0 {
+            out.select_nth_unstable_by(limit - 1, order);
+            out.truncate(limit);
+        }
+        out.sort_by(order);
         out
     }
 }

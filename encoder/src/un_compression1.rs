@@ -38,7 +38,7 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
         .par_iter()
         .map(|&n| {
             let mut tried: Vec<u32> = Vec::with_capacity(MAX_CANDIDATE_BODIES);
-            for m in hash.near(points, points[n as usize]) {
+            for m in hash.near(points, points[n as usize], 64) {
                 let b = node_rb[m as usize];
                 if tried.contains(&b) {
                     continue;
@@ -71,7 +71,7 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
             continue;
         }
         let mut pool: Vec<u32> = vec![n];
-        pool.extend(hash.near(points, points[n as usize]).into_iter().filter(|&m| m != n && !taken[m as usize]).take(MAX_SEED_NEIGHBOURS));
+        pool.extend(hash.near(points, points[n as usize], 2 * MAX_SEED_NEIGHBOURS).into_iter().filter(|&m| m != n && !taken[m as usize]).take(MAX_SEED_NEIGHBOURS));
         if pool.len() < 3 {
             continue;
         }

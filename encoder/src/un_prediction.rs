@@ -15,7 +15,7 @@ use crate::srb_construction::Body;
 use crate::un_compression2::UnPlan;
 
 /// Earlier nodes (in coding order) tried as the reference of a neighbour predictor.
-const REFERENCE_WINDOW: usize = 8;
+const REFERENCE_WINDOW: usize = 4;
 
 /// A UN ready to write: its plan, predictor and grid track.
 pub struct CodedUn {
