@@ -67,7 +67,9 @@ pub fn create_sink(
     match ext.as_deref() {
         Some("npy") => Ok(Box::new(NpySink::create(path, frames, nodes, faces, colors)?)),
         Some("pc2") => Ok(Box::new(Pc2Sink::create(path, frames, nodes)?)),
-        _ if ext.is_none() || path.is_dir() => Ok(Box::new(PlyDirSink::create(path, nodes, faces, colors)?)),
+        _ if ext.is_none() || path.is_dir() => {
+            Ok(Box::new(PlyDirSink::create(path, nodes, faces, colors)?))
+        }
         _ => Err(OutputError::UnknownFormat(path.to_path_buf())),
     }
 }
@@ -100,7 +102,12 @@ struct FrameCount {
 impl FrameCount {
     fn next(&mut self, positions: &[f32]) -> io::Result<()> {
         if positions.len() != self.nodes * 3 {
-            return Err(invalid(format!("frame of {} values, expected {} ({} nodes)", positions.len(), self.nodes * 3, self.nodes)));
+            return Err(invalid(format!(
+                "frame of {} values, expected {} ({} nodes)",
+                positions.len(),
+                self.nodes * 3,
+                self.nodes
+            )));
         }
         if self.written == self.expected {
             return Err(invalid(format!("more than the {} frames announced", self.expected)));
@@ -111,7 +118,10 @@ impl FrameCount {
 
     fn finish(&self) -> io::Result<()> {
         if self.written != self.expected {
-            return Err(invalid(format!("{} frames written, {} announced", self.written, self.expected)));
+            return Err(invalid(format!(
+                "{} frames written, {} announced",
+                self.written, self.expected
+            )));
         }
         Ok(())
     }
@@ -127,7 +137,12 @@ struct RawSink {
 }
 
 impl RawSink {
-    fn create(path: &Path, header: &[u8], frames: usize, nodes: usize) -> Result<RawSink, OutputError> {
+    fn create(
+        path: &Path,
+        header: &[u8],
+        frames: usize,
+        nodes: usize,
+    ) -> Result<RawSink, OutputError> {
         let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
         out.write_all(header).map_err(io_error(path))?;
         let count = FrameCount { nodes, written: 0, expected: frames };
@@ -151,11 +166,20 @@ impl RawSink {
 struct NpySink(RawSink);
 
 impl NpySink {
-    fn create(path: &Path, frames: usize, nodes: usize, faces: Option<&[[u32; 3]]>, colors: Option<&[[u8; 3]]>) -> Result<NpySink, OutputError> {
+    fn create(
+        path: &Path,
+        frames: usize,
+        nodes: usize,
+        faces: Option<&[[u32; 3]]>,
+        colors: Option<&[[u8; 3]]>,
+    ) -> Result<NpySink, OutputError> {
         if let Some(faces) = faces {
             // int32, the type NumPy users and the datasets use; the reader also takes int64.
             if nodes > i32::MAX as usize {
-                return Err(OutputError::TooLarge { path: path.to_path_buf(), reason: format!("{nodes} nodes do not fit int32 faces") });
+                return Err(OutputError::TooLarge {
+                    path: path.to_path_buf(),
+                    reason: format!("{nodes} nodes do not fit int32 faces"),
+                });
             }
             let mut bytes = npy::header("<i4", &[faces.len(), 3]);
             bytes.extend(faces.iter().flatten().flat_map(|&v| (v as i32).to_le_bytes()));
@@ -221,7 +245,12 @@ struct PlyDirSink {
 }
 
 impl PlyDirSink {
-    fn create(dir: &Path, nodes: usize, faces: Option<&[[u32; 3]]>, colors: Option<&[[u8; 3]]>) -> Result<PlyDirSink, OutputError> {
+    fn create(
+        dir: &Path,
+        nodes: usize,
+        faces: Option<&[[u32; 3]]>,
+        colors: Option<&[[u8; 3]]>,
+    ) -> Result<PlyDirSink, OutputError> {
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;
         let mut header = format!("ply\nformat binary_little_endian 1.0\ncomment written by crb\nelement vertex {nodes}\n");
         header += "property float x\nproperty float y\nproperty float z\n";
@@ -230,7 +259,8 @@ impl PlyDirSink {
         }
         let mut face_bytes = Vec::new();
         if let Some(faces) = faces {
-            header += &format!("element face {}\nproperty list uchar uint vertex_indices\n", faces.len());
+            header +=
+                &format!("element face {}\nproperty list uchar uint vertex_indices\n", faces.len());
             for t in faces {
                 face_bytes.push(3);
                 face_bytes.extend(t.iter().flat_map(|v| v.to_le_bytes()));
@@ -252,7 +282,12 @@ impl PlyDirSink {
 impl FrameSink for PlyDirSink {
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
         if positions.len() != self.nodes * 3 {
-            return Err(invalid(format!("frame of {} values, expected {} ({} nodes)", positions.len(), self.nodes * 3, self.nodes)));
+            return Err(invalid(format!(
+                "frame of {} values, expected {} ({} nodes)",
+                positions.len(),
+                self.nodes * 3,
+                self.nodes
+            )));
         }
         self.buf.clear();
         self.buf.extend_from_slice(&self.header);
@@ -299,7 +334,14 @@ mod tests {
     }
 
     fn write(scene: &Scene, path: &Path) {
-        let mut sink = create_sink(path, scene.frames, scene.nodes, scene.faces.as_deref(), scene.colors.as_deref()).unwrap();
+        let mut sink = create_sink(
+            path,
+            scene.frames,
+            scene.nodes,
+            scene.faces.as_deref(),
+            scene.colors.as_deref(),
+        )
+        .unwrap();
         for f in 0..scene.frames {
             sink.write_frame(scene.frame(f)).unwrap();
         }

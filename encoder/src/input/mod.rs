@@ -166,10 +166,8 @@ struct Frame {
 /// the node count and exactly one colour per node; faces are `None` rather than empty.
 /// Safe for untrusted input: every problem is an [`InputError`] naming the file.
 pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
-    let mut scene = Scene {
-        frame_rate: opts.frame_rate.unwrap_or(DEFAULT_FRAME_RATE),
-        ..Scene::default()
-    };
+    let mut scene =
+        Scene { frame_rate: opts.frame_rate.unwrap_or(DEFAULT_FRAME_RATE), ..Scene::default() };
     let mut faces_path = path.to_path_buf();
     let mut colors_path = path.to_path_buf();
     let mut companion_faces = None;
@@ -455,7 +453,10 @@ pub(crate) mod tests {
         std::fs::write(dir.join("README.txt"), "not a frame").unwrap();
         let scene = load(&dir, &InputOptions::default()).unwrap();
         assert_eq!((scene.frames, scene.nodes), (3, 4));
-        assert_eq!([scene.position(0, 0)[0], scene.position(1, 0)[0], scene.position(2, 0)[0]], [1.0, 2.0, 10.0]);
+        assert_eq!(
+            [scene.position(0, 0)[0], scene.position(1, 0)[0], scene.position(2, 0)[0]],
+            [1.0, 2.0, 10.0]
+        );
         assert_eq!(scene.faces, Some(vec![[0, 1, 2]]));
         assert_eq!(scene.frame_rate, DEFAULT_FRAME_RATE);
     }
@@ -478,15 +479,22 @@ pub(crate) mod tests {
         let dir = temp_dir("node-count");
         std::fs::write(dir.join("a1.ply"), ascii_ply(4, 0.0)).unwrap();
         std::fs::write(dir.join("a2.ply"), ascii_ply(5, 0.0)).unwrap();
-        assert_err(load(&dir, &InputOptions::default()), &["a2.ply", "frame 1 has 5 nodes", "frame 0 has 4"]);
+        assert_err(
+            load(&dir, &InputOptions::default()),
+            &["a2.ply", "frame 1 has 5 nodes", "frame 0 has 4"],
+        );
     }
 
     #[test]
     fn nan_coordinate_names_file_frame_and_node() {
         let dir = temp_dir("nan");
         std::fs::write(dir.join("a1.ply"), ascii_ply(4, 0.0)).unwrap();
-        std::fs::write(dir.join("a2.ply"), ascii_ply(4, 0.0).replace("\n2 0 0\n", "\n2 nan 0\n")).unwrap();
-        assert_err(load(&dir, &InputOptions::default()), &["a2.ply", "frame 1, node 2", "non-finite"]);
+        std::fs::write(dir.join("a2.ply"), ascii_ply(4, 0.0).replace("\n2 0 0\n", "\n2 nan 0\n"))
+            .unwrap();
+        assert_err(
+            load(&dir, &InputOptions::default()),
+            &["a2.ply", "frame 1, node 2", "non-finite"],
+        );
     }
 
     #[test]
@@ -510,7 +518,10 @@ pub(crate) mod tests {
         let file = dir.join("scene.abc");
         std::fs::write(&file, "x").unwrap();
         assert_err(load(&file, &InputOptions::default()), &["scene.abc", "unknown input format"]);
-        assert_err(load(&dir.join("gone.npy"), &InputOptions::default()), &["gone.npy", "cannot read"]);
+        assert_err(
+            load(&dir.join("gone.npy"), &InputOptions::default()),
+            &["gone.npy", "cannot read"],
+        );
     }
 
     #[test]
@@ -518,7 +529,10 @@ pub(crate) mod tests {
         let dir = temp_dir("face-range");
         let file = dir.join("a.ply");
         std::fs::write(&file, ascii_ply(4, 0.0).replace("3 0 1 2", "3 0 1 7")).unwrap();
-        assert_err(load(&file, &InputOptions::default()), &["a.ply", "face 0 refers to node 7", "only 4 nodes"]);
+        assert_err(
+            load(&file, &InputOptions::default()),
+            &["a.ply", "face 0 refers to node 7", "only 4 nodes"],
+        );
     }
 
     #[test]

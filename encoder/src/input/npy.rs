@@ -47,14 +47,24 @@ struct Array {
 pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
     let mut array = open(path)?;
     let [frames, nodes, 3] = array.shape[..] else {
-        return Err(unsupported(path, format!("shape {:?}, expected [frames, nodes, 3]", array.shape)));
+        return Err(unsupported(
+            path,
+            format!("shape {:?}, expected [frames, nodes, 3]", array.shape),
+        ));
     };
     let mut positions = Vec::with_capacity(array.elements);
     let mut error = 0.0f64;
     match (array.dtype.kind, array.dtype.size) {
         (b'f', 4) => array.for_each(path, |b| positions.push(f32::from_bits(b as u32)))?,
-        (b'f', 8) => array.for_each(path, |b| positions.push(narrow(f64::from_bits(b), &mut error)))?,
-        _ => return Err(unsupported(path, format!("dtype {} for positions, expected float32 or float64", array.descr))),
+        (b'f', 8) => {
+            array.for_each(path, |b| positions.push(narrow(f64::from_bits(b), &mut error)))?
+        }
+        _ => {
+            return Err(unsupported(
+                path,
+                format!("dtype {} for positions, expected float32 or float64", array.descr),
+            ))
+        }
     }
     // Both fit usize: their product with 3 is `elements`.
     (scene.frames, scene.nodes) = (frames as usize, nodes as usize);
@@ -67,12 +77,20 @@ pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
 pub(super) fn read_faces(path: &Path) -> Result<Vec<[u32; 3]>> {
     let mut array = open(path)?;
     if !matches!(array.shape[..], [_, 3]) {
-        return Err(unsupported(path, format!("shape {:?} for faces, expected [F, 3]", array.shape)));
+        return Err(unsupported(
+            path,
+            format!("shape {:?} for faces, expected [F, 3]", array.shape),
+        ));
     }
     let signed = match (array.dtype.kind, array.dtype.size) {
         (b'i', 4 | 8) => true,
         (b'u', 4 | 8) => false,
-        _ => return Err(unsupported(path, format!("dtype {} for faces, expected int32 or int64", array.descr))),
+        _ => {
+            return Err(unsupported(
+                path,
+                format!("dtype {} for faces, expected int32 or int64", array.descr),
+            ))
+        }
     };
     // Sign-extend the raw bits so a negative index shows as itself in the message.
     let bits = array.dtype.size * 8;
@@ -99,10 +117,16 @@ pub(super) fn read_faces(path: &Path) -> Result<Vec<[u32; 3]>> {
 pub(super) fn read_colors(path: &Path) -> Result<Vec<[u8; 3]>> {
     let mut array = open(path)?;
     if !matches!(array.shape[..], [_, 3]) {
-        return Err(unsupported(path, format!("shape {:?} for colours, expected [nodes, 3]", array.shape)));
+        return Err(unsupported(
+            path,
+            format!("shape {:?} for colours, expected [nodes, 3]", array.shape),
+        ));
     }
     if (array.dtype.kind, array.dtype.size) != (b'u', 1) {
-        return Err(unsupported(path, format!("dtype {} for colours, expected uint8", array.descr)));
+        return Err(unsupported(
+            path,
+            format!("dtype {} for colours, expected uint8", array.descr),
+        ));
     }
     let mut bytes = Vec::with_capacity(array.elements);
     array.for_each(path, |b| bytes.push(b as u8))?;
@@ -152,17 +176,26 @@ fn open(path: &Path) -> Result<Array> {
         return Err(malformed(path, "not an .npy file (bad magic)"));
     }
     let (preamble_len, text_len) = match preamble[6] {
-        1 if got >= PREAMBLE_V1_BYTES => (PREAMBLE_V1_BYTES, usize::from(u16::from_le_bytes([preamble[8], preamble[9]]))),
+        1 if got >= PREAMBLE_V1_BYTES => {
+            (PREAMBLE_V1_BYTES, usize::from(u16::from_le_bytes([preamble[8], preamble[9]])))
+        }
         2 | 3 if got >= PREAMBLE_V2_BYTES => {
             let len = u32::from_le_bytes([preamble[8], preamble[9], preamble[10], preamble[11]]);
             (PREAMBLE_V2_BYTES, len as usize)
         }
-        1..=3 => return Err(InputError::new(path, InputErrorKind::Truncated("inside the header".into()))),
+        1..=3 => {
+            return Err(InputError::new(
+                path,
+                InputErrorKind::Truncated("inside the header".into()),
+            ))
+        }
         v => return Err(unsupported(path, format!(".npy version {v}.{}", preamble[7]))),
     };
     let data_start = (preamble_len + text_len) as u64;
     if data_start > file_len {
-        let message = format!("header declares {text_len} bytes of header text, the file has {file_len} bytes in all");
+        let message = format!(
+            "header declares {text_len} bytes of header text, the file has {file_len} bytes in all"
+        );
         return Err(InputError::new(path, InputErrorKind::Truncated(message)));
     }
     let mut text = vec![0u8; text_len];
@@ -170,9 +203,13 @@ fn open(path: &Path) -> Result<Array> {
     reader.read_exact(&mut text).map_err(io_error)?;
     // Version 3 allows UTF-8 here; the keys crb reads are ASCII, so lossy decoding is enough.
     let text = String::from_utf8_lossy(&text);
-    let (descr, fortran_order, shape) = parse_dict(&text).map_err(|m| malformed(path, format!("bad header: {m}")))?;
+    let (descr, fortran_order, shape) =
+        parse_dict(&text).map_err(|m| malformed(path, format!("bad header: {m}")))?;
     if fortran_order {
-        return Err(unsupported(path, "fortran-order array (save it in C order, e.g. numpy.ascontiguousarray)".into()));
+        return Err(unsupported(
+            path,
+            "fortran-order array (save it in C order, e.g. numpy.ascontiguousarray)".into(),
+        ));
     }
     let dtype = parse_descr(&descr).ok_or_else(|| unsupported(path, format!("dtype {descr}")))?;
     // Checked: a hostile shape may overflow, and it must fit the file before anything is sized
@@ -182,7 +219,9 @@ fn open(path: &Path) -> Result<Array> {
     let available = file_len - data_start;
     match data_len {
         Some(n) if n == available => {}
-        Some(n) if n < available => return Err(InputError::new(path, InputErrorKind::TrailingBytes(available - n))),
+        Some(n) if n < available => {
+            return Err(InputError::new(path, InputErrorKind::TrailingBytes(available - n)))
+        }
         _ => {
             let declared = data_len.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string());
             let message = format!("shape {shape:?} of {descr} needs {declared} bytes of data, the file has {available}");
@@ -244,7 +283,11 @@ fn parse_descr(descr: &str) -> Option<Dtype> {
         b'|' if size == 1 => false,
         _ => return None,
     };
-    (matches!(kind, b'f' | b'i' | b'u') && matches!(size, 1 | 2 | 4 | 8)).then_some(Dtype { kind, size, big_endian })
+    (matches!(kind, b'f' | b'i' | b'u') && matches!(size, 1 | 2 | 4 | 8)).then_some(Dtype {
+        kind,
+        size,
+        big_endian,
+    })
 }
 
 /// Parses the header dict, e.g. `{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }`,
@@ -258,7 +301,10 @@ fn parse_dict(text: &str) -> std::result::Result<(String, bool, Vec<u64>), Strin
         let key = p.string()?;
         p.expect(b':')?;
         match key.as_str() {
-            "descr" => descr = Some(p.string().map_err(|_| "descr is not a plain type string".to_string())?),
+            "descr" => {
+                descr =
+                    Some(p.string().map_err(|_| "descr is not a plain type string".to_string())?)
+            }
             "fortran_order" => fortran = Some(p.boolean()?),
             "shape" => shape = Some(p.tuple()?),
             other => return Err(format!("unknown key '{other}'")),
@@ -306,7 +352,10 @@ impl Parser<'_> {
     }
 
     fn string(&mut self) -> std::result::Result<String, String> {
-        let quote = self.peek().filter(|&c| c == b'\'' || c == b'"').ok_or(format!("expected a string at byte {}", self.at))?;
+        let quote = self
+            .peek()
+            .filter(|&c| c == b'\'' || c == b'"')
+            .ok_or(format!("expected a string at byte {}", self.at))?;
         let start = self.at + 1;
         let len = self.s[start..].iter().position(|&c| c == quote).ok_or("unterminated string")?;
         self.at = start + len + 1;
@@ -331,7 +380,8 @@ impl Parser<'_> {
             self.peek();
             let digits = self.s[self.at..].iter().take_while(|c| c.is_ascii_digit()).count();
             let text = std::str::from_utf8(&self.s[self.at..self.at + digits]).unwrap_or_default();
-            let dim = text.parse().map_err(|_| format!("expected a dimension at byte {}", self.at))?;
+            let dim =
+                text.parse().map_err(|_| format!("expected a dimension at byte {}", self.at))?;
             self.at += digits;
             // Python 2 NumPy wrote long integers as `3L`.
             self.at += usize::from(self.s.get(self.at) == Some(&b'L'));
@@ -368,7 +418,8 @@ mod tests {
             let h = header("<f4", shape);
             assert_eq!(h.len() % DATA_ALIGN_BYTES, 0);
             assert_eq!(h.last(), Some(&b'\n'));
-            let (d, f, s) = parse_dict(std::str::from_utf8(&h[PREAMBLE_V1_BYTES..]).unwrap()).unwrap();
+            let (d, f, s) =
+                parse_dict(std::str::from_utf8(&h[PREAMBLE_V1_BYTES..]).unwrap()).unwrap();
             assert_eq!((d.as_str(), f), ("<f4", false));
             assert_eq!(s, shape.iter().map(|&d| d as u64).collect::<Vec<_>>());
         }
@@ -376,9 +427,12 @@ mod tests {
 
     #[test]
     fn dict_parser_takes_numpy_variants() {
-        let (d, f, s) = parse_dict("{\"shape\": (2L, 3L), \"fortran_order\": True, \"descr\": \">f8\"}  \n").unwrap();
+        let (d, f, s) =
+            parse_dict("{\"shape\": (2L, 3L), \"fortran_order\": True, \"descr\": \">f8\"}  \n")
+                .unwrap();
         assert_eq!((d.as_str(), f, s), (">f8", true, vec![2, 3]));
-        assert!(parse_dict("{'descr': [('x', '<f4')], 'fortran_order': False, 'shape': (2,), }").is_err());
+        assert!(parse_dict("{'descr': [('x', '<f4')], 'fortran_order': False, 'shape': (2,), }")
+            .is_err());
         assert!(parse_dict("{'descr': '<f4', 'shape': (2,), }").is_err());
     }
 
@@ -386,10 +440,12 @@ mod tests {
     fn float32_positions_with_faces_and_colors_beside() {
         let dir = temp_dir("npy-f32");
         let pos: Vec<f32> = (0..2 * 3 * 3).map(|i| i as f32 * 0.5).collect();
-        std::fs::write(dir.join("positions.npy"), npy("<f4", &[2, 3, 3], &f32_bytes(&pos))).unwrap();
+        std::fs::write(dir.join("positions.npy"), npy("<f4", &[2, 3, 3], &f32_bytes(&pos)))
+            .unwrap();
         let faces: Vec<u8> = [0i32, 1, 2].iter().flat_map(|x| x.to_le_bytes()).collect();
         std::fs::write(dir.join("faces.npy"), npy("<i4", &[1, 3], &faces)).unwrap();
-        std::fs::write(dir.join("colors.npy"), npy("|u1", &[3, 3], &[1, 2, 3, 4, 5, 6, 7, 8, 9])).unwrap();
+        std::fs::write(dir.join("colors.npy"), npy("|u1", &[3, 3], &[1, 2, 3, 4, 5, 6, 7, 8, 9]))
+            .unwrap();
         let scene = load(&dir.join("positions.npy"), &InputOptions::default()).unwrap();
         assert_eq!((scene.frames, scene.nodes, scene.narrowing_error), (2, 3, 0.0));
         assert_eq!(scene.positions, pos);
@@ -440,7 +496,10 @@ mod tests {
         std::fs::write(&path, npy("<f4", &[1, 3, 3], &f32_bytes(&[0.0; 9]))).unwrap();
         let faces: Vec<u8> = [0i32, 1, 3].iter().flat_map(|x| x.to_le_bytes()).collect();
         std::fs::write(dir.join("faces.npy"), npy("<i4", &[1, 3], &faces)).unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["faces.npy", "face 0 refers to node 3"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["faces.npy", "face 0 refers to node 3"],
+        );
     }
 
     #[test]
@@ -449,7 +508,10 @@ mod tests {
         let path = dir.join("p.npy");
         std::fs::write(&path, npy("<f4", &[1, 3, 3], &f32_bytes(&[0.0; 9]))).unwrap();
         std::fs::write(dir.join("colors.npy"), npy("|u1", &[2, 3], &[0; 6])).unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["colors.npy", "has 2 colours", "3 nodes"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["colors.npy", "has 2 colours", "3 nodes"],
+        );
     }
 
     #[test]
@@ -457,7 +519,10 @@ mod tests {
         let dir = temp_dir("npy-types");
         let path = dir.join("p.npy");
         std::fs::write(&path, npy("<i4", &[1, 1, 3], &[0; 12])).unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["p.npy", "dtype <i4", "float32 or float64"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["p.npy", "dtype <i4", "float32 or float64"],
+        );
         std::fs::write(&path, npy("<f4", &[2, 3], &[0; 24])).unwrap();
         assert_err(load(&path, &InputOptions::default()), &["p.npy", "shape [2, 3]"]);
         let mut fortran = npy("<f4", &[1, 1, 3], &[0; 12]);
@@ -474,9 +539,15 @@ mod tests {
         let dir = temp_dir("npy-huge");
         let path = dir.join("p.npy");
         std::fs::write(&path, npy("<f4", &[1 << 40, 1 << 40, 3], &[0; 12])).unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["p.npy", "truncated", "more than 2^64"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["p.npy", "truncated", "more than 2^64"],
+        );
         std::fs::write(&path, npy("<f4", &[1000, 1000, 3], &[0; 12])).unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["p.npy", "truncated", "12000000 bytes"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["p.npy", "truncated", "12000000 bytes"],
+        );
     }
 
     #[test]
@@ -522,7 +593,8 @@ mod tests {
 
     #[test]
     fn real_dataset_loads_with_mesh() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets/fem_bunny/positions.npy");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../shared/datasets/fem_bunny/positions.npy");
         if !path.exists() {
             eprintln!("skipped: {} not found", path.display());
             return;

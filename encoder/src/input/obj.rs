@@ -14,29 +14,38 @@ pub(super) fn read(path: &Path) -> Result<Frame> {
     let bytes = super::read_all(path)?;
     // Only comments and names may be non-ASCII, and crb reads neither.
     let text = String::from_utf8_lossy(&bytes);
-    let mut frame = Frame { positions: Vec::new(), faces: None, colors: None, narrowing_error: 0.0 };
+    let mut frame =
+        Frame { positions: Vec::new(), faces: None, colors: None, narrowing_error: 0.0 };
     let mut colors = Vec::new();
     let mut faces = Vec::new();
     let mut corners = Vec::new();
     let mut values = Vec::with_capacity(7);
     for (n, line) in text.lines().enumerate() {
-        let malformed = |message: String| InputError::new(path, InputErrorKind::Malformed(format!("line {}: {message}", n + 1)));
+        let malformed = |message: String| {
+            InputError::new(path, InputErrorKind::Malformed(format!("line {}: {message}", n + 1)))
+        };
         let mut tokens = line.split_ascii_whitespace();
         match tokens.next() {
             Some("v") => {
                 values.clear();
                 for t in tokens {
-                    values.push(t.parse::<f64>().map_err(|_| malformed(format!("bad number {t:?}")))?);
+                    values.push(
+                        t.parse::<f64>().map_err(|_| malformed(format!("bad number {t:?}")))?,
+                    );
                 }
                 // x y z, x y z w (w ignored) or x y z r g b.
                 if !matches!(values.len(), 3 | 4 | 6) {
-                    return Err(malformed(format!("a vertex needs 3, 4 or 6 numbers, found {}", values.len())));
+                    return Err(malformed(format!(
+                        "a vertex needs 3, 4 or 6 numbers, found {}",
+                        values.len()
+                    )));
                 }
                 for &v in &values[..3] {
                     frame.positions.push(narrow(v, &mut frame.narrowing_error));
                 }
                 if values.len() == 6 {
-                    colors.push([3, 4, 5].map(|i| (values[i].clamp(0.0, 1.0) * 255.0).round() as u8));
+                    colors
+                        .push([3, 4, 5].map(|i| (values[i].clamp(0.0, 1.0) * 255.0).round() as u8));
                 }
             }
             Some("f") => {
@@ -44,11 +53,16 @@ pub(super) fn read(path: &Path) -> Result<Frame> {
                 let vertices = frame.positions.len() / 3;
                 for t in tokens {
                     let v = t.split('/').next().unwrap_or(t);
-                    let i: i64 = v.parse().map_err(|_| malformed(format!("bad face corner {t:?}")))?;
+                    let i: i64 =
+                        v.parse().map_err(|_| malformed(format!("bad face corner {t:?}")))?;
                     // 1-based; negative counts back from the last vertex read so far.
                     let index = if i > 0 { i - 1 } else { vertices as i64 + i };
                     let index = u32::try_from(index).ok().filter(|_| i != 0);
-                    corners.push(index.ok_or_else(|| malformed(format!("face corner {t:?} is not a vertex")))?);
+                    corners.push(
+                        index.ok_or_else(|| {
+                            malformed(format!("face corner {t:?} is not a vertex"))
+                        })?,
+                    );
                 }
                 fan(&corners, &mut faces);
             }
@@ -111,7 +125,10 @@ mod tests {
         std::fs::write(&path, "v 0 0 0\nv 1 0\n").unwrap();
         assert_err(load(&path, &InputOptions::default()), &["bad.obj", "line 2", "3, 4 or 6"]);
         std::fs::write(&path, "v 0 0 0\nf 1 0 1\n").unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["bad.obj", "line 2", "\"0\" is not a vertex"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["bad.obj", "line 2", "\"0\" is not a vertex"],
+        );
         std::fs::write(&path, "v 0 0 0\nf 1 -2 1\n").unwrap();
         assert_err(load(&path, &InputOptions::default()), &["bad.obj", "\"-2\" is not a vertex"]);
         std::fs::write(&path, "v 0 0 0\nv 0 0 1\nv 0 1 0\nf 1 2 4\n").unwrap();

@@ -76,7 +76,8 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
     while left > 0 {
         let chunk = &mut buf[..left.min(CHUNK_BYTES)];
         reader.read_exact(chunk).map_err(|e| fail(e.into()))?;
-        positions.extend(chunk.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+        positions
+            .extend(chunk.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
         left -= chunk.len();
     }
     (scene.frames, scene.nodes) = (samples as usize, points as usize);
@@ -128,7 +129,10 @@ mod tests {
         let dir = temp_dir("pc2-truncated");
         let path = dir.join("a.pc2");
         std::fs::write(&path, pc2(i32::MAX as usize, i32::MAX as usize, &[0.0; 3])).unwrap();
-        assert_err(load(&path, &InputOptions::default()), &["a.pc2", "truncated", "2147483647 samples"]);
+        assert_err(
+            load(&path, &InputOptions::default()),
+            &["a.pc2", "truncated", "2147483647 samples"],
+        );
         let full = pc2(2, 2, &[1.0; 12]);
         for len in 0..full.len() {
             std::fs::write(&path, &full[..len]).unwrap();
@@ -156,7 +160,8 @@ mod tests {
         assert_err(load(&path, &InputOptions::default()), &["a.pc2", "negative count"]);
         std::fs::write(&path, pc2(0, 4, &[])).unwrap();
         assert_err(load(&path, &InputOptions::default()), &["a.pc2", "no nodes"]);
-        std::fs::write(&path, pc2(3, 1, &[0.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])).unwrap();
+        std::fs::write(&path, pc2(3, 1, &[0.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            .unwrap();
         assert_err(load(&path, &InputOptions::default()), &["a.pc2", "frame 0, node 0", "NaN"]);
     }
 }

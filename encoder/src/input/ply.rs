@@ -140,14 +140,17 @@ impl Body<'_> {
 pub(super) fn read(path: &Path) -> Result<Frame> {
     let bytes = super::read_all(path)?;
     let malformed = |m: String| InputError::new(path, InputErrorKind::Malformed(m));
-    let (elements, binary, body_start) = parse_header(&bytes).map_err(|e| InputError::new(path, e))?;
+    let (elements, binary, body_start) =
+        parse_header(&bytes).map_err(|e| InputError::new(path, e))?;
     let mut body = if binary {
         Body::Binary { bytes: &bytes[body_start..], at: 0 }
     } else {
-        let text = std::str::from_utf8(&bytes[body_start..]).map_err(|_| malformed("ascii body is not text".into()))?;
+        let text = std::str::from_utf8(&bytes[body_start..])
+            .map_err(|_| malformed("ascii body is not text".into()))?;
         Body::Ascii(text.split_ascii_whitespace())
     };
-    let mut frame = Frame { positions: Vec::new(), faces: None, colors: None, narrowing_error: 0.0 };
+    let mut frame =
+        Frame { positions: Vec::new(), faces: None, colors: None, narrowing_error: 0.0 };
     for element in &elements {
         let min_bytes: u64 = element.properties.iter().map(|p| p.min_bytes(binary)).sum();
         let available = body.remaining();
@@ -175,9 +178,17 @@ pub(super) fn read(path: &Path) -> Result<Frame> {
 }
 
 /// Reads the `vertex` element: positions, and colours when red, green and blue are all there.
-fn read_vertices(element: &Element, count: usize, body: &mut Body, frame: &mut Frame) -> std::result::Result<(), InputErrorKind> {
+fn read_vertices(
+    element: &Element,
+    count: usize,
+    body: &mut Body,
+    frame: &mut Frame,
+) -> std::result::Result<(), InputErrorKind> {
     let find = |name: &str| {
-        element.properties.iter().position(|p| matches!(p, Property::Scalar { name: n, .. } if n == name))
+        element
+            .properties
+            .iter()
+            .position(|p| matches!(p, Property::Scalar { name: n, .. } if n == name))
     };
     let (Some(x), Some(y), Some(z)) = (find("x"), find("y"), find("z")) else {
         return Err(InputErrorKind::Malformed("vertex element has no x, y, z properties".into()));
@@ -216,7 +227,12 @@ fn to_u8(v: f64, property: &Property) -> u8 {
 }
 
 /// Reads the `face` element's index lists as triangles (none when it has no index list).
-fn read_faces(element: &Element, count: usize, body: &mut Body, frame: &mut Frame) -> std::result::Result<(), InputErrorKind> {
+fn read_faces(
+    element: &Element,
+    count: usize,
+    body: &mut Body,
+    frame: &mut Frame,
+) -> std::result::Result<(), InputErrorKind> {
     let Some(list) = element.properties.iter().position(|p| {
         matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index")
     }) else {
@@ -228,8 +244,13 @@ fn read_faces(element: &Element, count: usize, body: &mut Body, frame: &mut Fram
         corners.clear();
         read_item(element, i, body, |p, v| {
             if p == list {
-                let index = (v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v)).then_some(v as u32);
-                corners.push(index.ok_or_else(|| InputErrorKind::Malformed(format!("face {i} has index {v}, which is not a node index")))?);
+                let index = (v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v))
+                    .then_some(v as u32);
+                corners.push(index.ok_or_else(|| {
+                    InputErrorKind::Malformed(format!(
+                        "face {i} has index {v}, which is not a node index"
+                    ))
+                })?);
             }
             Ok(())
         })?;
@@ -248,8 +269,12 @@ fn read_item(
     mut value: impl FnMut(usize, f64) -> std::result::Result<(), InputErrorKind>,
 ) -> std::result::Result<(), InputErrorKind> {
     let at = |e: BodyError| match e {
-        BodyError::End => InputErrorKind::Truncated(format!("file ends inside {} {i}", element.name)),
-        BodyError::BadNumber(t) => InputErrorKind::Malformed(format!("{} {i}: bad number {t:?}", element.name)),
+        BodyError::End => {
+            InputErrorKind::Truncated(format!("file ends inside {} {i}", element.name))
+        }
+        BodyError::BadNumber(t) => {
+            InputErrorKind::Malformed(format!("{} {i}: bad number {t:?}", element.name))
+        }
     };
     for (p, property) in element.properties.iter().enumerate() {
         match *property {
@@ -257,7 +282,10 @@ fn read_item(
             Property::List { count, item, .. } => {
                 let n = body.next(count).map_err(at)?;
                 if n.fract() != 0.0 || n < 0.0 {
-                    return Err(InputErrorKind::Malformed(format!("{} {i}: bad list length {n}", element.name)));
+                    return Err(InputErrorKind::Malformed(format!(
+                        "{} {i}: bad list length {n}",
+                        element.name
+                    )));
                 }
                 // Each entry is read before the next, so a huge length fails at the file's end.
                 for _ in 0..n as u64 {
@@ -290,7 +318,9 @@ fn parse_header(bytes: &[u8]) -> std::result::Result<(Vec<Element>, bool, usize)
             }
             continue;
         }
-        let bad_line = || InputErrorKind::Malformed(format!("header line {line_number}: {:?}", line.trim_end()));
+        let bad_line = || {
+            InputErrorKind::Malformed(format!("header line {line_number}: {:?}", line.trim_end()))
+        };
         match words[..] {
             ["end_header"] => break,
             ["comment" | "obj_info", ..] | [] => {}
@@ -309,7 +339,8 @@ fn parse_header(bytes: &[u8]) -> std::result::Result<(Vec<Element>, bool, usize)
                 let element = elements.last_mut().ok_or_else(bad_line)?;
                 let property = match words[1..] {
                     ["list", count, item, name] => {
-                        let (Some(count), Some(item)) = (Scalar::parse(count), Scalar::parse(item)) else {
+                        let (Some(count), Some(item)) = (Scalar::parse(count), Scalar::parse(item))
+                        else {
                             return Err(bad_line());
                         };
                         // A float length is not a length.
@@ -318,7 +349,10 @@ fn parse_header(bytes: &[u8]) -> std::result::Result<(Vec<Element>, bool, usize)
                         }
                         Property::List { name: name.to_string(), count, item }
                     }
-                    [ty, name] => Property::Scalar { name: name.to_string(), ty: Scalar::parse(ty).ok_or_else(bad_line)? },
+                    [ty, name] => Property::Scalar {
+                        name: name.to_string(),
+                        ty: Scalar::parse(ty).ok_or_else(bad_line)?,
+                    },
                     _ => return Err(bad_line()),
                 };
                 if element.properties.iter().any(|p| p.name() == property.name()) {
@@ -380,7 +414,10 @@ mod tests {
         let frame = read(&path).unwrap();
         assert_eq!(&frame.positions[9..12], &[3.0, 0.1, -2.0]);
         assert_eq!(frame.narrowing_error, (0.1 - f64::from(0.1f32)).abs());
-        assert_eq!(frame.colors.as_deref(), Some(&[[0, 0, 255], [1, 10, 255], [2, 20, 255], [3, 30, 255]][..]));
+        assert_eq!(
+            frame.colors.as_deref(),
+            Some(&[[0, 0, 255], [1, 10, 255], [2, 20, 255], [3, 30, 255]][..])
+        );
         assert_eq!(frame.faces, Some(vec![[0, 1, 2], [0, 2, 3], [3, 2, 1]]));
     }
 
@@ -418,7 +455,10 @@ mod tests {
         let head = "ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\n\
                     property float x\nproperty float y\nproperty float z\nend_header\n";
         std::fs::write(&path, [head.as_bytes(), &[0; 12]].concat()).unwrap();
-        assert_err(read(&path), &["f.ply", "truncated", "element vertex declares 18446744073709551615 items"]);
+        assert_err(
+            read(&path),
+            &["f.ply", "truncated", "element vertex declares 18446744073709551615 items"],
+        );
     }
 
     #[test]
