@@ -1,1 +1,321 @@
-fn main() {}
+//! `crb`: the command line. Thin: argument parsing, progress and printing; the work is in the
+//! library. Exit codes: 0 success, 1 a check failed, 2 bad usage or bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use clap::{Parser, Subcommand, ValueEnum};
+use crb_decoder::CrbFile;
+use crb_encoder::input::{self, InputOptions};
+use crb_encoder::{encode, output, procedural, verify, EncodeOptions, EncodeReport, Profile, Scene};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Parser)]
+#[command(name = "crb", version, about = "Compress time-varying 3D data (meshes, particles) with a hard error bound")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ProfileArg {
+    /// Quantised, predicted and deflated (the product).
+    Default,
+    /// What Ma et al. 2014 store: raw floats, for comparison.
+    Paper,
+}
+
+#[derive(clap::Args)]
+struct EncodeArgs {
+    /// Maximum distance of any decoded node from the input at any frame, in scene units.
+    #[arg(long, conflicts_with = "eps_rel", required_unless_present = "eps_rel")]
+    eps: Option<f64>,
+    /// Error bound as a fraction of the bounding-box diagonal (over all frames).
+    #[arg(long)]
+    eps_rel: Option<f64>,
+    /// Encoding profile.
+    #[arg(long, value_enum, default_value = "default")]
+    profile: ProfileArg,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar and no summary line.
+    #[arg(long, short)]
+    quiet: bool,
+    /// KD-tree leaf size k.
+    #[arg(long, default_value_t = crb_encoder::kd_tree::DEFAULT_LEAF_SIZE)]
+    leaf_size: usize,
+    /// Cells per axis of the SRB-combination grid.
+    #[arg(long, default_value_t = crb_encoder::srb_combination::DEFAULT_GRID)]
+    grid: usize,
+    /// Frames per streamed block.
+    #[arg(long, default_value_t = crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES)]
+    block_frames: u32,
+    /// Unit name stored in the file.
+    #[arg(long, default_value = "m")]
+    units: String,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Encode a scene (.npy, .pc2, a directory or glob of .ply/.obj frames) into a .crb file.
+    Encode {
+        /// Input scene.
+        input: PathBuf,
+        /// Output .crb file.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Triangles (.npy int32 [F,3]) to store with the scene.
+        #[arg(long)]
+        faces: Option<PathBuf>,
+        /// Colours (.npy uint8 [nodes,3]) to store with the scene.
+        #[arg(long)]
+        colors: Option<PathBuf>,
+        /// Mesh (.obj) giving faces and colours to a .pc2 cache.
+        #[arg(long)]
+        topology: Option<PathBuf>,
+        /// Playback rate, frames per second.
+        #[arg(long)]
+        frame_rate: Option<f32>,
+        #[command(flatten)]
+        args: EncodeArgs,
+    },
+    /// Decode a .crb file to .npy, .pc2 or a directory of .ply frames.
+    Decode {
+        /// Input .crb file.
+        input: PathBuf,
+        /// Output path; its extension picks the format (a directory gets .ply frames).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Print a .crb file's header, counts and bytes per section.
+    Inspect {
+        /// Input .crb file.
+        input: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Measure a .crb file against the original scene; exit code 1 if the error passes ε.
+    Verify {
+        /// The .crb file.
+        input: PathBuf,
+        /// The original scene it was encoded from.
+        original: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Generate the procedural demo scene (rigid boxes, a waving sheet, particles), encode it,
+    /// and print the summary and `inspect`.
+    Demo {
+        /// Output .crb file.
+        #[arg(short, long, default_value = "demo.crb")]
+        output: PathBuf,
+        /// Also write the uncompressed scene here (.npy).
+        #[arg(long)]
+        scene_output: Option<PathBuf>,
+        #[command(flatten)]
+        args: EncodeArgs,
+    },
+}
+
+/// An error with the exit code it should produce.
+struct Failure {
+    code: u8,
+    error: anyhow::Error,
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Failure {
+        Failure { code: 2, error: e.into() }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure { code, error }) => {
+            let chain: Vec<String> = error.chain().map(|e| e.to_string()).collect();
+            eprintln!("crb: error: {}", chain.join(": "));
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Encode { input, output, faces, colors, topology, frame_rate, args } => {
+            let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate })?;
+            run_encode(&scene, &output, &args)
+        }
+        Command::Decode { input, output } => run_decode(&input, &output),
+        Command::Inspect { input, json } => run_inspect(&input, json),
+        Command::Verify { input, original, json } => run_verify(&input, &original, json),
+        Command::Demo { output, scene_output, args } => {
+            let scene = procedural::demo_scene();
+            if let Some(path) = scene_output {
+                write_scene(&scene, &path)?;
+            }
+            run_encode(&scene, &output, &args)?;
+            run_inspect(&output, false)
+        }
+    }
+}
+
+fn read_crb(path: &Path) -> Result<CrbFile, Failure> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(CrbFile::parse(&bytes).with_context(|| format!("{}", path.display()))?)
+}
+
+fn write_scene(scene: &Scene, path: &Path) -> Result<(), Failure> {
+    let mut sink = output::create_sink(path, scene.frames, scene.nodes, scene.faces.as_deref(), scene.colors.as_deref())?;
+    for f in 0..scene.frames {
+        sink.write_frame(scene.frame(f)).with_context(|| format!("{}", path.display()))?;
+    }
+    sink.finish().with_context(|| format!("{}", path.display()))?;
+    Ok(())
+}
+
+fn run_encode(scene: &Scene, out_path: &Path, args: &EncodeArgs) -> Result<(), Failure> {
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build_global().context("cannot start the worker threads")?;
+    }
+    let eps = match (args.eps, args.eps_rel) {
+        (Some(e), _) => e,
+        (None, Some(r)) => r * scene.diagonal(),
+        (None, None) => unreachable!("clap requires one of --eps and --eps-rel"),
+    };
+    let bar = (!args.quiet).then(|| {
+        let bar = ProgressBar::new(crb_encoder::pipeline::STAGES.len() as u64);
+        bar.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}").expect("valid template"));
+        bar.enable_steady_tick(std::time::Duration::from_millis(100));
+        bar
+    });
+    let on_stage = bar.clone().map(|bar| {
+        Arc::new(move |stage: &str| {
+            if !bar.message().is_empty() {
+                bar.inc(1);
+            }
+            bar.set_message(stage.replace('_', " "));
+        }) as crb_encoder::pipeline::StageCallback
+    });
+    let opts = EncodeOptions {
+        eps,
+        profile: match args.profile {
+            ProfileArg::Default => Profile::Default,
+            ProfileArg::Paper => Profile::Paper,
+        },
+        leaf_size: args.leaf_size,
+        grid: args.grid,
+        block_frames: args.block_frames,
+        units: args.units.clone(),
+        on_stage,
+    };
+    let start = Instant::now();
+    let result = encode(scene, &opts);
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let encoded = result?;
+    std::fs::write(out_path, &encoded.bytes).with_context(|| format!("cannot write {}", out_path.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&encoded.report)?);
+    } else if !args.quiet {
+        print_summary(&encoded.report, eps, start.elapsed().as_secs_f64());
+    }
+    Ok(())
+}
+
+fn print_summary(r: &EncodeReport, eps: f64, seconds: f64) {
+    println!(
+        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s",
+        r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, eps, seconds
+    );
+}
+
+fn run_decode(input: &Path, out_path: &Path) -> Result<(), Failure> {
+    let file = read_crb(input)?;
+    let h = file.header();
+    let mut sink = output::create_sink(out_path, h.frames as usize, h.nodes as usize, file.faces(), file.colors())?;
+    let mut buf = vec![0f32; h.nodes as usize * 3];
+    for f in 0..h.frames {
+        file.frame_into(f, &mut buf)?;
+        sink.write_frame(&buf).with_context(|| format!("{}", out_path.display()))?;
+    }
+    sink.finish().with_context(|| format!("{}", out_path.display()))?;
+    Ok(())
+}
+
+fn run_inspect(input: &Path, json: bool) -> Result<(), Failure> {
+    let file = read_crb(input)?;
+    let h = file.header();
+    let bytes = std::fs::metadata(input)?.len();
+    let t = file.tables();
+    let stored: u64 = t.uns.iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
+    let cf = h.raw_bytes() as f64 / bytes as f64;
+    let max_live = (0..h.frames).map(|f| file.live_crb_count(f)).max().unwrap_or(0);
+    if json {
+        let sections: serde_json::Map<String, serde_json::Value> = file.section_sizes().iter().map(|(n, b)| (n.clone(), (*b).into())).collect();
+        let v = serde_json::json!({
+            "version": format!("{}.{}", crb_decoder::format::VERSION_MAJOR, h.version_minor),
+            "profile": h.profile.name(),
+            "nodes": h.nodes, "frames": h.frames, "eps": h.eps, "units": h.units, "frame_rate": h.frame_rate,
+            "bbox_min": h.bbox_min, "bbox_max": h.bbox_max,
+            "bytes": bytes, "raw_bytes": h.raw_bytes(), "compression_factor": cf,
+            "rbs": h.rb_count, "crbs": h.crb_count, "uns": h.un_count, "max_live_crbs": max_live,
+            "un_stored_node_frames": stored, "faces": file.faces().map_or(0, |f| f.len()), "has_colors": h.has_colors(),
+            "block_frames": h.block_frames, "sections": sections,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("{}: crb {}.{}, profile {}", input.display(), crb_decoder::format::VERSION_MAJOR, h.version_minor, h.profile.name());
+    println!("  {} nodes × {} frames at {} fps, ε = {} {}", h.nodes, h.frames, h.frame_rate, h.eps, h.units);
+    println!("  bounding box {:?} .. {:?}", h.bbox_min, h.bbox_max);
+    println!("  {} RBs, {} CRBs (at most {max_live} live), {} UNs ({stored} stored node-frames)", h.rb_count, h.crb_count, h.un_count);
+    println!("  {} faces, colours: {}", file.faces().map_or(0, |f| f.len()), if h.has_colors() { "yes" } else { "no" });
+    println!("  {bytes} bytes, raw float32 {} bytes, compression {cf:.1}:1", h.raw_bytes());
+    for (name, b) in file.section_sizes() {
+        println!("    {name}  {b:>12} bytes  {:5.1} %", *b as f64 * 100.0 / bytes as f64);
+    }
+    Ok(())
+}
+
+fn run_verify(input: &Path, original: &Path, json: bool) -> Result<(), Failure> {
+    let file = read_crb(input)?;
+    let scene = input::load(original, &InputOptions::default())?;
+    let stats = verify::measure(&file, &scene)?;
+    let eps = file.header().eps;
+    let ok = stats.max_error <= eps;
+    if json {
+        let v = serde_json::json!({
+            "max_error": stats.max_error, "mean_error": stats.mean_error, "rms_error": stats.rms_error,
+            "eps": eps, "within_bound": ok, "worst_frame": stats.worst.0, "worst_node": stats.worst.1,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "max error {:.6}, mean {:.6}, rms {:.6} (ε {eps}): {}",
+            stats.max_error,
+            stats.mean_error,
+            stats.rms_error,
+            if ok { "within the bound" } else { "OVER THE BOUND" }
+        );
+    }
+    if ok {
+        Ok(())
+    } else {
+        Err(Failure {
+            code: 1,
+            error: anyhow::anyhow!("max error {:.6} at frame {}, node {} exceeds ε = {eps}", stats.max_error, stats.worst.0, stats.worst.1),
+        })
+    }
+}

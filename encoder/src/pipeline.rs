@@ -19,8 +19,11 @@ use crate::{crb_generation, srb_combination, srb_construction, un_compression1, 
 /// second of data, large enough that deflate has material to work with.
 pub const DEFAULT_BLOCK_FRAMES: u32 = 16;
 
+/// Called with the name of each stage as it starts (for progress displays).
+pub type StageCallback = std::sync::Arc<dyn Fn(&str) + Send + Sync>;
+
 /// How to encode.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct EncodeOptions {
     /// Maximum Euclidean error of any decoded node at any frame, scene units.
     pub eps: f64,
@@ -35,7 +38,7 @@ pub struct EncodeOptions {
     /// Name of the scene unit written to the header.
     pub units: String,
     /// Called with the name of each stage as it starts.
-    pub on_stage: Option<fn(&str)>,
+    pub on_stage: Option<StageCallback>,
 }
 
 impl Default for EncodeOptions {
@@ -139,11 +142,11 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
     let mut lap = |times: &mut Vec<(&'static str, f64)>, next: Option<&str>| {
         times.push((STAGES[times.len()], clock.elapsed().as_secs_f64()));
         clock = Instant::now();
-        if let (Some(cb), Some(n)) = (opts.on_stage, next) {
+        if let (Some(cb), Some(n)) = (&opts.on_stage, next) {
             cb(n);
         }
     };
-    if let Some(cb) = opts.on_stage {
+    if let Some(cb) = &opts.on_stage {
         cb(STAGES[0]);
     }
     let ctx = Context::new(scene, opts.eps, opts.profile)?;
