@@ -23,8 +23,8 @@ pub trait FrameSink {
     /// more frames are written than the sink was created for.
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()>;
 
-    /// Flushes everything; fails when fewer frames were written than the sink was created for
-    /// (the file's header already announced them).
+    /// Flushes everything. For `.npy` and `.pc2`, fails when fewer frames were written than the
+    /// sink was created for (the file's header already announced them).
     fn finish(self: Box<Self>) -> io::Result<()>;
 }
 
@@ -44,12 +44,12 @@ pub enum OutputError {
         reason: String,
     },
     /// A file or directory could not be created or written.
-    #[error("{}: cannot write: {source}", path.display())]
+    #[error("{}: cannot write: {error}", path.display())]
     Io {
         /// The file or directory.
         path: PathBuf,
-        /// The underlying error.
-        source: io::Error,
+        /// The underlying error (in the message, so not chained as a `source`).
+        error: io::Error,
     },
 }
 
@@ -75,7 +75,7 @@ pub fn create_sink(
 }
 
 fn io_error(path: &Path) -> impl Fn(io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io { path: path.to_path_buf(), source }
+    move |error| OutputError::Io { path: path.to_path_buf(), error }
 }
 
 /// Prefixes `e` with `path`, for errors from `write_frame`, which has only `io::Error`.

@@ -2,7 +2,7 @@
 //!
 //! Formats, chosen by [`load`] from the path:
 //! - `.npy`: float32 or float64 `[frames, nodes, 3]`, with `faces.npy` and `colors.npy` picked up
-//!   from the same directory ([`npy`](self) reader);
+//!   from the same directory;
 //! - `.pc2`: Blender / 3ds Max point caches, faces and colours from an optional `.obj` topology;
 //! - a directory or a glob pattern of per-frame `.ply` or `.obj` files, in natural order
 //!   (`frame2` before `frame10`), faces and colours taken from the first frame.
@@ -33,10 +33,10 @@ pub const DEFAULT_FRAME_RATE: f32 = 30.0;
 #[derive(Clone, Debug, Default)]
 pub struct InputOptions {
     /// An int32 or int64 `[F, 3]` `.npy` of triangles, replacing any faces the input has (for
-    /// `.npy` input, `faces.npy` beside it is used when this is `None`).
+    /// `.npy` input, `faces.npy` beside it is used when this and `topology` are `None`).
     pub faces: Option<PathBuf>,
     /// A uint8 `[nodes, 3]` `.npy` of RGB colours, replacing any colours the input has (for
-    /// `.npy` input, `colors.npy` beside it is used when this is `None`).
+    /// `.npy` input, `colors.npy` beside it is used when this and `topology` are `None`).
     pub colors: Option<PathBuf>,
     /// An `.obj` whose faces (and `v x y z r g b` colours) are given to the scene; its vertex
     /// count must equal the node count. Meant for `.pc2` caches, which hold positions only.
@@ -48,11 +48,13 @@ pub struct InputOptions {
 }
 
 /// An error from [`load`]: which file, and what is wrong with it. Match on [`InputError::kind`].
+///
+/// The message is complete on its own (it includes any I/O error's text), so no `source` is
+/// chained that would repeat it.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {kind}", path.display())]
 pub struct InputError {
     path: PathBuf,
-    #[source]
     kind: InputErrorKind,
 }
 
@@ -78,7 +80,7 @@ impl InputError {
 pub enum InputErrorKind {
     /// The file could not be opened or read.
     #[error("cannot read: {0}")]
-    Io(#[from] io::Error),
+    Io(io::Error),
     /// The file has no bytes at all.
     #[error("empty file")]
     Empty,
@@ -147,6 +149,12 @@ pub enum InputErrorKind {
     UnknownFormat,
 }
 
+impl From<io::Error> for InputErrorKind {
+    fn from(e: io::Error) -> InputErrorKind {
+        InputErrorKind::Io(e)
+    }
+}
+
 /// Short for the result every reader returns.
 type Result<T> = std::result::Result<T, InputError>;
 
@@ -181,8 +189,11 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
         match extension(path).as_deref() {
             Some("npy") => {
                 npy::read_positions(path, &mut scene)?;
-                companion_faces = Some(path.with_file_name("faces.npy"));
-                companion_colors = Some(path.with_file_name("colors.npy"));
+                // An explicit topology wins over files that merely lie beside the input.
+                if opts.topology.is_none() {
+                    companion_faces = Some(path.with_file_name("faces.npy"));
+                    companion_colors = Some(path.with_file_name("colors.npy"));
+                }
             }
             Some("pc2") => pc2::read(path, &mut scene)?,
             Some("ply" | "obj") => load_frames(&[path.to_path_buf()], &mut scene)?,
@@ -248,8 +259,11 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
         let nodes = frame.positions.len() / 3;
         if f == 0 {
             scene.nodes = nodes;
-            // The file count is known, so this reserves no more than the frames will fill.
-            scene.positions.reserve_exact(files.len() * nodes * 3);
+            // Sized from the files at hand, not a header; if it cannot be had, the frames
+            // still arrive one by one.
+            if let Some(n) = files.len().checked_mul(nodes * 3) {
+                let _ = scene.positions.try_reserve_exact(n);
+            }
             scene.faces = frame.faces;
             scene.colors = frame.colors;
         } else if nodes != scene.nodes {

@@ -480,6 +480,18 @@ mod tests {
     }
 
     #[test]
+    fn explicit_topology_wins_over_companion_faces() {
+        let dir = temp_dir("npy-topology");
+        let path = dir.join("p.npy");
+        std::fs::write(&path, npy("<f4", &[1, 3, 3], &f32_bytes(&[0.0; 9]))).unwrap();
+        let faces: Vec<u8> = [0i32, 1, 2].iter().flat_map(|x| x.to_le_bytes()).collect();
+        std::fs::write(dir.join("faces.npy"), npy("<i4", &[1, 3], &faces)).unwrap();
+        std::fs::write(dir.join("mesh.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 3 2 1\n").unwrap();
+        let opts = InputOptions { topology: Some(dir.join("mesh.obj")), ..Default::default() };
+        assert_eq!(load(&path, &opts).unwrap().faces, Some(vec![[2, 1, 0]]));
+    }
+
+    #[test]
     fn negative_face_index_is_rejected() {
         let dir = temp_dir("npy-neg-face");
         let path = dir.join("p.npy");
