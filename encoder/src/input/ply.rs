@@ -333,6 +333,10 @@ fn parse_header(bytes: &[u8]) -> std::result::Result<(Vec<Element>, bool, usize)
             }
             ["element", name, count] => {
                 let count = count.parse().map_err(|_| bad_line())?;
+                // A second `vertex` element would add nodes, or frames would disagree on them.
+                if elements.iter().any(|e| e.name == *name) {
+                    return Err(bad_line());
+                }
                 elements.push(Element { name: name.to_string(), count, properties: Vec::new() });
             }
             ["property", ..] => {
