@@ -31,3 +31,75 @@ fn three_rigid_boxes_moving_apart_give_exactly_three_rigid_bodies() {
         assert!(out.report.errors.max_error <= 0.002);
     }
 }
+
+/// Two boxes that move as one until frame `k`, then apart.
+fn pair_splitting_at(k: usize, frames: usize) -> crate::Scene {
+    let pose = move |side: f32| {
+        Box::new(move |f: usize| {
+            let t = f as f32 / 30.0;
+            let apart = if f < k { 0.0 } else { (f - k + 1) as f32 * 0.05 };
+            let r = Quat::from_rotation_y(0.5 * t);
+            (r, r * Vec3::new(side * (0.6 + apart), 0.0, 0.0) + Vec3::new(0.0, 0.2 * t, 0.0))
+        }) as Box<dyn Fn(usize) -> (Quat, Vec3)>
+    };
+    let parts = [RigidPart { points: box_points(Vec3::splat(0.25), 6), pose: pose(-1.0) }, RigidPart { points: box_points(Vec3::splat(0.25), 6), pose: pose(1.0) }];
+    rigid_scene(&parts, frames)
+}
+
+#[test]
+fn rigid_scene_that_splits_at_frame_k_gives_a_crb_tree_split_at_k() {
+    let k = 17;
+    let scene = pair_splitting_at(k, 40);
+    let out = encode(&scene, &EncodeOptions { eps: 0.002, ..Default::default() }).unwrap();
+    let file = crb_decoder::CrbFile::parse(&out.bytes).unwrap();
+    let crbs = &file.tables().crbs;
+    assert_eq!(crbs[0].parent, None);
+    assert_eq!(crbs[0].te, k as u32 - 1, "{crbs:?}");
+    let children: Vec<_> = crbs.iter().filter(|c| c.parent == Some(0)).collect();
+    assert_eq!(children.len(), 2, "{crbs:?}");
+    assert!(children.iter().all(|c| c.ts == k as u32 && c.te == 39));
+    assert_eq!(crbs.len(), 3);
+}
+
+#[test]
+fn node_that_follows_its_crb_until_frame_k_then_drifts_is_stored_from_k() {
+    let k = 23;
+    let box_scene = rigid_scene(&[RigidPart { points: box_points(Vec3::splat(0.3), 6), pose: Box::new(|f| (Quat::from_rotation_z(0.02 * f as f32), Vec3::new(0.01 * f as f32, 0.0, 0.0))) }], 50);
+    // One more node, riding on the box (at its corner + 0.1) until k, then drifting away.
+    let mut positions = Vec::new();
+    for f in 0..50 {
+        positions.extend_from_slice(box_scene.frame(f));
+        let r = Quat::from_rotation_z(0.02 * f as f32);
+        let mut p = r * Vec3::new(0.4, 0.3, 0.3) + Vec3::new(0.01 * f as f32, 0.0, 0.0);
+        if f >= k {
+            p += Vec3::new(0.0, 0.0, 0.03 * (f - k + 1) as f32);
+        }
+        positions.extend_from_slice(&p.to_array());
+    }
+    let scene = crate::Scene { frames: 50, nodes: box_scene.nodes + 1, positions, frame_rate: 30.0, ..Default::default() };
+    let out = encode(&scene, &EncodeOptions { eps: 0.002, ..Default::default() }).unwrap();
+    let file = crb_decoder::CrbFile::parse(&out.bytes).unwrap();
+    let uns = &file.tables().uns;
+    assert_eq!(uns.len(), 1, "{uns:?}");
+    assert_eq!(uns[0].node, box_scene.nodes as u32);
+    assert_eq!(uns[0].rigid_end, k as u32);
+}
+
+#[test]
+fn free_particles_are_stored_within_the_bound_in_both_profiles() {
+    let mut rng = crate::procedural::Rng::new(3);
+    let (frames, nodes) = (30, 200);
+    let mut positions = Vec::new();
+    let seeds: Vec<[f32; 3]> = (0..nodes).map(|_| [rng.next_f32(), rng.next_f32(), rng.next_f32()]).collect();
+    for f in 0..frames {
+        for s in &seeds {
+            positions.extend_from_slice(&[s[0] + rng.next_f32() * 0.1 * f as f32, s[1] - 0.01 * (f * f) as f32, s[2]]);
+        }
+    }
+    let scene = crate::Scene { frames, nodes, positions, frame_rate: 30.0, ..Default::default() };
+    for profile in [Profile::Default, Profile::Paper] {
+        let out = encode(&scene, &EncodeOptions { eps: 0.01, profile, ..Default::default() }).unwrap();
+        assert!(out.report.errors.max_error <= 0.01, "{profile:?}");
+        assert!(out.report.uns > 0);
+    }
+}
