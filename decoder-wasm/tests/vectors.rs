@@ -1,0 +1,196 @@
+//! The format test vectors decode to their expected positions, and every way of damaging them
+//! (truncation, bit flips, trailing bytes, hostile counts) gives an error, never a panic.
+
+use std::path::{Path, PathBuf};
+
+use crb_decoder::{CrbFile, ErrorKind, Limits, StreamDecoder};
+
+fn vectors() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors")
+}
+
+/// The `name: crc` lines of `checksums.txt`.
+fn checksums() -> Vec<(String, u32)> {
+    std::fs::read_to_string(vectors().join("checksums.txt"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let (name, crc) = l.split_once(": ").unwrap();
+            (name.to_string(), u32::from_str_radix(crc, 16).unwrap())
+        })
+        .collect()
+}
+
+/// Float32 payload of a C-order `.npy` (the expected outputs are written by crb itself).
+fn npy_f32(path: &Path) -> Vec<f32> {
+    let b = std::fs::read(path).unwrap();
+    let header_len = u16::from_le_bytes([b[8], b[9]]) as usize;
+    b[10 + header_len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+fn decode_all(file: &CrbFile) -> Vec<f32> {
+    let h = file.header();
+    let mut out = vec![0f32; h.frames as usize * h.nodes as usize * 3];
+    for (f, frame) in out.chunks_mut(h.nodes as usize * 3).enumerate() {
+        file.frame_into(f as u32, frame).unwrap();
+    }
+    out
+}
+
+#[test]
+fn vectors_decode_to_their_expected_positions_and_checksums() {
+    let sums = checksums();
+    assert_eq!(sums.len(), 3);
+    for (name, crc) in sums {
+        let bytes = std::fs::read(vectors().join(&name)).unwrap();
+        let file = CrbFile::parse(&bytes).unwrap();
+        let decoded = decode_all(&file);
+        let expected = npy_f32(&vectors().join(name.replace(".crb", ".positions.npy")));
+        assert_eq!(decoded.len(), expected.len(), "{name}");
+        assert!(decoded.iter().zip(&expected).all(|(a, b)| a.to_bits() == b.to_bits()), "{name}: positions differ");
+        let mut h = crc32fast::Hasher::new();
+        decoded.iter().for_each(|v| h.update(&v.to_le_bytes()));
+        assert_eq!(h.finalize(), crc, "{name}");
+        // Random access gives the same frame as sequential decoding.
+        let n = file.header().nodes as usize * 3;
+        let mut frame = vec![0f32; n];
+        let last = file.header().frames - 1;
+        file.frame_into(last, &mut frame).unwrap();
+        assert_eq!(&frame[..], &decoded[last as usize * n..]);
+    }
+}
+
+#[test]
+fn every_prefix_of_a_valid_file_is_an_error() {
+    for (name, _) in checksums() {
+        let bytes = std::fs::read(vectors().join(&name)).unwrap();
+        let step = (bytes.len() / 2000).max(1);
+        for len in (0..bytes.len()).step_by(step) {
+            assert!(CrbFile::parse(&bytes[..len]).is_err(), "{name}: prefix of {len} bytes parsed");
+        }
+    }
+}
+
+#[test]
+fn one_trailing_byte_is_an_error() {
+    let mut bytes = std::fs::read(vectors().join("two_boxes.crb")).unwrap();
+    bytes.push(0);
+    assert!(matches!(CrbFile::parse(&bytes).unwrap_err().kind(), ErrorKind::TrailingBytes(1)));
+}
+
+#[test]
+fn streaming_in_any_chunk_size_gives_the_same_frames() {
+    let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();
+    let whole = decode_all(&CrbFile::parse(&bytes).unwrap());
+    for chunk in [1, 7, 64, 1000, bytes.len()] {
+        let mut s = StreamDecoder::new(Limits::default());
+        let mut frames_seen = 0;
+        for part in bytes.chunks(chunk) {
+            s.push(part).unwrap();
+            if let Some(f) = s.file() {
+                assert!(f.frames_ready() >= frames_seen, "frames never go back");
+                frames_seen = f.frames_ready();
+            }
+        }
+        assert!(s.is_complete());
+        assert_eq!(decode_all(&s.into_file().unwrap()), whole, "chunk {chunk}");
+    }
+}
+
+#[test]
+fn bad_signature_and_future_major_version_are_refused() {
+    let bytes = std::fs::read(vectors().join("two_boxes.crb")).unwrap();
+    let mut b = bytes.clone();
+    b[1] = b'X';
+    assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::BadSignature));
+    let mut b = bytes;
+    b[8] = 2;
+    assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::UnsupportedVersion { major: 2, .. }));
+}
+
+/// Rewrites the CRC of the section starting at `at` so a targeted change passes the checksum.
+fn fix_crc(bytes: &mut [u8], at: usize) {
+    let len = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    let crc = crc32fast::hash(&bytes[at + 4..at + 8 + len]);
+    bytes[at + 8 + len..at + 12 + len].copy_from_slice(&crc.to_le_bytes());
+}
+
+#[test]
+fn header_claiming_huge_counts_is_rejected_without_allocating() {
+    let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();
+    // HEAD starts right after the 12-byte preamble; its body: profile, flags, frames, nodes.
+    for (offset, value) in [(2usize, 1u32 << 24), (6, 1 << 28), (6, u32::MAX), (2, 0)] {
+        let mut b = bytes.clone();
+        b[12 + 8 + offset..12 + 8 + offset + 4].copy_from_slice(&value.to_le_bytes());
+        fix_crc(&mut b, 12);
+        let limits = Limits { max_memory_bytes: 64 << 20 };
+        assert!(CrbFile::parse_with_limits(&b, &limits).is_err(), "count {value} at {offset} accepted");
+    }
+}
+
+#[test]
+fn memory_limit_is_enforced() {
+    let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();
+    let err = CrbFile::parse_with_limits(&bytes, &Limits { max_memory_bytes: 1000 }).unwrap_err();
+    assert!(matches!(err.kind(), ErrorKind::LimitExceeded { .. }), "{err}");
+}
+
+/// Repairs every section's CRC, so that damage reaches the parsers behind the checksum.
+fn fix_all_crcs(b: &mut [u8]) {
+    let mut at = 12;
+    while at + 12 <= b.len() {
+        let len = u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
+        if at + 12 + len > b.len() {
+            break;
+        }
+        fix_crc(b, at);
+        at += 12 + len;
+    }
+}
+
+#[test]
+fn random_bit_flips_never_panic() {
+    let mut seed = 0x1234_5678_u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    for (name, _) in checksums() {
+        let bytes = std::fs::read(vectors().join(&name)).unwrap();
+        for _ in 0..300 {
+            let mut b = bytes.clone();
+            for _ in 0..1 + next() % 4 {
+                let i = (next() % b.len() as u64) as usize;
+                b[i] ^= 1 << (next() % 8);
+            }
+            // Either an error or a file whose every frame decodes: no panic, no hang.
+            if let Ok(file) = CrbFile::parse(&b) {
+                decode_all(&file);
+            }
+            fix_all_crcs(&mut b);
+            if let Ok(file) = CrbFile::parse_with_limits(&b, &Limits { max_memory_bytes: 256 << 20 }) {
+                decode_all(&file);
+            }
+        }
+    }
+}
+
+#[test]
+fn random_bytes_are_an_error() {
+    let mut seed = 99u64;
+    for len in [0usize, 1, 12, 100, 5000] {
+        let bytes: Vec<u8> = (0..len)
+            .map(|_| {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (seed >> 56) as u8
+            })
+            .collect();
+        assert!(CrbFile::parse(&bytes).is_err());
+        let mut with_signature = crb_decoder::format::SIGNATURE.to_vec();
+        with_signature.extend_from_slice(&[1, 0, 0, 0]);
+        with_signature.extend_from_slice(&bytes);
+        assert!(CrbFile::parse(&with_signature).is_err());
+    }
+}
