@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::format::{Predictor, Profile};
 use crate::header::Header;
 use crate::limits::Budget;
+use crate::range_coder::{context_class, BlockModels, RangeDecoder};
 use crate::tables::Tables;
 use crate::transform::{Affine, QuantTransform};
 
@@ -165,22 +166,40 @@ impl FrameData {
         if count != h.block_frames.min(h.frames - first) {
             return Err(Error::malformed(format!("FRAM: block of {count} frames, expected {} (SPEC §11)", h.block_frames.min(h.frames - first))));
         }
+        // Default profile: the rest of the body is one range-coded stream (SPEC §11.1).
+        let mut coded = match h.profile {
+            Profile::Default => {
+                budget.reserve_items(t.crbs.len() as u64 * 56 + t.uns.len() as u64 * 24, 1)?;
+                Some((RangeDecoder::new(&body[r.position()..])?, BlockModels::new(t.crbs.len(), t.uns.len())))
+            }
+            Profile::Paper => None,
+        };
         for f in first..first + count {
             self.advance_live(t, f);
             if f >= 1 {
                 for i in 0..self.live.len() {
                     let c = self.live[i] as usize;
-                    self.read_transform(&mut r, h, t, budget, c, f)?;
+                    self.read_transform(&mut r, coded.as_mut(), h, t, budget, c, f)?;
                 }
             }
             for u in 0..t.uns.len() {
                 if t.uns[u].rigid_end <= f {
-                    self.read_position(&mut r, h, t, budget, u, f)?;
+                    self.read_position(&mut r, coded.as_mut(), h, t, budget, u, f)?;
                 }
             }
             self.frames_ready = f + 1;
         }
-        r.finish()
+        match coded {
+            Some((dec, models)) => {
+                budget.release(t.crbs.len() as u64 * 56 + t.uns.len() as u64 * 24);
+                drop(models);
+                if r.position() + dec.position() > body.len() {
+                    return Err(Error::truncated("FRAM: range-coded stream ends early (SPEC §11.1)"));
+                }
+                Ok(())
+            }
+            None => r.finish(),
+        }
     }
 
     /// Updates the live CRB list for frame `f` (CRBs are stored in start order).
@@ -192,7 +211,8 @@ impl FrameData {
         }
     }
 
-    fn read_transform(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
+    #[allow(clippy::too_many_arguments)]
+    fn read_transform(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
         budget.reserve(48 + 28)?;
         let affine = match h.profile {
             Profile::Paper => {
@@ -206,10 +226,14 @@ impl FrameData {
                 Affine::from_rows(&rows)
             }
             Profile::Default => {
+                let (dec, models) = coded.expect("the default profile is range coded");
                 let pred = predict_transform(t, self, c, f);
                 let mut v = [0i32; 7];
                 for k in 0..7 {
-                    v[k] = to_i32(pred[k] + r.svarint()?, "transform component")?;
+                    let prev = &mut models.prev_transform[c][k];
+                    let res = dec.residual(&mut models.transform[k], context_class(*prev))?;
+                    *prev = res;
+                    v[k] = to_i32(pred[k] + res, "transform component")?;
                 }
                 let q = QuantTransform { rot: [v[0], v[1], v[2], v[3]], trans: [v[4], v[5], v[6]] };
                 let affine = h
@@ -224,7 +248,8 @@ impl FrameData {
         Ok(())
     }
 
-    fn read_position(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
+    #[allow(clippy::too_many_arguments)]
+    fn read_position(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
         budget.reserve(12)?;
         match h.profile {
             Profile::Paper => {
@@ -243,9 +268,13 @@ impl FrameData {
                     |g| grid_position_at(h, t, self, u, g),
                     |g| grid_position_at(h, t, self, reference, g),
                 )?;
+                let (dec, models) = coded.expect("the default profile is range coded");
                 let mut q = [0i32; 3];
                 for a in 0..3 {
-                    q[a] = to_i32(pred[a] + r.svarint()?, "UN grid position")?;
+                    let prev = &mut models.prev_position[u][a];
+                    let res = dec.residual(&mut models.position[a], context_class(*prev))?;
+                    *prev = res;
+                    q[a] = to_i32(pred[a] + res, "UN grid position")?;
                 }
                 self.un_grid[u].push(q);
             }

@@ -32,6 +32,7 @@ pub mod format;
 pub mod frames;
 pub mod header;
 pub mod limits;
+pub mod range_coder;
 pub mod tables;
 pub mod transform;
 

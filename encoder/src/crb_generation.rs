@@ -108,3 +108,35 @@ pub fn generate(ctx: &Context, rbs: &[Body]) -> CrbTree {
     }
     tree
 }
+
+/// Beyond the paper: estimated bits of one stored CRB transform (seven residuals after
+/// deflate, measured on the shared datasets) and of one stored UN position.
+const TRANSFORM_BITS: f64 = 64.0;
+const UN_POSITION_BITS: f64 = 6.0;
+
+/// RBs whose transforms cost more than storing their nodes: an RB that spends frames in a
+/// CRB with too few nodes to pay for that CRB's transforms is cheaper dissolved into
+/// unassigned nodes (UN compression 2 then lets them follow the tree as long as they can).
+/// Returns the RBs to dissolve, judged on `tree`.
+pub fn costly_rbs(rbs: &[Body], tree: &CrbTree, frames: usize) -> Vec<u32> {
+    let crb_nodes: Vec<usize> = tree.crbs.iter().map(|c| c.rbs.iter().map(|&rb| rbs[rb as usize].nodes.len()).sum()).collect();
+    // Per RB: the transform bits its share of small CRBs costs, and the first frame of them.
+    let mut keep_cost = vec![0f64; rbs.len()];
+    let mut first_small = vec![u32::MAX; rbs.len()];
+    for (c, crb) in tree.crbs.iter().enumerate() {
+        let life = f64::from(crb.te - crb.ts + 1);
+        if (crb_nodes[c] as f64) * UN_POSITION_BITS >= TRANSFORM_BITS {
+            continue;
+        }
+        for &rb in &crb.rbs {
+            keep_cost[rb as usize] += life * TRANSFORM_BITS / crb.rbs.len() as f64;
+            first_small[rb as usize] = first_small[rb as usize].min(crb.ts);
+        }
+    }
+    (0..rbs.len() as u32)
+        .filter(|&rb| {
+            let r = rb as usize;
+            first_small[r] != u32::MAX && (rbs[r].nodes.len() as f64) * UN_POSITION_BITS * (frames as f64 - f64::from(first_small[r])) < keep_cost[r]
+        })
+        .collect()
+}

@@ -5,8 +5,9 @@
 
 use crb_decoder::bytes::{put_svarint, put_uvarint};
 use crb_decoder::container::{pack_body, write_section};
-use crb_decoder::format::{flags, tag, Predictor, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
+use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
+use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder};
 use crb_decoder::transform::Affine;
 use crb_decoder::{Crb, Header, Tables, Un};
 
@@ -178,6 +179,8 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
         let mut raw = Vec::new();
         put_uvarint(&mut raw, u64::from(first));
         put_uvarint(&mut raw, u64::from(count));
+        // Default profile: one range-coded stream with fresh models per block (SPEC §11.1).
+        let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
         for f in first..first + count {
             if f >= 1 {
                 for (c, crb) in tables.crbs.iter().enumerate() {
@@ -185,34 +188,43 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
                         continue;
                     }
                     let k = (f - crb.ts) as usize;
-                    match ctx.profile {
-                        Profile::Paper => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
-                        Profile::Default => {
+                    match &mut coder {
+                        None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
+                        Some((enc, models)) => {
                             let pred = predict_transform(&tables, &tracks, c, f);
                             let q = tracks.crb_quant[c][k];
                             let actual = [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]];
                             for i in 0..7 {
-                                put_svarint(&mut raw, i64::from(actual[i]) - pred[i]);
+                                let res = i64::from(actual[i]) - pred[i];
+                                let prev = &mut models.prev_transform[c][i];
+                                enc.residual(&mut models.transform[i], context_class(*prev), res);
+                                *prev = res;
                             }
                         }
                     }
                 }
             }
-            for un in parts.uns.iter().filter(|u| u.plan.rigid_end <= f) {
-                match un.predictor {
-                    Predictor::RawFloat => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
-                    predictor => {
+            for (u, un) in parts.uns.iter().enumerate().filter(|(_, u)| u.plan.rigid_end <= f) {
+                match &mut coder {
+                    None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
+                    Some((enc, models)) => {
                         let reference = &parts.uns[un.reference as usize].track;
-                        let pred = predict_position(predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
+                        let pred = predict_position(un.predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
                         let q = un.track[f as usize + 1];
                         for a in 0..3 {
-                            put_svarint(&mut raw, i64::from(q[a]) - pred[a]);
+                            let res = i64::from(q[a]) - pred[a];
+                            let prev = &mut models.prev_position[u][a];
+                            enc.residual(&mut models.position[a], context_class(*prev), res);
+                            *prev = res;
                         }
                     }
                 }
             }
         }
-        section(&mut out, tag::FRAM, &raw);
+        if let Some((enc, _)) = coder {
+            raw.extend_from_slice(&enc.finish());
+        }
+        write_section(&mut out, tag::FRAM, &pack_body(&raw, false));
         first += count;
     }
     write_section(&mut out, tag::END, &[]);

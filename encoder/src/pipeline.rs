@@ -165,9 +165,25 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
     // Largest first: the first RB of a CRB lends it its transforms.
     rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
     lap(&mut times, Some(STAGES[3]));
-    let tree = crb_generation::generate(&ctx, &rbs);
+    let mut tree = crb_generation::generate(&ctx, &rbs);
+    let mut unassigned = un1.unassigned;
+    let costly = crb_generation::costly_rbs(&rbs, &tree, ctx.frames);
+    if !costly.is_empty() {
+        let mut dissolve = vec![false; rbs.len()];
+        costly.iter().for_each(|&rb| dissolve[rb as usize] = true);
+        let mut kept = Vec::with_capacity(rbs.len() - costly.len());
+        for (rb, body) in rbs.into_iter().enumerate() {
+            if dissolve[rb] {
+                unassigned.extend_from_slice(&body.nodes);
+            } else {
+                kept.push(body);
+            }
+        }
+        rbs = kept;
+        tree = crb_generation::generate(&ctx, &rbs);
+    }
     lap(&mut times, Some(STAGES[4]));
-    let mut plans = un_compression2::compress(&ctx, &rbs, &tree, &un1.unassigned);
+    let mut plans = un_compression2::compress(&ctx, &rbs, &tree, &unassigned);
     plans.sort_by_key(|p| p.node);
     lap(&mut times, Some(STAGES[5]));
     let uns: Vec<CodedUn> = match opts.profile {

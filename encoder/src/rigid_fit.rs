@@ -23,8 +23,11 @@ pub struct Motion {
     pub quant: Vec<QuantTransform>,
 }
 
-/// Most rotation-refinement steps per frame.
-const MAX_ITERATIONS: usize = 24;
+/// Most rotation-refinement steps per frame (a warm start needs one or two).
+const MAX_ITERATIONS: usize = 16;
+/// Rotation steps below this many radians end the refinement: far below any quantisation
+/// step the file can use.
+const CONVERGED: f64 = 1e-10;
 
 /// Rotation nearest to `a` in the least-squares sense, refined from `q`.
 fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
@@ -34,7 +37,7 @@ fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
         let den = (r.x_axis.dot(a.x_axis) + r.y_axis.dot(a.y_axis) + r.z_axis.dot(a.z_axis)).abs() + 1e-12;
         let omega = num / den;
         let w = omega.length();
-        if !(w > 1e-12) {
+        if !(w > CONVERGED) {
             break;
         }
         q = (DQuat::from_axis_angle(omega / w, w) * q).normalize();
@@ -49,8 +52,8 @@ fn v64(p: [f32; 3]) -> DVec3 {
 /// Fits the motion of the body made of `nodes` over all frames.
 pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
     let n = nodes.len() as f64;
-    let refs: Vec<DVec3> = nodes.iter().map(|&i| v64(ctx.reference[i as usize])).collect();
-    let p_mean = refs.iter().copied().sum::<DVec3>() / n;
+    let p_mean = nodes.iter().map(|&i| v64(ctx.reference[i as usize])).sum::<DVec3>() / n;
+    let centred: Vec<DVec3> = nodes.iter().map(|&i| v64(ctx.reference[i as usize]) - p_mean).collect();
     let grid = &ctx.transform_grid;
     let pivot = DVec3::from_array(grid.pivot);
     let mut motion = Motion { affine: Vec::with_capacity(ctx.frames), quant: Vec::new() };
@@ -61,17 +64,19 @@ pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
     }
     let mut q = DQuat::IDENTITY;
     for f in 1..ctx.frames {
-        let mut x_mean = DVec3::ZERO;
-        for &i in nodes {
-            x_mean += v64(ctx.trajectory(i)[f]);
-        }
-        x_mean /= n;
+        // The centred reference points sum to zero, so the cross-covariance Σ (x - x̄) pᵀ is
+        // Σ x pᵀ and one pass gives it together with x̄.
+        let mut x_sum = DVec3::ZERO;
         let mut a = DMat3::ZERO;
         for (k, &i) in nodes.iter().enumerate() {
-            let x = v64(ctx.trajectory(i)[f]) - x_mean;
-            let p = refs[k] - p_mean;
-            a += DMat3::from_cols(x * p.x, x * p.y, x * p.z);
+            let x = v64(ctx.trajectory(i)[f]);
+            let p = centred[k];
+            x_sum += x;
+            a.x_axis += x * p.x;
+            a.y_axis += x * p.y;
+            a.z_axis += x * p.z;
         }
+        let x_mean = x_sum / n;
         q = extract_rotation(&a, q);
         let r = DMat3::from_quat(q);
         match ctx.profile {

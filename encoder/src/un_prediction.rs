@@ -49,9 +49,14 @@ fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> any
     Ok(track)
 }
 
-/// Bits a residual roughly costs after entropy coding: its magnitude class plus a sign.
+/// Bits a residual roughly costs after adaptive range coding (SPEC §3.3.2): a zero flag, then
+/// sign, unary length and mantissa, i.e. about twice its bit length; in half bits.
 fn residual_cost(v: i64) -> u32 {
-    64 - v.unsigned_abs().leading_zeros() + u32::from(v != 0)
+    if v == 0 {
+        1
+    } else {
+        4 * (64 - v.unsigned_abs().leading_zeros()) + 2
+    }
 }
 
 /// Sum of [`residual_cost`] over the stored frames of `track` under `predictor`.
