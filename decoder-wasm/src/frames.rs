@@ -18,10 +18,14 @@ pub struct FrameData {
     pub crb_affine: Vec<Vec<Affine>>,
     /// Per CRB, the same transforms on their integer grid (default profile).
     pub crb_quant: Vec<Vec<QuantTransform>>,
-    /// Per UN, grid positions at frames `rigid_end..` (default profile).
-    pub un_grid: Vec<Vec<[i32; 3]>>,
-    /// Per UN, float positions at frames `rigid_end..` (paper profile).
-    pub un_raw: Vec<Vec<[f32; 3]>>,
+    /// Stored UN positions, frame by frame: at frame `f`, the UNs with `rigid_end ≤ f` in
+    /// coding order, from index `un_frame_start[f]`.
+    pub un_stored: Vec<[f32; 3]>,
+    /// Start of each decoded frame's positions in `un_stored`, plus one entry past the end.
+    pub un_frame_start: Vec<usize>,
+    /// Grid positions of each UN at its last three stored frames, slot `g mod 3` (default
+    /// profile): all the history the predictors read.
+    recent: Vec<[i32; 3]>,
     /// Frames `0..frames_ready` can be reconstructed.
     pub frames_ready: u32,
     /// CRBs live at the last decoded frame, in index order.
@@ -75,8 +79,8 @@ pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64)
     let un = &t.uns[u];
     let end = i64::from(un.rigid_end);
     if g >= end {
-        let q = d.un_grid[u][(g - end) as usize];
-        return Ok(q.map(i64::from));
+        // Predictors look back at most two frames, which the ring still holds.
+        return Ok(d.recent[u * 3 + (g % 3) as usize].map(i64::from));
     }
     let n = un.node as usize;
     let p = [t.reference[n * 3], t.reference[n * 3 + 1], t.reference[n * 3 + 2]];
@@ -129,21 +133,21 @@ fn to_i32(v: i64, what: &str) -> Result<i32> {
 }
 
 impl FrameData {
-    /// State holding complete tracks, as an encoder has them before writing: per CRB its grid
-    /// transforms from `ts` on (with the affine forms), per UN its grid positions from its
-    /// rigid end on. The prediction functions of this module then give what a decoder will.
-    pub fn from_tracks(crb_affine: Vec<Vec<Affine>>, crb_quant: Vec<Vec<QuantTransform>>, un_grid: Vec<Vec<[i32; 3]>>, frames: u32) -> FrameData {
-        FrameData { crb_affine, crb_quant, un_grid, frames_ready: frames, ..FrameData::default() }
+    /// State holding complete CRB tracks, as an encoder has them before writing: per CRB its
+    /// grid transforms from `ts` on, with their affine forms. [`predict_transform`] then gives
+    /// what a decoder will.
+    pub fn from_tracks(crb_affine: Vec<Vec<Affine>>, crb_quant: Vec<Vec<QuantTransform>>, frames: u32) -> FrameData {
+        FrameData { crb_affine, crb_quant, frames_ready: frames, ..FrameData::default() }
     }
 
     /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2).
     pub fn new(h: &Header, t: &Tables, budget: &mut Budget) -> Result<FrameData> {
-        budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 48)?;
+        budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 64)?;
         let mut d = FrameData {
             crb_affine: vec![Vec::new(); t.crbs.len()],
             crb_quant: vec![Vec::new(); t.crbs.len()],
-            un_grid: vec![Vec::new(); t.uns.len()],
-            un_raw: vec![Vec::new(); t.uns.len()],
+            un_frame_start: vec![0],
+            recent: if h.profile == Profile::Default { vec![[0; 3]; t.uns.len() * 3] } else { Vec::new() },
             ..FrameData::default()
         };
         for (c, crb) in t.crbs.iter().enumerate() {
@@ -187,6 +191,7 @@ impl FrameData {
                     self.read_position(&mut r, coded.as_mut(), h, t, budget, u, f)?;
                 }
             }
+            self.un_frame_start.push(self.un_stored.len());
             self.frames_ready = f + 1;
         }
         match coded {
@@ -257,7 +262,7 @@ impl FrameData {
                 if !p.iter().all(|v| v.is_finite()) {
                     return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.3)")));
                 }
-                self.un_raw[u].push(p);
+                self.un_stored.push(p);
             }
             Profile::Default => {
                 let un = &t.uns[u];
@@ -276,7 +281,8 @@ impl FrameData {
                     *prev = res;
                     q[a] = to_i32(pred[a] + res, "UN grid position")?;
                 }
-                self.un_grid[u].push(q);
+                self.recent[u * 3 + (f % 3) as usize] = q;
+                self.un_stored.push(h.un_grid.position(q));
             }
         }
         Ok(())

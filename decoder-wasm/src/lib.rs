@@ -411,18 +411,18 @@ impl CrbFile {
         [r[node * 3], r[node * 3 + 1], r[node * 3 + 2]]
     }
 
-    /// Position of unassigned node `u` at decoded frame `f`.
-    fn un_position(&self, u: usize, f: u32) -> [f32; 3] {
-        let un = &self.tables.uns[u];
-        if f >= un.rigid_end {
-            let k = (f - un.rigid_end) as usize;
-            match self.header.profile {
-                Profile::Default => self.header.un_grid.position(self.frames.un_grid[u][k]),
-                Profile::Paper => self.frames.un_raw[u][k],
+    /// Calls `visit(u, position)` for every unassigned node at decoded frame `f`, in coding
+    /// order. Stored positions are read in sequence, so this is O(UNs).
+    fn for_un_positions(&self, f: u32, mut visit: impl FnMut(usize, [f32; 3])) {
+        let mut k = self.frames.un_frame_start[f as usize];
+        for (u, un) in self.tables.uns.iter().enumerate() {
+            if f >= un.rigid_end {
+                visit(u, self.frames.un_stored[k]);
+                k += 1;
+            } else {
+                let c = self.tables.un_crb_at(u, f) as usize;
+                visit(u, self.frames.crb_affine[c][(f - self.tables.crbs[c].ts) as usize].apply(self.reference(un.node as usize)));
             }
-        } else {
-            let c = self.tables.un_crb_at(u, f) as usize;
-            self.frames.crb_affine[c][(f - self.tables.crbs[c].ts) as usize].apply(self.reference(un.node as usize))
         }
     }
 
@@ -430,9 +430,7 @@ impl CrbFile {
     pub fn un_positions_into(&self, f: u32, out: &mut [f32]) -> Result<()> {
         self.check_frame(f)?;
         CrbFile::check_len("UN position", out.len(), self.tables.uns.len() * 3)?;
-        for u in 0..self.tables.uns.len() {
-            out[u * 3..][..3].copy_from_slice(&self.un_position(u, f));
-        }
+        self.for_un_positions(f, |u, p| out[u * 3..][..3].copy_from_slice(&p));
         Ok(())
     }
 
@@ -451,9 +449,8 @@ impl CrbFile {
                 }
             }
         });
-        for (u, &node) in self.un_nodes.iter().enumerate() {
-            out[node as usize * 3..][..3].copy_from_slice(&self.un_position(u, f));
-        }
+        let nodes = &self.un_nodes;
+        self.for_un_positions(f, |u, p| out[nodes[u] as usize * 3..][..3].copy_from_slice(&p));
         Ok(())
     }
 }

@@ -170,7 +170,7 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
         (m.affine[range.clone()].to_vec(), if m.quant.is_empty() { Vec::new() } else { m.quant[range].to_vec() })
     };
     let (crb_affine, crb_quant): (Vec<_>, Vec<_>) = parts.tree.crbs.iter().map(seed_track).unzip();
-    let tracks = FrameData::from_tracks(crb_affine, crb_quant, Vec::new(), ctx.frames as u32);
+    let tracks = FrameData::from_tracks(crb_affine, crb_quant, ctx.frames as u32);
     let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
     let frames = ctx.frames as u32;
     let mut first = 0u32;

@@ -27,7 +27,7 @@ pub struct Motion {
 const MAX_ITERATIONS: usize = 16;
 /// Rotation steps below this many radians end the refinement: far below any quantisation
 /// step the file can use.
-const CONVERGED: f64 = 1e-10;
+const CONVERGED: f64 = 1e-9;
 
 /// Rotation nearest to `a` in the least-squares sense, refined from `q`.
 fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
@@ -40,7 +40,10 @@ fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
         if !(w > CONVERGED) {
             break;
         }
-        q = (DQuat::from_axis_angle(omega / w, w) * q).normalize();
+        // Small steps (the rule after a warm start) need no sin/cos: the first-order
+        // quaternion, normalised, is exact to O(w³).
+        let step = if w < 1e-2 { DQuat::from_xyzw(omega.x * 0.5, omega.y * 0.5, omega.z * 0.5, 1.0).normalize() } else { DQuat::from_axis_angle(omega / w, w) };
+        q = (step * q).normalize();
     }
     q
 }

@@ -38,16 +38,22 @@ impl SpatialHash {
                 }
             }
         }
-        let d2 = |id: &u32| {
-            let q = points[*id as usize];
-            (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>()
-        };
-        let order = |a: &u32, b: &u32| d2(a).total_cmp(&d2(b)).then(a.cmp(b));
-        if out.len() > limit && limit > 0 {
-            out.select_nth_unstable_by(limit - 1, order);
-            out.truncate(limit);
+        // Distances once per candidate, not once per comparison.
+        let mut keyed: Vec<(f32, u32)> = out
+            .iter()
+            .map(|&id| {
+                let q = points[id as usize];
+                ((0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>(), id)
+            })
+            .collect();
+        let order = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if keyed.len() > limit && limit > 0 {
+            keyed.select_nth_unstable_by(limit - 1, order);
+            keyed.truncate(limit);
         }
-        out.sort_by(order);
+        keyed.sort_unstable_by(order);
+        out.clear();
+        out.extend(keyed.iter().map(|&(_, id)| id));
         out
     }
 }

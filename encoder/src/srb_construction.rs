@@ -21,7 +21,7 @@ pub struct Body {
     pub motion: Motion,
 }
 
-/// Seed nodes tried per body before the leaf's remaining nodes are given up.
+/// Seed nodes tried per body before a leaf's remaining nodes are given up.
 const SEED_ATTEMPTS: usize = 4;
 
 /// Output of SRB construction.
@@ -48,7 +48,7 @@ pub fn build_leaf(ctx: &Context, leaf: &[u32]) -> (Vec<Body>, Vec<u32>) {
     let mut remaining = leaf.to_vec();
     let mut bodies = Vec::new();
     while remaining.len() >= 3 {
-        match grow_body(ctx, &remaining) {
+        match grow_body(ctx, &remaining, SEED_ATTEMPTS) {
             Some(body) => {
                 remaining.retain(|n| !body.nodes.contains(n));
                 bodies.push(body);
@@ -81,9 +81,10 @@ fn collinear(ctx: &Context, i: u32, j: u32, k: u32) -> bool {
     a.cross(b).length() <= 1e-6 * a.length() * b.length()
 }
 
-/// Grows one body from the nodes of `nodes` (at least three), if any seed works.
-pub fn grow_body(ctx: &Context, nodes: &[u32]) -> Option<Body> {
-    for a in 0..nodes.len().min(SEED_ATTEMPTS) {
+/// Grows one body from the nodes of `nodes` (at least three), trying the first
+/// `seed_attempts` of them as the seed, if any seed works.
+pub fn grow_body(ctx: &Context, nodes: &[u32], seed_attempts: usize) -> Option<Body> {
+    for a in 0..nodes.len().min(seed_attempts) {
         let Some(seed) = seed_triple(ctx, nodes, a) else { continue };
         let motion = fit_motion(ctx, &seed);
         if !seed.iter().all(|&n| node_fits(ctx, n, &motion.affine)) {

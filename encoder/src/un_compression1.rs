@@ -33,7 +33,7 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
     }
     // Merge into existing bodies: each test reads only the body's fixed transforms, so all
     // nodes are tested in parallel and merged afterwards.
-    let hash = SpatialHash::new(points, (0..ctx.nodes as u32).filter(|&n| node_rb[n as usize] != u32::MAX), radius);
+    let hash = SpatialHash::new(points, (0..ctx.nodes as u32).filter(|&n| node_rb[n as usize] != u32::MAX), radius / 2.0);
     let joins: Vec<Option<u32>> = unassigned
         .par_iter()
         .map(|&n| {
@@ -64,7 +64,7 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
 
     // RBD on what is left, each search limited to the neighbours within the radius. A node
     // whose own search fails may still join a body seeded from a later neighbour.
-    let hash = SpatialHash::new(points, rest.iter().copied(), radius);
+    let hash = SpatialHash::new(points, rest.iter().copied(), radius / 2.0);
     let mut taken = vec![false; ctx.nodes];
     for &n in &rest {
         if taken[n as usize] {
@@ -75,7 +75,8 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
         if pool.len() < 3 {
             continue;
         }
-        if let Some(body) = grow_body(ctx, &pool) {
+        // RBD seeds from the node at hand only: its neighbours get their own turn.
+        if let Some(body) = grow_body(ctx, &pool, 1) {
             for &m in &body.nodes {
                 taken[m as usize] = true;
             }

@@ -6,7 +6,6 @@
 //! it, which captures the coherent flow of a fluid or a deforming sheet.
 
 use crb_decoder::format::Predictor;
-use crb_decoder::frames::predict_position;
 use rayon::prelude::*;
 
 use crate::context::Context;
@@ -59,15 +58,25 @@ fn residual_cost(v: i64) -> u32 {
     }
 }
 
-/// Sum of [`residual_cost`] over the stored frames of `track` under `predictor`.
+/// Sum of [`residual_cost`] over the stored frames of `track` under `predictor`. A direct
+/// transcription of `predict_position` on complete tracks (index `g + 1` is frame `g`): this
+/// runs for every candidate of every node, so it avoids the decoder's general closures;
+/// the file itself is written with `predict_position`.
 fn track_cost(predictor: Predictor, rigid_end: u32, track: &[[i32; 3]], reference: &[[i32; 3]]) -> u64 {
-    let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
     let mut cost = 0u64;
-    for f in rigid_end..(track.len() - 1) as u32 {
-        let pred = predict_position(predictor, f, |g| at(track, g), |g| at(reference, g)).expect("tracks are complete");
-        let q = track[f as usize + 1];
+    for f in rigid_end as usize..track.len() - 1 {
+        let i = f + 1; // index of frame f
         for a in 0..3 {
-            cost += u64::from(residual_cost(i64::from(q[a]) - pred[a]));
+            let p = |k: usize| i64::from(track[k][a]);
+            let r = |k: usize| i64::from(reference[k][a]);
+            let pred = match predictor {
+                Predictor::RawFloat | Predictor::Order1 => p(i - 1),
+                Predictor::Order2 if f >= 1 => 2 * p(i - 1) - p(i - 2),
+                Predictor::Order2 => p(i - 1),
+                Predictor::NeighborAcceleration if f >= 1 => 2 * p(i - 1) - p(i - 2) + r(i) - 2 * r(i - 1) + r(i - 2),
+                Predictor::NeighborVelocity | Predictor::NeighborAcceleration => p(i - 1) + r(i) - r(i - 1),
+            };
+            cost += u64::from(residual_cost(p(i) - pred));
         }
     }
     cost
@@ -139,5 +148,29 @@ mod tests {
         assert_eq!(morton([0, 1, 0]), 2);
         assert_eq!(morton([0, 0, 1]), 4);
         assert_eq!(morton([3, 0, 0]), 0b1001);
+    }
+}
+
+#[cfg(test)]
+mod cost_tests {
+    use super::*;
+    use crb_decoder::frames::predict_position;
+
+    /// The fast cost loop predicts exactly what the file's predictor does.
+    #[test]
+    fn track_cost_matches_the_decoder_predictions() {
+        let track: Vec<[i32; 3]> = (0..20).map(|g| [g * g, 3 * g - 7, (g * 37) % 11]).collect();
+        let reference: Vec<[i32; 3]> = (0..20).map(|g| [g * g + 1, 2 * g, (g * 13) % 5]).collect();
+        for p in [Predictor::Order1, Predictor::Order2, Predictor::NeighborVelocity, Predictor::NeighborAcceleration] {
+            let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
+            let mut expected = 0u64;
+            for f in 2..19u32 {
+                let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap();
+                for a in 0..3 {
+                    expected += u64::from(residual_cost(i64::from(track[f as usize + 1][a]) - pred[a]));
+                }
+            }
+            assert_eq!(track_cost(p, 2, &track, &reference), expected, "{p:?}");
+        }
     }
 }
