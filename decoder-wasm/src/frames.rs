@@ -277,7 +277,7 @@ impl FrameData {
                 let mut q = [0i32; 3];
                 for a in 0..3 {
                     let prev = &mut models.prev_position[u][a];
-                    let res = dec.residual(&mut models.position[a], context_class(*prev))?;
+                    let res = dec.residual(&mut models.position[3 * un.predictor as usize + a], context_class(*prev))?;
                     *prev = res;
                     q[a] = to_i32(pred[a] + res, "UN grid position")?;
                 }

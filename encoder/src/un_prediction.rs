@@ -48,11 +48,13 @@ fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> any
     Ok(track)
 }
 
-/// Bits a residual roughly costs after adaptive range coding (SPEC §3.3.2): a zero flag, then
-/// sign, unary length and mantissa, i.e. about twice its bit length; in half bits.
+/// Bits a residual roughly costs after adaptive range coding (SPEC §3.3.2), in half bits: a
+/// nonzero one pays zero flag, sign, unary length and mantissa, about twice its bit length; a
+/// zero is charged two bits, not the half bit a run of zeros costs: on the shared datasets
+/// that choice of weights gave the smallest files.
 fn residual_cost(v: i64) -> u32 {
     if v == 0 {
-        1
+        4
     } else {
         4 * (64 - v.unsigned_abs().leading_zeros()) + 2
     }
