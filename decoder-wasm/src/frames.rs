@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::format::{Predictor, Profile};
 use crate::header::Header;
 use crate::limits::Budget;
+use crate::range_coder::{context_class, BlockModels, RangeDecoder};
 use crate::tables::Tables;
 use crate::transform::{Affine, QuantTransform};
 
@@ -17,10 +18,14 @@ pub struct FrameData {
     pub crb_affine: Vec<Vec<Affine>>,
     /// Per CRB, the same transforms on their integer grid (default profile).
     pub crb_quant: Vec<Vec<QuantTransform>>,
-    /// Per UN, grid positions at frames `rigid_end..` (default profile).
-    pub un_grid: Vec<Vec<[i32; 3]>>,
-    /// Per UN, float positions at frames `rigid_end..` (paper profile).
-    pub un_raw: Vec<Vec<[f32; 3]>>,
+    /// Stored UN positions, frame by frame: at frame `f`, the UNs with `rigid_end ≤ f` in
+    /// coding order, from index `un_frame_start[f]`.
+    pub un_stored: Vec<[f32; 3]>,
+    /// Start of each decoded frame's positions in `un_stored`, plus one entry past the end.
+    pub un_frame_start: Vec<usize>,
+    /// Grid positions of each UN at its last three stored frames, slot `g mod 3` (default
+    /// profile): all the history the predictors read.
+    recent: Vec<[i32; 3]>,
     /// Frames `0..frames_ready` can be reconstructed.
     pub frames_ready: u32,
     /// CRBs live at the last decoded frame, in index order.
@@ -74,8 +79,8 @@ pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64)
     let un = &t.uns[u];
     let end = i64::from(un.rigid_end);
     if g >= end {
-        let q = d.un_grid[u][(g - end) as usize];
-        return Ok(q.map(i64::from));
+        // Predictors look back at most two frames, which the ring still holds.
+        return Ok(d.recent[u * 3 + (g % 3) as usize].map(i64::from));
     }
     let n = un.node as usize;
     let p = [t.reference[n * 3], t.reference[n * 3 + 1], t.reference[n * 3 + 2]];
@@ -128,21 +133,21 @@ fn to_i32(v: i64, what: &str) -> Result<i32> {
 }
 
 impl FrameData {
-    /// State holding complete tracks, as an encoder has them before writing: per CRB its grid
-    /// transforms from `ts` on (with the affine forms), per UN its grid positions from its
-    /// rigid end on. The prediction functions of this module then give what a decoder will.
-    pub fn from_tracks(crb_affine: Vec<Vec<Affine>>, crb_quant: Vec<Vec<QuantTransform>>, un_grid: Vec<Vec<[i32; 3]>>, frames: u32) -> FrameData {
-        FrameData { crb_affine, crb_quant, un_grid, frames_ready: frames, ..FrameData::default() }
+    /// State holding complete CRB tracks, as an encoder has them before writing: per CRB its
+    /// grid transforms from `ts` on, with their affine forms. [`predict_transform`] then gives
+    /// what a decoder will.
+    pub fn from_tracks(crb_affine: Vec<Vec<Affine>>, crb_quant: Vec<Vec<QuantTransform>>, frames: u32) -> FrameData {
+        FrameData { crb_affine, crb_quant, frames_ready: frames, ..FrameData::default() }
     }
 
     /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2).
     pub fn new(h: &Header, t: &Tables, budget: &mut Budget) -> Result<FrameData> {
-        budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 48)?;
+        budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 64)?;
         let mut d = FrameData {
             crb_affine: vec![Vec::new(); t.crbs.len()],
             crb_quant: vec![Vec::new(); t.crbs.len()],
-            un_grid: vec![Vec::new(); t.uns.len()],
-            un_raw: vec![Vec::new(); t.uns.len()],
+            un_frame_start: vec![0],
+            recent: if h.profile == Profile::Default { vec![[0; 3]; t.uns.len() * 3] } else { Vec::new() },
             ..FrameData::default()
         };
         for (c, crb) in t.crbs.iter().enumerate() {
@@ -165,22 +170,41 @@ impl FrameData {
         if count != h.block_frames.min(h.frames - first) {
             return Err(Error::malformed(format!("FRAM: block of {count} frames, expected {} (SPEC §11)", h.block_frames.min(h.frames - first))));
         }
+        // Default profile: the rest of the body is one range-coded stream (SPEC §11.1).
+        let mut coded = match h.profile {
+            Profile::Default => {
+                budget.reserve_items(t.crbs.len() as u64 * 56 + t.uns.len() as u64 * 24, 1)?;
+                Some((RangeDecoder::new(&body[r.position()..])?, BlockModels::new(t.crbs.len(), t.uns.len())))
+            }
+            Profile::Paper => None,
+        };
         for f in first..first + count {
             self.advance_live(t, f);
             if f >= 1 {
                 for i in 0..self.live.len() {
                     let c = self.live[i] as usize;
-                    self.read_transform(&mut r, h, t, budget, c, f)?;
+                    self.read_transform(&mut r, coded.as_mut(), h, t, budget, c, f)?;
                 }
             }
             for u in 0..t.uns.len() {
                 if t.uns[u].rigid_end <= f {
-                    self.read_position(&mut r, h, t, budget, u, f)?;
+                    self.read_position(&mut r, coded.as_mut(), h, t, budget, u, f)?;
                 }
             }
+            self.un_frame_start.push(self.un_stored.len());
             self.frames_ready = f + 1;
         }
-        r.finish()
+        match coded {
+            Some((dec, models)) => {
+                budget.release(t.crbs.len() as u64 * 56 + t.uns.len() as u64 * 24);
+                drop(models);
+                if r.position() + dec.position() > body.len() {
+                    return Err(Error::truncated("FRAM: range-coded stream ends early (SPEC §11.1)"));
+                }
+                Ok(())
+            }
+            None => r.finish(),
+        }
     }
 
     /// Updates the live CRB list for frame `f` (CRBs are stored in start order).
@@ -192,7 +216,8 @@ impl FrameData {
         }
     }
 
-    fn read_transform(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
+    #[allow(clippy::too_many_arguments)]
+    fn read_transform(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
         budget.reserve(48 + 28)?;
         let affine = match h.profile {
             Profile::Paper => {
@@ -206,10 +231,14 @@ impl FrameData {
                 Affine::from_rows(&rows)
             }
             Profile::Default => {
+                let (dec, models) = coded.expect("the default profile is range coded");
                 let pred = predict_transform(t, self, c, f);
                 let mut v = [0i32; 7];
                 for k in 0..7 {
-                    v[k] = to_i32(pred[k] + r.svarint()?, "transform component")?;
+                    let prev = &mut models.prev_transform[c][k];
+                    let res = dec.residual(&mut models.transform[k], context_class(*prev))?;
+                    *prev = res;
+                    v[k] = to_i32(pred[k] + res, "transform component")?;
                 }
                 let q = QuantTransform { rot: [v[0], v[1], v[2], v[3]], trans: [v[4], v[5], v[6]] };
                 let affine = h
@@ -224,7 +253,8 @@ impl FrameData {
         Ok(())
     }
 
-    fn read_position(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
+    #[allow(clippy::too_many_arguments)]
+    fn read_position(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
         budget.reserve(12)?;
         match h.profile {
             Profile::Paper => {
@@ -232,7 +262,7 @@ impl FrameData {
                 if !p.iter().all(|v| v.is_finite()) {
                     return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.3)")));
                 }
-                self.un_raw[u].push(p);
+                self.un_stored.push(p);
             }
             Profile::Default => {
                 let un = &t.uns[u];
@@ -243,11 +273,16 @@ impl FrameData {
                     |g| grid_position_at(h, t, self, u, g),
                     |g| grid_position_at(h, t, self, reference, g),
                 )?;
+                let (dec, models) = coded.expect("the default profile is range coded");
                 let mut q = [0i32; 3];
                 for a in 0..3 {
-                    q[a] = to_i32(pred[a] + r.svarint()?, "UN grid position")?;
+                    let prev = &mut models.prev_position[u][a];
+                    let res = dec.residual(&mut models.position[3 * un.predictor as usize + a], context_class(*prev))?;
+                    *prev = res;
+                    q[a] = to_i32(pred[a] + res, "UN grid position")?;
                 }
-                self.un_grid[u].push(q);
+                self.recent[u * 3 + (f % 3) as usize] = q;
+                self.un_stored.push(h.un_grid.position(q));
             }
         }
         Ok(())

@@ -24,8 +24,9 @@ impl SpatialHash {
         p.map(|v| (v / self.cell).floor() as i32)
     }
 
-    /// Ids within one cell of `p` on each axis (a superset of those within `cell`), nearest first.
-    pub fn near(&self, points: &[[f32; 3]], p: [f32; 3]) -> Vec<u32> {
+    /// Up to `limit` ids within one cell of `p` on each axis (a superset of those within
+    /// `cell`), nearest first.
+    pub fn near(&self, points: &[[f32; 3]], p: [f32; 3], limit: usize) -> Vec<u32> {
         let k = self.key(p);
         let mut out = Vec::new();
         for dx in -1..=1 {
@@ -37,11 +38,22 @@ impl SpatialHash {
                 }
             }
         }
-        let d2 = |id: &u32| {
-            let q = points[*id as usize];
-            (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>()
-        };
-        out.sort_by(|a, b| d2(a).total_cmp(&d2(b)).then(a.cmp(b)));
+        // Distances once per candidate, not once per comparison.
+        let mut keyed: Vec<(f32, u32)> = out
+            .iter()
+            .map(|&id| {
+                let q = points[id as usize];
+                ((0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>(), id)
+            })
+            .collect();
+        let order = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if keyed.len() > limit && limit > 0 {
+            keyed.select_nth_unstable_by(limit - 1, order);
+            keyed.truncate(limit);
+        }
+        keyed.sort_unstable_by(order);
+        out.clear();
+        out.extend(keyed.iter().map(|&(_, id)| id));
         out
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! Formats, chosen by [`load`] from the path:
 //! - `.npy`: float32 or float64 `[frames, nodes, 3]`, with `faces.npy` and `colors.npy` picked up
-//!   from the same directory ([`npy`](self) reader);
+//!   from the same directory;
 //! - `.pc2`: Blender / 3ds Max point caches, faces and colours from an optional `.obj` topology;
 //! - a directory or a glob pattern of per-frame `.ply` or `.obj` files, in natural order
 //!   (`frame2` before `frame10`), faces and colours taken from the first frame.
@@ -33,10 +33,10 @@ pub const DEFAULT_FRAME_RATE: f32 = 30.0;
 #[derive(Clone, Debug, Default)]
 pub struct InputOptions {
     /// An int32 or int64 `[F, 3]` `.npy` of triangles, replacing any faces the input has (for
-    /// `.npy` input, `faces.npy` beside it is used when this is `None`).
+    /// `.npy` input, `faces.npy` beside it is used when this and `topology` are `None`).
     pub faces: Option<PathBuf>,
     /// A uint8 `[nodes, 3]` `.npy` of RGB colours, replacing any colours the input has (for
-    /// `.npy` input, `colors.npy` beside it is used when this is `None`).
+    /// `.npy` input, `colors.npy` beside it is used when this and `topology` are `None`).
     pub colors: Option<PathBuf>,
     /// An `.obj` whose faces (and `v x y z r g b` colours) are given to the scene; its vertex
     /// count must equal the node count. Meant for `.pc2` caches, which hold positions only.
@@ -48,11 +48,13 @@ pub struct InputOptions {
 }
 
 /// An error from [`load`]: which file, and what is wrong with it. Match on [`InputError::kind`].
+///
+/// The message is complete on its own (it includes any I/O error's text), so no `source` is
+/// chained that would repeat it.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {kind}", path.display())]
 pub struct InputError {
     path: PathBuf,
-    #[source]
     kind: InputErrorKind,
 }
 
@@ -78,7 +80,7 @@ impl InputError {
 pub enum InputErrorKind {
     /// The file could not be opened or read.
     #[error("cannot read: {0}")]
-    Io(#[from] io::Error),
+    Io(io::Error),
     /// The file has no bytes at all.
     #[error("empty file")]
     Empty,
@@ -147,6 +149,12 @@ pub enum InputErrorKind {
     UnknownFormat,
 }
 
+impl From<io::Error> for InputErrorKind {
+    fn from(e: io::Error) -> InputErrorKind {
+        InputErrorKind::Io(e)
+    }
+}
+
 /// Short for the result every reader returns.
 type Result<T> = std::result::Result<T, InputError>;
 
@@ -166,10 +174,8 @@ struct Frame {
 /// the node count and exactly one colour per node; faces are `None` rather than empty.
 /// Safe for untrusted input: every problem is an [`InputError`] naming the file.
 pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
-    let mut scene = Scene {
-        frame_rate: opts.frame_rate.unwrap_or(DEFAULT_FRAME_RATE),
-        ..Scene::default()
-    };
+    let mut scene =
+        Scene { frame_rate: opts.frame_rate.unwrap_or(DEFAULT_FRAME_RATE), ..Scene::default() };
     let mut faces_path = path.to_path_buf();
     let mut colors_path = path.to_path_buf();
     let mut companion_faces = None;
@@ -183,8 +189,11 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
         match extension(path).as_deref() {
             Some("npy") => {
                 npy::read_positions(path, &mut scene)?;
-                companion_faces = Some(path.with_file_name("faces.npy"));
-                companion_colors = Some(path.with_file_name("colors.npy"));
+                // An explicit topology wins over files that merely lie beside the input.
+                if opts.topology.is_none() {
+                    companion_faces = Some(path.with_file_name("faces.npy"));
+                    companion_colors = Some(path.with_file_name("colors.npy"));
+                }
             }
             Some("pc2") => pc2::read(path, &mut scene)?,
             Some("ply" | "obj") => load_frames(&[path.to_path_buf()], &mut scene)?,
@@ -250,8 +259,11 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
         let nodes = frame.positions.len() / 3;
         if f == 0 {
             scene.nodes = nodes;
-            // The file count is known, so this reserves no more than the frames will fill.
-            scene.positions.reserve_exact(files.len() * nodes * 3);
+            // Sized from the files at hand, not a header; if it cannot be had, the frames
+            // still arrive one by one.
+            if let Some(n) = files.len().checked_mul(nodes * 3) {
+                let _ = scene.positions.try_reserve_exact(n);
+            }
             scene.faces = frame.faces;
             scene.colors = frame.colors;
         } else if nodes != scene.nodes {
@@ -455,7 +467,10 @@ pub(crate) mod tests {
         std::fs::write(dir.join("README.txt"), "not a frame").unwrap();
         let scene = load(&dir, &InputOptions::default()).unwrap();
         assert_eq!((scene.frames, scene.nodes), (3, 4));
-        assert_eq!([scene.position(0, 0)[0], scene.position(1, 0)[0], scene.position(2, 0)[0]], [1.0, 2.0, 10.0]);
+        assert_eq!(
+            [scene.position(0, 0)[0], scene.position(1, 0)[0], scene.position(2, 0)[0]],
+            [1.0, 2.0, 10.0]
+        );
         assert_eq!(scene.faces, Some(vec![[0, 1, 2]]));
         assert_eq!(scene.frame_rate, DEFAULT_FRAME_RATE);
     }
@@ -478,15 +493,22 @@ pub(crate) mod tests {
         let dir = temp_dir("node-count");
         std::fs::write(dir.join("a1.ply"), ascii_ply(4, 0.0)).unwrap();
         std::fs::write(dir.join("a2.ply"), ascii_ply(5, 0.0)).unwrap();
-        assert_err(load(&dir, &InputOptions::default()), &["a2.ply", "frame 1 has 5 nodes", "frame 0 has 4"]);
+        assert_err(
+            load(&dir, &InputOptions::default()),
+            &["a2.ply", "frame 1 has 5 nodes", "frame 0 has 4"],
+        );
     }
 
     #[test]
     fn nan_coordinate_names_file_frame_and_node() {
         let dir = temp_dir("nan");
         std::fs::write(dir.join("a1.ply"), ascii_ply(4, 0.0)).unwrap();
-        std::fs::write(dir.join("a2.ply"), ascii_ply(4, 0.0).replace("\n2 0 0\n", "\n2 nan 0\n")).unwrap();
-        assert_err(load(&dir, &InputOptions::default()), &["a2.ply", "frame 1, node 2", "non-finite"]);
+        std::fs::write(dir.join("a2.ply"), ascii_ply(4, 0.0).replace("\n2 0 0\n", "\n2 nan 0\n"))
+            .unwrap();
+        assert_err(
+            load(&dir, &InputOptions::default()),
+            &["a2.ply", "frame 1, node 2", "non-finite"],
+        );
     }
 
     #[test]
@@ -510,7 +532,10 @@ pub(crate) mod tests {
         let file = dir.join("scene.abc");
         std::fs::write(&file, "x").unwrap();
         assert_err(load(&file, &InputOptions::default()), &["scene.abc", "unknown input format"]);
-        assert_err(load(&dir.join("gone.npy"), &InputOptions::default()), &["gone.npy", "cannot read"]);
+        assert_err(
+            load(&dir.join("gone.npy"), &InputOptions::default()),
+            &["gone.npy", "cannot read"],
+        );
     }
 
     #[test]
@@ -518,7 +543,10 @@ pub(crate) mod tests {
         let dir = temp_dir("face-range");
         let file = dir.join("a.ply");
         std::fs::write(&file, ascii_ply(4, 0.0).replace("3 0 1 2", "3 0 1 7")).unwrap();
-        assert_err(load(&file, &InputOptions::default()), &["a.ply", "face 0 refers to node 7", "only 4 nodes"]);
+        assert_err(
+            load(&file, &InputOptions::default()),
+            &["a.ply", "face 0 refers to node 7", "only 4 nodes"],
+        );
     }
 
     #[test]
