@@ -37,6 +37,7 @@ pub struct FrameData {
 /// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`.
 /// `own(g)` and `reference(g)` give the grid positions of the node and of its reference node
 /// at frame `g ≥ f - 2` (frame −1 is the reference position; see [`grid_position_at`]).
+#[inline]
 pub fn predict_position(
     predictor: Predictor,
     f: u32,
@@ -75,6 +76,7 @@ pub fn predict_position(
 
 /// SPEC §10.1: the grid position of UN `u` at frame `g ≥ -1`: stored from its rigid end on,
 /// the rounded rigid reconstruction before it, the rounded reference position at −1.
+#[inline]
 pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
     let un = &t.uns[u];
     let end = i64::from(un.rigid_end);

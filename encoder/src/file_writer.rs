@@ -11,6 +11,8 @@ use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder};
 use crb_decoder::transform::Affine;
 use crb_decoder::{Crb, Header, Tables, Un};
 
+use rayon::prelude::*;
+
 use crate::context::Context;
 use crate::crb_generation::CrbTree;
 use crate::scene::Scene;
@@ -173,59 +175,67 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
     let tracks = FrameData::from_tracks(crb_affine, crb_quant, ctx.frames as u32);
     let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
     let frames = ctx.frames as u32;
-    let mut first = 0u32;
-    while first < frames {
-        let count = parts.block_frames.min(frames - first);
-        let mut raw = Vec::new();
-        put_uvarint(&mut raw, u64::from(first));
-        put_uvarint(&mut raw, u64::from(count));
-        // Default profile: one range-coded stream with fresh models per block (SPEC §11.1).
-        let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
-        for f in first..first + count {
-            if f >= 1 {
-                for (c, crb) in tables.crbs.iter().enumerate() {
-                    if crb.ts > f || crb.te < f {
-                        continue;
+    // Blocks are independent (fresh models, predictions from complete tracks): code them in
+    // parallel, then append them in order.
+    let blocks: Vec<u32> = (0..frames.div_ceil(parts.block_frames)).collect();
+    let coded: Vec<Vec<u8>> = blocks
+        .par_iter()
+        .map(|&b| {
+            let first = b * parts.block_frames;
+            let count = parts.block_frames.min(frames - first);
+            let mut raw = Vec::new();
+            put_uvarint(&mut raw, u64::from(first));
+            put_uvarint(&mut raw, u64::from(count));
+            // Default profile: one range-coded stream with fresh models per block (SPEC §11.1).
+            let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
+            for f in first..first + count {
+                if f >= 1 {
+                    for (c, crb) in tables.crbs.iter().enumerate() {
+                        if crb.ts > f || crb.te < f {
+                            continue;
+                        }
+                        let k = (f - crb.ts) as usize;
+                        match &mut coder {
+                            None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
+                            Some((enc, models)) => {
+                                let pred = predict_transform(&tables, &tracks, c, f);
+                                let q = tracks.crb_quant[c][k];
+                                let actual = [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]];
+                                for i in 0..7 {
+                                    let res = i64::from(actual[i]) - pred[i];
+                                    let prev = &mut models.prev_transform[c][i];
+                                    enc.residual(&mut models.transform[i], context_class(*prev), res);
+                                    *prev = res;
+                                }
+                            }
+                        }
                     }
-                    let k = (f - crb.ts) as usize;
+                }
+                for (u, un) in parts.uns.iter().enumerate().filter(|(_, u)| u.plan.rigid_end <= f) {
                     match &mut coder {
-                        None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
+                        None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
                         Some((enc, models)) => {
-                            let pred = predict_transform(&tables, &tracks, c, f);
-                            let q = tracks.crb_quant[c][k];
-                            let actual = [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]];
-                            for i in 0..7 {
-                                let res = i64::from(actual[i]) - pred[i];
-                                let prev = &mut models.prev_transform[c][i];
-                                enc.residual(&mut models.transform[i], context_class(*prev), res);
+                            let reference = &parts.uns[un.reference as usize].track;
+                            let pred = predict_position(un.predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
+                            let q = un.track[f as usize + 1];
+                            for a in 0..3 {
+                                let res = i64::from(q[a]) - pred[a];
+                                let prev = &mut models.prev_position[u][a];
+                                enc.residual(&mut models.position[3 * un.predictor as usize + a], context_class(*prev), res);
                                 *prev = res;
                             }
                         }
                     }
                 }
             }
-            for (u, un) in parts.uns.iter().enumerate().filter(|(_, u)| u.plan.rigid_end <= f) {
-                match &mut coder {
-                    None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
-                    Some((enc, models)) => {
-                        let reference = &parts.uns[un.reference as usize].track;
-                        let pred = predict_position(un.predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
-                        let q = un.track[f as usize + 1];
-                        for a in 0..3 {
-                            let res = i64::from(q[a]) - pred[a];
-                            let prev = &mut models.prev_position[u][a];
-                            enc.residual(&mut models.position[3 * un.predictor as usize + a], context_class(*prev), res);
-                            *prev = res;
-                        }
-                    }
-                }
+            if let Some((enc, _)) = coder {
+                raw.extend_from_slice(&enc.finish());
             }
-        }
-        if let Some((enc, _)) = coder {
-            raw.extend_from_slice(&enc.finish());
-        }
-        write_section(&mut out, tag::FRAM, &pack_body(&raw, false));
-        first += count;
+            pack_body(&raw, false)
+        })
+        .collect();
+    for block in coded {
+        write_section(&mut out, tag::FRAM, &block);
     }
     write_section(&mut out, tag::END, &[]);
     out

@@ -45,6 +45,14 @@ pub fn build_srbs(ctx: &Context, leaves: &[Vec<u32>]) -> SrbOutput {
 
 /// All SRBs of one leaf, and the nodes left over.
 pub fn build_leaf(ctx: &Context, leaf: &[u32]) -> (Vec<Body>, Vec<u32>) {
+    // Most leaves of a scene with rigid parts lie inside one part: one fit over the whole
+    // leaf settles those at a third of the cost of seeding, growing and refitting.
+    if leaf.len() >= 3 {
+        let motion = fit_motion(ctx, leaf);
+        if leaf.iter().all(|&n| node_fits(ctx, n, &motion.affine)) {
+            return (vec![Body { nodes: leaf.to_vec(), motion }], Vec::new());
+        }
+    }
     let mut remaining = leaf.to_vec();
     let mut bodies = Vec::new();
     while remaining.len() >= 3 {
