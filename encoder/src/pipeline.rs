@@ -134,6 +134,9 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
     if !(opts.eps > 0.0 && opts.eps.is_finite()) {
         anyhow::bail!("the error bound must be a positive number, not {}", opts.eps);
     }
+    if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
+        anyhow::bail!("the frame rate must be a positive number, not {}", scene.frame_rate);
+    }
     if opts.block_frames == 0 {
         anyhow::bail!("blocks must hold at least one frame");
     }
