@@ -113,13 +113,6 @@ impl<'a> Reader<'a> {
         Ok(v as u32)
     }
 
-    /// Signed varint that must fit an `i32`; `what` names the field.
-    pub fn s32(&mut self, what: &str) -> Result<i32> {
-        let v = self.svarint()?;
-        i32::try_from(v)
-            .map_err(|_| Error::malformed(format!("{}: {what} {v} does not fit 32 bits", self.context)))
-    }
-
     /// Error unless every byte was consumed.
     pub fn finish(&self) -> Result<()> {
         if self.remaining() != 0 {
@@ -147,12 +140,6 @@ pub fn put_svarint(out: &mut Vec<u8>, v: i64) {
     put_uvarint(out, ((v << 1) ^ (v >> 63)) as u64);
 }
 
-/// Bytes [`put_svarint`] writes for `v`: the encoder's cost model.
-pub fn svarint_len(v: i64) -> usize {
-    let z = ((v << 1) ^ (v >> 63)) as u64;
-    (64 - z.max(1).leading_zeros() as usize).div_ceil(7)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -169,11 +156,6 @@ mod tests {
             assert_eq!(r.svarint().unwrap(), v);
         }
         r.finish().unwrap();
-        for &v in &values {
-            let mut one = Vec::new();
-            put_svarint(&mut one, v);
-            assert_eq!(one.len(), svarint_len(v), "length of {v}");
-        }
     }
 
     #[test]

@@ -108,16 +108,7 @@ pub fn lineage_quant(t: &Tables, d: &FrameData, mut c: usize, g: u32) -> QuantTr
 
 /// SPEC §11.2: second-order prediction of CRB `c`'s grid transform at frame `f ≥ 1`.
 pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> [i64; 7] {
-    let flat = |q: QuantTransform| {
-        let mut v = [0i64; 7];
-        for k in 0..4 {
-            v[k] = i64::from(q.rot[k]);
-        }
-        for k in 0..3 {
-            v[4 + k] = i64::from(q.trans[k]);
-        }
-        v
-    };
+    let flat = |q: QuantTransform| [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]].map(i64::from);
     let p1 = flat(lineage_quant(t, d, c, f - 1));
     if f < 2 {
         return p1;

@@ -320,7 +320,7 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
             None => rigid_end == 0,
             Some(&c) => {
                 let crb = &t.crbs[c as usize];
-                rigid_end >= crb.ts + 1 && rigid_end <= crb.te + 1
+                rigid_end > crb.ts && rigid_end <= crb.te + 1
             }
         };
         if !covered {

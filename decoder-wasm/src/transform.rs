@@ -74,7 +74,7 @@ impl TransformGrid {
         let s = self.rotation_step;
         let [w, x, y, z] = q.rot.map(|c| f64::from(c) * s);
         let n = (w * w + x * x + y * y + z * z).sqrt();
-        if !(n > 0.0) || !n.is_finite() {
+        if !n.is_finite() || n <= 0.0 {
             return None;
         }
         let (w, x, y, z) = (w / n, x / n, y / n, z / n);

@@ -194,3 +194,42 @@ fn random_bytes_are_an_error() {
         assert!(CrbFile::parse(&with_signature).is_err());
     }
 }
+
+/// The GPU-path data (RB transforms, UN positions, live CRBs) rebuilds the same frame as
+/// `frame_into`.
+#[test]
+fn gpu_path_data_rebuilds_the_same_frames() {
+    for (name, _) in checksums() {
+        let file = CrbFile::parse(&std::fs::read(vectors().join(&name)).unwrap()).unwrap();
+        let h = file.header().clone();
+        let (n, r) = (h.nodes as usize, h.rb_count as usize);
+        let mut frame = vec![0f32; n * 3];
+        let mut transforms = vec![0f32; r * 12];
+        let mut uns = vec![0f32; file.un_nodes().len() * 3];
+        let mut crb_of = vec![0u32; r];
+        for f in 0..h.frames {
+            file.frame_into(f, &mut frame).unwrap();
+            file.rb_transforms_into(f, &mut transforms).unwrap();
+            file.un_positions_into(f, &mut uns).unwrap();
+            file.rb_crb_into(f, &mut crb_of).unwrap();
+            let p = file.reference_positions();
+            for (i, &rb) in file.node_rb().iter().enumerate() {
+                if rb == crb_decoder::NO_RB {
+                    continue;
+                }
+                let a = crb_decoder::transform::Affine::from_rows(transforms[rb as usize * 12..][..12].try_into().unwrap());
+                assert_eq!(a.apply([p[i * 3], p[i * 3 + 1], p[i * 3 + 2]]), frame[i * 3..i * 3 + 3], "{name} frame {f} node {i}");
+            }
+            for (u, &node) in file.un_nodes().iter().enumerate() {
+                assert_eq!(&uns[u * 3..u * 3 + 3], &frame[node as usize * 3..node as usize * 3 + 3]);
+            }
+            let mut live: Vec<u32> = crb_of.clone();
+            live.sort_unstable();
+            live.dedup();
+            assert_eq!(live.len() as u32, file.live_crb_count(f), "{name} frame {f}");
+        }
+        // Frames past the end and short buffers are refused, not panics.
+        assert!(file.frame_into(h.frames, &mut frame).is_err());
+        assert!(file.frame_into(0, &mut frame[..3]).is_err());
+    }
+}

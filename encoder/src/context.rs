@@ -50,7 +50,7 @@ impl Context {
         // A binary32 rounding moves a coordinate by at most 2^-24 of its magnitude; three axes.
         let rounding = max_abs * 3f64.sqrt() * 2f64.powi(-23);
         let eps_work = eps - scene.narrowing_error - rounding;
-        if !(eps_work > 0.0) {
+        if eps_work.is_nan() || eps_work <= 0.0 {
             anyhow::bail!(
                 "error bound {eps} is too small for this scene: float32 coordinates of magnitude {max_abs:.3} are only exact to {rounding:.2e}"
             );

@@ -37,7 +37,7 @@ fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
         let den = (r.x_axis.dot(a.x_axis) + r.y_axis.dot(a.y_axis) + r.z_axis.dot(a.z_axis)).abs() + 1e-12;
         let omega = num / den;
         let w = omega.length();
-        if !(w > CONVERGED) {
+        if w.is_nan() || w <= CONVERGED {
             break;
         }
         // Small steps (the rule after a warm start) need no sin/cos: the first-order
