@@ -170,7 +170,11 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
     lap(&mut times, Some(STAGES[3]));
     let mut tree = crb_generation::generate(&ctx, &rbs);
     let mut unassigned = un1.unassigned;
-    let costly = crb_generation::costly_rbs(&rbs, &tree, ctx.frames);
+    // The paper keeps every RB; dissolving costly ones is the default profile's improvement.
+    let costly = match opts.profile {
+        Profile::Default => crb_generation::costly_rbs(&rbs, &tree, ctx.frames),
+        Profile::Paper => Vec::new(),
+    };
     if !costly.is_empty() {
         let mut dissolve = vec![false; rbs.len()];
         costly.iter().for_each(|&rb| dissolve[rb as usize] = true);
