@@ -1,0 +1,302 @@
+//! The WebAssembly boundary: an opaque [`CrbDecoder`] handle for JavaScript.
+//!
+//! Compiled only for `wasm32` (see `lib.rs`), so native builds carry no wasm-bindgen. The
+//! JavaScript side never sees a Rust type: it gets one handle, plain numbers, typed-array copies
+//! of the static tables, and for per-frame data a pointer + length into wasm memory that the
+//! wrapper (`web-viewer/src/crb-decoder.js`) turns into a `Float32Array` view and copies into
+//! the caller's buffer. That avoids wasm-bindgen's `&mut [f32]` marshalling, which copies the
+//! caller's array *into* wasm memory before the call only to overwrite it.
+//!
+//! Every method that can fail returns `Result<_, JsValue>` whose error is a JavaScript `Error`
+//! with the decoder's lower-case message (`"truncated file: …"`), prefixed `crb-decoder: `.
+//!
+//! Trust: every entry point is safe for untrusted input; a hostile file gives an error, never a
+//! panic or an out-of-bounds read (all reads are bounds-checked in the decoder proper).
+
+use wasm_bindgen::prelude::*;
+
+use crate::{CrbFile, Limits, StreamDecoder};
+
+/// Turns a decoder error into a JavaScript `Error`.
+fn js_error(e: impl std::fmt::Display) -> JsValue {
+    JsError::new(&format!("crb-decoder: {e}")).into()
+}
+
+enum State {
+    /// Bytes still arriving.
+    Streaming(StreamDecoder),
+    /// The whole file is in and checked.
+    Complete(CrbFile),
+    /// A push or finish failed: the handle only answers with that error from now on.
+    Failed(String),
+}
+
+/// An open `.crb` file, whole or still streaming in.
+///
+/// Per-frame outputs live in buffers owned by the handle; `*_ptr()` gives their address in
+/// wasm memory, valid until the next call on this handle (or any call that may grow memory).
+#[wasm_bindgen]
+pub struct CrbDecoder {
+    state: State,
+    positions: Vec<f32>,
+    transforms: Vec<f32>,
+    un_positions: Vec<f32>,
+    rb_crb: Vec<u32>,
+}
+
+#[wasm_bindgen]
+impl CrbDecoder {
+    /// A streaming decoder with nothing pushed yet. `max_memory_bytes` overrides the default
+    /// budget of [`Limits::default`] (2 GiB) when given.
+    #[wasm_bindgen(constructor)]
+    pub fn new(max_memory_bytes: Option<f64>) -> CrbDecoder {
+        let mut limits = Limits::default();
+        if let Some(m) = max_memory_bytes {
+            if m.is_finite() && m >= 0.0 {
+                limits.max_memory_bytes = m as u64;
+            }
+        }
+        CrbDecoder::with_state(State::Streaming(StreamDecoder::new(limits)))
+    }
+
+    /// Opens a complete file held in `bytes` (copied into wasm memory by the binding).
+    #[wasm_bindgen(js_name = fromBytes)]
+    pub fn from_bytes(bytes: &[u8]) -> Result<CrbDecoder, JsValue> {
+        Ok(CrbDecoder::with_state(State::Complete(CrbFile::parse(bytes).map_err(js_error)?)))
+    }
+
+    fn with_state(state: State) -> CrbDecoder {
+        CrbDecoder { state, positions: Vec::new(), transforms: Vec::new(), un_positions: Vec::new(), rb_crb: Vec::new() }
+    }
+
+    /// Feeds the next bytes of a stream; parses every section that is complete so far.
+    /// After an error the handle is dead: every later call gives the same error.
+    pub fn push(&mut self, chunk: &[u8]) -> Result<(), JsValue> {
+        match &mut self.state {
+            State::Streaming(s) => {
+                if let Err(e) = s.push(chunk) {
+                    let msg = e.to_string();
+                    self.state = State::Failed(msg.clone());
+                    return Err(js_error(msg));
+                }
+                Ok(())
+            }
+            State::Complete(_) => Err(js_error("bad request: push after the file was complete")),
+            State::Failed(msg) => Err(js_error(msg)),
+        }
+    }
+
+    /// Ends the stream: checks that the whole file arrived (the `END_` section and nothing
+    /// after it). Fails with a "truncated file" error otherwise; the frames that did arrive
+    /// stay decodable then, so a viewer can keep showing them beside its message.
+    /// Idempotent once complete.
+    pub fn finish(&mut self) -> Result<(), JsValue> {
+        if let State::Streaming(s) = &self.state {
+            if !s.is_complete() {
+                return Err(js_error("truncated file: the stream ended before the END_ section (SPEC §3)"));
+            }
+        }
+        let state = std::mem::replace(&mut self.state, State::Failed(String::new()));
+        self.state = match state {
+            State::Streaming(s) => match s.into_file() {
+                Ok(file) => State::Complete(file),
+                Err(e) => State::Failed(e.to_string()),
+            },
+            other => other,
+        };
+        match &self.state {
+            State::Failed(msg) => Err(js_error(msg)),
+            _ => Ok(()),
+        }
+    }
+
+    /// Whether the header and static tables are in (frame data may still be missing).
+    #[wasm_bindgen(js_name = hasHeader)]
+    pub fn has_header(&self) -> bool {
+        self.file().is_ok()
+    }
+
+    /// Whether every section up to `END_` has been parsed.
+    #[wasm_bindgen(js_name = isComplete)]
+    pub fn is_complete(&self) -> bool {
+        match &self.state {
+            State::Streaming(s) => s.is_complete(),
+            State::Complete(_) => true,
+            State::Failed(_) => false,
+        }
+    }
+
+    /// Frames decodable now: `0..framesReady()` (grows as `FRAM` blocks stream in).
+    #[wasm_bindgen(js_name = framesReady)]
+    pub fn frames_ready(&self) -> u32 {
+        self.file().map(|f| f.frames_ready()).unwrap_or(0)
+    }
+
+    /// The header as JSON text (`frames`, `nodes`, `eps`, `frameRate`, `units`, `bboxMin`,
+    /// `bboxMax`, `rbCount`, `crbCount`, `unCount`, `profile`, `hasFaces`, `hasColors`,
+    /// `sections`: `[[name, bytes], …]`). JSON keeps the boundary free of js-sys.
+    #[wasm_bindgen(js_name = headerJson)]
+    pub fn header_json(&self) -> Result<String, JsValue> {
+        let file = self.file()?;
+        let h = file.header();
+        let v3 = |v: [f32; 3]| format!("[{},{},{}]", json_f64(v[0].into()), json_f64(v[1].into()), json_f64(v[2].into()));
+        let mut sections = String::from("[");
+        for (i, (name, bytes)) in file.section_sizes().iter().enumerate() {
+            if i > 0 {
+                sections.push(',');
+            }
+            sections.push_str(&format!("[{},{}]", json_string(name), bytes));
+        }
+        sections.push(']');
+        Ok(format!(
+            concat!(
+                "{{\"frames\":{},\"nodes\":{},\"eps\":{},\"frameRate\":{},\"units\":{},",
+                "\"bboxMin\":{},\"bboxMax\":{},\"rbCount\":{},\"crbCount\":{},\"unCount\":{},",
+                "\"profile\":{},\"hasFaces\":{},\"hasColors\":{},\"sections\":{}}}"
+            ),
+            h.frames,
+            h.nodes,
+            json_f64(h.eps),
+            json_f64(h.frame_rate.into()),
+            json_string(&h.units),
+            v3(h.bbox_min),
+            v3(h.bbox_max),
+            h.rb_count,
+            h.crb_count,
+            h.un_count,
+            json_string(h.profile.name()),
+            file.faces().is_some(),
+            file.colors().is_some(),
+            sections,
+        ))
+    }
+
+    /// RB index of every node (`0xFFFFFFFF` for an unassigned node), a copy.
+    #[wasm_bindgen(js_name = nodeRb)]
+    pub fn node_rb(&self) -> Result<Vec<u32>, JsValue> {
+        Ok(self.file()?.node_rb().to_vec())
+    }
+
+    /// Node index of every unassigned node, in UN order, a copy.
+    #[wasm_bindgen(js_name = unNodes)]
+    pub fn un_nodes(&self) -> Result<Vec<u32>, JsValue> {
+        Ok(self.file()?.un_nodes().to_vec())
+    }
+
+    /// Frame-0 positions the RB transforms apply to, `nodes × 3` floats, a copy.
+    #[wasm_bindgen(js_name = referencePositions)]
+    pub fn reference_positions(&self) -> Result<Vec<f32>, JsValue> {
+        Ok(self.file()?.reference_positions().to_vec())
+    }
+
+    /// Triangles as `faces × 3` node indices, or `undefined` for a point scene.
+    pub fn faces(&self) -> Result<Option<Vec<u32>>, JsValue> {
+        Ok(self.file()?.faces().map(|f| f.iter().flatten().copied().collect()))
+    }
+
+    /// Per-node RGB8 colours, `nodes × 3` bytes, or `undefined` when the file has none.
+    pub fn colors(&self) -> Result<Option<Vec<u8>>, JsValue> {
+        Ok(self.file()?.colors().map(|c| c.iter().flatten().copied().collect()))
+    }
+
+    /// Reconstructs frame `f` into the handle's position buffer (`nodes × 3` floats);
+    /// read it at [`CrbDecoder::positions_ptr`]. Bit-identical to the native decoder.
+    #[wasm_bindgen(js_name = decodeFrame)]
+    pub fn decode_frame(&mut self, f: u32) -> Result<(), JsValue> {
+        let file = file_of(&self.state)?;
+        let n = file.header().nodes as usize * 3;
+        self.positions.resize(n, 0.0);
+        file.frame_into(f, &mut self.positions).map_err(js_error)
+    }
+
+    /// Address of the position buffer in wasm memory (`f32` units are `ptr / 4`).
+    #[wasm_bindgen(js_name = positionsPtr)]
+    pub fn positions_ptr(&self) -> *const f32 {
+        self.positions.as_ptr()
+    }
+
+    /// Evaluates frame `f`'s RB transforms into the handle's transform buffer: 12 floats per
+    /// RB, row-major 3×4 `[m00 m01 m02 tx m10 … tz]`; read at [`CrbDecoder::transforms_ptr`].
+    #[wasm_bindgen(js_name = decodeTransforms)]
+    pub fn decode_transforms(&mut self, f: u32) -> Result<(), JsValue> {
+        let file = file_of(&self.state)?;
+        self.transforms.resize(file.header().rb_count as usize * 12, 0.0);
+        file.rb_transforms_into(f, &mut self.transforms).map_err(js_error)
+    }
+
+    /// Address of the transform buffer in wasm memory.
+    #[wasm_bindgen(js_name = transformsPtr)]
+    pub fn transforms_ptr(&self) -> *const f32 {
+        self.transforms.as_ptr()
+    }
+
+    /// Decodes frame `f`'s unassigned-node positions (3 floats per UN) into the handle's
+    /// UN buffer; read at [`CrbDecoder::un_positions_ptr`].
+    #[wasm_bindgen(js_name = decodeUnPositions)]
+    pub fn decode_un_positions(&mut self, f: u32) -> Result<(), JsValue> {
+        let file = file_of(&self.state)?;
+        self.un_positions.resize(file.header().un_count as usize * 3, 0.0);
+        file.un_positions_into(f, &mut self.un_positions).map_err(js_error)
+    }
+
+    /// Address of the UN position buffer in wasm memory.
+    #[wasm_bindgen(js_name = unPositionsPtr)]
+    pub fn un_positions_ptr(&self) -> *const f32 {
+        self.un_positions.as_ptr()
+    }
+
+    /// Computes the live CRB index of every RB at frame `f` (for colour-by-CRB) into the
+    /// handle's buffer; read at [`CrbDecoder::rb_crb_ptr`]. Returns the live CRB count.
+    #[wasm_bindgen(js_name = decodeRbCrb)]
+    pub fn decode_rb_crb(&mut self, f: u32) -> Result<u32, JsValue> {
+        let file = file_of(&self.state)?;
+        self.rb_crb.resize(file.header().rb_count as usize, 0);
+        file.rb_crb_into(f, &mut self.rb_crb).map_err(js_error)?;
+        Ok(file.live_crb_count(f))
+    }
+
+    /// Address of the RB → live CRB buffer in wasm memory (`u32` units are `ptr / 4`).
+    #[wasm_bindgen(js_name = rbCrbPtr)]
+    pub fn rb_crb_ptr(&self) -> *const u32 {
+        self.rb_crb.as_ptr()
+    }
+}
+
+impl CrbDecoder {
+    fn file(&self) -> Result<&CrbFile, JsValue> {
+        file_of(&self.state)
+    }
+}
+
+fn file_of(state: &State) -> Result<&CrbFile, JsValue> {
+    match state {
+        State::Streaming(s) => s.file().ok_or_else(|| js_error("bad request: the header has not arrived yet")),
+        State::Complete(f) => Ok(f),
+        State::Failed(msg) => Err(js_error(msg)),
+    }
+}
+
+/// A finite number as JSON (JSON has no NaN or infinity; the header parser refuses them).
+fn json_f64(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:?}")
+    } else {
+        "null".to_string()
+    }
+}
+
+/// A string as a JSON literal.
+fn json_string(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}

@@ -1,0 +1,229 @@
+/**
+ * decoder-worker.js: the module Worker that downloads and decodes a `.crb` off the main thread.
+ *
+ * Messages in (from CrbLoader):
+ *   {type: 'open', url} | {type: 'open', blob}   start streaming a file (one per worker)
+ *   {type: 'frame', id, frame, gpu, cpu, crb, recycle: [ArrayBuffer…]}
+ *       decode one frame: gpu → RB transform + UN position textures, cpu → all positions,
+ *       crb → live CRB per RB. `recycle` hands back earlier buffers for reuse (transferred).
+ * Messages out:
+ *   {type: 'progress', loaded, total}      bytes so far (total: null when unknown)
+ *   {type: 'header', header, staticData}   once the tables before the first frame block are in
+ *   {type: 'frames', framesReady}          more frames decodable
+ *   {type: 'complete', bytes}              the whole file arrived and checked
+ *   {type: 'frame', id, frame, rbTex, unTex, positions, rbCrb, liveCrb, decodeMs}
+ *   {type: 'error', message, id?}          message starts with the module name
+ * Every ArrayBuffer sent is transferred, not copied.
+ */
+import { CrbDecoder } from './crb-decoder.js';
+
+/** RBs per row of the transform texture: 3 RGBA32F texels each, 1536 texels a row (< 2048, WebGL2's minimum). */
+export const RB_PER_ROW = 512;
+/** UNs per row of the UN position texture, one RGBA32F texel each. */
+export const UN_PER_ROW = 1024;
+
+class DecoderWorker {
+
+	constructor( scope ) {
+
+		this._scope = scope;
+		this._decoder = null;
+		this._framesReady = 0;
+		this._failed = null;
+		this._pool = new Map(); // byteLength → [ArrayBuffer]
+		this._unScratch = null;
+		scope.onmessage = ( e ) => this._onMessage( e.data );
+
+	}
+
+	_post( msg, transfer = [] ) {
+
+		this._scope.postMessage( msg, transfer );
+
+	}
+
+	async _onMessage( msg ) {
+
+		try {
+
+			if ( msg.type === 'open' ) await this._open( msg );
+			else if ( msg.type === 'frame' ) this._frame( msg );
+
+		} catch ( e ) {
+
+			const message = e instanceof Error ? e.message : String( e );
+			this._post( { type: 'error', message: message.startsWith( 'crb-' ) ? message : 'decoder-worker: ' + message, id: msg.id } );
+
+		}
+
+	}
+
+	async _open( msg ) {
+
+		await CrbDecoder.ready();
+		this._decoder = CrbDecoder.stream();
+		let stream, total = null;
+		if ( msg.blob ) {
+
+			stream = msg.blob.stream();
+			total = msg.blob.size;
+
+		} else {
+
+			const response = await fetch( msg.url );
+			if ( ! response.ok ) throw new Error( `decoder-worker: ${msg.url}: HTTP ${response.status} ${response.statusText}` );
+			const length = response.headers.get( 'content-length' );
+			total = length === null ? null : Number( length );
+			stream = response.body;
+
+		}
+
+		const reader = stream.getReader();
+		let loaded = 0;
+		this._post( { type: 'progress', loaded, total } );
+		let headerSent = false;
+		try {
+
+			for ( ;; ) {
+
+				const { done, value } = await reader.read();
+				if ( done ) break;
+				loaded += value.byteLength;
+				this._decoder.push( value );
+				this._post( { type: 'progress', loaded, total } );
+				if ( ! headerSent && this._decoder.hasHeader ) {
+
+					this._sendHeader();
+					headerSent = true;
+
+				}
+
+				this._sendFramesReady();
+
+			}
+
+			this._decoder.finish();
+
+		} catch ( e ) {
+
+			reader.cancel().catch( () => {} );
+			this._failed = e;
+			throw e;
+
+		}
+
+		if ( ! headerSent ) this._sendHeader();
+		this._sendFramesReady();
+		this._post( { type: 'complete', bytes: loaded } );
+
+	}
+
+	_sendFramesReady() {
+
+		const ready = this._decoder.framesReady;
+		if ( ready !== this._framesReady ) {
+
+			this._framesReady = ready;
+			this._post( { type: 'frames', framesReady: ready } );
+
+		}
+
+	}
+
+	_sendHeader() {
+
+		const d = this._decoder;
+		const header = d.header;
+		const positions = d.referencePositions();
+		const nodeRb = d.nodeRb();
+		const unNodes = d.unNodes();
+		// Per-node slot for the GPU path: the RB index (≥ 0), or −(UN index + 1).
+		const slot = new Float32Array( header.nodes );
+		for ( let i = 0; i < nodeRb.length; i ++ ) slot[ i ] = nodeRb[ i ] === 0xffffffff ? - 1 : nodeRb[ i ];
+		for ( let u = 0; u < unNodes.length; u ++ ) slot[ unNodes[ u ] ] = - ( u + 1 );
+		const faces = d.faces();
+		const colors = d.colors();
+		const staticData = { positions, nodeRb, unNodes, slot, faces, colors };
+		const transfer = [ positions.buffer, nodeRb.buffer, unNodes.buffer, slot.buffer ];
+		if ( faces ) transfer.push( faces.buffer );
+		if ( colors ) transfer.push( colors.buffer );
+		this._post( { type: 'header', header, staticData }, transfer );
+
+	}
+
+	_take( ctor, length, recycled ) {
+
+		const bytes = length * ctor.BYTES_PER_ELEMENT;
+		const list = this._pool.get( bytes );
+		const buf = list && list.length ? list.pop() : new ArrayBuffer( bytes );
+		return new ctor( buf );
+
+	}
+
+	_frame( msg ) {
+
+		if ( this._decoder === null || ! this._decoder.hasHeader ) throw new Error( 'decoder-worker: no file open' );
+		for ( const buf of msg.recycle || [] ) {
+
+			if ( ! this._pool.has( buf.byteLength ) ) this._pool.set( buf.byteLength, [] );
+			const list = this._pool.get( buf.byteLength );
+			if ( list.length < 4 ) list.push( buf );
+
+		}
+
+		const d = this._decoder;
+		const h = d.header;
+		const f = msg.frame;
+		const t0 = performance.now();
+		const out = { type: 'frame', id: msg.id, frame: f, rbTex: null, unTex: null, positions: null, rbCrb: null, liveCrb: 0, decodeMs: 0 };
+		const transfer = [];
+		if ( msg.gpu ) {
+
+			// Laid out as the textures CrbObject uploads: rows of RB_PER_ROW RBs, 3 texels each.
+			const rbRows = Math.max( 1, Math.ceil( h.rbCount / RB_PER_ROW ) );
+			out.rbTex = this._take( Float32Array, rbRows * RB_PER_ROW * 12 );
+			d.rbTransformsInto( f, out.rbTex );
+			const unRows = Math.max( 1, Math.ceil( h.unCount / UN_PER_ROW ) );
+			out.unTex = this._take( Float32Array, unRows * UN_PER_ROW * 4 );
+			if ( h.unCount > 0 ) {
+
+				if ( this._unScratch === null ) this._unScratch = new Float32Array( h.unCount * 3 );
+				const un = d.unPositionsInto( f, this._unScratch );
+				const tex = out.unTex;
+				for ( let u = 0; u < h.unCount; u ++ ) {
+
+					tex[ u * 4 ] = un[ u * 3 ];
+					tex[ u * 4 + 1 ] = un[ u * 3 + 1 ];
+					tex[ u * 4 + 2 ] = un[ u * 3 + 2 ];
+
+				}
+
+			}
+
+			transfer.push( out.rbTex.buffer, out.unTex.buffer );
+
+		}
+
+		if ( msg.cpu ) {
+
+			out.positions = d.frameInto( f, this._take( Float32Array, h.nodes * 3 ) );
+			transfer.push( out.positions.buffer );
+
+		}
+
+		if ( msg.crb ) {
+
+			out.rbCrb = this._take( Uint32Array, Math.max( 1, h.rbCount ) );
+			out.liveCrb = d.rbCrbInto( f, out.rbCrb );
+			transfer.push( out.rbCrb.buffer );
+
+		}
+
+		out.decodeMs = performance.now() - t0;
+		this._post( out, transfer );
+
+	}
+
+}
+
+new DecoderWorker( self );
