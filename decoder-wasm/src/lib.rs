@@ -34,6 +34,9 @@ pub mod header;
 pub mod limits;
 pub mod tables;
 pub mod transform;
+/// The wasm-bindgen boundary for the browser (wasm32 only; `web-viewer/build-wasm.sh`).
+#[cfg(target_arch = "wasm32")]
+pub mod wasm;
 
 pub use error::{Error, ErrorKind, Result};
 pub use format::Profile;
