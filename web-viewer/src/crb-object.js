@@ -1,0 +1,337 @@
+/**
+ * crb-object.js: the three.js object that shows a `.crb` scene, one frame at a time.
+ *
+ * Two paths give the same picture:
+ *
+ * - GPU rigid path (default): `position` holds the reference (frame-0) positions and never
+ *   changes; each node carries `aSlot`, its RB index (≥ 0) or −(UN index + 1). Per frame, only
+ *   the RB transforms (3 RGBA32F texels per RB) and the UN positions (1 texel per UN) are
+ *   uploaded as DataTextures, and the vertex shader computes `M·ref + t` or fetches the UN
+ *   position. Main-thread work per frame is O(RBs + UNs), not O(nodes).
+ * - CPU fallback: the worker reconstructs every node (`frameInto`) and the `position`
+ *   attribute is replaced each frame. Used when the GPU path is unavailable (no vertex
+ *   texture units, counts over the texture or float-exactness limits) or asked for (`?path=cpu`).
+ *
+ * Colours come from CrbPalette, computed on the CPU in both paths: per-RB RGBA8 texels for the
+ * shader, per-node RGB8 for the fallback, so both show the same bytes.
+ *
+ * Texture layouts must be kept in sync with decoder-worker.js (RB_PER_ROW, UN_PER_ROW).
+ */
+import * as THREE from 'three';
+import { CrbPalette } from './crb-palette.js';
+
+/** Must match decoder-worker.js. */
+const RB_PER_ROW = 512;
+/** Must match decoder-worker.js. */
+const UN_PER_ROW = 1024;
+/** Per-RB colour texels per row. */
+const RB_COLOR_PER_ROW = 1024;
+/** Slots travel as float attributes: exact for integers up to 2^24. */
+const MAX_EXACT_SLOT = 1 << 24;
+
+const GLSL_DECLARATIONS = /* glsl */`
+attribute float aSlot;
+uniform highp sampler2D uRbTex;
+uniform highp sampler2D uUnTex;
+uniform highp sampler2D uRbColor;
+uniform int uPaletteMode;
+uniform vec3 uUnColor;
+`;
+
+// Slot decoding and colour: replaces <color_vertex>, which three runs before <begin_vertex>.
+const GLSL_COLOR = /* glsl */`
+int crbSlot = int( floor( aSlot + 0.5 ) );
+#include <color_vertex>
+if ( uPaletteMode == 1 ) {
+	vColor = crbSlot >= 0
+		? texelFetch( uRbColor, ivec2( crbSlot % ${RB_COLOR_PER_ROW}, crbSlot / ${RB_COLOR_PER_ROW} ), 0 ).rgb
+		: uUnColor;
+}
+`;
+
+// Rigid reconstruction: x = M·ref + t for RB nodes, the stored position for UNs.
+const GLSL_BEGIN = /* glsl */`
+vec3 transformed;
+if ( crbSlot >= 0 ) {
+	int texel = crbSlot * 3;
+	ivec2 at = ivec2( texel % ${RB_PER_ROW * 3}, texel / ${RB_PER_ROW * 3} );
+	vec4 r0 = texelFetch( uRbTex, at, 0 );
+	vec4 r1 = texelFetch( uRbTex, at + ivec2( 1, 0 ), 0 );
+	vec4 r2 = texelFetch( uRbTex, at + ivec2( 2, 0 ), 0 );
+	transformed = vec3( dot( r0.xyz, position ) + r0.w, dot( r1.xyz, position ) + r1.w, dot( r2.xyz, position ) + r2.w );
+} else {
+	int u = - crbSlot - 1;
+	transformed = texelFetch( uUnTex, ivec2( u % ${UN_PER_ROW}, u / ${UN_PER_ROW} ), 0 ).xyz;
+}
+`;
+
+function floatTexture( data, width, height ) {
+
+	const t = new THREE.DataTexture( data, width, height, THREE.RGBAFormat, THREE.FloatType );
+	t.minFilter = t.magFilter = THREE.NearestFilter;
+	t.generateMipmaps = false;
+	t.needsUpdate = true;
+	return t;
+
+}
+
+class CrbObject {
+
+	/**
+	 * @param {object} header the decoder header
+	 * @param {object} staticData from the worker: positions, nodeRb, unNodes, slot, faces, colors
+	 * @param {{gpu?: boolean, maxTextureSize?: number, vertexTextures?: boolean}} options
+	 */
+	constructor( header, staticData, options = {} ) {
+
+		this.header = header;
+		this._static = staticData;
+		this.isMesh = !! staticData.faces;
+		const rbRows = Math.max( 1, Math.ceil( header.rbCount / RB_PER_ROW ) );
+		const unRows = Math.max( 1, Math.ceil( header.unCount / UN_PER_ROW ) );
+		const colorRows = Math.max( 1, Math.ceil( header.rbCount / RB_COLOR_PER_ROW ) );
+		const maxTex = options.maxTextureSize ?? 2048;
+		this.gpuReason = null;
+		if ( options.gpu === false ) this.gpuReason = 'asked for the CPU path';
+		else if ( options.vertexTextures === false ) this.gpuReason = 'no vertex texture units';
+		else if ( Math.max( rbRows, unRows, colorRows ) > maxTex ) this.gpuReason = 'too many RBs or UNs for one texture';
+		else if ( header.rbCount >= MAX_EXACT_SLOT || header.unCount >= MAX_EXACT_SLOT ) this.gpuReason = 'over 2^24 RBs or UNs';
+		/** Whether the GPU rigid path is in use. */
+		this.useGpu = this.gpuReason === null;
+		this.colorMode = 'original';
+		this._rbCrb = null;
+		this._frame = null; // the last applied frame message (its arrays are in use)
+
+		const geometry = new THREE.BufferGeometry();
+		// GPU path: the reference positions, fixed. CPU path: replaced by every frame.
+		const position = new THREE.BufferAttribute( new Float32Array( staticData.positions ), 3 );
+		if ( ! this.useGpu ) position.setUsage( THREE.DynamicDrawUsage );
+		geometry.setAttribute( 'position', position );
+		this._originalColors = CrbPalette.originalColors( header.nodes, staticData.colors, staticData.positions, this.isMesh );
+		const color = new THREE.BufferAttribute( new Uint8Array( this._originalColors ), 3, true );
+		if ( ! this.useGpu ) color.setUsage( THREE.DynamicDrawUsage );
+		geometry.setAttribute( 'color', color );
+		if ( this.useGpu ) geometry.setAttribute( 'aSlot', new THREE.BufferAttribute( staticData.slot, 1 ) );
+		if ( this.isMesh ) geometry.setIndex( new THREE.BufferAttribute( staticData.faces, 1 ) );
+		const lo = new THREE.Vector3().fromArray( header.bboxMin );
+		const hi = new THREE.Vector3().fromArray( header.bboxMax );
+		// The bounding box covers every frame, so one sphere holds for the whole animation.
+		geometry.boundingBox = new THREE.Box3( lo, hi );
+		geometry.boundingSphere = geometry.boundingBox.getBoundingSphere( new THREE.Sphere() );
+		this.geometry = geometry;
+
+		this._rbColorData = new Uint8Array( colorRows * RB_COLOR_PER_ROW * 4 );
+		this._uniforms = {
+			uRbTex: { value: floatTexture( new Float32Array( rbRows * RB_PER_ROW * 12 ), RB_PER_ROW * 3, rbRows ) },
+			uUnTex: { value: floatTexture( new Float32Array( unRows * UN_PER_ROW * 4 ), UN_PER_ROW, unRows ) },
+			uRbColor: { value: new THREE.DataTexture( this._rbColorData, RB_COLOR_PER_ROW, colorRows, THREE.RGBAFormat, THREE.UnsignedByteType ) },
+			uPaletteMode: { value: 0 },
+			uUnColor: { value: new THREE.Color() },
+		};
+		this._uniforms.uRbColor.value.needsUpdate = true;
+
+		const diag = lo.distanceTo( hi ) || 1;
+		/** World-space size of a point (point scenes): about the mean spacing of a volume fill. */
+		this.pointSize = diag / Math.cbrt( header.nodes ) * 0.6;
+		let material;
+		if ( this.isMesh ) {
+
+			// flatShading: normals from screen-space derivatives of the deformed surface, so no
+			// per-frame normal work on either path.
+			material = new THREE.MeshStandardMaterial( { vertexColors: true, flatShading: true, side: THREE.DoubleSide, roughness: 0.7, metalness: 0.0 } );
+			this.object = new THREE.Mesh( geometry, material );
+
+		} else {
+
+			material = new THREE.PointsMaterial( { vertexColors: true, size: this.pointSize, sizeAttenuation: true } );
+			this.object = new THREE.Points( geometry, material );
+
+		}
+
+		if ( this.useGpu ) {
+
+			material.onBeforeCompile = ( shader ) => {
+
+				Object.assign( shader.uniforms, this._uniforms );
+				shader.vertexShader = shader.vertexShader
+					.replace( '#include <common>', '#include <common>\n' + GLSL_DECLARATIONS )
+					.replace( '#include <color_vertex>', GLSL_COLOR )
+					.replace( '#include <begin_vertex>', GLSL_BEGIN );
+
+			};
+			material.customProgramCacheKey = () => 'crb-gpu-rigid';
+
+		}
+
+		this.material = material;
+		this.object.visible = false; // until the first frame arrives
+		this.object.name = 'crb';
+
+	}
+
+	/** What the worker must decode for the next frame on this path and colour mode. */
+	wants() {
+
+		return { gpu: this.useGpu, cpu: ! this.useGpu, crb: this.colorMode === 'crb' };
+
+	}
+
+	/** Chooses a colour mode ('original', 'rb', 'crb', 'un'). Chainable. */
+	setColorMode( mode ) {
+
+		if ( ! CrbPalette.modes.includes( mode ) ) throw new Error( 'crb-object: unknown colour mode ' + mode );
+		this.colorMode = mode;
+		if ( mode !== 'crb' ) this._rbCrb = null;
+		this._updateColors();
+		return this;
+
+	}
+
+	/** Sets the world-space point size (point scenes). Chainable. */
+	setPointSize( size ) {
+
+		this.pointSize = size;
+		if ( ! this.isMesh ) this.material.size = size;
+		return this;
+
+	}
+
+	/**
+	 * Shows a frame message from the worker. Returns the previous message, whose arrays are
+	 * free again (hand them to CrbLoader.recycle).
+	 */
+	applyFrame( frame ) {
+
+		const previous = this._frame;
+		if ( this.useGpu ) {
+
+			this._setTextureData( this._uniforms.uRbTex.value, frame.rbTex );
+			this._setTextureData( this._uniforms.uUnTex.value, frame.unTex );
+
+		} else {
+
+			const position = this.geometry.getAttribute( 'position' );
+			position.array = frame.positions;
+			position.needsUpdate = true;
+
+		}
+
+		if ( frame.rbCrb ) this._rbCrb = frame.rbCrb;
+		this._frame = frame;
+		if ( this.colorMode === 'crb' ) this._updateColors();
+		this.object.visible = true;
+		if ( previous && previous.rbCrb && previous.rbCrb === this._rbCrb ) previous.rbCrb = null;
+		return previous;
+
+	}
+
+	/**
+	 * The node positions this object shows now (nodes×3). CPU path: the attribute itself.
+	 * GPU path: what the vertex shader computes, evaluated here in binary32 in the shader's
+	 * order ((m0·x + m1·y) + m2·z) + t (the decoder's order; a GPU may fuse, within an ulp).
+	 * For tests and inspection; O(nodes).
+	 */
+	currentPositions() {
+
+		if ( ! this.useGpu ) return new Float32Array( this.geometry.getAttribute( 'position' ).array );
+		const f = Math.fround;
+		const ref = this._static.positions;
+		const slot = this._static.slot;
+		const rb = this._uniforms.uRbTex.value.image.data;
+		const un = this._uniforms.uUnTex.value.image.data;
+		const out = new Float32Array( this.header.nodes * 3 );
+		for ( let i = 0; i < this.header.nodes; i ++ ) {
+
+			const s = slot[ i ];
+			const x = ref[ i * 3 ], y = ref[ i * 3 + 1 ], z = ref[ i * 3 + 2 ];
+			if ( s >= 0 ) {
+
+				for ( let r = 0; r < 3; r ++ ) {
+
+					const m = s * 12 + r * 4;
+					out[ i * 3 + r ] = f( f( f( f( rb[ m ] * x ) + f( rb[ m + 1 ] * y ) ) + f( rb[ m + 2 ] * z ) ) + rb[ m + 3 ] );
+
+				}
+
+			} else {
+
+				const u = - s - 1;
+				out[ i * 3 ] = un[ u * 4 ]; out[ i * 3 + 1 ] = un[ u * 4 + 1 ]; out[ i * 3 + 2 ] = un[ u * 4 + 2 ];
+
+			}
+
+		}
+
+		return out;
+
+	}
+
+	/** Frees GPU resources. */
+	dispose() {
+
+		this.geometry.dispose();
+		this.material.dispose();
+		for ( const u of [ 'uRbTex', 'uUnTex', 'uRbColor' ] ) this._uniforms[ u ].value.dispose();
+		this._frame = null;
+
+	}
+
+	_setTextureData( texture, data ) {
+
+		if ( ! data ) return;
+		texture.image.data = data;
+		texture.needsUpdate = true;
+
+	}
+
+	_updateColors() {
+
+		const mode = this.colorMode;
+		const u = this._uniforms;
+		const unColor = CrbPalette.unColor( mode );
+		// Raw bytes / 255, as the colour attribute and the RGBA8 texture reach the shader.
+		u.uUnColor.value.setRGB( unColor[ 0 ] / 255, unColor[ 1 ] / 255, unColor[ 2 ] / 255, THREE.LinearSRGBColorSpace );
+		if ( mode !== 'original' ) {
+
+			CrbPalette.fillRbColors( mode, this.header.rbCount, this._rbCrb, this._rbColorData );
+			u.uRbColor.value.needsUpdate = true;
+
+		}
+
+		u.uPaletteMode.value = mode === 'original' ? 0 : 1;
+		if ( this.useGpu ) return;
+		// CPU fallback: the same bytes, per node. O(nodes), on mode change and per frame in 'crb'.
+		const color = this.geometry.getAttribute( 'color' );
+		const out = color.array;
+		if ( mode === 'original' ) {
+
+			out.set( this._originalColors );
+
+		} else {
+
+			const nodeRb = this._static.nodeRb;
+			const c = this._rbColorData;
+			for ( let i = 0; i < this.header.nodes; i ++ ) {
+
+				const rb = nodeRb[ i ];
+				if ( rb === 0xffffffff ) {
+
+					out[ i * 3 ] = unColor[ 0 ]; out[ i * 3 + 1 ] = unColor[ 1 ]; out[ i * 3 + 2 ] = unColor[ 2 ];
+
+				} else {
+
+					out[ i * 3 ] = c[ rb * 4 ]; out[ i * 3 + 1 ] = c[ rb * 4 + 1 ]; out[ i * 3 + 2 ] = c[ rb * 4 + 2 ];
+
+				}
+
+			}
+
+		}
+
+		color.needsUpdate = true;
+
+	}
+
+}
+
+export { CrbObject };

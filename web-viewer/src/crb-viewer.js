@@ -1,0 +1,404 @@
+/**
+ * crb-viewer.js: renderer, camera, orbit controls and the playback clock for one `.crb` at a
+ * time. Decoding happens in CrbLoader's worker; drawing in CrbObject.
+ *
+ *     const viewer = new CrbViewer( container )
+ *         .setOnState( ( state ) => ui.update( state ) )
+ *         .setOnError( ( error ) => ui.showError( error ) );
+ *     viewer.load( '/data/demo.crb' );          // or a File from a picker / drop
+ *     viewer.setPlaying( true ).setSpeed( 2 ).setLoop( true ).setColorMode( 'crb' );
+ *     viewer.seek( 40 );
+ *     viewer.update( now );                     // once per animation frame (renders)
+ *     viewer.dispose();
+ *
+ * Playback starts when the first frame block has arrived: the clock never runs past the
+ * frames decoded so far (it waits while the rest streams in).
+ */
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { CrbLoader } from './crb-loader.js';
+import { CrbObject } from './crb-object.js';
+
+/** Cap on devicePixelRatio: phones report 3+, which costs 2× the fill for little gain. */
+const MAX_PIXEL_RATIO = 2;
+
+class CrbViewer {
+
+	/**
+	 * @param {HTMLElement} container the element the canvas fills
+	 * @param {{gpu?: boolean}} [options] gpu: false forces the CPU fallback path
+	 */
+	constructor( container, options = {} ) {
+
+		this._container = container;
+		this._options = options;
+		this._onState = () => {};
+		this._onError = () => {};
+		this.renderer = new THREE.WebGLRenderer( { antialias: true, powerPreference: 'high-performance' } );
+		this.renderer.setPixelRatio( Math.min( window.devicePixelRatio || 1, MAX_PIXEL_RATIO ) );
+		this.renderer.setClearColor( 0x15181d );
+		container.appendChild( this.renderer.domElement );
+		this.scene = new THREE.Scene();
+		this.camera = new THREE.PerspectiveCamera( 45, 1, 0.01, 1000 );
+		this.camera.position.set( 0, 0, 3 );
+		this.controls = new OrbitControls( this.camera, this.renderer.domElement );
+		this.controls.enableDamping = true;
+		this.scene.add( new THREE.HemisphereLight( 0xf0f4ff, 0x404040, 1.6 ) );
+		const sun = new THREE.DirectionalLight( 0xffffff, 2.2 );
+		sun.position.set( 1, 2, 1.5 );
+		this.camera.add( sun ); // a headlight: the lit side follows the view
+		this.scene.add( this.camera );
+
+		this.loader = null;
+		this.crbObject = null;
+		this.header = null;
+		this._resetPlayback();
+		this.playing = true;
+		this.speed = 1;
+		this.loop = true;
+		this.colorMode = 'original';
+		this._lastNow = null;
+		this._fps = 0;
+		this._fpsFrames = 0;
+		this._fpsSince = null;
+		this.resize();
+
+	}
+
+	setOnState( fn ) { this._onState = fn; return this; }
+	setOnError( fn ) { this._onError = fn; return this; }
+
+	/** Opens a file: URL string, or File/Blob. Replaces the current one. Chainable. */
+	load( source ) {
+
+		this._unload();
+		this._resetPlayback();
+		this.source = source;
+		this.fileName = source instanceof Blob ? ( source.name || 'file' ) : String( source ).split( '/' ).pop();
+		this.loader = new CrbLoader()
+			.setOnProgress( ( loaded, total ) => {
+
+				this.bytesLoaded = loaded;
+				this.bytesTotal = total;
+				this._emit();
+
+			} )
+			.setOnHeader( ( header, staticData ) => this._onHeader( header, staticData ) )
+			.setOnFrames( ( ready ) => {
+
+				this.framesReady = ready;
+				this._emit();
+
+			} )
+			.setOnComplete( ( bytes ) => {
+
+				this.complete = true;
+				this.fileBytes = bytes;
+				this._emit();
+
+			} )
+			.setOnError( ( error ) => this._fail( error ) );
+		this.loader.load( source );
+		this._emit();
+		return this;
+
+	}
+
+	setPlaying( playing ) {
+
+		this.playing = !! playing;
+		if ( this.playing && this.header && this.loadError === null && ! this.loop && this.time >= this.header.frames - 1 ) this.time = 0;
+		this._emit();
+		return this;
+
+	}
+
+	setSpeed( speed ) { this.speed = Number( speed ) || 1; this._emit(); return this; }
+	setLoop( loop ) { this.loop = !! loop; this._emit(); return this; }
+
+	setColorMode( mode ) {
+
+		this.colorMode = mode;
+		if ( this.crbObject ) {
+
+			this.crbObject.setColorMode( mode );
+			this._shownFrame = - 1; // refetch: 'crb' needs the frame's live CRBs
+			this._wantFrame( this._targetFrame() );
+
+		}
+
+		this._emit();
+		return this;
+
+	}
+
+	/** Jumps to frame f (clamped to the frames decoded so far). Chainable. */
+	seek( f ) {
+
+		if ( ! this.header ) return this;
+		this.time = Math.max( 0, Math.min( Math.floor( f ), Math.max( 0, this.framesReady - 1 ) ) );
+		this._wantFrame( this.time );
+		this._emit();
+		return this;
+
+	}
+
+	/** Resolves once frame f is shown (applied and rendered). */
+	whenFrameShown( f ) {
+
+		return new Promise( ( resolve ) => {
+
+			const check = () => ( this.shownFrame === f && this._renderedShown ? resolve() : requestAnimationFrame( check ) );
+			check();
+
+		} );
+
+	}
+
+	/** Call once per animation frame: advances the clock, fetches frames, renders. */
+	update( now ) {
+
+		const dt = this._lastNow === null ? 0 : Math.min( 0.25, ( now - this._lastNow ) / 1000 );
+		this._lastNow = now;
+		this._countFps( now );
+		if ( this.header && this.framesReady > 0 && this.playing ) {
+
+			const frames = this.header.frames;
+			let t = this.time + dt * this.speed * this.header.frameRate;
+			if ( t >= frames ) {
+
+				if ( this.loop && this.framesReady === frames ) t %= frames;
+				else {
+
+					t = frames - 1;
+					if ( this.framesReady === frames ) this.playing = false;
+
+				}
+
+			}
+
+			// Streaming: wait at the last frame that has arrived.
+			this.time = Math.min( t, this.framesReady - 1 );
+
+		}
+
+		if ( this.header && this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
+		this.controls.update();
+		this.renderer.render( this.scene, this.camera );
+		if ( this.shownFrame >= 0 && ! this._renderedShown ) {
+
+			this._renderedShown = true;
+			if ( this.firstFrameMs === null ) this.firstFrameMs = performance.now();
+
+		}
+
+		if ( now - this._lastEmit > 200 ) this._emit();
+
+	}
+
+	resize() {
+
+		const w = this._container.clientWidth || window.innerWidth;
+		const h = this._container.clientHeight || window.innerHeight;
+		this.renderer.setSize( w, h );
+		this.camera.aspect = w / Math.max( 1, h );
+		this.camera.updateProjectionMatrix();
+		return this;
+
+	}
+
+	/** Positions the picture shows now, nodes×3 (see CrbObject.currentPositions). */
+	currentPositions() {
+
+		return this.crbObject ? this.crbObject.currentPositions() : null;
+
+	}
+
+	/** A snapshot of everything the UI and tests show. */
+	state() {
+
+		const h = this.header;
+		const fileBytes = this.fileBytes ?? this.bytesTotal ?? this.bytesLoaded;
+		return {
+			fileName: this.fileName,
+			header: h,
+			frames: h ? h.frames : 0,
+			framesReady: this.framesReady,
+			frame: this.shownFrame,
+			playing: this.playing,
+			speed: this.speed,
+			loop: this.loop,
+			colorMode: this.colorMode,
+			complete: this.complete,
+			bytesLoaded: this.bytesLoaded,
+			bytesTotal: this.bytesTotal,
+			fileBytes,
+			compression: h && fileBytes ? ( h.frames * h.nodes * 12 ) / fileBytes : null,
+			liveCrb: this.liveCrb,
+			decodeMs: this.decodeMs,
+			fps: this._fps,
+			path: this.crbObject ? ( this.crbObject.useGpu ? 'gpu' : 'cpu' ) : null,
+			gpuReason: this.crbObject ? this.crbObject.gpuReason : null,
+			error: this.loadError ? this.loadError.message : null,
+			firstFrameMs: this.firstFrameMs,
+		};
+
+	}
+
+	/** Frees the worker, GPU resources and the canvas. */
+	dispose() {
+
+		this._unload();
+		this.controls.dispose();
+		this.renderer.dispose();
+		this.renderer.domElement.remove();
+
+	}
+
+	_resetPlayback() {
+
+		this.time = 0;
+		this.framesReady = 0;
+		this.shownFrame = - 1;
+		this._shownFrame = - 1;
+		this._renderedShown = false;
+		this._inFlight = null;
+		this._queued = null;
+		this._requestsFailed = false;
+		this.complete = false;
+		this.bytesLoaded = 0;
+		this.bytesTotal = null;
+		this.fileBytes = null;
+		this.liveCrb = null;
+		this.decodeMs = null;
+		this.loadError = null;
+		this.firstFrameMs = null;
+		this._lastEmit = 0;
+
+	}
+
+	_unload() {
+
+		if ( this.loader ) this.loader.dispose();
+		this.loader = null;
+		if ( this.crbObject ) {
+
+			this.scene.remove( this.crbObject.object );
+			this.crbObject.dispose();
+
+		}
+
+		this.crbObject = null;
+		this.header = null;
+
+	}
+
+	_targetFrame() {
+
+		return Math.max( 0, Math.min( Math.floor( this.time ), this.framesReady - 1 ) );
+
+	}
+
+	_onHeader( header, staticData ) {
+
+		this.header = header;
+		const caps = this.renderer.capabilities;
+		this.crbObject = new CrbObject( header, staticData, {
+			gpu: this._options.gpu !== false,
+			maxTextureSize: caps.maxTextureSize,
+			vertexTextures: caps.maxVertexTextures > 0,
+		} );
+		this.crbObject.setColorMode( this.colorMode );
+		this.scene.add( this.crbObject.object );
+		this._frameCamera( header );
+		this._emit();
+
+	}
+
+	_frameCamera( header ) {
+
+		const lo = new THREE.Vector3().fromArray( header.bboxMin );
+		const hi = new THREE.Vector3().fromArray( header.bboxMax );
+		const center = lo.clone().add( hi ).multiplyScalar( 0.5 );
+		const radius = Math.max( lo.distanceTo( hi ) / 2, 1e-6 );
+		const fov = THREE.MathUtils.degToRad( this.camera.fov );
+		const dist = radius / Math.sin( fov / 2 ) * 1.05;
+		this.camera.near = dist / 100;
+		this.camera.far = dist * 10;
+		this.camera.position.copy( center ).add( new THREE.Vector3( 0.35, 0.3, 1 ).normalize().multiplyScalar( dist ) );
+		this.camera.updateProjectionMatrix();
+		this.controls.target.copy( center );
+		this.controls.update();
+
+	}
+
+	/** Asks the worker for frame f unless it is shown or on its way; one request at a time. */
+	_wantFrame( f ) {
+
+		if ( ! this.crbObject || this._requestsFailed ) return;
+		if ( this._inFlight !== null ) {
+
+			if ( this._inFlight !== f ) this._queued = f;
+			return;
+
+		}
+
+		if ( f === this._shownFrame ) return;
+		this._inFlight = f;
+		this.loader.requestFrame( f, this.crbObject.wants() ).then( ( frame ) => {
+
+			this._inFlight = null;
+			if ( ! this.crbObject ) return;
+			const previous = this.crbObject.applyFrame( frame );
+			if ( previous ) this.loader.recycle( previous );
+			this._shownFrame = frame.frame;
+			this.shownFrame = frame.frame;
+			this._renderedShown = false;
+			this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
+			if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
+			const next = this._queued;
+			this._queued = null;
+			if ( next !== null && next !== this._shownFrame ) this._wantFrame( next );
+
+		}, ( error ) => {
+
+			this._inFlight = null;
+			this._requestsFailed = true; // the decoder is dead (e.g. corrupt data): stop asking
+			if ( this.loader ) this._fail( error );
+
+		} );
+
+	}
+
+	_fail( error ) {
+
+		if ( this.loadError === null ) this.loadError = error;
+		this._onError( error );
+		this._emit();
+
+	}
+
+	_countFps( now ) {
+
+		if ( this._fpsSince === null ) this._fpsSince = now;
+		this._fpsFrames ++;
+		if ( now - this._fpsSince >= 500 ) {
+
+			this._fps = this._fpsFrames * 1000 / ( now - this._fpsSince );
+			this._fpsFrames = 0;
+			this._fpsSince = now;
+
+		}
+
+	}
+
+	_emit() {
+
+		this._lastEmit = this._lastNow ?? 0;
+		this._onState( this.state() );
+
+	}
+
+}
+
+export { CrbViewer };
