@@ -43,7 +43,7 @@ const GLSL_COLOR = /* glsl */`
 int crbSlot = int( floor( aSlot + 0.5 ) );
 #include <color_vertex>
 if ( uPaletteMode == 1 ) {
-	vColor = crbSlot >= 0
+	vColor.rgb = crbSlot >= 0
 		? texelFetch( uRbColor, ivec2( crbSlot % ${RB_COLOR_PER_ROW}, crbSlot / ${RB_COLOR_PER_ROW} ), 0 ).rgb
 		: uUnColor;
 }
@@ -131,41 +131,46 @@ class CrbObject {
 		this._uniforms.uRbColor.value.needsUpdate = true;
 
 		const diag = lo.distanceTo( hi ) || 1;
-		/** World-space size of a point (point scenes): about the mean spacing of a volume fill. */
-		this.pointSize = diag / Math.cbrt( header.nodes ) * 0.6;
-		let material;
+		/** World-space size of a point: about the mean spacing of nodes filling the box. */
+		this.pointSize = diag / Math.cbrt( header.nodes ) * 0.35;
+		this.object = new THREE.Group();
+		this.materials = [];
+		this._geometries = [ geometry ];
 		if ( this.isMesh ) {
 
 			// flatShading: normals from screen-space derivatives of the deformed surface, so no
 			// per-frame normal work on either path.
-			material = new THREE.MeshStandardMaterial( { vertexColors: true, flatShading: true, side: THREE.DoubleSide, roughness: 0.7, metalness: 0.0 } );
-			this.object = new THREE.Mesh( geometry, material );
-
-		} else {
-
-			material = new THREE.PointsMaterial( { vertexColors: true, size: this.pointSize, sizeAttenuation: true } );
-			this.object = new THREE.Points( geometry, material );
+			const material = this._prepare( new THREE.MeshStandardMaterial( { vertexColors: true, flatShading: true, side: THREE.DoubleSide, roughness: 0.7, metalness: 0.0 } ) );
+			this.object.add( new THREE.Mesh( geometry, material ) );
 
 		}
 
-		if ( this.useGpu ) {
+		// Nodes no triangle uses (all of them in a point scene) are drawn as points. A mesh file
+		// may mix both (the demo: a sheet mesh beside rigid point clouds and particles).
+		const loose = this.isMesh ? this._looseNodes( staticData.faces, header.nodes ) : undefined;
+		if ( loose !== null ) {
 
-			material.onBeforeCompile = ( shader ) => {
+			let pointsGeometry = geometry;
+			if ( this.isMesh ) {
 
-				Object.assign( shader.uniforms, this._uniforms );
-				shader.vertexShader = shader.vertexShader
-					.replace( '#include <common>', '#include <common>\n' + GLSL_DECLARATIONS )
-					.replace( '#include <color_vertex>', GLSL_COLOR )
-					.replace( '#include <begin_vertex>', GLSL_BEGIN );
+				// Shares the attributes (uploaded once); only the index differs.
+				pointsGeometry = new THREE.BufferGeometry();
+				for ( const name of Object.keys( geometry.attributes ) ) pointsGeometry.setAttribute( name, geometry.getAttribute( name ) );
+				pointsGeometry.setIndex( new THREE.BufferAttribute( loose, 1 ) );
+				pointsGeometry.boundingBox = geometry.boundingBox;
+				pointsGeometry.boundingSphere = geometry.boundingSphere;
+				this._geometries.push( pointsGeometry );
 
-			};
-			material.customProgramCacheKey = () => 'crb-gpu-rigid';
+			}
+
+			this._pointsMaterial = this._prepare( new THREE.PointsMaterial( { vertexColors: true, size: this.pointSize, sizeAttenuation: true } ), true );
+			this.object.add( new THREE.Points( pointsGeometry, this._pointsMaterial ) );
 
 		}
 
-		this.material = material;
 		this.object.visible = false; // until the first frame arrives
 		this.object.name = 'crb';
+		this._pointsMaterial = this._pointsMaterial ?? null;
 
 	}
 
@@ -191,7 +196,7 @@ class CrbObject {
 	setPointSize( size ) {
 
 		this.pointSize = size;
-		if ( ! this.isMesh ) this.material.size = size;
+		if ( this._pointsMaterial ) this._pointsMaterial.size = size;
 		return this;
 
 	}
@@ -269,10 +274,45 @@ class CrbObject {
 	/** Frees GPU resources. */
 	dispose() {
 
-		this.geometry.dispose();
-		this.material.dispose();
+		for ( const g of this._geometries ) g.dispose();
+		for ( const m of this.materials ) m.dispose();
 		for ( const u of [ 'uRbTex', 'uUnTex', 'uRbColor' ] ) this._uniforms[ u ].value.dispose();
 		this._frame = null;
+
+	}
+
+	/** Hooks the GPU rigid reconstruction into a built-in material's vertex shader. */
+	_prepare( material, round = false ) {
+
+		this.materials.push( material );
+		material.onBeforeCompile = ( shader ) => {
+
+			// Round points: drop the corners of each point sprite (both paths).
+			if ( round ) shader.fragmentShader = shader.fragmentShader.replace( 'void main() {', 'void main() {\n\tif ( length( gl_PointCoord - 0.5 ) > 0.5 ) discard;' );
+			if ( ! this.useGpu ) return;
+			Object.assign( shader.uniforms, this._uniforms );
+			shader.vertexShader = shader.vertexShader
+				.replace( '#include <common>', '#include <common>\n' + GLSL_DECLARATIONS )
+				.replace( '#include <color_vertex>', GLSL_COLOR )
+				.replace( '#include <begin_vertex>', GLSL_BEGIN );
+
+		};
+		material.customProgramCacheKey = () => ( this.useGpu ? 'crb-gpu-rigid' : 'crb-cpu' ) + ( round ? '-round' : '' );
+		return material;
+
+	}
+
+	/** Nodes no face uses, as a Uint32Array index; null when there are none. */
+	_looseNodes( faces, nodes ) {
+
+		const used = new Uint8Array( nodes );
+		for ( let i = 0; i < faces.length; i ++ ) used[ faces[ i ] ] = 1;
+		let count = 0;
+		for ( let i = 0; i < nodes; i ++ ) count += 1 - used[ i ];
+		if ( count === 0 ) return null;
+		const loose = new Uint32Array( count );
+		for ( let i = 0, k = 0; i < nodes; i ++ ) if ( ! used[ i ] ) loose[ k ++ ] = i;
+		return loose;
 
 	}
 
