@@ -1,8 +1,17 @@
 // The viewer page: init / onWindowResize / render, as three.js examples are laid out.
 // URL parameters: ?file=<url of a .crb> (default data/demo.crb), &path=cpu (CPU fallback),
 // &autoplay=0 (start paused). window.__crbViewer exposes the viewer to tests.
-import { CrbViewer } from './src/crb-viewer.js';
-import { CrbUi } from './src/crb-ui.js';
+//
+// The download starts first, from this small module, before three.js (about 1.3 MB of
+// modules) and the WebGL context exist: the worker fetches and decodes while they load.
+import { CrbLoader } from './src/crb-loader.js';
+
+performance.mark( 'crb-main-start' );
+const params = new URLSearchParams( location.search );
+const loader = new CrbLoader().load( params.get( 'file' ) || 'data/demo.crb' );
+const { CrbViewer } = await import( './src/crb-viewer.js' );
+const { CrbUi } = await import( './src/crb-ui.js' );
+performance.mark( 'crb-modules-loaded' );
 
 let viewer, ui;
 
@@ -10,12 +19,12 @@ init();
 
 function init() {
 
-	const params = new URLSearchParams( location.search );
 	viewer = new CrbViewer( document.getElementById( 'view' ), { gpu: params.get( 'path' ) !== 'cpu' } );
+	performance.mark( 'crb-renderer-ready' );
 	ui = new CrbUi( document, viewer ).setOnOpen( ( file ) => viewer.load( file ).setPlaying( true ) );
 	viewer.setOnState( ( state ) => ui.update( state ) ).setOnError( ( error ) => ui.showError( error ) );
 	if ( params.get( 'autoplay' ) === '0' ) viewer.setPlaying( false );
-	viewer.load( params.get( 'file' ) || 'data/demo.crb' );
+	viewer.load( loader );
 	window.addEventListener( 'resize', onWindowResize );
 	window.__crbViewer = viewer;
 	requestAnimationFrame( render );

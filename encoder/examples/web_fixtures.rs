@@ -79,7 +79,7 @@ fn main() {
     write(dir, "demo", &demo_scene(), &mut summary);
     write(dir, "points", &points_scene(12, 8, 90, 300, 11), &mut summary);
     if args.iter().any(|a| a == "--bench") {
-        write(dir, "bench", &points_scene(400, 12, 120, 2000, 5), &mut summary);
+        write(dir, "bench", &points_scene(200, 10, 120, 2000, 5), &mut summary);
     }
     std::fs::write(dir.join("fixtures.json"), format!("{{{}}}\n", summary.join(","))).unwrap();
 }

@@ -12,6 +12,10 @@
  *     loader.recycle( frame );                           // hand its buffers back (transferred)
  *     loader.dispose();
  *
+ * A loader may start before anyone listens (the page starts the download before three.js has
+ * loaded): it keeps what arrived (`header`, `staticData`, `framesReady`, `complete`, `error`)
+ * for a late listener to pick up.
+ *
  * One loader opens one file; `dispose()` terminates its worker. Errors are `Error`s whose
  * message starts with the module that raised them (`crb-decoder: truncated file: …`).
  */
@@ -33,6 +37,10 @@ class CrbLoader {
 		this.complete = false;
 		this.bytesLoaded = 0;
 		this.bytesTotal = null;
+		this.staticData = null;
+		this.timing = null;
+		this.error = null;
+		this.source = null;
 
 	}
 
@@ -49,6 +57,7 @@ class CrbLoader {
 	load( source ) {
 
 		if ( this._worker !== null ) throw new Error( 'crb-loader: load() called twice; make a new loader per file' );
+		this.source = source;
 		this._worker = new Worker( new URL( './decoder-worker.js', import.meta.url ), { type: 'module' } );
 		this._worker.onmessage = ( e ) => this._onMessage( e.data );
 		this._worker.onerror = ( e ) => {
@@ -105,11 +114,13 @@ class CrbLoader {
 		for ( const { reject } of this._pending.values() ) reject( new Error( 'crb-loader: disposed' ) );
 		this._pending.clear();
 		this._recycled = [];
+		this.staticData = null;
 
 	}
 
 	_fail( error ) {
 
+		if ( this.error === null ) this.error = error;
 		this._onError( error );
 
 	}
@@ -125,6 +136,8 @@ class CrbLoader {
 				break;
 			case 'header':
 				this.header = msg.header;
+				this.timing = msg.timing;
+				this.staticData = msg.staticData;
 				this._onHeader( msg.header, msg.staticData );
 				break;
 			case 'frames':

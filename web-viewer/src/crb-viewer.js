@@ -68,14 +68,18 @@ class CrbViewer {
 	setOnState( fn ) { this._onState = fn; return this; }
 	setOnError( fn ) { this._onError = fn; return this; }
 
-	/** Opens a file: URL string, or File/Blob. Replaces the current one. Chainable. */
+	/**
+	 * Opens a file: a URL string, a File/Blob, or a CrbLoader already started on one (its
+	 * progress so far is picked up). Replaces the current file. Chainable.
+	 */
 	load( source ) {
 
 		this._unload();
 		this._resetPlayback();
-		this.source = source;
-		this.fileName = source instanceof Blob ? ( source.name || 'file' ) : String( source ).split( '/' ).pop();
-		this.loader = new CrbLoader()
+		const loader = source instanceof CrbLoader ? source : new CrbLoader();
+		const src = loader.source ?? source;
+		this.fileName = src instanceof Blob ? ( src.name || 'file' ) : String( src ).split( '?' )[ 0 ].split( '/' ).pop();
+		this.loader = loader
 			.setOnProgress( ( loaded, total ) => {
 
 				this.bytesLoaded = loaded;
@@ -98,7 +102,28 @@ class CrbViewer {
 
 			} )
 			.setOnError( ( error ) => this._fail( error ) );
-		this.loader.load( source );
+		if ( loader === source ) {
+
+			// Catch up with what the loader received before we listened.
+			this.bytesLoaded = loader.bytesLoaded;
+			this.bytesTotal = loader.bytesTotal;
+			if ( loader.header ) this._onHeader( loader.header, loader.staticData );
+			this.framesReady = loader.framesReady;
+			if ( loader.complete ) {
+
+				this.complete = true;
+				this.fileBytes = loader.bytesLoaded;
+
+			}
+
+			if ( loader.error ) this._fail( loader.error );
+
+		} else {
+
+			loader.load( source );
+
+		}
+
 		this._emit();
 		return this;
 
@@ -184,11 +209,17 @@ class CrbViewer {
 
 		if ( this.header && this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
 		this.controls.update();
+		if ( this.shownFrame >= 0 && ! this._renderedShown && this.firstFrameMs === null ) performance.mark( 'crb-first-render-start' );
 		this.renderer.render( this.scene, this.camera );
 		if ( this.shownFrame >= 0 && ! this._renderedShown ) {
 
 			this._renderedShown = true;
-			if ( this.firstFrameMs === null ) this.firstFrameMs = performance.now();
+			if ( this.firstFrameMs === null ) {
+
+				this.firstFrameMs = performance.now();
+				performance.mark( 'crb-first-frame-rendered' );
+
+			}
 
 		}
 
@@ -301,7 +332,9 @@ class CrbViewer {
 
 	_onHeader( header, staticData ) {
 
+		performance.mark( 'crb-header' );
 		this.header = header;
+		if ( this.loader ) this.loader.staticData = null; // ours now
 		const caps = this.renderer.capabilities;
 		this.crbObject = new CrbObject( header, staticData, {
 			gpu: this._options.gpu !== false,
@@ -349,6 +382,7 @@ class CrbViewer {
 
 			this._inFlight = null;
 			if ( ! this.crbObject ) return;
+			if ( this.shownFrame < 0 ) performance.mark( 'crb-first-frame-decoded' );
 			const previous = this.crbObject.applyFrame( frame );
 			if ( previous ) this.loader.recycle( previous );
 			this._shownFrame = frame.frame;

@@ -22,6 +22,24 @@ export const RB_PER_ROW = 512;
 /** UNs per row of the UN position texture, one RGBA32F texel each. */
 export const UN_PER_ROW = 1024;
 
+/** Bytes pushed into the decoder at a time. */
+const PUSH_SLICE_BYTES = 16 * 1024;
+
+/** Resolves after the messages already queued for this worker have been handled. */
+const yieldChannel = new MessageChannel();
+const yieldWaiters = [];
+yieldChannel.port1.onmessage = () => yieldWaiters.shift()();
+function yieldToMessages() {
+
+	return new Promise( ( resolve ) => {
+
+		yieldWaiters.push( resolve );
+		yieldChannel.port2.postMessage( 0 );
+
+	} );
+
+}
+
 class DecoderWorker {
 
 	constructor( scope ) {
@@ -60,7 +78,11 @@ class DecoderWorker {
 
 	async _open( msg ) {
 
+		// Absolute times (ms since the epoch) of the load's steps, sent with the header.
+		const now = () => performance.timeOrigin + performance.now();
+		this._timing = { workerStart: performance.timeOrigin, open: now() };
 		await CrbDecoder.ready();
+		this._timing.wasmReady = now();
 		this._decoder = CrbDecoder.stream();
 		let stream, total = null;
 		if ( msg.blob ) {
@@ -88,17 +110,29 @@ class DecoderWorker {
 
 				const { done, value } = await reader.read();
 				if ( done ) break;
-				loaded += value.byteLength;
-				this._decoder.push( value );
-				this._post( { type: 'progress', loaded, total } );
-				if ( ! headerSent && this._decoder.hasHeader ) {
+				if ( loaded === 0 ) this._timing.firstBytes = now();
+				// Pushed in slices, so the header (and each block) is announced as soon as it is
+				// in, not after the rest of a large network chunk; after each slice, pending frame
+				// requests get their turn (playback starts while the download goes on).
+				for ( let at = 0; at < value.byteLength; at += PUSH_SLICE_BYTES ) {
 
-					this._sendHeader();
-					headerSent = true;
+					const slice = value.subarray( at, Math.min( value.byteLength, at + PUSH_SLICE_BYTES ) );
+					loaded += slice.byteLength;
+					this._decoder.push( slice );
+					if ( ! headerSent && this._decoder.hasHeader ) {
+
+						this._timing.header = now();
+						this._sendHeader();
+						headerSent = true;
+
+					}
+
+					this._sendFramesReady();
+					if ( headerSent ) await yieldToMessages();
 
 				}
 
-				this._sendFramesReady();
+				this._post( { type: 'progress', loaded, total } );
 
 			}
 
@@ -147,7 +181,7 @@ class DecoderWorker {
 		const transfer = [ positions.buffer, nodeRb.buffer, unNodes.buffer, slot.buffer ];
 		if ( faces ) transfer.push( faces.buffer );
 		if ( colors ) transfer.push( colors.buffer );
-		this._post( { type: 'header', header, staticData }, transfer );
+		this._post( { type: 'header', header, staticData, timing: this._timing }, transfer );
 
 	}
 
