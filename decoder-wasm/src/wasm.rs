@@ -25,6 +25,10 @@ fn js_error(e: impl std::fmt::Display) -> JsValue {
 enum State {
     /// Bytes still arriving.
     Streaming(StreamDecoder),
+    /// A push failed (corrupt or malformed data). The frames parsed before the failure stay
+    /// readable: the decoder only counts a frame ready once all of it is in, and a block's
+    /// CRC is checked before any of it is parsed. Pushing and finishing give the error.
+    Broken(StreamDecoder, String),
     /// The whole file is in and checked.
     Complete(CrbFile),
     /// A push or finish failed: the handle only answers with that error from now on.
@@ -70,19 +74,23 @@ impl CrbDecoder {
     }
 
     /// Feeds the next bytes of a stream; parses every section that is complete so far.
-    /// After an error the handle is dead: every later call gives the same error.
+    /// After an error, pushing and finishing give the same error again, while the frames that
+    /// were ready before it stay decodable (a viewer can keep showing them).
     pub fn push(&mut self, chunk: &[u8]) -> Result<(), JsValue> {
         match &mut self.state {
             State::Streaming(s) => {
                 if let Err(e) = s.push(chunk) {
                     let msg = e.to_string();
-                    self.state = State::Failed(msg.clone());
+                    let State::Streaming(s) = std::mem::replace(&mut self.state, State::Failed(String::new())) else {
+                        unreachable!()
+                    };
+                    self.state = State::Broken(s, msg.clone());
                     return Err(js_error(msg));
                 }
                 Ok(())
             }
             State::Complete(_) => Err(js_error("bad request: push after the file was complete")),
-            State::Failed(msg) => Err(js_error(msg)),
+            State::Broken(_, msg) | State::Failed(msg) => Err(js_error(msg)),
         }
     }
 
@@ -105,7 +113,7 @@ impl CrbDecoder {
             other => other,
         };
         match &self.state {
-            State::Failed(msg) => Err(js_error(msg)),
+            State::Broken(_, msg) | State::Failed(msg) => Err(js_error(msg)),
             _ => Ok(()),
         }
     }
@@ -122,7 +130,7 @@ impl CrbDecoder {
         match &self.state {
             State::Streaming(s) => s.is_complete(),
             State::Complete(_) => true,
-            State::Failed(_) => false,
+            State::Broken(..) | State::Failed(_) => false,
         }
     }
 
@@ -271,6 +279,7 @@ impl CrbDecoder {
 fn file_of(state: &State) -> Result<&CrbFile, JsValue> {
     match state {
         State::Streaming(s) => s.file().ok_or_else(|| js_error("bad request: the header has not arrived yet")),
+        State::Broken(s, msg) => s.file().ok_or_else(|| js_error(msg)),
         State::Complete(f) => Ok(f),
         State::Failed(msg) => Err(js_error(msg)),
     }

@@ -1,8 +1,8 @@
-// Test and benchmark files for the web viewer, made by the workspace's own encoder:
-// `cargo run --release -p crb-encoder --example web_fixtures` encodes the demo scene and a
-// point scene (and, for the benchmark, a larger one) and writes each file's native decode
-// (frames × nodes × 3 f32) beside it, for the bit-exact comparison with the browser.
-// Damaged copies are cut and flipped here.
+// Test and benchmark files for the web viewer, made by the workspace's own `crb` CLI:
+// `crb demo` (the demo scene: rigid boxes, a waving mesh sheet, particles), and `crb encode`
+// of point scenes generated here as .npy (rigid clusters + free particles; a larger one for
+// the benchmark). `crb decode` writes each file's native decode, for the bit-exact comparison
+// with the browser. Damaged copies are cut and flipped here.
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
@@ -10,6 +10,119 @@ import { fileURLToPath } from 'node:url';
 
 export const ROOT = path.resolve( path.dirname( fileURLToPath( import.meta.url ) ), '../..' );
 export const DEFAULT_DIR = path.join( ROOT, 'target', 'web-fixtures' );
+const CRB = path.join( ROOT, 'target', 'release', 'crb' );
+
+/** Writes a C-order float32 .npy of `shape` (NumPy format 1.0). */
+export function writeNpy( file, data, shape ) {
+
+	let header = `{'descr': '<f4', 'fortran_order': False, 'shape': (${shape.join( ', ' )}${shape.length === 1 ? ',' : ''}), }`;
+	const total = 10 + header.length + 1;
+	header += ' '.repeat( ( 64 - ( total % 64 ) ) % 64 ) + '\n';
+	const pre = Buffer.alloc( 10 );
+	Buffer.from( [ 0x93 ] ).copy( pre, 0 );
+	pre.write( 'NUMPY', 1, 'latin1' );
+	pre[ 6 ] = 1; pre[ 7 ] = 0;
+	pre.writeUInt16LE( header.length, 8 );
+	fs.writeFileSync( file, Buffer.concat( [ pre, Buffer.from( header, 'latin1' ), Buffer.from( data.buffer, data.byteOffset, data.byteLength ) ] ) );
+
+}
+
+/** Reads a little-endian float32 .npy: {shape, data}. */
+export function readNpy( file ) {
+
+	const buf = fs.readFileSync( file );
+	if ( buf[ 0 ] !== 0x93 || buf.toString( 'latin1', 1, 6 ) !== 'NUMPY' ) throw new Error( `${file}: not a .npy` );
+	const major = buf[ 6 ];
+	const len = major === 1 ? buf.readUInt16LE( 8 ) : buf.readUInt32LE( 8 );
+	const start = ( major === 1 ? 10 : 12 ) + len;
+	const header = buf.toString( 'latin1', major === 1 ? 10 : 12, start );
+	if ( ! header.includes( "'<f4'" ) ) throw new Error( `${file}: expected float32, header ${header}` );
+	const shape = header.match( /'shape': \(([^)]*)\)/ )[ 1 ].split( ',' ).filter( ( v ) => v.trim() ).map( Number );
+	const bytes = buf.subarray( start );
+	const data = new Float32Array( bytes.buffer.slice( bytes.byteOffset, bytes.byteOffset + bytes.byteLength ) );
+	return { shape, data };
+
+}
+
+/**
+ * A point scene: `clusters` rigid boxes of `perEdge`² points per face, spinning and bobbing on
+ * a grid, plus `particles` free particles on their own circles. Deterministic.
+ */
+export function pointScene( { clusters, perEdge, frames, particles, seed } ) {
+
+	let state = seed >>> 0;
+	const rand = () => {
+
+		state = ( Math.imul( state, 1664525 ) + 1013904223 ) >>> 0;
+		return state / 4294967296;
+
+	};
+
+	const side = Math.ceil( Math.sqrt( clusters ) );
+	const bodies = [];
+	for ( let c = 0; c < clusters; c ++ ) {
+
+		const half = [ 0.2 + 0.1 * rand(), 0.15 + 0.1 * rand(), 0.2 ];
+		const pts = [];
+		for ( let axis = 0; axis < 3; axis ++ ) for ( const s of [ - 1, 1 ] ) for ( let a = 0; a < perEdge; a ++ ) for ( let b = 0; b < perEdge; b ++ ) {
+
+			const p = [ 0, 0, 0 ];
+			p[ axis ] = s;
+			p[ ( axis + 1 ) % 3 ] = a / ( perEdge - 1 ) * 2 - 1;
+			p[ ( axis + 2 ) % 3 ] = b / ( perEdge - 1 ) * 2 - 1;
+			pts.push( [ p[ 0 ] * half[ 0 ], p[ 1 ] * half[ 1 ], p[ 2 ] * half[ 2 ] ] );
+
+		}
+
+		bodies.push( { pts, home: [ ( c % side ) - side / 2, 0, Math.floor( c / side ) - side / 2 ], spin: 0.5 + 2 * rand(), phase: 6 * rand() } );
+
+	}
+
+	const seeds = Array.from( { length: particles }, () => [ rand() - 0.5, rand(), rand() - 0.5 ] );
+	const nodes = bodies.reduce( ( n, b ) => n + b.pts.length, 0 ) + particles;
+	const data = new Float32Array( frames * nodes * 3 );
+	let o = 0;
+	for ( let f = 0; f < frames; f ++ ) {
+
+		const t = f / 30;
+		for ( const b of bodies ) {
+
+			const ay = b.spin * t, ax = 0.5 * t;
+			const [ cy, sy, cx, sx ] = [ Math.cos( ay ), Math.sin( ay ), Math.cos( ax ), Math.sin( ax ) ];
+			const bob = 0.3 * Math.sin( 2 * t + b.phase );
+			for ( const [ x, y, z ] of b.pts ) {
+
+				// Rotate about x, then about y.
+				const y1 = cx * y - sx * z, z1 = sx * y + cx * z;
+				data[ o ++ ] = cy * x + sy * z1 + b.home[ 0 ];
+				data[ o ++ ] = y1 + bob;
+				data[ o ++ ] = - sy * x + cy * z1 + b.home[ 2 ];
+
+			}
+
+		}
+
+		for ( let k = 0; k < particles; k ++ ) {
+
+			const s = seeds[ k ];
+			const a = t * ( 1 + ( k % 3 ) ) + s[ 0 ] * 9;
+			data[ o ++ ] = s[ 0 ] * 3 + 0.3 * Math.cos( a );
+			data[ o ++ ] = 1 + s[ 1 ] + 0.3 * Math.sin( a );
+			data[ o ++ ] = s[ 2 ] * 3;
+
+		}
+
+	}
+
+	return { data, shape: [ frames, nodes, 3 ] };
+
+}
+
+function crb( ...args ) {
+
+	execFileSync( CRB, args, { cwd: ROOT, stdio: [ 'ignore', 'ignore', 'inherit' ] } );
+
+}
 
 /** Offsets of the sections of a .crb: [{tag, start, end}] (SPEC §3 framing). */
 export function sections( bytes ) {
@@ -35,12 +148,36 @@ export function sections( bytes ) {
  */
 export async function ensureFixtures( { bench = false, dir = DEFAULT_DIR, reuse = true } = {} ) {
 
-	const have = fs.existsSync( path.join( dir, 'fixtures.json' ) ) && ( ! bench || fs.existsSync( path.join( dir, 'bench.crb' ) ) );
+	const names = [ 'demo', 'points' ];
+	const have = names.every( ( n ) => fs.existsSync( path.join( dir, `native-${n}`, 'frames.npy' ) ) ) && ( ! bench || fs.existsSync( path.join( dir, 'bench.crb' ) ) );
 	if ( ! ( reuse && have ) ) {
 
-		const args = [ 'run', '--release', '--quiet', '-p', 'crb-encoder', '--example', 'web_fixtures', '--', dir ];
-		if ( bench ) args.push( '--bench' );
-		execFileSync( 'cargo', args, { cwd: ROOT, stdio: [ 'ignore', 'inherit', 'inherit' ] } );
+		execFileSync( 'cargo', [ 'build', '--release', '--quiet', '-p', 'crb-encoder', '--bin', 'crb' ], { cwd: ROOT, stdio: [ 'ignore', 'inherit', 'inherit' ] } );
+		fs.mkdirSync( dir, { recursive: true } );
+		crb( 'demo', '-o', path.join( dir, 'demo.crb' ), '--eps', '0.01' );
+		const scenes = { points: { clusters: 12, perEdge: 8, frames: 90, particles: 300, seed: 11 } };
+		if ( bench ) scenes.bench = { clusters: 200, perEdge: 10, frames: 120, particles: 2000, seed: 5 };
+		for ( const [ name, params ] of Object.entries( scenes ) ) {
+
+			const { data, shape } = pointScene( params );
+			// A folder of its own: the encoder picks up faces.npy / colors.npy beside its input.
+			const src = path.join( dir, `src-${name}` );
+			fs.mkdirSync( src, { recursive: true } );
+			const npy = path.join( src, `${name}.npy` );
+			writeNpy( npy, data, shape );
+			crb( 'encode', npy, '-o', path.join( dir, `${name}.crb` ), '--eps', '0.01' );
+			fs.rmSync( src, { recursive: true } );
+
+		}
+
+		// (The benchmark file is not decoded natively: 176 MB of .npy for nothing.)
+		// Each into a folder of its own, as the decoder writes faces.npy / colors.npy beside it.
+		for ( const name of names ) {
+
+			fs.mkdirSync( path.join( dir, `native-${name}` ), { recursive: true } );
+			crb( 'decode', path.join( dir, `${name}.crb` ), '-o', path.join( dir, `native-${name}`, 'frames.npy' ) );
+
+		}
 
 	}
 
@@ -66,17 +203,10 @@ export async function ensureFixtures( { bench = false, dir = DEFAULT_DIR, reuse 
 
 }
 
-/** The native decode of `name` as a Float32Array (frames × nodes × 3). */
+/** The native decode (`crb decode`) of `name`: {frames, nodes, data} (frames × nodes × 3). */
 export function nativeFrames( dir, name ) {
 
-	const buf = fs.readFileSync( path.join( dir, `${name}.native.f32` ) );
-	return new Float32Array( buf.buffer, buf.byteOffset, buf.byteLength / 4 );
-
-}
-
-/** fixtures.json: per file {nodes, frames, rbs, crbs, uns, bytes, blockFrames}. */
-export function fixtureInfo( dir ) {
-
-	return JSON.parse( fs.readFileSync( path.join( dir, 'fixtures.json' ), 'utf8' ) );
+	const { shape, data } = readNpy( path.join( dir, `native-${name}`, 'frames.npy' ) );
+	return { frames: shape[ 0 ], nodes: shape[ 1 ], data };
 
 }

@@ -17,6 +17,7 @@ class CrbUi {
 		this._viewer = viewer;
 		this._onOpen = () => {};
 		this._scrubbing = false;
+		this._seeking = false;
 		this._listeners = [];
 		const $ = ( id ) => doc.getElementById( id );
 		this.el = {
@@ -36,7 +37,11 @@ class CrbUi {
 		this._on( e.timeline, 'change', () => { this._scrubbing = false; } );
 		this._on( e.timeline, 'input', () => {
 
-			viewer.setPlaying( false ).seek( Number( e.timeline.value ) );
+			// Read first: setPlaying() re-renders the controls, timeline included.
+			const f = Number( e.timeline.value );
+			this._seeking = true;
+			viewer.setPlaying( false ).seek( f );
+			this._seeking = false;
 
 		} );
 		this._on( e.speed, 'change', () => viewer.setSpeed( Number( e.speed.value ) ) );
@@ -88,7 +93,8 @@ class CrbUi {
 		e.play.setAttribute( 'aria-label', s.playing ? 'Pause' : 'Play' );
 		const last = Math.max( 0, s.frames - 1 );
 		e.timeline.max = String( last );
-		if ( ! this._scrubbing && s.frame >= 0 ) e.timeline.value = String( s.frame );
+		// The timeline shows where playback is going (the frame on its way from the worker).
+		if ( ! this._scrubbing && ! this._seeking && s.targetFrame >= 0 ) e.timeline.value = String( s.targetFrame );
 		e.timeline.style.setProperty( '--buffered', s.frames ? ( 100 * s.framesReady / s.frames ).toFixed( 1 ) + '%' : '0%' );
 		e.frameLabel.textContent = s.frames ? `${Math.max( 0, s.frame ) + 1} / ${s.frames}` : '0 / 0';
 		e.frameLabel.dataset.frame = String( s.frame );
@@ -131,7 +137,7 @@ class CrbUi {
 			: /bad signature|not a \.crb/.test( detail ) ? 'This is not a .crb file.'
 				: /CRC|corrupt|malformed/i.test( detail ) ? 'This file is corrupt.'
 					: 'Could not open this file.';
-		const shown = this._viewer.shownFrame >= 0 ? ' The frames that arrived intact can still be played.' : '';
+		const shown = this._viewer.framesReady > 0 ? ' The frames that arrived intact can still be played.' : '';
 		e.message.replaceChildren();
 		const strong = this._doc.createElement( 'strong' );
 		strong.textContent = what + shown;

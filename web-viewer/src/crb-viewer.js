@@ -256,6 +256,7 @@ class CrbViewer {
 			frames: h ? h.frames : 0,
 			framesReady: this.framesReady,
 			frame: this.shownFrame,
+			targetFrame: h && this.framesReady > 0 ? this._targetFrame() : - 1,
 			playing: this.playing,
 			speed: this.speed,
 			loop: this.loop,
@@ -406,7 +407,9 @@ class CrbViewer {
 
 	_fail( error ) {
 
-		if ( this.loadError === null ) this.loadError = error;
+		// The first error is the cause; later ones (requests to a dead decoder) only echo it.
+		if ( this.loadError !== null ) return;
+		this.loadError = error;
 		this._onError( error );
 		this._emit();
 

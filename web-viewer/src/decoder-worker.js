@@ -196,6 +196,7 @@ class DecoderWorker {
 
 	_frame( msg ) {
 
+		if ( this._failed !== null && ( this._decoder === null || ! this._decoder.hasHeader ) ) throw this._failed;
 		if ( this._decoder === null || ! this._decoder.hasHeader ) throw new Error( 'decoder-worker: no file open' );
 		for ( const buf of msg.recycle || [] ) {
 

@@ -1,0 +1,242 @@
+// The viewer in headless chromium: playback, bit-exact frames, pictures, colour modes,
+// streaming, the ways to open a file, and damaged files.
+import { test, expect } from '@playwright/test';
+import fs from 'node:fs';
+import path from 'node:path';
+import { DEFAULT_DIR, nativeFrames } from './fixtures.mjs';
+import {
+	watchErrors, openViewer, state, waitState, waitFrameShown, pagePositions, nativeFrame,
+	firstMismatch, viewShot, pixelStats, scrubTo,
+} from './helpers.mjs';
+
+const native = {};
+const nativeOf = ( name ) => ( native[ name ] ??= nativeFrames( DEFAULT_DIR, name ) );
+
+test( 'plays the demo: the frame counter advances, no console errors', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'demo.crb' );
+	await waitState( page, ( s ) => s.frame >= 0 );
+	const first = Number( await page.locator( '#frame-label' ).getAttribute( 'data-frame' ) );
+	await page.waitForTimeout( 1500 );
+	const s = await state( page );
+	expect( s.playing ).toBe( true );
+	expect( s.path ).toBe( 'gpu' );
+	const later = Number( await page.locator( '#frame-label' ).getAttribute( 'data-frame' ) );
+	expect( later ).not.toBe( first );
+	await expect( page.locator( '#frame-label' ) ).toHaveText( new RegExp( `^\\d+ / ${s.frames}$` ) );
+	// Stats are filled in.
+	await expect( page.locator( '#stat-nodes' ) ).toHaveText( s.frames ? /\d/ : /–/ );
+	await expect( page.locator( '#stat-ratio' ) ).toHaveText( /×$/ );
+	await expect( page.locator( '#stat-decode' ) ).toHaveText( /ms\/frame/ );
+	errors.check();
+
+} );
+
+for ( const pathMode of [ 'gpu', 'cpu' ] ) {
+
+	test( `scrubbing to frame f shows frame f, bit-identical to the native decode (${pathMode} path)`, async ( { page } ) => {
+
+		const errors = watchErrors( page );
+		await openViewer( page, 'demo.crb', `&autoplay=0${pathMode === 'cpu' ? '&path=cpu' : ''}` );
+		await waitState( page, ( s ) => s.complete && s.frame >= 0 );
+		expect( ( await state( page ) ).path ).toBe( pathMode );
+		const nat = nativeOf( 'demo' );
+		for ( const f of [ 77, 3, nat.frames - 1, 0 ] ) {
+
+			await scrubTo( page, f );
+			await waitFrameShown( page, f );
+			await expect( page.locator( '#frame-label' ) ).toHaveText( `${f + 1} / ${nat.frames}` );
+			const got = await pagePositions( page );
+			const want = nativeFrame( nat, f );
+			expect( firstMismatch( got, want ), `frame ${f}: first differing float` ).toBe( - 1 );
+
+		}
+
+		errors.check();
+
+	} );
+
+}
+
+test( 'screenshots are not blank and differ between distant frames', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'demo.crb', '&autoplay=0' );
+	await waitState( page, ( s ) => s.complete && s.frame >= 0 );
+	const shots = [];
+	for ( const f of [ 5, 95 ] ) {
+
+		await scrubTo( page, f );
+		await waitFrameShown( page, f );
+		shots.push( await viewShot( page ) );
+
+	}
+
+	fs.mkdirSync( 'target/playwright-results', { recursive: true } );
+	fs.writeFileSync( 'target/playwright-results/demo-frame-5.png', shots[ 0 ] );
+	fs.writeFileSync( 'target/playwright-results/demo-frame-95.png', shots[ 1 ] );
+	const s = await pixelStats( page, shots[ 0 ], shots[ 1 ] );
+	expect( s.foreground, 'share of non-background pixels' ).toBeGreaterThan( 0.02 );
+	expect( s.changed, 'share of pixels that changed between frames 5 and 95' ).toBeGreaterThan( 0.01 );
+	errors.check();
+
+} );
+
+test( 'colour modes change the picture; GPU and CPU paths give the same picture', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	const shots = {};
+	for ( const pathMode of [ 'gpu', 'cpu' ] ) {
+
+		await openViewer( page, 'demo.crb', `&autoplay=0${pathMode === 'cpu' ? '&path=cpu' : ''}` );
+		await waitState( page, ( s ) => s.complete && s.frame >= 0 );
+		await scrubTo( page, 60 );
+		await waitFrameShown( page, 60 );
+		for ( const mode of [ 'original', 'rb', 'crb', 'un' ] ) {
+
+			await page.locator( '#color-mode' ).selectOption( mode );
+			await waitState( page, ( s ) => s.frame === 60 );
+			await waitFrameShown( page, 60 );
+			if ( mode === 'crb' ) await waitState( page, ( s ) => s.liveCrb !== null );
+			await page.evaluate( () => new Promise( ( r ) => requestAnimationFrame( () => requestAnimationFrame( r ) ) ) );
+			shots[ `${pathMode}-${mode}` ] = await viewShot( page );
+
+		}
+
+	}
+
+	const modes = [ 'original', 'rb', 'crb', 'un' ];
+	for ( let i = 0; i < modes.length; i ++ ) {
+
+		for ( let j = i + 1; j < modes.length; j ++ ) {
+
+			const s = await pixelStats( page, shots[ `gpu-${modes[ i ]}` ], shots[ `gpu-${modes[ j ]}` ] );
+			expect( s.changed, `${modes[ i ]} vs ${modes[ j ]}` ).toBeGreaterThan( 0.005 );
+
+		}
+
+	}
+
+	for ( const mode of modes ) {
+
+		const s = await pixelStats( page, shots[ `gpu-${mode}` ], shots[ `cpu-${mode}` ] );
+		expect( s.changed, `GPU vs CPU path, ${mode}` ).toBeLessThan( 0.002 );
+
+	}
+
+	errors.check();
+
+} );
+
+test( 'a point scene without faces or colours renders', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'points.crb', '&autoplay=0' );
+	await waitState( page, ( s ) => s.complete && s.frame >= 0 );
+	await scrubTo( page, 40 );
+	await waitFrameShown( page, 40 );
+	const got = await pagePositions( page );
+	expect( firstMismatch( got, nativeFrame( nativeOf( 'points' ), 40 ) ) ).toBe( - 1 );
+	const s = await pixelStats( page, await viewShot( page ) );
+	expect( s.foreground ).toBeGreaterThan( 0.005 );
+	errors.check();
+
+} );
+
+test( 'streams: playback starts before the download ends, with progress shown', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	// The server sends this file at about 80 KiB/s, in 16 KiB pieces.
+	await openViewer( page, 'demo.crb?throttle=8' );
+	await expect( page.locator( '#progress' ) ).toBeVisible();
+	await expect( page.locator( '#progress-label' ) ).toHaveText( /Loading .* of / );
+	await waitState( page, ( s ) => s.frame >= 0 );
+	const early = await state( page );
+	expect( early.complete, 'first frame shown before the file was complete' ).toBe( false );
+	expect( early.bytesLoaded ).toBeLessThan( early.bytesTotal );
+	expect( early.framesReady ).toBeLessThan( early.frames );
+	await waitState( page, ( s ) => s.complete );
+	const done = await state( page );
+	expect( done.framesReady ).toBe( done.frames );
+	errors.check();
+
+} );
+
+test( 'opens a file from the file picker', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'demo.crb' );
+	await waitState( page, ( s ) => s.frame >= 0 );
+	await page.locator( '#file-input' ).setInputFiles( path.join( DEFAULT_DIR, 'points.crb' ) );
+	await waitState( page, ( s ) => s.fileName === 'points.crb' && s.frame >= 0 && s.header && true );
+	const s = await state( page );
+	expect( s.frames ).toBe( nativeOf( 'points' ).frames );
+	errors.check();
+
+} );
+
+test( 'opens a file dropped on the page', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'demo.crb' );
+	await waitState( page, ( s ) => s.frame >= 0 );
+	const bytes = fs.readFileSync( path.join( DEFAULT_DIR, 'points.crb' ) ).toString( 'base64' );
+	const dataTransfer = await page.evaluateHandle( ( b64 ) => {
+
+		const dt = new DataTransfer();
+		const u8 = Uint8Array.from( atob( b64 ), ( c ) => c.charCodeAt( 0 ) );
+		dt.items.add( new File( [ u8 ], 'dropped.crb', { type: 'application/octet-stream' } ) );
+		return dt;
+
+	}, bytes );
+	await page.dispatchEvent( '#view', 'dragenter', { dataTransfer } );
+	await expect( page.locator( '#drop-overlay' ) ).toBeVisible();
+	await page.dispatchEvent( '#view', 'drop', { dataTransfer } );
+	await waitState( page, ( s ) => s.fileName === 'dropped.crb' && s.frame >= 0 );
+	await expect( page.locator( '#drop-overlay' ) ).toBeHidden();
+	expect( ( await state( page ) ).frames ).toBe( nativeOf( 'points' ).frames );
+	errors.check();
+
+} );
+
+const damaged = [
+	{ file: 'truncated.crb', text: /incomplete \(truncated\)/, detail: /truncated file/, plays: true },
+	{ file: 'truncated-early.crb', text: /incomplete \(truncated\)/, detail: /truncated file/, plays: false },
+	{ file: 'corrupt.crb', text: /corrupt/, detail: /CRC-32 mismatch/, plays: true },
+	{ file: 'corrupt-header.crb', text: /corrupt/, detail: /HEAD/, plays: false },
+	{ file: 'not-crb.crb', text: /not a \.crb file/, detail: /bad signature/, plays: false },
+	{ file: 'missing.crb', text: /Could not open/, detail: /HTTP 404/, plays: false },
+];
+
+for ( const d of damaged ) {
+
+	test( `a damaged file (${d.file}) shows a clear message, no uncaught exception`, async ( { page } ) => {
+
+		const pageErrors = [];
+		page.on( 'pageerror', ( e ) => pageErrors.push( e.message ) );
+		await openViewer( page, d.file );
+		const message = page.locator( '#message' );
+		await expect( message ).toBeVisible();
+		await expect( message ).toHaveText( d.text );
+		await expect( message.locator( 'code' ) ).toHaveText( d.detail );
+		const s = await state( page );
+		expect( s.error ).toMatch( /^(crb-decoder|decoder-worker|crb-loader): / );
+		if ( d.plays ) {
+
+			// The frames before the damage were shown, and the page keeps working.
+			await waitState( page, ( st ) => st.frame >= 0 );
+
+		} else {
+
+			expect( s.frame ).toBe( - 1 );
+			await expect( page.locator( '#progress' ) ).toBeHidden();
+
+		}
+
+		await page.waitForTimeout( 300 );
+		expect( pageErrors ).toEqual( [] );
+
+	} );
+
+}
