@@ -49,6 +49,12 @@ if ( uPaletteMode == 1 ) {
 }
 `;
 
+// Colours are sRGB bytes (files store them so; the palette is picked so); three.js lights in
+// linear sRGB, so both paths decode them here, after whichever colour was chosen.
+const GLSL_SRGB_TO_LINEAR = /* glsl */`
+vColor.rgb = mix( pow( vColor.rgb * 0.9478672986 + 0.0521327014, vec3( 2.4 ) ), vColor.rgb * 0.0773993808, vec3( lessThanEqual( vColor.rgb, vec3( 0.04045 ) ) ) );
+`;
+
 // Rigid reconstruction: x = M·ref + t for RB nodes, the stored position for UNs.
 const GLSL_BEGIN = /* glsl */`
 vec3 transformed;
@@ -289,11 +295,17 @@ class CrbObject {
 
 			// Round points: drop the corners of each point sprite (both paths).
 			if ( round ) shader.fragmentShader = shader.fragmentShader.replace( 'void main() {', 'void main() {\n\tif ( length( gl_PointCoord - 0.5 ) > 0.5 ) discard;' );
-			if ( ! this.useGpu ) return;
+			if ( ! this.useGpu ) {
+
+				shader.vertexShader = shader.vertexShader.replace( '#include <color_vertex>', '#include <color_vertex>\n' + GLSL_SRGB_TO_LINEAR );
+				return;
+
+			}
+
 			Object.assign( shader.uniforms, this._uniforms );
 			shader.vertexShader = shader.vertexShader
 				.replace( '#include <common>', '#include <common>\n' + GLSL_DECLARATIONS )
-				.replace( '#include <color_vertex>', GLSL_COLOR )
+				.replace( '#include <color_vertex>', GLSL_COLOR + GLSL_SRGB_TO_LINEAR )
 				.replace( '#include <begin_vertex>', GLSL_BEGIN );
 
 		};
