@@ -62,6 +62,7 @@ class CrbViewer {
 		this._fpsFrames = 0;
 		this._fpsSince = null;
 		this.resize();
+		this._warmUp();
 
 	}
 
@@ -91,6 +92,8 @@ class CrbViewer {
 			.setOnFrames( ( ready ) => {
 
 				this.framesReady = ready;
+				// The first frame: ask at once rather than at the next animation frame.
+				if ( this.shownFrame < 0 ) this._wantFrame( this._targetFrame() );
 				this._emit();
 
 			} )
@@ -218,6 +221,7 @@ class CrbViewer {
 
 				this.firstFrameMs = performance.now();
 				performance.mark( 'crb-first-frame-rendered' );
+				this._dropStandIn(); // the real materials hold the programs now
 
 			}
 
@@ -281,9 +285,47 @@ class CrbViewer {
 	dispose() {
 
 		this._unload();
+		this._dropStandIn();
 		this.controls.dispose();
 		this.renderer.dispose();
 		this.renderer.domElement.remove();
+
+	}
+
+	/**
+	 * Compiles the shader programs a file will need while its first bytes are still on their
+	 * way: a three-node stand-in with the same materials (mesh and points, this path) goes
+	 * through compileAsync, which uses KHR_parallel_shader_compile where there is one. The
+	 * stand-in is kept until the real object exists, so three keeps the programs cached.
+	 */
+	_warmUp() {
+
+		const header = { nodes: 3, frames: 1, rbCount: 1, crbCount: 1, unCount: 1, bboxMin: [ 0, 0, 0 ], bboxMax: [ 1, 1, 1 ] };
+		const staticData = {
+			positions: new Float32Array( [ 0, 0, 0, 1, 0, 0, 0, 1, 0 ] ), nodeRb: new Uint32Array( [ 0, 0, 0xffffffff ] ),
+			unNodes: new Uint32Array( [ 2 ] ), slot: new Float32Array( [ 0, 0, - 1 ] ), faces: new Uint32Array( [ 0, 1, 1 ] ), colors: null,
+		};
+		const caps = this.renderer.capabilities;
+		const standIn = new CrbObject( header, staticData, { gpu: this._options.gpu !== false, maxTextureSize: caps.maxTextureSize, vertexTextures: caps.maxVertexTextures > 0 } );
+		standIn.object.visible = true;
+		const scene = new THREE.Scene();
+		scene.add( ...this.scene.children.filter( ( c ) => c.isLight ).map( ( l ) => l.clone() ), standIn.object );
+		this._standIn = standIn;
+		// The camera carries the headlight; compile with the same light set as the real scene.
+		const camera = this.camera.clone();
+		scene.add( camera );
+		this.renderer.compileAsync( scene, camera ).catch( () => {} );
+
+	}
+
+	_dropStandIn() {
+
+		if ( this._standIn ) {
+
+			this._standIn.dispose();
+			this._standIn = null;
+
+		}
 
 	}
 
@@ -345,6 +387,7 @@ class CrbViewer {
 		this.crbObject.setColorMode( this.colorMode );
 		this.scene.add( this.crbObject.object );
 		this._frameCamera( header );
+		if ( this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
 		this._emit();
 
 	}
