@@ -249,3 +249,42 @@ test( 'RB transforms + UN positions (the GPU path\'s data) rebuild frameInto exa
 	expect( result.pastEnd ).toMatch( /^crb-decoder: bad request: frame \d+ is not available/ );
 
 } );
+
+test( 'the format test vectors decode in the browser to their golden CRC-32s (format-spec/vectors)', async ( { page } ) => {
+
+	const dir = path.join( path.dirname( DEFAULT_DIR ), '..', 'format-spec', 'vectors' );
+	const sums = fs.readFileSync( path.join( dir, 'checksums.txt' ), 'utf8' ).trim().split( '\n' ).map( ( l ) => l.split( ': ' ) );
+	expect( sums.length ).toBeGreaterThan( 0 );
+	await openDecoderPage( page );
+	for ( const [ name, crc ] of sums ) {
+
+		const got = await page.evaluate( ( b64 ) => {
+
+			const bytes = Uint8Array.from( atob( b64 ), ( c ) => c.charCodeAt( 0 ) );
+			const dec = window.CrbDecoder.fromBytes( bytes );
+			const { frames, nodes } = dec.header;
+			const table = new Uint32Array( 256 ).map( ( _, n ) => {
+
+				let c = n;
+				for ( let k = 0; k < 8; k ++ ) c = c & 1 ? 0xedb88320 ^ ( c >>> 1 ) : c >>> 1;
+				return c;
+
+			} );
+			let c = 0xffffffff;
+			const frame = new Float32Array( nodes * 3 );
+			for ( let f = 0; f < frames; f ++ ) {
+
+				const u8 = new Uint8Array( dec.frameInto( f, frame ).buffer );
+				for ( let i = 0; i < u8.length; i ++ ) c = table[ ( c ^ u8[ i ] ) & 0xff ] ^ ( c >>> 8 );
+
+			}
+
+			dec.dispose();
+			return ( ( c ^ 0xffffffff ) >>> 0 ).toString( 16 ).padStart( 8, '0' );
+
+		}, fs.readFileSync( path.join( dir, name ) ).toString( 'base64' ) );
+		expect( got, name ).toBe( crc );
+
+	}
+
+} );

@@ -422,8 +422,10 @@ class CrbViewer {
 
 		if ( f === this._shownFrame ) return;
 		this._inFlight = f;
-		this.loader.requestFrame( f, this.crbObject.wants() ).then( ( frame ) => {
+		const loader = this.loader;
+		loader.requestFrame( f, this.crbObject.wants() ).then( ( frame ) => {
 
+			if ( loader !== this.loader ) return; // an answer about the previous file
 			this._inFlight = null;
 			if ( ! this.crbObject ) return;
 			if ( this.shownFrame < 0 ) performance.mark( 'crb-first-frame-decoded' );
@@ -440,9 +442,10 @@ class CrbViewer {
 
 		}, ( error ) => {
 
+			if ( loader !== this.loader ) return; // the previous file's loader was disposed
 			this._inFlight = null;
 			this._requestsFailed = true; // the decoder is dead (e.g. corrupt data): stop asking
-			if ( this.loader ) this._fail( error );
+			this._fail( error );
 
 		} );
 
