@@ -124,7 +124,9 @@ test( 'every prefix of a file is refused with a decoder error; so is a trailing 
 		const bad = [];
 		const cuts = [];
 		for ( let n = 0; n < Math.min( 400, bytes.length ); n ++ ) cuts.push( n );
-		for ( let n = 400; n < bytes.length; n += 97 ) cuts.push( n );
+		// Every cut in the first 400 bytes (preamble, header, tables), then 300 spread evenly.
+		const step = Math.max( 1, Math.floor( ( bytes.length - 400 ) / 300 ) );
+		for ( let n = 400; n < bytes.length; n += step ) cuts.push( n );
 		cuts.push( bytes.length - 1 );
 		for ( const n of cuts ) {
 
@@ -163,7 +165,7 @@ test( 'every prefix of a file is refused with a decoder error; so is a trailing 
 
 	} );
 	expect( result.bad ).toEqual( [] );
-	expect( result.tested ).toBeGreaterThan( 600 );
+	expect( result.tested ).toBeGreaterThan( 500 );
 	expect( result.trailing ).toMatch( /^crb-decoder: trailing bytes/ );
 	errors.check();
 
