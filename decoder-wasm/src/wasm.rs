@@ -286,9 +286,11 @@ fn file_of(state: &State) -> Result<&CrbFile, JsValue> {
 }
 
 /// A finite number as JSON (JSON has no NaN or infinity; the header parser refuses them).
+/// `Display` (never an exponent, shortest round-trip digits) shares its code with the
+/// decoder's own messages, where `Debug` would bring a second float formatter.
 fn json_f64(v: f64) -> String {
     if v.is_finite() {
-        format!("{v:?}")
+        format!("{v}")
     } else {
         "null".to_string()
     }

@@ -29,6 +29,13 @@ test( 'plays the demo: the frame counter advances, no console errors', async ( {
 	await expect( page.locator( '#stat-nodes' ) ).toHaveText( s.frames ? /\d/ : /–/ );
 	await expect( page.locator( '#stat-ratio' ) ).toHaveText( /×$/ );
 	await expect( page.locator( '#stat-decode' ) ).toHaveText( /ms\/frame/ );
+	// Keyboard: space pauses, an arrow steps one frame.
+	await page.locator( '#view' ).click();
+	await page.keyboard.press( ' ' );
+	await waitState( page, ( st ) => ! st.playing && st.frame === st.targetFrame );
+	const paused = ( await state( page ) ).frame;
+	await page.keyboard.press( paused > 0 ? 'ArrowLeft' : 'ArrowRight' );
+	await waitState( page, `( st ) => st.frame === ${paused > 0 ? paused - 1 : paused + 1}` );
 	errors.check();
 
 } );

@@ -61,6 +61,26 @@ class CrbUi {
 			e.statsButton.setAttribute( 'aria-expanded', String( ! e.stats.hidden ) );
 
 		} );
+		// Keyboard: space plays/pauses, arrows step a frame (the timeline, when focused, takes its
+		// own arrow keys).
+		this._on( doc, 'keydown', ( ev ) => {
+
+			const tag = ev.target && ev.target.tagName;
+			if ( tag === 'INPUT' || tag === 'SELECT' || tag === 'BUTTON' && ev.key === ' ' ) return;
+			if ( ev.key === ' ' ) {
+
+				ev.preventDefault();
+				viewer.setPlaying( ! viewer.playing );
+
+			} else if ( ev.key === 'ArrowRight' || ev.key === 'ArrowLeft' ) {
+
+				ev.preventDefault();
+				const s = viewer.state();
+				viewer.setPlaying( false ).seek( Math.max( 0, s.targetFrame ) + ( ev.key === 'ArrowRight' ? 1 : - 1 ) );
+
+			}
+
+		} );
 		// Drag and drop anywhere on the page.
 		let depth = 0;
 		this._on( doc, 'dragenter', ( ev ) => { ev.preventDefault(); depth ++; e.drop.hidden = false; } );
