@@ -1,16 +1,16 @@
 // The viewer page: init / onWindowResize / render, as three.js examples are laid out.
 // URL parameters: ?file=<url of a .crb> (default data/demo.crb), &path=cpu (CPU fallback),
-// &autoplay=0 (start paused). window.__crbViewer exposes the viewer to tests.
+// &autoplay=0 (start paused), &dev (the unbundled modules, three.js through the import map,
+// instead of src/viewer.bundle.js from build-js.mjs). window.__crbViewer exposes the viewer.
 //
-// The download starts first, from this small module, before three.js (about 1.3 MB of
-// modules) and the WebGL context exist: the worker fetches and decodes while they load.
+// The download starts first, from this small module, before three.js (the minified bundle)
+// and the WebGL context exist: the worker fetches and decodes while they load.
 import { CrbLoader } from './src/crb-loader.js';
 
 performance.mark( 'crb-main-start' );
 const params = new URLSearchParams( location.search );
 const loader = new CrbLoader().load( params.get( 'file' ) || 'data/demo.crb' );
-const { CrbViewer } = await import( './src/crb-viewer.js' );
-const { CrbUi } = await import( './src/crb-ui.js' );
+const { CrbViewer, CrbUi } = await import( params.has( 'dev' ) ? './src/viewer-entry.js' : './src/viewer.bundle.js' );
 performance.mark( 'crb-modules-loaded' );
 
 let viewer, ui;
@@ -19,7 +19,7 @@ init();
 
 function init() {
 
-	viewer = new CrbViewer( document.getElementById( 'view' ), { gpu: params.get( 'path' ) !== 'cpu' } );
+	viewer = new CrbViewer( document.getElementById( 'view' ), { gpu: params.get( 'path' ) !== 'cpu', warmUp: params.get( 'warm' ) !== '0' } );
 	performance.mark( 'crb-renderer-ready' );
 	ui = new CrbUi( document, viewer ).setOnOpen( ( file ) => viewer.load( file ).setPlaying( true ) );
 	viewer.setOnState( ( state ) => ui.update( state ) ).setOnError( ( error ) => ui.showError( error ) );

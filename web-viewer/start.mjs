@@ -1,5 +1,5 @@
 #!/usr/bin/env node
-// `npm start`: builds the WebAssembly decoder and the crb CLI, encodes the demo scene into
+// `npm start`: builds the WebAssembly decoder, the viewer bundle and the crb CLI, encodes the demo scene into
 // web-viewer/data/demo.crb, serves the viewer on localhost and prints its URL.
 // Options: --port N (default $PORT or 8080; the next free port if taken), --host H,
 // --skip-build (serve what is there).
@@ -26,6 +26,7 @@ const dataDir = path.join( here, 'data' );
 if ( ! args.includes( '--skip-build' ) ) {
 
 	run( 'bash', [ path.join( here, 'build-wasm.sh' ) ] );
+	run( process.execPath, [ path.join( here, 'build-js.mjs' ) ] );
 	run( 'cargo', [ 'build', '--release', '--quiet', '-p', 'crb-encoder', '--bin', 'crb' ] );
 	fs.mkdirSync( dataDir, { recursive: true } );
 	run( path.join( root, 'target', 'release', 'crb' ), [ 'demo', '-o', path.join( dataDir, 'demo.crb' ), '--eps', '0.01' ] );

@@ -40,6 +40,17 @@ test( 'plays the demo: the frame counter advances, no console errors', async ( {
 
 } );
 
+test( 'the unbundled modules (?dev, three.js through the import map) play too', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'demo.crb', '&dev' );
+	await waitState( page, ( s ) => s.frame >= 0 && s.complete );
+	await page.waitForTimeout( 500 );
+	expect( ( await state( page ) ).frame ).toBeGreaterThan( 0 );
+	errors.check();
+
+} );
+
 for ( const pathMode of [ 'gpu', 'cpu' ] ) {
 
 	test( `scrubbing to frame f shows frame f, bit-identical to the native decode (${pathMode} path)`, async ( { page } ) => {

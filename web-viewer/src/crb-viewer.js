@@ -62,7 +62,7 @@ class CrbViewer {
 		this._fpsFrames = 0;
 		this._fpsSince = null;
 		this.resize();
-		this._warmUp();
+		if ( options.warmUp !== false ) this._warmUp();
 
 	}
 
