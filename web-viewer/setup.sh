@@ -2,7 +2,7 @@
 # Installs what the web build and its tests need, each only when missing (idempotent):
 # Debian's chromium (Playwright drives it; it cannot download browsers here), the wasm32
 # Rust target, wasm-bindgen-cli at the exact version decoder-wasm pins, and the npm packages
-# of package-lock.json (three, @playwright/test, binaryen's wasm-opt).
+# of package-lock.json (three, @playwright/test, binaryen's wasm-opt, esbuild).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -21,7 +21,7 @@ if ! command -v wasm-bindgen >/dev/null || [[ "$(wasm-bindgen --version)" != *"$
   # Not --locked: the CLI's own lock file pins crates that no longer build on current Rust.
   cargo install wasm-bindgen-cli --version "$WASM_BINDGEN_VERSION"
 fi
-if [[ ! -d node_modules/three || ! -d node_modules/@playwright/test || ! -x node_modules/.bin/wasm-opt || package-lock.json -nt node_modules/.package-lock.json ]]; then
+if [[ ! -d node_modules/three || ! -d node_modules/@playwright/test || ! -x node_modules/.bin/wasm-opt || ! -x node_modules/.bin/esbuild || package-lock.json -nt node_modules/.package-lock.json ]]; then
   echo "web-setup: npm ci"
   npm ci --no-audit --no-fund
 fi
