@@ -147,6 +147,19 @@ test( 'colour modes change the picture; GPU and CPU paths give the same picture'
 
 } );
 
+test( 'a colour change while a frame is on its way still gets that frame\'s live CRBs', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openViewer( page, 'demo.crb', '&autoplay=0' );
+	await waitState( page, ( s ) => s.complete && s.frame >= 0 );
+	// Scrub and switch to 'crb' in the same task: the switch finds the scrub's request in flight.
+	await page.evaluate( () => window.__crbViewer.seek( 70 ).setColorMode( 'crb' ) );
+	await waitState( page, ( s ) => s.frame === 70 && s.liveCrb !== null, 10_000 );
+	await expect( page.locator( '#stat-crbs' ) ).toHaveText( /^\d+ \(\d+ total\)$/ );
+	errors.check();
+
+} );
+
 test( 'a point scene without faces or colours renders', async ( { page } ) => {
 
 	const errors = watchErrors( page );

@@ -150,7 +150,10 @@ class CrbViewer {
 		if ( this.crbObject ) {
 
 			this.crbObject.setColorMode( mode );
-			this._shownFrame = - 1; // refetch: 'crb' needs the frame's live CRBs
+			// Refetch: 'crb' needs the frame's live CRBs. A request already on its way was
+			// made for the old mode; the generation tells its answer to ask again.
+			this._wantGeneration ++;
+			this._shownFrame = - 1;
 			this._wantFrame( this._targetFrame() );
 
 		}
@@ -339,6 +342,7 @@ class CrbViewer {
 		this._inFlight = null;
 		this._queued = null;
 		this._requestsFailed = false;
+		this._wantGeneration = 0;
 		this.complete = false;
 		this.bytesLoaded = 0;
 		this.bytesTotal = null;
@@ -423,6 +427,7 @@ class CrbViewer {
 		if ( f === this._shownFrame ) return;
 		this._inFlight = f;
 		const loader = this.loader;
+		const generation = this._wantGeneration;
 		loader.requestFrame( f, this.crbObject.wants() ).then( ( frame ) => {
 
 			if ( loader !== this.loader ) return; // an answer about the previous file
@@ -431,12 +436,12 @@ class CrbViewer {
 			if ( this.shownFrame < 0 ) performance.mark( 'crb-first-frame-decoded' );
 			const previous = this.crbObject.applyFrame( frame );
 			if ( previous ) this.loader.recycle( previous );
-			this._shownFrame = frame.frame;
+			this._shownFrame = generation === this._wantGeneration ? frame.frame : - 1;
 			this.shownFrame = frame.frame;
 			this._renderedShown = false;
 			this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
 			if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
-			const next = this._queued;
+			const next = this._queued ?? ( this._shownFrame < 0 ? this._targetFrame() : null );
 			this._queued = null;
 			if ( next !== null && next !== this._shownFrame ) this._wantFrame( next );
 
