@@ -177,12 +177,26 @@ test( 'a point scene without faces or colours renders', async ( { page } ) => {
 
 test( 'streams: playback starts before the download ends, with progress shown', async ( { page } ) => {
 
+	test.setTimeout( 60_000 );
+
 	const errors = watchErrors( page );
-	// The server sends this file at about 80 KiB/s, in 16 KiB pieces.
-	await openViewer( page, 'demo.crb?throttle=8' );
-	await expect( page.locator( '#progress' ) ).toBeVisible();
-	await expect( page.locator( '#progress-label' ) ).toHaveText( /Loading .* of / );
+	// Record what the progress overlay showed, however briefly (it gives way to the first frame).
+	await page.addInitScript( () => {
+
+		window.__progressSeen = [];
+		new MutationObserver( () => {
+
+			const el = document.getElementById( 'progress' );
+			if ( el && ! el.hidden ) window.__progressSeen.push( document.getElementById( 'progress-label' ).textContent );
+
+		} ).observe( document, { subtree: true, attributes: true, childList: true, characterData: true } );
+
+	} );
+	// The server sends this file at about 40 KiB/s, in 16 KiB pieces.
+	await openViewer( page, 'demo.crb?throttle=4' );
 	await waitState( page, ( s ) => s.frame >= 0 );
+	const seen = await page.evaluate( () => window.__progressSeen );
+	expect( seen.some( ( t ) => /^Loading .+ of .+/.test( t ) ), `progress texts: ${seen.slice( 0, 5 )}` ).toBe( true );
 	const early = await state( page );
 	expect( early.complete, 'first frame shown before the file was complete' ).toBe( false );
 	expect( early.bytesLoaded ).toBeLessThan( early.bytesTotal );
