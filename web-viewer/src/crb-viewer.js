@@ -1,0 +1,492 @@
+/**
+ * crb-viewer.js: renderer, camera, orbit controls and the playback clock for one `.crb` at a
+ * time. Decoding happens in CrbLoader's worker; drawing in CrbObject.
+ *
+ *     const viewer = new CrbViewer( container )
+ *         .setOnState( ( state ) => ui.update( state ) )
+ *         .setOnError( ( error ) => ui.showError( error ) );
+ *     viewer.load( '/data/demo.crb' );          // or a File from a picker / drop
+ *     viewer.setPlaying( true ).setSpeed( 2 ).setLoop( true ).setColorMode( 'crb' );
+ *     viewer.seek( 40 );
+ *     viewer.update( now );                     // once per animation frame (renders)
+ *     viewer.dispose();
+ *
+ * Playback starts when the first frame block has arrived: the clock never runs past the
+ * frames decoded so far (it waits while the rest streams in).
+ */
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { CrbLoader } from './crb-loader.js';
+import { CrbObject } from './crb-object.js';
+
+/** Cap on devicePixelRatio: phones report 3+, which costs 2× the fill for little gain. */
+const MAX_PIXEL_RATIO = 2;
+
+class CrbViewer {
+
+	/**
+	 * @param {HTMLElement} container the element the canvas fills
+	 * @param {{gpu?: boolean}} [options] gpu: false forces the CPU fallback path
+	 */
+	constructor( container, options = {} ) {
+
+		this._container = container;
+		this._options = options;
+		this._onState = () => {};
+		this._onError = () => {};
+		this.renderer = new THREE.WebGLRenderer( { antialias: true, powerPreference: 'high-performance' } );
+		this.renderer.setPixelRatio( Math.min( window.devicePixelRatio || 1, MAX_PIXEL_RATIO ) );
+		this.renderer.setClearColor( 0x15181d );
+		container.appendChild( this.renderer.domElement );
+		this.scene = new THREE.Scene();
+		this.camera = new THREE.PerspectiveCamera( 45, 1, 0.01, 1000 );
+		this.camera.position.set( 0, 0, 3 );
+		this.controls = new OrbitControls( this.camera, this.renderer.domElement );
+		this.controls.enableDamping = true;
+		this.scene.add( new THREE.HemisphereLight( 0xf0f4ff, 0x404040, 1.6 ) );
+		const sun = new THREE.DirectionalLight( 0xffffff, 2.2 );
+		sun.position.set( 1, 2, 1.5 );
+		this.camera.add( sun ); // a headlight: the lit side follows the view
+		this.scene.add( this.camera );
+
+		this.loader = null;
+		this.crbObject = null;
+		this.header = null;
+		this._resetPlayback();
+		this.playing = true;
+		this.speed = 1;
+		this.loop = true;
+		this.colorMode = 'original';
+		this._lastNow = null;
+		this._fps = 0;
+		this._fpsFrames = 0;
+		this._fpsSince = null;
+		this.resize();
+		if ( options.warmUp !== false ) this._warmUp();
+
+	}
+
+	setOnState( fn ) { this._onState = fn; return this; }
+	setOnError( fn ) { this._onError = fn; return this; }
+
+	/**
+	 * Opens a file: a URL string, a File/Blob, or a CrbLoader already started on one (its
+	 * progress so far is picked up). Replaces the current file. Chainable.
+	 */
+	load( source ) {
+
+		this._unload();
+		this._resetPlayback();
+		const loader = source instanceof CrbLoader ? source : new CrbLoader();
+		const src = loader.source ?? source;
+		this.fileName = src instanceof Blob ? ( src.name || 'file' ) : String( src ).split( '?' )[ 0 ].split( '/' ).pop();
+		this.loader = loader
+			.setOnProgress( ( loaded, total ) => {
+
+				this.bytesLoaded = loaded;
+				this.bytesTotal = total;
+				this._emit();
+
+			} )
+			.setOnHeader( ( header, staticData ) => this._onHeader( header, staticData ) )
+			.setOnFrames( ( ready ) => {
+
+				this.framesReady = ready;
+				// The first frame: ask at once rather than at the next animation frame.
+				if ( this.shownFrame < 0 ) this._wantFrame( this._targetFrame() );
+				this._emit();
+
+			} )
+			.setOnComplete( ( bytes ) => {
+
+				this.complete = true;
+				this.fileBytes = bytes;
+				this._emit();
+
+			} )
+			.setOnError( ( error ) => this._fail( error ) );
+		if ( loader === source ) {
+
+			// Catch up with what the loader received before we listened.
+			this.bytesLoaded = loader.bytesLoaded;
+			this.bytesTotal = loader.bytesTotal;
+			if ( loader.header ) this._onHeader( loader.header, loader.staticData );
+			this.framesReady = loader.framesReady;
+			if ( loader.complete ) {
+
+				this.complete = true;
+				this.fileBytes = loader.bytesLoaded;
+
+			}
+
+			if ( loader.error ) this._fail( loader.error );
+
+		} else {
+
+			loader.load( source );
+
+		}
+
+		this._emit();
+		return this;
+
+	}
+
+	setPlaying( playing ) {
+
+		this.playing = !! playing;
+		if ( this.playing && this.header && this.loadError === null && ! this.loop && this.time >= this.header.frames - 1 ) this.time = 0;
+		this._emit();
+		return this;
+
+	}
+
+	setSpeed( speed ) { this.speed = Number( speed ) || 1; this._emit(); return this; }
+	setLoop( loop ) { this.loop = !! loop; this._emit(); return this; }
+
+	setColorMode( mode ) {
+
+		this.colorMode = mode;
+		if ( this.crbObject ) {
+
+			this.crbObject.setColorMode( mode );
+			// Refetch: 'crb' needs the frame's live CRBs. A request already on its way was
+			// made for the old mode; the generation tells its answer to ask again.
+			this._wantGeneration ++;
+			this._shownFrame = - 1;
+			this._wantFrame( this._targetFrame() );
+
+		}
+
+		this._emit();
+		return this;
+
+	}
+
+	/** Jumps to frame f (clamped to the frames decoded so far). Chainable. */
+	seek( f ) {
+
+		if ( ! this.header ) return this;
+		this.time = Math.max( 0, Math.min( Math.floor( f ), Math.max( 0, this.framesReady - 1 ) ) );
+		this._wantFrame( this.time );
+		this._emit();
+		return this;
+
+	}
+
+	/** Resolves once frame f is shown (applied and rendered). */
+	whenFrameShown( f ) {
+
+		return new Promise( ( resolve ) => {
+
+			const check = () => ( this.shownFrame === f && this._renderedShown ? resolve() : requestAnimationFrame( check ) );
+			check();
+
+		} );
+
+	}
+
+	/** Call once per animation frame: advances the clock, fetches frames, renders. */
+	update( now ) {
+
+		const dt = this._lastNow === null ? 0 : Math.min( 0.25, ( now - this._lastNow ) / 1000 );
+		this._lastNow = now;
+		this._countFps( now );
+		if ( this.header && this.framesReady > 0 && this.playing ) {
+
+			const frames = this.header.frames;
+			let t = this.time + dt * this.speed * this.header.frameRate;
+			if ( t >= frames ) {
+
+				if ( this.loop && this.framesReady === frames ) t %= frames;
+				else {
+
+					t = frames - 1;
+					if ( this.framesReady === frames ) this.playing = false;
+
+				}
+
+			}
+
+			// Streaming: wait at the last frame that has arrived.
+			this.time = Math.min( t, this.framesReady - 1 );
+
+		}
+
+		if ( this.header && this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
+		this.controls.update();
+		if ( this.shownFrame >= 0 && ! this._renderedShown && this.firstFrameMs === null ) performance.mark( 'crb-first-render-start' );
+		this.renderer.render( this.scene, this.camera );
+		if ( this.shownFrame >= 0 && ! this._renderedShown ) {
+
+			this._renderedShown = true;
+			if ( this.firstFrameMs === null ) {
+
+				this.firstFrameMs = performance.now();
+				performance.mark( 'crb-first-frame-rendered' );
+				this._dropStandIn(); // the real materials hold the programs now
+
+			}
+
+		}
+
+		if ( now - this._lastEmit > 200 ) this._emit();
+
+	}
+
+	resize() {
+
+		const w = this._container.clientWidth || window.innerWidth;
+		const h = this._container.clientHeight || window.innerHeight;
+		this.renderer.setSize( w, h );
+		this.camera.aspect = w / Math.max( 1, h );
+		this.camera.updateProjectionMatrix();
+		return this;
+
+	}
+
+	/** Positions the picture shows now, nodes×3 (see CrbObject.currentPositions). */
+	currentPositions() {
+
+		return this.crbObject ? this.crbObject.currentPositions() : null;
+
+	}
+
+	/** A snapshot of everything the UI and tests show. */
+	state() {
+
+		const h = this.header;
+		const fileBytes = this.fileBytes ?? this.bytesTotal ?? this.bytesLoaded;
+		return {
+			fileName: this.fileName,
+			header: h,
+			frames: h ? h.frames : 0,
+			framesReady: this.framesReady,
+			frame: this.shownFrame,
+			targetFrame: h && this.framesReady > 0 ? this._targetFrame() : - 1,
+			playing: this.playing,
+			speed: this.speed,
+			loop: this.loop,
+			colorMode: this.colorMode,
+			complete: this.complete,
+			bytesLoaded: this.bytesLoaded,
+			bytesTotal: this.bytesTotal,
+			fileBytes,
+			compression: h && fileBytes ? ( h.frames * h.nodes * 12 ) / fileBytes : null,
+			liveCrb: this.liveCrb,
+			decodeMs: this.decodeMs,
+			fps: this._fps,
+			path: this.crbObject ? ( this.crbObject.useGpu ? 'gpu' : 'cpu' ) : null,
+			gpuReason: this.crbObject ? this.crbObject.gpuReason : null,
+			error: this.loadError ? this.loadError.message : null,
+			firstFrameMs: this.firstFrameMs,
+		};
+
+	}
+
+	/** Frees the worker, GPU resources and the canvas. */
+	dispose() {
+
+		this._unload();
+		this._dropStandIn();
+		this.controls.dispose();
+		this.renderer.dispose();
+		this.renderer.domElement.remove();
+
+	}
+
+	/**
+	 * Compiles the shader programs a file will need while its first bytes are still on their
+	 * way: a three-node stand-in with the same materials (mesh and points, this path) goes
+	 * through compileAsync, which uses KHR_parallel_shader_compile where there is one. The
+	 * stand-in is kept until the real object exists, so three keeps the programs cached.
+	 */
+	_warmUp() {
+
+		const header = { nodes: 3, frames: 1, rbCount: 1, crbCount: 1, unCount: 1, bboxMin: [ 0, 0, 0 ], bboxMax: [ 1, 1, 1 ] };
+		const staticData = {
+			positions: new Float32Array( [ 0, 0, 0, 1, 0, 0, 0, 1, 0 ] ), nodeRb: new Uint32Array( [ 0, 0, 0xffffffff ] ),
+			unNodes: new Uint32Array( [ 2 ] ), slot: new Float32Array( [ 0, 0, - 1 ] ), faces: new Uint32Array( [ 0, 1, 1 ] ), colors: null,
+		};
+		const caps = this.renderer.capabilities;
+		const standIn = new CrbObject( header, staticData, { gpu: this._options.gpu !== false, maxTextureSize: caps.maxTextureSize, vertexTextures: caps.maxVertexTextures > 0 } );
+		standIn.object.visible = true;
+		const scene = new THREE.Scene();
+		scene.add( ...this.scene.children.filter( ( c ) => c.isLight ).map( ( l ) => l.clone() ), standIn.object );
+		this._standIn = standIn;
+		// The camera carries the headlight; compile with the same light set as the real scene.
+		const camera = this.camera.clone();
+		scene.add( camera );
+		this.renderer.compileAsync( scene, camera ).catch( () => {} );
+
+	}
+
+	_dropStandIn() {
+
+		if ( this._standIn ) {
+
+			this._standIn.dispose();
+			this._standIn = null;
+
+		}
+
+	}
+
+	_resetPlayback() {
+
+		this.time = 0;
+		this.framesReady = 0;
+		this.shownFrame = - 1;
+		this._shownFrame = - 1;
+		this._renderedShown = false;
+		this._inFlight = null;
+		this._queued = null;
+		this._requestsFailed = false;
+		this._wantGeneration = 0;
+		this.complete = false;
+		this.bytesLoaded = 0;
+		this.bytesTotal = null;
+		this.fileBytes = null;
+		this.liveCrb = null;
+		this.decodeMs = null;
+		this.loadError = null;
+		this.firstFrameMs = null;
+		this._lastEmit = 0;
+
+	}
+
+	_unload() {
+
+		if ( this.loader ) this.loader.dispose();
+		this.loader = null;
+		if ( this.crbObject ) {
+
+			this.scene.remove( this.crbObject.object );
+			this.crbObject.dispose();
+
+		}
+
+		this.crbObject = null;
+		this.header = null;
+
+	}
+
+	_targetFrame() {
+
+		return Math.max( 0, Math.min( Math.floor( this.time ), this.framesReady - 1 ) );
+
+	}
+
+	_onHeader( header, staticData ) {
+
+		performance.mark( 'crb-header' );
+		this.header = header;
+		if ( this.loader ) this.loader.staticData = null; // ours now
+		const caps = this.renderer.capabilities;
+		this.crbObject = new CrbObject( header, staticData, {
+			gpu: this._options.gpu !== false,
+			maxTextureSize: caps.maxTextureSize,
+			vertexTextures: caps.maxVertexTextures > 0,
+		} );
+		this.crbObject.setColorMode( this.colorMode );
+		this.scene.add( this.crbObject.object );
+		this._frameCamera( header );
+		if ( this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
+		this._emit();
+
+	}
+
+	_frameCamera( header ) {
+
+		const lo = new THREE.Vector3().fromArray( header.bboxMin );
+		const hi = new THREE.Vector3().fromArray( header.bboxMax );
+		const center = lo.clone().add( hi ).multiplyScalar( 0.5 );
+		const radius = Math.max( lo.distanceTo( hi ) / 2, 1e-6 );
+		const fov = THREE.MathUtils.degToRad( this.camera.fov );
+		const dist = radius / Math.sin( fov / 2 ) * 1.05;
+		this.camera.near = dist / 100;
+		this.camera.far = dist * 10;
+		this.camera.position.copy( center ).add( new THREE.Vector3( 0.35, 0.3, 1 ).normalize().multiplyScalar( dist ) );
+		this.camera.updateProjectionMatrix();
+		this.controls.target.copy( center );
+		this.controls.update();
+
+	}
+
+	/** Asks the worker for frame f unless it is shown or on its way; one request at a time. */
+	_wantFrame( f ) {
+
+		if ( ! this.crbObject || this._requestsFailed ) return;
+		if ( this._inFlight !== null ) {
+
+			if ( this._inFlight !== f ) this._queued = f;
+			return;
+
+		}
+
+		if ( f === this._shownFrame ) return;
+		this._inFlight = f;
+		const loader = this.loader;
+		const generation = this._wantGeneration;
+		loader.requestFrame( f, this.crbObject.wants() ).then( ( frame ) => {
+
+			if ( loader !== this.loader ) return; // an answer about the previous file
+			this._inFlight = null;
+			if ( ! this.crbObject ) return;
+			if ( this.shownFrame < 0 ) performance.mark( 'crb-first-frame-decoded' );
+			const previous = this.crbObject.applyFrame( frame );
+			if ( previous ) this.loader.recycle( previous );
+			this._shownFrame = generation === this._wantGeneration ? frame.frame : - 1;
+			this.shownFrame = frame.frame;
+			this._renderedShown = false;
+			this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
+			if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
+			const next = this._queued ?? ( this._shownFrame < 0 ? this._targetFrame() : null );
+			this._queued = null;
+			if ( next !== null && next !== this._shownFrame ) this._wantFrame( next );
+
+		}, ( error ) => {
+
+			if ( loader !== this.loader ) return; // the previous file's loader was disposed
+			this._inFlight = null;
+			this._requestsFailed = true; // the decoder is dead (e.g. corrupt data): stop asking
+			this._fail( error );
+
+		} );
+
+	}
+
+	_fail( error ) {
+
+		// The first error is the cause; later ones (requests to a dead decoder) only echo it.
+		if ( this.loadError !== null ) return;
+		this.loadError = error;
+		this._onError( error );
+		this._emit();
+
+	}
+
+	_countFps( now ) {
+
+		if ( this._fpsSince === null ) this._fpsSince = now;
+		this._fpsFrames ++;
+		if ( now - this._fpsSince >= 500 ) {
+
+			this._fps = this._fpsFrames * 1000 / ( now - this._fpsSince );
+			this._fpsFrames = 0;
+			this._fpsSince = now;
+
+		}
+
+	}
+
+	_emit() {
+
+		this._lastEmit = this._lastNow ?? 0;
+		this._onState( this.state() );
+
+	}
+
+}
+
+export { CrbViewer };
