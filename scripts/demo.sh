@@ -1,12 +1,10 @@
 #!/usr/bin/env bash
-# The main job: builds crb, generates the procedural demo scene, encodes it, and prints the
-# summary and `crb inspect`. Installs what it needs first (idempotently).
+# The main job: builds everything (crb, the WebAssembly decoder, the viewer), generates the
+# procedural demo scene, encodes it (printing the summary and `crb inspect`), and serves the
+# viewer on localhost with the demo loaded; open the printed URL. Ctrl-C stops the server.
+# Installs what it needs first (idempotently).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
-
-step "building crb (release)"
-cargo build --release --locked -p crb-encoder --bin crb
-mkdir -p target/demo
-step "encoding the demo scene"
-./target/release/crb demo -o target/demo/demo.crb --eps 0.005 --scene-output target/demo/demo.npy
+bash web-viewer/setup.sh
+exec npm start -- "$@"

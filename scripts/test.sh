@@ -3,8 +3,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
+bash web-viewer/setup.sh
 
-step "cargo test (workspace, release-optimised tests)"
+step "browser tests (WebAssembly decoder and viewer in headless Chromium)"
+npm test
+
+step "cargo test (workspace, optimised tests)"
 cargo test --workspace --release --locked
 
 echo "all tests passed"
