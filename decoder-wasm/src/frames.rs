@@ -37,6 +37,7 @@ pub struct FrameData {
 /// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`.
 /// `own(g)` and `reference(g)` give the grid positions of the node and of its reference node
 /// at frame `g ≥ f - 2` (frame −1 is the reference position; see [`grid_position_at`]).
+#[inline]
 pub fn predict_position(
     predictor: Predictor,
     f: u32,
@@ -75,6 +76,7 @@ pub fn predict_position(
 
 /// SPEC §10.1: the grid position of UN `u` at frame `g ≥ -1`: stored from its rigid end on,
 /// the rounded rigid reconstruction before it, the rounded reference position at −1.
+#[inline]
 pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
     let un = &t.uns[u];
     let end = i64::from(un.rigid_end);
@@ -106,16 +108,7 @@ pub fn lineage_quant(t: &Tables, d: &FrameData, mut c: usize, g: u32) -> QuantTr
 
 /// SPEC §11.2: second-order prediction of CRB `c`'s grid transform at frame `f ≥ 1`.
 pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> [i64; 7] {
-    let flat = |q: QuantTransform| {
-        let mut v = [0i64; 7];
-        for k in 0..4 {
-            v[k] = i64::from(q.rot[k]);
-        }
-        for k in 0..3 {
-            v[4 + k] = i64::from(q.trans[k]);
-        }
-        v
-    };
+    let flat = |q: QuantTransform| [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]].map(i64::from);
     let p1 = flat(lineage_quant(t, d, c, f - 1));
     if f < 2 {
         return p1;
