@@ -98,8 +98,6 @@ pub enum Predictor {
     Order2 = 2,
     /// Previous position plus the reference node's displacement at this frame.
     NeighborVelocity = 3,
-    /// Linear extrapolation plus the reference node's acceleration at this frame.
-    NeighborAcceleration = 4,
 }
 
 impl Predictor {
@@ -110,14 +108,13 @@ impl Predictor {
             1 => Some(Predictor::Order1),
             2 => Some(Predictor::Order2),
             3 => Some(Predictor::NeighborVelocity),
-            4 => Some(Predictor::NeighborAcceleration),
             _ => None,
         }
     }
 
     /// Whether this predictor names a reference node.
     pub fn has_reference(self) -> bool {
-        matches!(self, Predictor::NeighborVelocity | Predictor::NeighborAcceleration)
+        self == Predictor::NeighborVelocity
     }
 }
 

@@ -57,17 +57,10 @@ pub fn predict_position(
                 }
             }
         }
-        Predictor::NeighborVelocity | Predictor::NeighborAcceleration => {
+        Predictor::NeighborVelocity => {
             let (r0, r1) = (reference(f)?, reference(f - 1)?);
-            if predictor == Predictor::NeighborAcceleration && f >= 1 {
-                let (p2, r2) = (own(f - 2)?, reference(f - 2)?);
-                for a in 0..3 {
-                    out[a] = 2 * p1[a] - p2[a] + r0[a] - 2 * r1[a] + r2[a];
-                }
-            } else {
-                for a in 0..3 {
-                    out[a] = p1[a] + r0[a] - r1[a];
-                }
+            for a in 0..3 {
+                out[a] = p1[a] + r0[a] - r1[a];
             }
         }
     }
@@ -270,7 +263,7 @@ impl FrameData {
                 let mut q = [0i32; 3];
                 for a in 0..3 {
                     let prev = &mut models.prev_position[u][a];
-                    let res = dec.residual(&mut models.position[3 * un.predictor as usize + a], context_class(*prev))?;
+                    let res = dec.residual(&mut models.position[3 * (un.predictor as usize - 1) + a], context_class(*prev))?;
                     *prev = res;
                     q[a] = to_i32(pred[a] + res, "UN grid position")?;
                 }

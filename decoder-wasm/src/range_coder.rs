@@ -29,9 +29,9 @@ pub const CONTEXT_CLASSES: usize = 12;
 pub struct BlockModels {
     /// Transform components: quaternion w, x, y, z, translation x, y, z.
     pub transform: [ResidualModel; 7],
-    /// UN position axes x, y, z, for each predictor code (index `3 × code + axis`):
-    /// residuals of different predictors have different spreads, so they get apart models.
-    pub position: [ResidualModel; 15],
+    /// UN position axes x, y, z, for each range-coded predictor (index
+    /// `3 × (code − 1) + axis`): residuals of different predictors have different spreads.
+    pub position: [ResidualModel; 9],
     /// Previous residual of each CRB's components in this block (0 before any).
     pub prev_transform: Vec<[i64; 7]>,
     /// Previous residual of each UN's axes in this block (0 before any).

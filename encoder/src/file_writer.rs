@@ -221,7 +221,7 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
                             for a in 0..3 {
                                 let res = i64::from(q[a]) - pred[a];
                                 let prev = &mut models.prev_position[u][a];
-                                enc.residual(&mut models.position[3 * un.predictor as usize + a], context_class(*prev), res);
+                                enc.residual(&mut models.position[3 * (un.predictor as usize - 1) + a], context_class(*prev), res);
                                 *prev = res;
                             }
                         }

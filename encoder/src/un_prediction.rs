@@ -75,8 +75,7 @@ fn track_cost(predictor: Predictor, rigid_end: u32, track: &[[i32; 3]], referenc
                 Predictor::RawFloat | Predictor::Order1 => p(i - 1),
                 Predictor::Order2 if f >= 1 => 2 * p(i - 1) - p(i - 2),
                 Predictor::Order2 => p(i - 1),
-                Predictor::NeighborAcceleration if f >= 1 => 2 * p(i - 1) - p(i - 2) + r(i) - 2 * r(i - 1) + r(i - 2),
-                Predictor::NeighborVelocity | Predictor::NeighborAcceleration => p(i - 1) + r(i) - r(i - 1),
+                Predictor::NeighborVelocity => p(i - 1) + r(i) - r(i - 1),
             };
             cost += u64::from(residual_cost(p(i) - pred));
         }
@@ -116,11 +115,9 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
                 best = (c2, Predictor::Order2, 0);
             }
             for r in pos.saturating_sub(REFERENCE_WINDOW)..pos {
-                for p in [Predictor::NeighborVelocity, Predictor::NeighborAcceleration] {
-                    let c = track_cost(p, plans[u].rigid_end, &tracks[u], &tracks[order[r]]);
-                    if c < best.0 {
-                        best = (c, p, r as u32);
-                    }
+                let c = track_cost(Predictor::NeighborVelocity, plans[u].rigid_end, &tracks[u], &tracks[order[r]]);
+                if c < best.0 {
+                    best = (c, Predictor::NeighborVelocity, r as u32);
                 }
             }
             (best.1, best.2)
@@ -163,7 +160,7 @@ mod cost_tests {
     fn track_cost_matches_the_decoder_predictions() {
         let track: Vec<[i32; 3]> = (0..20).map(|g| [g * g, 3 * g - 7, (g * 37) % 11]).collect();
         let reference: Vec<[i32; 3]> = (0..20).map(|g| [g * g + 1, 2 * g, (g * 13) % 5]).collect();
-        for p in [Predictor::Order1, Predictor::Order2, Predictor::NeighborVelocity, Predictor::NeighborAcceleration] {
+        for p in [Predictor::Order1, Predictor::Order2, Predictor::NeighborVelocity] {
             let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
             let mut expected = 0u64;
             for f in 2..19u32 {
