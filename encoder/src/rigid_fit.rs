@@ -54,6 +54,13 @@ fn v64(p: [f32; 3]) -> DVec3 {
 
 /// Fits the motion of the body made of `nodes` over all frames.
 pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
+    fit_motion_while(ctx, nodes, |_, _| true).expect("an always-true test never stops the fit")
+}
+
+/// Fits the motion of the body made of `nodes` frame by frame, stopping with `None` at the
+/// first frame whose transform fails `keep(transform, frame)`. A body that would be rejected
+/// after the fit costs only the frames up to its first misfit.
+pub fn fit_motion_while(ctx: &Context, nodes: &[u32], mut keep: impl FnMut(&Affine, usize) -> bool) -> Option<Motion> {
     let n = nodes.len() as f64;
     let p_mean = nodes.iter().map(|&i| v64(ctx.reference[i as usize])).sum::<DVec3>() / n;
     let centred: Vec<DVec3> = nodes.iter().map(|&i| v64(ctx.reference[i as usize]) - p_mean).collect();
@@ -87,6 +94,9 @@ pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
                 let t = x_mean - r * p_mean;
                 let m = r.transpose().to_cols_array().map(|v| v as f32);
                 motion.affine.push(Affine { m, t: [t.x as f32, t.y as f32, t.z as f32] });
+                if !keep(&motion.affine[f], f) {
+                    return None;
+                }
             }
             Profile::Default => {
                 // x = R (p - pivot) + pivot + d, so d = x̄ - pivot + R (pivot - p̄).
@@ -104,10 +114,13 @@ pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
                 let quant = QuantTransform { rot, trans: [d.x, d.y, d.z].map(|c| (c * t).round() as i32) };
                 motion.affine.push(grid.affine(&quant).expect("a unit quaternion is not zero"));
                 motion.quant.push(quant);
+                if !keep(&motion.affine[f], f) {
+                    return None;
+                }
             }
         }
     }
-    motion
+    Some(motion)
 }
 
 #[cfg(test)]

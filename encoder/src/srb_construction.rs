@@ -9,8 +9,10 @@
 use rayon::prelude::*;
 
 use crate::context::Context;
-use crate::error_eval::{node_fits, pair_rigid};
-use crate::rigid_fit::{fit_motion, Motion};
+use crb_decoder::transform::Affine;
+
+use crate::error_eval::{node_fits, node_fits_frame, pair_rigid};
+use crate::rigid_fit::{fit_motion, fit_motion_while, Motion};
 
 /// A rigid body being built: its nodes and its motion.
 #[derive(Clone, Debug)]
@@ -48,9 +50,10 @@ pub fn build_leaf(ctx: &Context, leaf: &[u32]) -> (Vec<Body>, Vec<u32>) {
     // Most leaves of a scene with rigid parts lie inside one part: one fit over the whole
     // leaf settles those at a third of the cost of seeding, growing and refitting.
     if leaf.len() >= 3 {
-        let motion = fit_motion(ctx, leaf);
-        if leaf.iter().all(|&n| node_fits(ctx, n, &motion.affine)) {
-            return (vec![Body { nodes: leaf.to_vec(), motion }], Vec::new());
+        if let Some(motion) = fit_motion_while(ctx, leaf, |a, f| all_fit_frame(ctx, leaf, a, f)) {
+            if leaf.iter().all(|&n| node_fits_frame(ctx, n, &Affine::IDENTITY, 0)) {
+                return (vec![Body { nodes: leaf.to_vec(), motion }], Vec::new());
+            }
         }
     }
     let mut remaining = leaf.to_vec();
@@ -82,6 +85,11 @@ fn seed_triple(ctx: &Context, nodes: &[u32], a: usize) -> Option<[u32; 3]> {
     None
 }
 
+/// Whether every node of `nodes` is within ε at frame `f` under `a`.
+fn all_fit_frame(ctx: &Context, nodes: &[u32], a: &Affine, f: usize) -> bool {
+    nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f))
+}
+
 /// Three reference points whose triangle is too thin to pin a rotation.
 fn collinear(ctx: &Context, i: u32, j: u32, k: u32) -> bool {
     let p = |n: u32| glam::Vec3::from_array(ctx.reference[n as usize]);
@@ -94,8 +102,8 @@ fn collinear(ctx: &Context, i: u32, j: u32, k: u32) -> bool {
 pub fn grow_body(ctx: &Context, nodes: &[u32], seed_attempts: usize) -> Option<Body> {
     for a in 0..nodes.len().min(seed_attempts) {
         let Some(seed) = seed_triple(ctx, nodes, a) else { continue };
-        let motion = fit_motion(ctx, &seed);
-        if !seed.iter().all(|&n| node_fits(ctx, n, &motion.affine)) {
+        let Some(motion) = fit_motion_while(ctx, &seed, |a, f| all_fit_frame(ctx, &seed, a, f)) else { continue };
+        if !seed.iter().all(|&n| node_fits_frame(ctx, n, &Affine::IDENTITY, 0)) {
             continue;
         }
         let members: Vec<u32> = std::iter::once(seed[0])
