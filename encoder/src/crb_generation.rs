@@ -54,7 +54,7 @@ fn follows(ctx: &Context, rbs: &[Body], seed: u32, rb: u32, f: usize) -> bool {
 }
 
 /// Algorithm 5: the groups of `members` at frame `f`, each led by its first RB.
-fn divide(ctx: &Context, rbs: &[Body], members: &[u32], f: usize) -> Vec<Vec<u32>> {
+pub fn divide(ctx: &Context, rbs: &[Body], members: &[u32], f: usize) -> Vec<Vec<u32>> {
     let mut groups: Vec<Vec<u32>> = vec![vec![members[0]]];
     for &rb in &members[1..] {
         match groups.iter_mut().find(|g| follows(ctx, rbs, g[0], rb, f)) {

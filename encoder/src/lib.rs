@@ -20,10 +20,13 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod backend;
 pub mod context;
 pub mod crb_generation;
 pub mod error_eval;
 pub mod file_writer;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod input;
 pub mod kd_tree;
 pub mod output;
@@ -43,5 +46,6 @@ pub mod verify;
 mod stage_tests;
 
 pub use crb_decoder::Profile;
-pub use pipeline::{encode, EncodeOptions, EncodeReport, Encoded};
+pub use backend::BackendChoice;
+pub use pipeline::{encode, encode_with, EncodeOptions, EncodeReport, Encoded};
 pub use scene::Scene;

@@ -10,7 +10,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand, ValueEnum};
 use crb_decoder::CrbFile;
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::{encode, output, procedural, verify, EncodeOptions, EncodeReport, Profile, Scene};
+use crb_encoder::{encode, output, procedural, verify, BackendChoice, EncodeOptions, EncodeReport, Profile, Scene};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -60,6 +60,20 @@ struct EncodeArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// Hardware for the heavy stages: cpu, gpu (fails without an adapter), or auto (a
+    /// hardware GPU when one is found and the scene is large enough to pay for the transfers).
+    #[arg(long, value_enum, default_value = "auto")]
+    backend: BackendArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BackendArg {
+    /// rayon on all cores.
+    Cpu,
+    /// wgpu compute (Vulkan, Metal, DX12; lavapipe in CI).
+    Gpu,
+    /// The GPU for large scenes when a hardware adapter is found, else the CPU.
+    Auto,
 }
 
 #[derive(Subcommand)]
@@ -218,6 +232,11 @@ fn run_encode(scene: &Scene, out_path: &Path, args: &EncodeArgs) -> Result<(), F
         block_frames: args.block_frames,
         units: args.units.clone(),
         on_stage,
+        backend: match args.backend {
+            BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::Gpu => BackendChoice::Gpu,
+            BackendArg::Auto => BackendChoice::Auto,
+        },
     };
     let start = Instant::now();
     let result = encode(scene, &opts);
@@ -236,8 +255,8 @@ fn run_encode(scene: &Scene, out_path: &Path, args: &EncodeArgs) -> Result<(), F
 
 fn print_summary(r: &EncodeReport, eps: f64, seconds: f64) {
     println!(
-        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s",
-        r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, eps, seconds
+        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}",
+        r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, eps, seconds, r.backend
     );
 }
 

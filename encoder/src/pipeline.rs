@@ -6,6 +6,7 @@ use crb_decoder::format::Predictor;
 use crb_decoder::{CrbFile, Profile};
 use serde::Serialize;
 
+use crate::backend::{Backend, BackendChoice};
 use crate::context::Context;
 use crate::file_writer::{write_file, FileParts};
 use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
@@ -13,7 +14,7 @@ use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure, ErrorStats};
-use crate::{crb_generation, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
+use crate::{srb_combination, un_compression1, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
@@ -39,6 +40,8 @@ pub struct EncodeOptions {
     pub units: String,
     /// Called with the name of each stage as it starts.
     pub on_stage: Option<StageCallback>,
+    /// CPU, GPU or auto (see [`crate::backend::select`]).
+    pub backend: BackendChoice,
 }
 
 impl Default for EncodeOptions {
@@ -51,6 +54,7 @@ impl Default for EncodeOptions {
             block_frames: DEFAULT_BLOCK_FRAMES,
             units: "m".to_string(),
             on_stage: None,
+            backend: BackendChoice::Cpu,
         }
     }
 }
@@ -88,6 +92,8 @@ pub struct EncodeReport {
     pub total_seconds: f64,
     /// Live CRBs at each frame.
     pub live_crbs_per_frame: Vec<u32>,
+    /// Backend that ran the heavy stages: "cpu" or "gpu: <adapter>".
+    pub backend: String,
 }
 
 /// A finished encode.
@@ -127,6 +133,13 @@ fn search_radius(ctx: &Context, leaves: &[Vec<u32>]) -> f32 {
 /// Encodes `scene` and verifies the result: the returned bytes decode to within `opts.eps` of
 /// the scene at every node and frame, or this returns an error.
 pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
+    let mut backend = crate::backend::select(opts.backend, scene.nodes, scene.frames)?;
+    encode_with(scene, opts, &mut *backend)
+}
+
+/// [`encode`] on a given backend (`opts.backend` is not consulted): tests inject a configured
+/// GPU backend here, and a caller encoding many scenes keeps one device open.
+pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backend) -> anyhow::Result<Encoded> {
     let start = Instant::now();
     if scene.frames == 0 || scene.nodes == 0 {
         anyhow::bail!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes);
@@ -150,8 +163,10 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
         cb(STAGES[0]);
     }
     let ctx = Context::new(scene, opts.eps, opts.profile)?;
+    backend.prepare(&ctx)?;
+    let backend = &*backend;
     let leaves = build_leaves(&ctx.reference, opts.leaf_size);
-    let srbs = srb_construction::build_srbs(&ctx, &leaves);
+    let srbs = backend.build_srbs(&ctx, &leaves)?;
     let srb_count = srbs.srbs.len();
     lap(&mut times, Some(STAGES[1]));
     let radius = search_radius(&ctx, &leaves);
@@ -160,14 +175,14 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
     let mut unassigned = srbs.unassigned;
     unassigned.extend(combined.unassigned);
     lap(&mut times, Some(STAGES[2]));
-    let un1 = un_compression1::compress(&ctx, combined_rbs, unassigned, radius);
+    let un1 = un_compression1::compress(&ctx, backend, combined_rbs, unassigned, radius)?;
     let mut rbs = srb_combination::union_neighbours(&ctx, un1.rbs, radius);
     // Largest first: the first RB of a CRB lends it its transforms.
     rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
     lap(&mut times, Some(STAGES[3]));
-    let tree = crb_generation::generate(&ctx, &rbs);
+    let tree = backend.generate_crbs(&ctx, &rbs)?;
     lap(&mut times, Some(STAGES[4]));
-    let mut plans = un_compression2::compress(&ctx, &rbs, &tree, &un1.unassigned);
+    let mut plans = backend.plan_uns(&ctx, &rbs, &tree, &un1.unassigned)?;
     plans.sort_by_key(|p| p.node);
     lap(&mut times, Some(STAGES[5]));
     let uns: Vec<CodedUn> = match opts.profile {
@@ -203,6 +218,7 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
         stage_seconds: times,
         total_seconds: start.elapsed().as_secs_f64(),
         live_crbs_per_frame: tree.live_per_frame(scene.frames),
+        backend: backend.name(),
     };
     Ok(Encoded { bytes, report })
 }

@@ -27,7 +27,7 @@ pub struct Motion {
 const MAX_ITERATIONS: usize = 24;
 
 /// Rotation nearest to `a` in the least-squares sense, refined from `q`.
-fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
+pub(crate) fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
     for _ in 0..MAX_ITERATIONS {
         let r = DMat3::from_quat(q);
         let num = r.x_axis.cross(a.x_axis) + r.y_axis.cross(a.y_axis) + r.z_axis.cross(a.z_axis);
@@ -42,7 +42,7 @@ fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
     q
 }
 
-fn v64(p: [f32; 3]) -> DVec3 {
+pub(crate) fn v64(p: [f32; 3]) -> DVec3 {
     DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
 }
 
@@ -52,7 +52,6 @@ pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
     let refs: Vec<DVec3> = nodes.iter().map(|&i| v64(ctx.reference[i as usize])).collect();
     let p_mean = refs.iter().copied().sum::<DVec3>() / n;
     let grid = &ctx.transform_grid;
-    let pivot = DVec3::from_array(grid.pivot);
     let mut motion = Motion { affine: Vec::with_capacity(ctx.frames), quant: Vec::new() };
     motion.affine.push(Affine::IDENTITY);
     if ctx.profile == Profile::Default {
@@ -73,33 +72,43 @@ pub fn fit_motion(ctx: &Context, nodes: &[u32]) -> Motion {
             a += DMat3::from_cols(x * p.x, x * p.y, x * p.z);
         }
         q = extract_rotation(&a, q);
-        let r = DMat3::from_quat(q);
-        match ctx.profile {
-            Profile::Paper => {
-                let t = x_mean - r * p_mean;
-                let m = r.transpose().to_cols_array().map(|v| v as f32);
-                motion.affine.push(Affine { m, t: [t.x as f32, t.y as f32, t.z as f32] });
-            }
-            Profile::Default => {
-                // x = R (p - pivot) + pivot + d, so d = x̄ - pivot + R (pivot - p̄).
-                let d = x_mean - pivot + r * (pivot - p_mean);
-                let s = 1.0 / grid.rotation_step;
-                let prev = motion.quant[f - 1].rot;
-                let mut rot = [q.w, q.x, q.y, q.z].map(|c| (c * s).round() as i32);
-                // q and -q are the same rotation: keep the sign that continues the previous
-                // frame, so the delta coding sees small steps.
-                let dot: i64 = (0..4).map(|k| i64::from(rot[k]) * i64::from(prev[k])).sum();
-                if dot < 0 {
-                    rot = rot.map(|c| -c);
-                }
-                let t = 1.0 / grid.translation_step;
-                let quant = QuantTransform { rot, trans: [d.x, d.y, d.z].map(|c| (c * t).round() as i32) };
-                motion.affine.push(grid.affine(&quant).expect("a unit quaternion is not zero"));
-                motion.quant.push(quant);
-            }
-        }
+        push_frame(ctx, &mut motion, q, x_mean, p_mean);
     }
     motion
+}
+
+/// Appends the transform of the next frame to `motion`, from the fitted rotation `q` (frame-0
+/// body → this frame) and the means of the body's nodes at this frame (`x_mean`) and at
+/// frame 0 (`p_mean`): quantised on the transform grid in the default profile. Shared with the
+/// GPU fit (`gpu::srb_kernel`), which finds `q` and `x_mean` on the device.
+pub fn push_frame(ctx: &Context, motion: &mut Motion, q: DQuat, x_mean: DVec3, p_mean: DVec3) {
+    let grid = &ctx.transform_grid;
+    let pivot = DVec3::from_array(grid.pivot);
+    let r = DMat3::from_quat(q);
+    match ctx.profile {
+        Profile::Paper => {
+            let t = x_mean - r * p_mean;
+            let m = r.transpose().to_cols_array().map(|v| v as f32);
+            motion.affine.push(Affine { m, t: [t.x as f32, t.y as f32, t.z as f32] });
+        }
+        Profile::Default => {
+            // x = R (p - pivot) + pivot + d, so d = x̄ - pivot + R (pivot - p̄).
+            let d = x_mean - pivot + r * (pivot - p_mean);
+            let s = 1.0 / grid.rotation_step;
+            let prev = motion.quant[motion.quant.len() - 1].rot;
+            let mut rot = [q.w, q.x, q.y, q.z].map(|c| (c * s).round() as i32);
+            // q and -q are the same rotation: keep the sign that continues the previous
+            // frame, so the delta coding sees small steps.
+            let dot: i64 = (0..4).map(|k| i64::from(rot[k]) * i64::from(prev[k])).sum();
+            if dot < 0 {
+                rot = rot.map(|c| -c);
+            }
+            let t = 1.0 / grid.translation_step;
+            let quant = QuantTransform { rot, trans: [d.x, d.y, d.z].map(|c| (c * t).round() as i32) };
+            motion.affine.push(grid.affine(&quant).expect("a unit quaternion is not zero"));
+            motion.quant.push(quant);
+        }
+    }
 }
 
 #[cfg(test)]

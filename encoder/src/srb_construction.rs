@@ -22,7 +22,7 @@ pub struct Body {
 }
 
 /// Seed nodes tried per body before the leaf's remaining nodes are given up.
-const SEED_ATTEMPTS: usize = 4;
+pub const SEED_ATTEMPTS: usize = 4;
 
 /// Output of SRB construction.
 pub struct SrbOutput {
@@ -62,11 +62,16 @@ pub fn build_leaf(ctx: &Context, leaf: &[u32]) -> (Vec<Body>, Vec<u32>) {
 /// Finds three nodes that move rigidly together, in the paper's order: `i`, then `j` rigid
 /// with `i`, then `k` rigid with both.
 fn seed_triple(ctx: &Context, nodes: &[u32], a: usize) -> Option<[u32; 3]> {
+    seed_triple_with(ctx, nodes, a, |i, j| pair_rigid(ctx, i, j))
+}
+
+/// [`seed_triple`] with the pair test answered by `rigid` (the GPU backend looks it up).
+pub fn seed_triple_with(ctx: &Context, nodes: &[u32], a: usize, rigid: impl Fn(u32, u32) -> bool) -> Option<[u32; 3]> {
     let i = nodes[a];
-    let partners: Vec<u32> = nodes.iter().copied().filter(|&j| j != i && pair_rigid(ctx, i, j)).collect();
+    let partners: Vec<u32> = nodes.iter().copied().filter(|&j| j != i && rigid(i, j)).collect();
     for (x, &j) in partners.iter().enumerate() {
         for &k in &partners[x + 1..] {
-            if pair_rigid(ctx, j, k) && !collinear(ctx, i, j, k) {
+            if rigid(j, k) && !collinear(ctx, i, j, k) {
                 return Some([i, j, k]);
             }
         }

@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 
 use crate::context::Context;
-use crate::error_eval::node_fits;
+use crate::backend::Backend;
 use crate::spatial_hash::SpatialHash;
 use crate::srb_construction::{grow_body, Body};
 
@@ -22,8 +22,9 @@ pub struct Un1Output {
     pub unassigned: Vec<u32>,
 }
 
-/// Runs UN compression 1 with search radius `radius` (scene units, frame 0).
-pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> Un1Output {
+/// Runs UN compression 1 with search radius `radius` (scene units, frame 0); the joins' error
+/// tests go through `backend`.
+pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> anyhow::Result<Un1Output> {
     let points = &ctx.reference;
     let mut node_rb = vec![u32::MAX; ctx.nodes];
     for (b, body) in rbs.iter().enumerate() {
@@ -32,28 +33,26 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
         }
     }
     // Merge into existing bodies: each test reads only the body's fixed transforms, so all
-    // nodes are tested in parallel and merged afterwards.
+    // nodes are tested at once (by the backend) and merged afterwards. Candidates: the first
+    // MAX_CANDIDATE_BODIES distinct bodies among the nearest body nodes.
     let hash = SpatialHash::new(points, (0..ctx.nodes as u32).filter(|&n| node_rb[n as usize] != u32::MAX), radius);
-    let joins: Vec<Option<u32>> = unassigned
+    let candidates: Vec<(u32, Vec<u32>)> = unassigned
         .par_iter()
         .map(|&n| {
             let mut tried: Vec<u32> = Vec::with_capacity(MAX_CANDIDATE_BODIES);
             for m in hash.near(points, points[n as usize], 64) {
                 let b = node_rb[m as usize];
-                if tried.contains(&b) {
-                    continue;
-                }
-                if node_fits(ctx, n, &rbs[b as usize].motion.affine) {
-                    return Some(b);
-                }
-                tried.push(b);
-                if tried.len() == MAX_CANDIDATE_BODIES {
-                    break;
+                if !tried.contains(&b) {
+                    tried.push(b);
+                    if tried.len() == MAX_CANDIDATE_BODIES {
+                        break;
+                    }
                 }
             }
-            None
+            (n, tried)
         })
         .collect();
+    let joins = backend.first_fitting(ctx, &rbs, &candidates)?;
     let mut rest = Vec::new();
     for (&n, join) in unassigned.iter().zip(joins) {
         match join {
@@ -83,5 +82,5 @@ pub fn compress(ctx: &Context, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius:
         }
     }
     let still = rest.into_iter().filter(|&n| !taken[n as usize]).collect();
-    Un1Output { rbs, unassigned: still }
+    Ok(Un1Output { rbs, unassigned: still })
 }
