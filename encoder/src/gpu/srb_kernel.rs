@@ -115,6 +115,7 @@ impl SrbKernel {
             groups[scene.chunk_of(p[0]) * chunks + scene.chunk_of(p[1])].push(k as u32);
         }
         let dummy = gpu.storage_zeroed("unused", 16);
+        let dummy_rw = gpu.storage_zeroed("unused", 16);
         let max_pairs = (gpu.max_binding / 8).max(1) as usize;
         let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("pairs") });
         let mut pending = Vec::new();
@@ -126,7 +127,7 @@ impl SrbKernel {
                 let result = gpu.storage_zeroed("pair results", list.len() as u64 * 4);
                 let (x, y) = gpu.grid(list.len() as u32);
                 let params = SrbParams { frames, count: list.len() as u32, first_a: scene.chunks[a].first, first_b: scene.chunks[b].first, x_groups: x, lo, pad: [0; 2] };
-                let bind = self.bind(scene, &params, a, b, &nodes, &dummy, &dummy, &dummy, &result);
+                let bind = self.bind(scene, &params, a, b, &nodes, &dummy, &dummy, &dummy_rw, &result);
                 {
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("pairs"), timestamp_writes: None });
                     pass.set_pipeline(&self.pairs);
@@ -166,6 +167,7 @@ impl SrbKernel {
             let sums = gpu.storage_zeroed("sums", batch.len() as u64 * u64::from(frames) * 64);
             let out = gpu.storage_zeroed("fitted", batch.len() as u64 * u64::from(frames) * 32);
             let dummy = gpu.storage_zeroed("unused", 16);
+            let dummy_rw = gpu.storage_zeroed("unused", 16);
             let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("fit") });
             // One pass per trajectory chunk, each adding its nodes' share to the sums.
             let mut keep = Vec::new();
@@ -191,7 +193,7 @@ impl SrbKernel {
                 let item_buf = gpu.storage("fit items", bytemuck::cast_slice(&items), wgpu::BufferUsages::empty());
                 let (x, y) = gpu.grid(count as u32);
                 let params = SrbParams { frames, count: count as u32, first_a: chunk.first, first_b: chunk.first, x_groups: x, lo: 0.0, pad: [0; 2] };
-                let bind = self.bind(scene, &params, c, c, &nodes, &item_buf, &centre_buf, &sums, &dummy);
+                let bind = self.bind(scene, &params, c, c, &nodes, &item_buf, &centre_buf, &sums, &dummy_rw);
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fit_sums"), timestamp_writes: None });
                 pass.set_pipeline(&self.fit_sums);
                 pass.set_bind_group(0, &bind, &[]);

@@ -73,7 +73,7 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
     let Some(gpu) = test_gpu("error_kernel") else { return };
     let (frames, nodes) = (24, 6000);
     let scene = random_scene(frames, nodes, 7);
-    let ctx = Context::new(&scene, 0.0035, Profile::Paper).unwrap();
+    let ctx = Context::new(&scene, 0.0025, Profile::Paper).unwrap();
     // 64 KiB chunks: 227 nodes each, so queries span 27 chunks.
     let gs = GpuScene::upload(gpu, &ctx, Some(64 << 10)).unwrap();
     assert!(gs.chunks.len() > 20, "{} chunks", gs.chunks.len());
@@ -243,7 +243,7 @@ fn shared_datasets_encode_alike_on_both_backends() {
         let gpu = encode_with(&cut, &opts, &mut backend).unwrap();
         let gpu_again = encode_with(&cut, &opts, &mut backend).unwrap();
         backend.fit_on_gpu = false;
-        backend.max_chunk_bytes = Some(1 << 20);
+        backend.max_chunk_bytes = Some(64 << 10);
         let same = encode_with(&cut, &opts, &mut backend).unwrap();
         assert!(backend.scene().chunks.len() > 1, "{name}: chunking exercised");
         for (what, out) in [("cpu", &cpu), ("gpu", &gpu)] {
