@@ -51,6 +51,18 @@ pub trait Backend: Sync {
     /// within ε at every frame (UN compression 1's joins).
     fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>>;
 
+    /// Whether stages should ask their tests ahead in batches (a GPU: one round trip per
+    /// batch) rather than one at a time with early exits (the CPU).
+    fn prefers_batches(&self) -> bool {
+        false
+    }
+
+    /// For each `(motion body, node body)`: whether every node of `bodies[node body]` stays
+    /// within ε at every frame under `bodies[motion body]`'s motion (Algorithm 1, batched).
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
+        Ok(tests.par_iter().map(|&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))).collect())
+    }
+
     /// CRB generation over `rbs`, sorted largest first (`crb_generation::generate`).
     fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree>;
 

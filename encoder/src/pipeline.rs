@@ -170,13 +170,13 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let srb_count = srbs.srbs.len();
     lap(&mut times, Some(STAGES[1]));
     let radius = search_radius(&ctx, &leaves);
-    let combined = srb_combination::combine(&ctx, srbs.srbs, opts.grid);
-    let combined_rbs = srb_combination::union_neighbours(&ctx, combined.rbs, radius);
+    let combined = srb_combination::combine(&ctx, backend, srbs.srbs, opts.grid)?;
+    let combined_rbs = srb_combination::union_neighbours(&ctx, backend, combined.rbs, radius)?;
     let mut unassigned = srbs.unassigned;
     unassigned.extend(combined.unassigned);
     lap(&mut times, Some(STAGES[2]));
     let un1 = un_compression1::compress(&ctx, backend, combined_rbs, unassigned, radius)?;
-    let mut rbs = srb_combination::union_neighbours(&ctx, un1.rbs, radius);
+    let mut rbs = srb_combination::union_neighbours(&ctx, backend, un1.rbs, radius)?;
     // Largest first: the first RB of a CRB lends it its transforms.
     rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
     lap(&mut times, Some(STAGES[3]));

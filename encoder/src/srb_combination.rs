@@ -4,6 +4,9 @@
 //! union over each cell's +x, +y and +z neighbours merges the smaller-ranked root into the
 //! larger wherever every node of the smaller stays within ε under the larger's transforms.
 
+use std::collections::HashMap;
+
+use crate::backend::Backend;
 use crate::context::Context;
 use crate::error_eval::node_fits;
 use crate::srb_construction::Body;
@@ -16,6 +19,54 @@ pub fn can_merge(ctx: &Context, body: &Body, other: &Body) -> bool {
     other.nodes.iter().all(|&n| node_fits(ctx, n, &body.motion.affine))
 }
 
+/// Algorithm 1 answers fetched ahead in one batch, for a backend that prefers batches (the
+/// GPU): `(motion body, node body) → holds`, both indices into the bodies as they were when
+/// the batch was made. A root's nodes are the union of its original bodies' nodes, so
+/// `can_merge(big, small)` is the AND of `(big, s)` over the originals `s` of `small`; pairs
+/// not fetched are tested on the CPU. The answers are the CPU's, so the merges are too.
+struct Prefetched {
+    holds: HashMap<(usize, usize), bool>,
+    /// Node lists of the original bodies.
+    nodes: Vec<Vec<u32>>,
+    /// Original bodies merged into each root.
+    members: Vec<Vec<usize>>,
+}
+
+impl Prefetched {
+    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Option<Body>], tests: Vec<(usize, usize)>) -> anyhow::Result<Option<Prefetched>> {
+        if !backend.prefers_batches() {
+            return Ok(None);
+        }
+        let live: Vec<&Body> = bodies.iter().map(|b| b.as_ref().expect("bodies are live before the union")).collect();
+        // Only the direction the union will most likely ask: the larger body's motion against
+        // the smaller's nodes (ranks only grow, so a smaller original rarely leads). Testing
+        // a small body's motion against every node of a large one would mostly be wasted.
+        let size = |k: usize| live[k].nodes.len();
+        let mut tests: Vec<(usize, usize)> = tests.into_iter().filter(|&(m, n)| size(m) >= size(n)).collect();
+        tests.sort_unstable();
+        tests.dedup();
+        let asks: Vec<(u32, u32)> = tests.iter().map(|&(m, n)| (m as u32, n as u32)).collect();
+        let answers = backend.bodies_hold(ctx, &live, &asks)?;
+        Ok(Some(Prefetched {
+            holds: tests.into_iter().zip(answers).collect(),
+            nodes: live.iter().map(|b| b.nodes.clone()).collect(),
+            members: (0..bodies.len()).map(|k| vec![k]).collect(),
+        }))
+    }
+
+    fn can_merge(&self, ctx: &Context, big: &Body, big_index: usize, small_index: usize) -> bool {
+        self.members[small_index].iter().all(|&s| match self.holds.get(&(big_index, s)) {
+            Some(&h) => h,
+            None => self.nodes[s].iter().all(|&n| node_fits(ctx, n, &big.motion.affine)),
+        })
+    }
+
+    fn merged(&mut self, big: usize, small: usize) {
+        let moved = std::mem::take(&mut self.members[small]);
+        self.members[big].extend(moved);
+    }
+}
+
 /// Output of SRB combination.
 pub struct Combination {
     /// The rigid bodies.
@@ -24,8 +75,9 @@ pub struct Combination {
     pub unassigned: Vec<u32>,
 }
 
-/// Runs Algorithms 1–3 on `srbs` with a `grid`³ grid over the frame-0 bounding box.
-pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
+/// Runs Algorithms 1–3 on `srbs` with a `grid`³ grid over the frame-0 bounding box; a
+/// backend that prefers batches answers the Algorithm 1 tests ahead, in two batches.
+pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usize) -> anyhow::Result<Combination> {
     let grid = grid.max(1);
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
@@ -43,12 +95,28 @@ pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
     };
     let index = |c: [usize; 3]| (c[0] * grid + c[1]) * grid + c[2];
 
-    // Step 1: one SRB per cell, others merged into it or dropped (Algorithm 1).
-    let mut cell_body: std::collections::HashMap<usize, usize> = std::collections::HashMap::new();
+    // Step 1: one SRB per cell, others merged into it or dropped (Algorithm 1). Which SRB
+    // holds a cell does not depend on the tests, so they can all be asked ahead.
+    let cells_of: Vec<usize> = srbs.iter().map(|srb| index(cell_of(ctx.reference[srb.nodes[0] as usize]))).collect();
+    let step1 = if backend.prefers_batches() {
+        let mut holder: HashMap<usize, usize> = HashMap::new();
+        let tests: Vec<(u32, u32)> = cells_of
+            .iter()
+            .enumerate()
+            .filter_map(|(k, &c)| {
+                let first = *holder.entry(c).or_insert(k);
+                (first != k).then_some((first as u32, k as u32))
+            })
+            .collect();
+        Some(backend.bodies_hold(ctx, &srbs.iter().collect::<Vec<_>>(), &tests)?.into_iter())
+    } else {
+        None
+    };
+    let mut step1 = step1;
+    let mut cell_body: HashMap<usize, usize> = HashMap::new();
     let mut bodies: Vec<Option<Body>> = Vec::with_capacity(srbs.len());
     let mut unassigned = Vec::new();
-    for srb in srbs {
-        let cell = index(cell_of(ctx.reference[srb.nodes[0] as usize]));
+    for (srb, cell) in srbs.into_iter().zip(cells_of) {
         match cell_body.get(&cell) {
             None => {
                 cell_body.insert(cell, bodies.len());
@@ -56,7 +124,11 @@ pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
             }
             Some(&b) => {
                 let first = bodies[b].as_mut().expect("cells hold live bodies");
-                if can_merge(ctx, first, &srb) {
+                let holds = match &mut step1 {
+                    Some(answers) => answers.next().expect("one answer per test"),
+                    None => can_merge(ctx, first, &srb),
+                };
+                if holds {
                     first.nodes.extend_from_slice(&srb.nodes);
                 } else {
                     unassigned.extend_from_slice(&srb.nodes);
@@ -77,18 +149,31 @@ pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
     }
     let mut cells: Vec<(usize, usize)> = cell_body.iter().map(|(&c, &b)| (c, b)).collect();
     cells.sort_unstable();
-    for &(cell, b) in &cells {
+    let neighbours_of = |cell: usize| {
         let (x, y, z) = (cell / (grid * grid), cell / grid % grid, cell % grid);
-        let neighbours = [(x + 1 < grid).then(|| cell + grid * grid), (y + 1 < grid).then(|| cell + grid), (z + 1 < grid).then(|| cell + 1)];
-        for n in neighbours.into_iter().flatten() {
+        [(x + 1 < grid).then(|| cell + grid * grid), (y + 1 < grid).then(|| cell + grid), (z + 1 < grid).then(|| cell + 1)]
+    };
+    let tests: Vec<(usize, usize)> = cells
+        .iter()
+        .flat_map(|&(cell, b)| neighbours_of(cell).into_iter().flatten().filter_map(|n| cell_body.get(&n)).flat_map(move |&nb| [(b, nb), (nb, b)]))
+        .collect();
+    let mut pre = Prefetched::new(ctx, backend, &bodies, tests)?;
+    for &(cell, b) in &cells {
+        for n in neighbours_of(cell).into_iter().flatten() {
             let Some(&nb) = cell_body.get(&n) else { continue };
             let (r1, r2) = (find(&mut parent, b), find(&mut parent, nb));
             if r1 == r2 {
                 continue;
             }
             let (big, small) = if rank[r1] >= rank[r2] { (r1, r2) } else { (r2, r1) };
-            let ok = can_merge(ctx, bodies[big].as_ref().expect("roots are live"), bodies[small].as_ref().expect("roots are live"));
+            let ok = match &pre {
+                Some(p) => p.can_merge(ctx, bodies[big].as_ref().expect("roots are live"), big, small),
+                None => can_merge(ctx, bodies[big].as_ref().expect("roots are live"), bodies[small].as_ref().expect("roots are live")),
+            };
             if ok {
+                if let Some(p) = &mut pre {
+                    p.merged(big, small);
+                }
                 let moved = bodies[small].take().expect("roots are live").nodes;
                 bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
                 rank[big] += rank[small];
@@ -97,7 +182,7 @@ pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
             }
         }
     }
-    Combination { rbs: bodies.into_iter().flatten().collect(), unassigned }
+    Ok(Combination { rbs: bodies.into_iter().flatten().collect(), unassigned })
 }
 
 /// Beyond the paper: a second disjoint union whose neighbourhoods come from the bodies' nodes
@@ -106,8 +191,8 @@ pub fn combine(ctx: &Context, srbs: Vec<Body>, grid: usize) -> Combination {
 /// merged, smaller into larger, when Algorithm 1 allows. On surface meshes the 64³ grid leaves
 /// most representative nodes without an occupied neighbour cell, so one rigid object would
 /// otherwise stay split into many RBs.
-pub fn union_neighbours(ctx: &Context, bodies: Vec<Body>, cell: f32) -> Vec<Body> {
-    use std::collections::{BTreeSet, HashMap};
+pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, cell: f32) -> anyhow::Result<Vec<Body>> {
+    use std::collections::BTreeSet;
     let cell = cell.max(f32::MIN_POSITIVE);
     let mut cells: HashMap<[i32; 3], BTreeSet<u32>> = HashMap::new();
     for (b, body) in bodies.iter().enumerate() {
@@ -137,6 +222,8 @@ pub fn union_neighbours(ctx: &Context, bodies: Vec<Body>, cell: f32) -> Vec<Body
         }
     }
     let mut bodies: Vec<Option<Body>> = bodies.into_iter().map(Some).collect();
+    let tests: Vec<(usize, usize)> = pairs.iter().flat_map(|&(a, b)| [(a as usize, b as usize), (b as usize, a as usize)]).collect();
+    let mut pre = Prefetched::new(ctx, backend, &bodies, tests)?;
     let mut parent: Vec<usize> = (0..bodies.len()).collect();
     fn find(parent: &mut [usize], mut x: usize) -> usize {
         while parent[x] != x {
@@ -152,11 +239,19 @@ pub fn union_neighbours(ctx: &Context, bodies: Vec<Body>, cell: f32) -> Vec<Body
         }
         let size = |r: usize| bodies[r].as_ref().map_or(0, |b| b.nodes.len());
         let (big, small) = if size(ra) >= size(rb) { (ra, rb) } else { (rb, ra) };
-        if can_merge(ctx, bodies[big].as_ref().expect("roots are live"), bodies[small].as_ref().expect("roots are live")) {
+        let big_body = bodies[big].as_ref().expect("roots are live");
+        let ok = match &pre {
+            Some(p) => p.can_merge(ctx, big_body, big, small),
+            None => can_merge(ctx, big_body, bodies[small].as_ref().expect("roots are live")),
+        };
+        if ok {
+            if let Some(p) = &mut pre {
+                p.merged(big, small);
+            }
             let moved = bodies[small].take().expect("roots are live").nodes;
             bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
             parent[small] = big;
         }
     }
-    bodies.into_iter().flatten().collect()
+    Ok(bodies.into_iter().flatten().collect())
 }

@@ -50,6 +50,29 @@ pub struct DivisionQuery {
     pub slot: u32,
 }
 
+/// Motions uploaded once per CRB generation, in ranges that fit one binding each.
+pub struct UploadedMotions {
+    per_range: usize,
+    buffers: Vec<wgpu::Buffer>,
+}
+
+impl UploadedMotions {
+    /// Uploads `rows` ([`super::error_kernel::motion_rows`], `frames` per motion).
+    pub fn new(scene: &GpuScene, frames: u32, rows: &[[f32; 12]]) -> UploadedMotions {
+        let gpu = &scene.gpu;
+        let per_range = (gpu.max_binding / (u64::from(frames) * 48)).max(1) as usize;
+        let motion_count = rows.len() / frames.max(1) as usize;
+        let buffers = (0..motion_count.div_ceil(per_range).max(1))
+            .map(|r| {
+                let lo = (r * per_range * frames as usize).min(rows.len());
+                let hi = ((r + 1) * per_range * frames as usize).min(rows.len());
+                gpu.storage("motions", bytemuck::cast_slice(&rows[lo..hi]), wgpu::BufferUsages::empty())
+            })
+            .collect();
+        UploadedMotions { per_range, buffers }
+    }
+}
+
 /// The compiled kernel.
 pub struct CrbDivision {
     pipeline: wgpu::ComputePipeline,
@@ -72,28 +95,19 @@ impl CrbDivision {
     }
 
     /// Per slot, the earliest frame any of its queries is not surely within ε ([`NONE`] if
-    /// none). `rows` holds all motions ([`super::error_kernel::motion_rows`]).
-    pub fn earliest(&self, scene: &GpuScene, frames: u32, rows: &[[f32; 12]], queries: &[DivisionQuery], slots: usize, lo2: f32) -> Result<Vec<u32>, GpuError> {
+    /// none), over `motions` of `frames` transforms each.
+    pub fn earliest(&self, scene: &GpuScene, frames: u32, motions: &UploadedMotions, queries: &[DivisionQuery], slots: usize, lo2: f32) -> Result<Vec<u32>, GpuError> {
         let gpu = &scene.gpu;
         if queries.is_empty() {
             return Ok(vec![NONE; slots]);
         }
-        let motion_bytes = u64::from(frames) * 48;
-        let per_range = (gpu.max_binding / motion_bytes).max(1) as usize;
-        let motion_count = rows.len() / frames.max(1) as usize;
-        let ranges = motion_count.div_ceil(per_range).max(1);
+        let (per_range, ranges) = (motions.per_range, motions.buffers.len());
         let mut groups: Vec<Vec<DivisionQuery>> = vec![Vec::new(); scene.chunks.len() * ranges];
         for q in queries {
             let r = q.motion as usize / per_range;
             groups[scene.chunk_of(q.node) * ranges + r].push(DivisionQuery { motion: q.motion - (r * per_range) as u32, ..*q });
         }
-        let motion_buffers: Vec<wgpu::Buffer> = (0..ranges)
-            .map(|r| {
-                let lo = r * per_range * frames as usize;
-                let hi = ((r + 1) * per_range * frames as usize).min(rows.len());
-                gpu.storage("motions", bytemuck::cast_slice(&rows[lo..hi]), wgpu::BufferUsages::empty())
-            })
-            .collect();
+        let motion_buffers = &motions.buffers;
         let earliest = gpu.storage("earliest", bytemuck::cast_slice(&vec![NONE; slots]), wgpu::BufferUsages::empty());
         let layout = self.pipeline.get_bind_group_layout(0);
         let max_queries = (gpu.max_binding / 16).max(1) as usize;
@@ -135,7 +149,7 @@ pub fn division_frames_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Divisio
         .par_iter()
         .map(|q| {
             let probe = super::error_kernel::Query { node: q.node, motion: q.motion, f0: q.f0, f1: ctx.frames as u32 };
-            (q.slot, super::error_kernel::first_suspicious_cpu(ctx, rows, &[probe], lo2)[0])
+            (q.slot, super::error_kernel::first_suspicious_cpu(ctx, rows, &[probe], lo2, None)[0])
         })
         .collect();
     let mut out = vec![NONE; slots];
@@ -202,45 +216,77 @@ fn division_frames(ctx: &Context, rbs: &[Body], motions: &[&[Affine]], crbs: &[(
     Ok(result.into_iter().map(|r| r.expect("every CRB resolved")).collect())
 }
 
+/// A CRB before it has an id: its RBs, first frame, division frame and children.
+struct Proto {
+    members: Vec<u32>,
+    ts: u32,
+    div: Option<u32>,
+    children: Vec<usize>,
+}
+
 /// Algorithm 4 over `rbs` (sorted largest first), with division frames from `earliest`.
+///
+/// The subtrees of different CRBs never interact, so the tree is grown one depth level per
+/// round (one batch of division searches per level, not per frame), then numbered by
+/// replaying the CPU stage's frame loop: CRBs that divide at the same frame are numbered in
+/// the order of the live list, children in group order. The result is the CPU stage's tree.
 pub fn generate_with(ctx: &Context, rbs: &[Body], earliest: &mut Earliest) -> Result<CrbTree, GpuError> {
     let mut tree = CrbTree::default();
     if rbs.is_empty() {
         return Ok(tree);
     }
     let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
+    let mut protos = vec![Proto { members: (0..rbs.len() as u32).collect(), ts: 0, div: None, children: Vec::new() }];
+    let mut round = vec![0usize];
+    while !round.is_empty() {
+        let asks: Vec<(&[u32], u32)> = round.iter().map(|&p| (&protos[p].members[..], protos[p].ts + 1)).collect();
+        let found = division_frames(ctx, rbs, &motions, &asks, earliest)?;
+        let groups: Vec<Option<Vec<Vec<u32>>>> = round
+            .par_iter()
+            .zip(&found)
+            .map(|(&p, d)| d.map(|f| divide(ctx, rbs, &protos[p].members, f as usize)))
+            .collect();
+        let mut next = Vec::new();
+        for ((&p, d), g) in round.iter().zip(found).zip(groups) {
+            protos[p].div = d;
+            let (Some(f), Some(g)) = (d, g) else { continue };
+            debug_assert!(g.len() > 1, "a confirmed division frame divides");
+            for members in g {
+                protos.push(Proto { members, ts: f, div: None, children: Vec::new() });
+                let id = protos.len() - 1;
+                protos[p].children.push(id);
+                next.push(id);
+            }
+        }
+        round = next;
+    }
+    // Number the CRBs as the CPU stage's frame loop creates them.
     let last = ctx.frames as u32 - 1;
-    tree.crbs.push(CrbNode { parent: None, ts: 0, te: last, rbs: (0..rbs.len() as u32).collect(), seed: 0 });
+    let mut proto_of = vec![0usize];
+    tree.crbs.push(CrbNode { parent: None, ts: 0, te: last, rbs: std::mem::take(&mut protos[0].members), seed: 0 });
     tree.children.push(Vec::new());
     let mut live: Vec<u32> = vec![0];
-    let mut div: Vec<Option<u32>> = division_frames(ctx, rbs, &motions, &[(&tree.crbs[0].rbs[..], 1)], earliest)?;
-    while let Some(f) = live.iter().filter_map(|&c| div[c as usize]).min() {
+    while let Some(f) = live.iter().filter_map(|&c| protos[proto_of[c as usize]].div).min() {
         let mut next = Vec::with_capacity(live.len());
-        let mut born = Vec::new();
         for &c in &live {
-            if div[c as usize] != Some(f) {
+            let p = proto_of[c as usize];
+            if protos[p].div != Some(f) {
                 next.push(c);
                 continue;
             }
-            let groups = divide(ctx, rbs, &tree.crbs[c as usize].rbs, f as usize);
-            debug_assert!(groups.len() > 1, "a confirmed division frame divides");
             tree.crbs[c as usize].te = f - 1;
-            for group in groups {
+            for k in 0..protos[p].children.len() {
+                let child = protos[p].children[k];
                 let id = tree.crbs.len() as u32;
-                tree.crbs.push(CrbNode { parent: Some(c), ts: f, te: last, seed: group[0], rbs: group });
+                let members = std::mem::take(&mut protos[child].members);
+                tree.crbs.push(CrbNode { parent: Some(c), ts: protos[child].ts, te: last, seed: members[0], rbs: members });
                 tree.children.push(Vec::new());
                 tree.children[c as usize].push(id);
-                div.push(None);
+                proto_of.push(child);
                 next.push(id);
-                born.push(id);
             }
         }
         live = next;
-        let asks: Vec<(&[u32], u32)> = born.iter().map(|&c| (&tree.crbs[c as usize].rbs[..], f + 1)).collect();
-        let found = division_frames(ctx, rbs, &motions, &asks, earliest)?;
-        for (&c, d) in born.iter().zip(found) {
-            div[c as usize] = d;
-        }
     }
     Ok(tree)
 }
@@ -249,6 +295,7 @@ pub fn generate_with(ctx: &Context, rbs: &[Body], earliest: &mut Earliest) -> Re
 pub fn generate(scene: &GpuScene, kernel: &CrbDivision, ctx: &Context, rbs: &[Body]) -> Result<CrbTree, GpuError> {
     let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
     let rows = super::error_kernel::motion_rows(&motions);
+    let uploaded = UploadedMotions::new(scene, ctx.frames as u32, &rows);
     let lo2 = super::error_kernel::sure_bound2(scene, ctx.eps);
-    generate_with(ctx, rbs, &mut |q: &[DivisionQuery], slots: usize| kernel.earliest(scene, ctx.frames as u32, &rows, q, slots, lo2))
+    generate_with(ctx, rbs, &mut |q: &[DivisionQuery], slots: usize| kernel.earliest(scene, ctx.frames as u32, &uploaded, q, slots, lo2))
 }

@@ -87,6 +87,9 @@ impl Gpu {
             .await
             .map_err(|e| GpuError::Device(e.to_string()))?;
         let granted = device.limits();
+        if granted.max_storage_buffers_per_shader_stage < 9 {
+            return Err(GpuError::Device(format!("the SRB kernel binds 9 storage buffers; this adapter allows {}", granted.max_storage_buffers_per_shader_stage)));
+        }
         Ok(Gpu {
             adapter_name: format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type),
             is_software,

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use super::device::{GpuError, GpuScene};
 use crate::context::Context;
-use crate::error_eval::first_miss;
+use crate::error_eval::{first_miss, node_fits};
 
 /// Uniforms of one dispatch. Must be kept in sync with `ErrorParams` in error_kernel.wgsl.
 #[repr(C)]
@@ -29,8 +29,10 @@ pub struct ErrorParams {
     pub x_groups: u32,
     /// Squared distance at or below which a frame surely fits.
     pub lo2: f32,
+    /// 1: frames in probe order, any unsure frame reported; 0: first unsure frame.
+    pub probe: u32,
     /// Padding to 32 bytes (uniform structs are 16-byte aligned).
-    pub pad: [u32; 3],
+    pub pad: [u32; 2],
 }
 
 /// One error test. Must be kept in sync with `Query` in error_kernel.wgsl.
@@ -89,8 +91,19 @@ impl ErrorKernel {
     }
 
     /// For every query, the first suspicious frame of `f0..f1`, or [`NONE`] (the kernel's raw
-    /// answer). `rows` is [`motion_rows`] of motions of `frames` transforms each.
+    /// answer). `rows` is [`motion_rows`] of motions of `frames` transforms each. With
+    /// `probe` (frame 0 then the probe order, queries over `0..frames`), some suspicious frame.
     pub fn first_suspicious(&self, scene: &GpuScene, frames: u32, rows: &[[f32; 12]], queries: &[Query], lo2: f32) -> Result<Vec<u32>, GpuError> {
+        self.run(scene, frames, rows, queries, lo2, None)
+    }
+
+    /// [`Self::first_suspicious`] walking frames in `order` (frame 0, then the probe order):
+    /// for yes/no questions, where any unsure frame will do.
+    pub fn any_suspicious(&self, scene: &GpuScene, frames: u32, rows: &[[f32; 12]], queries: &[Query], lo2: f32, order: &[u32]) -> Result<Vec<u32>, GpuError> {
+        self.run(scene, frames, rows, queries, lo2, Some(order))
+    }
+
+    fn run(&self, scene: &GpuScene, frames: u32, rows: &[[f32; 12]], queries: &[Query], lo2: f32, order: Option<&[u32]>) -> Result<Vec<u32>, GpuError> {
         let gpu = &scene.gpu;
         let mut out = vec![NONE; queries.len()];
         if queries.is_empty() {
@@ -115,6 +128,7 @@ impl ErrorKernel {
             })
             .collect();
         let layout = self.pipeline.get_bind_group_layout(0);
+        let order_buf = gpu.storage("probe order", bytemuck::cast_slice(order.unwrap_or(&[0])), wgpu::BufferUsages::empty());
         let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("error_kernel") });
         let mut pending = Vec::new();
         for (g, members) in groups.iter().enumerate() {
@@ -128,7 +142,7 @@ impl ErrorKernel {
                     })
                     .collect();
                 let (x, y) = gpu.grid(local.len() as u32);
-                let params = ErrorParams { frames, count: local.len() as u32, first_node: scene.chunks[chunk].first, x_groups: x, lo2, pad: [0; 3] };
+                let params = ErrorParams { frames, count: local.len() as u32, first_node: scene.chunks[chunk].first, x_groups: x, lo2, probe: u32::from(order.is_some()), pad: [0; 2] };
                 let uniform = gpu.uniform("error params", bytemuck::bytes_of(&params));
                 let qbuf = gpu.storage("queries", bytemuck::cast_slice(&local), wgpu::BufferUsages::empty());
                 let result = gpu.storage_zeroed("results", local.len() as u64 * 4);
@@ -142,6 +156,7 @@ impl ErrorKernel {
                         wgpu::BindGroupEntry { binding: 3, resource: motion_buffers[range].as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 4, resource: qbuf.as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 5, resource: result.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: order_buf.as_entire_binding() },
                     ],
                 });
                 {
@@ -176,16 +191,22 @@ impl ErrorKernel {
     }
 }
 
+/// The frame order of probe mode: frame 0, then [`Context::probe_order`].
+pub fn probe_frames(ctx: &Context) -> Vec<u32> {
+    std::iter::once(0).chain(ctx.probe_order.iter().copied()).collect()
+}
+
 /// CPU twin of `error_kernel.wgsl`, operation for operation in binary32 (a GPU may still fuse
-/// multiply-adds, so the two agree to a few ulps, not bit for bit).
-pub fn first_suspicious_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Query], lo2: f32) -> Vec<u32> {
+/// multiply-adds, so the two agree to a few ulps, not bit for bit). `order`: probe mode.
+pub fn first_suspicious_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Query], lo2: f32, order: Option<&[u32]>) -> Vec<u32> {
     let frames = ctx.frames;
     queries
         .par_iter()
         .map(|q| {
             let p = ctx.reference[q.node as usize];
             let traj = ctx.trajectory(q.node);
-            for f in q.f0..q.f1 {
+            for k in q.f0..q.f1 {
+                let f = order.map_or(k, |o| o[k as usize]);
                 let r = &rows[q.motion as usize * frames + f as usize];
                 let y = [0, 1, 2].map(|k| r[4 * k] * p[0] + r[4 * k + 1] * p[1] + r[4 * k + 2] * p[2] + r[4 * k + 3]);
                 let x = traj[f as usize];
@@ -198,6 +219,12 @@ pub fn first_suspicious_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Query]
             NONE
         })
         .collect()
+}
+
+/// Turns probe-mode answers into exact yes/no: a reported query is re-tested with
+/// [`node_fits`] (which walks the same coarse-to-fine order and stops at the first miss).
+pub fn confirm_fits(ctx: &Context, motions: &[&[Affine]], queries: &[Query], suspicious: &[u32]) -> Vec<bool> {
+    queries.par_iter().zip(suspicious).map(|(q, &s)| s == NONE || node_fits(ctx, q.node, motions[q.motion as usize])).collect()
 }
 
 /// Turns the kernel's raw answers into exact first misses: a reported frame and everything

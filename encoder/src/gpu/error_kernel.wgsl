@@ -1,6 +1,7 @@
 // Err(i, Q) as a filter (paper eqs. 2-3): for each query (node, motion, frames f0..f1), the
 // first frame at which the node's transformed reference position is NOT surely within eps of
-// its input, or 0xffffffff when every frame surely is. "Surely" means d^2 <= lo2, where the
+// its input, or 0xffffffff when every frame surely is. In probe mode (a yes/no question) the
+// frames are walked coarse to fine, as the CPU's node_fits does, so a misfit shows early. "Surely" means d^2 <= lo2, where the
 // host sets lo2 = (eps - margin)^2 with a margin that covers binary32 rounding here against the
 // CPU's binary64 distance (see `GpuScene::margin`); the host re-checks every reported frame
 // with the decoder's exact arithmetic, so this kernel only ever saves work, never decides.
@@ -13,7 +14,8 @@ struct ErrorParams {
     first_node: u32,  // first node of the bound trajectory chunk
     x_groups: u32,    // workgroups per row of the dispatch grid
     lo2: f32,         // squared distance below which a frame surely fits
-    _pad0: u32,
+    probe: u32,       // 1: walk frames in `order` (coarse to fine) and report any frame
+                      //    not surely within eps; 0: walk f0..f1 and report the first
     _pad1: u32,
     _pad2: u32,
 }
@@ -35,6 +37,8 @@ struct Query {
 @group(0) @binding(3) var<storage, read> motions: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> queries: array<Query>;
 @group(0) @binding(5) var<storage, read_write> result: array<u32>;
+// Frame 0, then Context::probe_order.
+@group(0) @binding(6) var<storage, read> order: array<u32>;
 
 // One query per invocation: each loops over its frames, so work per invocation is a
 // trajectory walk, and 64 queries per workgroup keep a SIMD group busy. Keep in sync with
@@ -51,7 +55,8 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) l
     let p = vec3<f32>(reference[q.node * 3u], reference[q.node * 3u + 1u], reference[q.node * 3u + 2u]);
     let base = (q.node - params.first_node) * params.frames;
     var found = 0xffffffffu;
-    for (var f = q.f0; f < q.f1; f++) {
+    for (var k = q.f0; k < q.f1; k++) {
+        let f = select(k, order[k], params.probe != 0u);
         let m = (q.motion * params.frames + f) * 3u;
         let r0 = motions[m];
         let r1 = motions[m + 1u];

@@ -89,6 +89,16 @@ impl GpuBackend {
         Ok(error_kernel::confirm(ctx, motions, queries, &raw))
     }
 
+    /// Exact yes/no "does node stay within ε at every frame" for queries over all frames:
+    /// the kernel probes coarse to fine, [`error_kernel::confirm_fits`] decides.
+    pub fn fits(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<bool>, GpuError> {
+        let scene = self.scene();
+        let rows = error_kernel::motion_rows(motions);
+        let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
+        let raw = self.error.any_suspicious(scene, ctx.frames as u32, &rows, queries, lo2, &error_kernel::probe_frames(ctx))?;
+        Ok(error_kernel::confirm_fits(ctx, motions, queries, &raw))
+    }
+
     /// Motions of `bodies`, fitted on the GPU or (with `fit_on_gpu` off) by `fit_motion`.
     fn fit(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, GpuError> {
         if !self.fit_on_gpu {
@@ -170,7 +180,7 @@ impl GpuBackend {
         }
         let lo = (ctx.eps - scene.margin(ctx.eps)).max(0.0) as f32;
         let lo = if f64::from(lo) > ctx.eps - scene.margin(ctx.eps) { f32::from_bits(lo.to_bits().saturating_sub(1)) } else { lo };
-        let raw = self.srb.pairs(scene, ctx.frames as u32, &pairs, lo)?;
+        let raw = self.srb.pairs(scene, ctx.frames as u32, &pairs, lo, &ctx.probe_order)?;
         let mut at = 0;
         let mut state: Vec<Leaf> = leaves
             .iter()
@@ -209,7 +219,7 @@ impl GpuBackend {
                 }
             }
             let affines: Vec<&[Affine]> = motions.iter().map(|m| &m.affine[..]).collect();
-            let misses = self.first_misses(ctx, &affines, &queries)?;
+            let fits_all = self.fits(ctx, &affines, &queries)?;
             let mut offsets = Vec::with_capacity(active.len());
             let mut o = 0;
             for &k in &active {
@@ -220,8 +230,8 @@ impl GpuBackend {
             for (m, &k) in active.iter().enumerate() {
                 let motion = motions.next().expect("one motion per active leaf");
                 let leaf = &mut state[k];
-                let fits = &misses[offsets[m]..offsets[m] + leaf.remaining.len()];
-                let fit = |n: u32| fits[leaf.remaining.iter().position(|&r| r == n).expect("pool node")].is_none();
+                let fits = &fits_all[offsets[m]..offsets[m] + leaf.remaining.len()];
+                let fit = |n: u32| fits[leaf.remaining.iter().position(|&r| r == n).expect("pool node")];
                 match std::mem::replace(&mut leaf.step, Step::Done) {
                     Step::FitSeed(a, seed) => {
                         if !seed.iter().all(|&n| fit(n)) {
@@ -229,7 +239,7 @@ impl GpuBackend {
                             continue;
                         }
                         let members: Vec<u32> = std::iter::once(seed[0])
-                            .chain(leaf.remaining.iter().copied().zip(fits).filter(|&(n, miss)| n == seed[1] || n == seed[2] || (!seed.contains(&n) && miss.is_none())).map(|(n, _)| n))
+                            .chain(leaf.remaining.iter().copied().zip(fits).filter(|&(n, &ok)| n == seed[1] || n == seed[2] || (!seed.contains(&n) && ok)).map(|(n, _)| n))
                             .collect();
                         let body = Body { nodes: members, motion };
                         if body.nodes.len() <= 3 {
@@ -243,7 +253,7 @@ impl GpuBackend {
                         let first = body.nodes[0];
                         let members: Vec<u32> = std::iter::once(first)
                             .filter(|&n| fit(n))
-                            .chain(leaf.remaining.iter().copied().zip(fits).filter(|&(n, miss)| n != first && miss.is_none()).map(|(n, _)| n))
+                            .chain(leaf.remaining.iter().copied().zip(fits).filter(|&(n, &ok)| n != first && ok).map(|(n, _)| n))
                             .collect();
                         let keep = members.len() >= body.nodes.len() && members.first() == body.nodes.first();
                         leaf.finish_body(if keep { Body { nodes: members, motion } } else { body });
@@ -330,14 +340,43 @@ impl Backend for GpuBackend {
     fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>> {
         let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
         let queries: Vec<Query> = candidates.iter().flat_map(|(n, list)| list.iter().map(|&b| Query { node: *n, motion: b, f0: 0, f1: ctx.frames as u32 })).collect();
-        let misses = self.first_misses(ctx, &motions, &queries)?;
+        let fits = self.fits(ctx, &motions, &queries)?;
         let mut at = 0;
         Ok(candidates
             .iter()
             .map(|(_, list)| {
-                let pick = list.iter().zip(&misses[at..at + list.len()]).find(|(_, m)| m.is_none()).map(|(&b, _)| b);
+                let pick = list.iter().zip(&fits[at..at + list.len()]).find(|(_, &ok)| ok).map(|(&b, _)| b);
                 at += list.len();
                 pick
+            })
+            .collect())
+    }
+
+    fn prefers_batches(&self) -> bool {
+        true
+    }
+
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
+        let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
+        let queries: Vec<Query> = tests.iter().flat_map(|&(m, n)| bodies[n as usize].nodes.iter().map(move |&i| Query { node: i, motion: m, f0: 0, f1: ctx.frames as u32 })).collect();
+        // Only the kernel's raw answers first: a test fails as soon as one node is reported
+        // and confirmed, so the CPU confirms node by node and stops there.
+        let scene = self.scene();
+        let rows = error_kernel::motion_rows(&motions);
+        let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
+        let raw = self.error.any_suspicious(scene, ctx.frames as u32, &rows, &queries, lo2, &error_kernel::probe_frames(ctx))?;
+        let mut offsets = Vec::with_capacity(tests.len());
+        let mut at = 0;
+        for &(_, n) in tests {
+            offsets.push(at);
+            at += bodies[n as usize].nodes.len();
+        }
+        Ok(tests
+            .par_iter()
+            .zip(offsets)
+            .map(|(&(m, n), o)| {
+                let nodes = &bodies[n as usize].nodes;
+                nodes.iter().zip(&raw[o..o + nodes.len()]).all(|(&i, &r)| r == NONE || crate::error_eval::node_fits(ctx, i, motions[m as usize]))
             })
             .collect())
     }

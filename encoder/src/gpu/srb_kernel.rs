@@ -76,7 +76,7 @@ impl SrbKernel {
         let rw = wgpu::BufferBindingType::Storage { read_only: false };
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("srb_kernel"),
-            entries: &[entry(0, wgpu::BufferBindingType::Uniform), entry(1, ro), entry(2, ro), entry(3, ro), entry(4, ro), entry(5, ro), entry(6, ro), entry(7, rw), entry(8, rw)],
+            entries: &[entry(0, wgpu::BufferBindingType::Uniform), entry(1, ro), entry(2, ro), entry(3, ro), entry(4, ro), entry(5, ro), entry(6, ro), entry(7, rw), entry(8, rw), entry(9, ro)],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("srb_kernel"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
         let make = |name: &str| {
@@ -93,17 +93,18 @@ impl SrbKernel {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn bind(&self, scene: &GpuScene, params: &SrbParams, a: usize, b: usize, nodes: &wgpu::Buffer, items: &wgpu::Buffer, centres: &wgpu::Buffer, sums: &wgpu::Buffer, out: &wgpu::Buffer) -> wgpu::BindGroup {
+    fn bind(&self, scene: &GpuScene, params: &SrbParams, a: usize, b: usize, bufs: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
         let gpu = &scene.gpu;
         let uniform = gpu.uniform("srb params", bytemuck::bytes_of(params));
-        let bufs = [&uniform, &scene.chunks[a].buffer, &scene.chunks[b].buffer, nodes, items, centres, &scene.reference, sums, out];
+        let [nodes, items, centres, sums, out, order] = bufs;
+        let bufs = [&uniform, &scene.chunks[a].buffer, &scene.chunks[b].buffer, nodes, items, centres, &scene.reference, sums, out, order];
         let entries: Vec<wgpu::BindGroupEntry> = bufs.iter().enumerate().map(|(k, buf)| wgpu::BindGroupEntry { binding: k as u32, resource: buf.as_entire_binding() }).collect();
         gpu.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("srb_kernel"), layout: &self.layout, entries: &entries })
     }
 
-    /// For each pair, the first frame its distance change is not surely within `lo`
-    /// ([`super::error_kernel::NONE`] if none).
-    pub fn pairs(&self, scene: &GpuScene, frames: u32, pairs: &[[u32; 2]], lo: f32) -> Result<Vec<u32>, GpuError> {
+    /// For each pair, a frame (of `order`: frames 1.. coarse to fine) at which its distance
+    /// change is not surely within `lo` ([`super::error_kernel::NONE`] if none).
+    pub fn pairs(&self, scene: &GpuScene, frames: u32, pairs: &[[u32; 2]], lo: f32, order: &[u32]) -> Result<Vec<u32>, GpuError> {
         let gpu = &scene.gpu;
         let mut out = vec![super::error_kernel::NONE; pairs.len()];
         if pairs.is_empty() || frames < 2 {
@@ -116,6 +117,7 @@ impl SrbKernel {
         }
         let dummy = gpu.storage_zeroed("unused", 16);
         let dummy_rw = gpu.storage_zeroed("unused", 16);
+        let order_buf = gpu.storage("probe order", bytemuck::cast_slice(order), wgpu::BufferUsages::empty());
         let max_pairs = (gpu.max_binding / 8).max(1) as usize;
         let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("pairs") });
         let mut pending = Vec::new();
@@ -127,7 +129,7 @@ impl SrbKernel {
                 let result = gpu.storage_zeroed("pair results", list.len() as u64 * 4);
                 let (x, y) = gpu.grid(list.len() as u32);
                 let params = SrbParams { frames, count: list.len() as u32, first_a: scene.chunks[a].first, first_b: scene.chunks[b].first, x_groups: x, lo, pad: [0; 2] };
-                let bind = self.bind(scene, &params, a, b, &nodes, &dummy, &dummy, &dummy_rw, &result);
+                let bind = self.bind(scene, &params, a, b, [&nodes, &dummy, &dummy, &dummy_rw, &result, &order_buf]);
                 {
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("pairs"), timestamp_writes: None });
                     pass.set_pipeline(&self.pairs);
@@ -193,7 +195,7 @@ impl SrbKernel {
                 let item_buf = gpu.storage("fit items", bytemuck::cast_slice(&items), wgpu::BufferUsages::empty());
                 let (x, y) = gpu.grid(count as u32);
                 let params = SrbParams { frames, count: count as u32, first_a: chunk.first, first_b: chunk.first, x_groups: x, lo: 0.0, pad: [0; 2] };
-                let bind = self.bind(scene, &params, c, c, &nodes, &item_buf, &centre_buf, &sums, &dummy_rw);
+                let bind = self.bind(scene, &params, c, c, [&nodes, &item_buf, &centre_buf, &sums, &dummy_rw, &dummy]);
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fit_sums"), timestamp_writes: None });
                 pass.set_pipeline(&self.fit_sums);
                 pass.set_bind_group(0, &bind, &[]);
@@ -203,7 +205,7 @@ impl SrbKernel {
             }
             let (x, y) = gpu.grid(batch.len() as u32);
             let params = SrbParams { frames, count: batch.len() as u32, first_a: 0, first_b: 0, x_groups: x, lo: 0.0, pad: [0; 2] };
-            let bind = self.bind(scene, &params, 0, 0, &dummy, &dummy, &centre_buf, &sums, &out);
+            let bind = self.bind(scene, &params, 0, 0, [&dummy, &dummy, &centre_buf, &sums, &out, &dummy]);
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fit_rotation"), timestamp_writes: None });
                 pass.set_pipeline(&self.fit_rotation);
@@ -268,7 +270,7 @@ pub fn motions_from_fit(ctx: &Context, bodies: &[&[u32]], fitted: &[Vec<FittedFr
         .collect()
 }
 
-/// CPU twin of the `pairs` entry point, in binary32.
+/// CPU twin of the `pairs` entry point, in binary32, frames in `ctx.probe_order`.
 pub fn pairs_cpu(ctx: &Context, pairs: &[[u32; 2]], lo: f32) -> Vec<u32> {
     let len = |a: [f32; 3], b: [f32; 3]| {
         let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
@@ -279,7 +281,7 @@ pub fn pairs_cpu(ctx: &Context, pairs: &[[u32; 2]], lo: f32) -> Vec<u32> {
         .map(|&[a, b]| {
             let (ta, tb) = (ctx.trajectory(a), ctx.trajectory(b));
             let d0 = len(ta[0], tb[0]);
-            (1..ctx.frames).find(|&f| !((len(ta[f], tb[f]) - d0).abs() <= lo)).map_or(super::error_kernel::NONE, |f| f as u32)
+            ctx.probe_order.iter().copied().find(|&f| !((len(ta[f as usize], tb[f as usize]) - d0).abs() <= lo)).unwrap_or(super::error_kernel::NONE)
         })
         .collect()
 }

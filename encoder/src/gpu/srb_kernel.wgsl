@@ -1,8 +1,9 @@
 // SRB construction on the GPU (paper Section 4.1.1, one thread per leaf in the paper's CUDA
 // code; here finer: one invocation per node pair or per body-frame). Three entry points:
-//   pairs:        the seed test of Section 3.2 for node pairs of a KD-tree leaf: the first
-//                 frame at which | |a_f - b_f| - |a_0 - b_0| | is not surely within eps
-//                 (0xffffffff if none). A filter: the host re-tests reported pairs exactly.
+//   pairs:        the seed test of Section 3.2 for node pairs of a KD-tree leaf: a frame
+//                 (probed coarse to fine) at which | |a_f - b_f| - |a_0 - b_0| | is not
+//                 surely within eps (0xffffffff if none). A filter: the host re-tests
+//                 reported pairs exactly.
 //   fit_sums:     per body and frame, the centred sums a least-squares rigid fit needs:
 //                 sum x', sum p', sum x' p'^T (x' = x - c, p' = p - c, c the body's frame-0
 //                 mean), accumulated over the nodes of the bound trajectory chunk.
@@ -46,6 +47,8 @@ struct FitItem {
 // pairs: first reported frame per pair.  fit_rotation: 8 binary32 bit patterns per (body,
 // frame): quaternion (x, y, z, w), mean (x, y, z), 0. (u32 so no driver canonicalises a NaN.)
 @group(0) @binding(8) var<storage, read_write> out: array<u32>;
+// pairs: frames 1.. in Context::probe_order (coarse to fine, so a non-rigid pair fails early).
+@group(0) @binding(9) var<storage, read> order: array<u32>;
 
 // 64 invocations: see WG_SIZE in device.rs (keep in sync).
 const WG_SIZE: u32 = 64u;
@@ -78,7 +81,8 @@ fn pairs(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) 
     let b = nodes[2u * idx + 1u];
     let d0 = length(pos_a(a, 0u) - pos_b(b, 0u));
     var found = 0xffffffffu;
-    for (var f = 1u; f < params.frames; f++) {
+    for (var k = 0u; k + 1u < params.frames; k++) {
+        let f = order[k];
         let d = length(pos_a(a, f) - pos_b(b, f));
         if !(abs(d - d0) <= params.lo) {
             found = f;

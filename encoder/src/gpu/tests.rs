@@ -91,7 +91,7 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
     let lo2 = error_kernel::sure_bound2(&gs, ctx.eps);
     let kernel = ErrorKernel::new(&gs.gpu.device);
     let gpu_raw = kernel.first_suspicious(&gs, frames as u32, &rows, &queries, lo2).unwrap();
-    let cpu_raw = error_kernel::first_suspicious_cpu(&ctx, &rows, &queries, lo2);
+    let cpu_raw = error_kernel::first_suspicious_cpu(&ctx, &rows, &queries, lo2, None);
     // Tolerance: the twin and the kernel may differ only where a binary32 squared distance
     // lies within 1e-5 (relative) of the bound, i.e. a few ulps (a fused multiply-add).
     let mut differ = 0;
@@ -111,6 +111,17 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
     for (q, got) in queries.iter().zip(&confirmed) {
         let want = first_miss(&ctx, q.node, &refs[q.motion as usize][q.f0 as usize..], q.f0 as usize).map(|f| f as u32);
         assert_eq!(*got, want, "{q:?}");
+    }
+    // Probe mode (yes/no over all frames, coarse to fine): same tolerance, exact verdicts.
+    let whole: Vec<Query> = queries.iter().map(|q| Query { f0: 0, f1: frames as u32, ..*q }).collect();
+    let order = error_kernel::probe_frames(&ctx);
+    let gpu_any = kernel.any_suspicious(&gs, frames as u32, &rows, &whole, lo2, &order).unwrap();
+    let cpu_any = error_kernel::first_suspicious_cpu(&ctx, &rows, &whole, lo2, Some(&order));
+    let differ = gpu_any.iter().zip(&cpu_any).filter(|(a, b)| a != b).count();
+    assert!(differ <= whole.len() / 1000, "{differ} probe-mode differences");
+    let verdicts = error_kernel::confirm_fits(&ctx, &refs, &whole, &gpu_any);
+    for (q, &ok) in whole.iter().zip(&verdicts) {
+        assert_eq!(ok, crate::error_eval::node_fits(&ctx, q.node, refs[q.motion as usize]), "{q:?}");
     }
 }
 
@@ -139,7 +150,7 @@ fn error_kernel_handles_more_than_one_dispatch_row() {
     // The pattern repeats every lcm(nodes, 28) queries: compare against the twin on one period
     // at the start and on the tail, which lives in the second row.
     let period = 2100;
-    let want = error_kernel::first_suspicious_cpu(&ctx, &rows, &queries[..period], lo2);
+    let want = error_kernel::first_suspicious_cpu(&ctx, &rows, &queries[..period], lo2, None);
     for (k, &g) in got.iter().enumerate() {
         assert_eq!(g, want[k % period], "query {k}");
     }
@@ -157,7 +168,7 @@ fn srb_kernels_match_their_twins() {
     let mut pick = || (rng.next_f32() * nodes as f32) as u32 % nodes as u32;
     let pairs: Vec<[u32; 2]> = (0..20_000).map(|_| [pick(), pick()]).collect();
     let lo = (ctx.eps - gs.margin(ctx.eps)) as f32 * (1.0 - 1e-6);
-    let got = kernel.pairs(&gs, frames as u32, &pairs, lo).unwrap();
+    let got = kernel.pairs(&gs, frames as u32, &pairs, lo, &ctx.probe_order).unwrap();
     let want = srb_kernel::pairs_cpu(&ctx, &pairs, lo);
     let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
     assert!(differ <= pairs.len() / 1000, "{differ} pair differences");
@@ -202,7 +213,8 @@ fn crb_division_matches_its_twin_and_the_cpu_tree() {
     let rows = error_kernel::motion_rows(&refs);
     let queries: Vec<DivisionQuery> = (0..nodes as u32).map(|n| DivisionQuery { node: n, motion: (n / 3) % 4, f0: 1 + n % 5, slot: n % 37 }).collect();
     let lo2 = error_kernel::sure_bound2(&gs, ctx.eps);
-    let got = kernel.earliest(&gs, frames as u32, &rows, &queries, 37, lo2).unwrap();
+    let uploaded = crb_division::UploadedMotions::new(&gs, frames as u32, &rows);
+    let got = kernel.earliest(&gs, frames as u32, &uploaded, &queries, 37, lo2).unwrap();
     assert_eq!(got, crb_division::division_frames_cpu(&ctx, &rows, &queries, 37, lo2));
     // Whole CRB trees: bodies of one cluster each, several per cluster, as RBs.
     let bodies: Vec<crate::srb_construction::Body> = (0..12u32)
