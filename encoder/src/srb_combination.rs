@@ -41,8 +41,12 @@ impl Prefetched {
         // Only the direction the union will most likely ask: the larger body's motion against
         // the smaller's nodes (ranks only grow, so a smaller original rarely leads). Testing
         // a small body's motion against every node of a large one would mostly be wasted.
+        // Bodies of more than PREFETCH_MAX_NODES are left to the CPU, when asked: many such
+        // pairs are never asked (their roots meet through other pairs first), and a failing
+        // test stops at its first nodes there.
+        const PREFETCH_MAX_NODES: usize = 64;
         let size = |k: usize| live[k].nodes.len();
-        let mut tests: Vec<(usize, usize)> = tests.into_iter().filter(|&(m, n)| size(m) >= size(n)).collect();
+        let mut tests: Vec<(usize, usize)> = tests.into_iter().filter(|&(m, n)| size(m) >= size(n) && size(n) <= PREFETCH_MAX_NODES).collect();
         tests.sort_unstable();
         tests.dedup();
         let asks: Vec<(u32, u32)> = tests.iter().map(|&(m, n)| (m as u32, n as u32)).collect();

@@ -32,6 +32,13 @@ use crate::un_compression2::UnPlan;
 use device::{Gpu, GpuError, GpuScene};
 use error_kernel::{ErrorKernel, Query, NONE};
 
+/// With `CRB_GPU_TRACE` set, each batch prints its kind, size and time to stderr.
+fn trace(what: &str, items: usize, start: std::time::Instant) {
+    if std::env::var_os("CRB_GPU_TRACE").is_some() {
+        eprintln!("crb gpu: {what}: {items} in {:.3} s", start.elapsed().as_secs_f64());
+    }
+}
+
 /// The GPU backend: a device, its compiled kernels and, after [`Backend::prepare`], the scene.
 pub struct GpuBackend {
     gpu: Option<Gpu>,
@@ -85,8 +92,13 @@ impl GpuBackend {
         let scene = self.scene();
         let rows = error_kernel::motion_rows(motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
+        let t = std::time::Instant::now();
         let raw = self.error.first_suspicious(scene, ctx.frames as u32, &rows, queries, lo2)?;
-        Ok(error_kernel::confirm(ctx, motions, queries, &raw))
+        trace("first misses (kernel)", queries.len(), t);
+        let t = std::time::Instant::now();
+        let out = error_kernel::confirm(ctx, motions, queries, &raw);
+        trace("first misses (confirm)", raw.iter().filter(|&&r| r != NONE).count(), t);
+        Ok(out)
     }
 
     /// Exact yes/no "does node stay within ε at every frame" for queries over all frames:
@@ -95,8 +107,13 @@ impl GpuBackend {
         let scene = self.scene();
         let rows = error_kernel::motion_rows(motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
+        let t = std::time::Instant::now();
         let raw = self.error.any_suspicious(scene, ctx.frames as u32, &rows, queries, lo2, &error_kernel::probe_frames(ctx))?;
-        Ok(error_kernel::confirm_fits(ctx, motions, queries, &raw))
+        trace("fits (kernel)", queries.len(), t);
+        let t = std::time::Instant::now();
+        let out = error_kernel::confirm_fits(ctx, motions, queries, &raw);
+        trace("fits (confirm)", raw.iter().filter(|&&r| r != NONE).count(), t);
+        Ok(out)
     }
 
     /// Motions of `bodies`, fitted on the GPU or (with `fit_on_gpu` off) by `fit_motion`.
@@ -104,8 +121,13 @@ impl GpuBackend {
         if !self.fit_on_gpu {
             return Ok(bodies.par_iter().map(|b| fit_motion(ctx, b)).collect());
         }
+        let t = std::time::Instant::now();
         let fitted = self.srb.fit(self.scene(), ctx, bodies)?;
-        Ok(srb_kernel::motions_from_fit(ctx, bodies, &fitted))
+        trace("fit (kernel)", bodies.len(), t);
+        let t = std::time::Instant::now();
+        let out = srb_kernel::motions_from_fit(ctx, bodies, &fitted);
+        trace("fit (quantise)", bodies.len(), t);
+        Ok(out)
     }
 }
 
@@ -180,7 +202,9 @@ impl GpuBackend {
         }
         let lo = (ctx.eps - scene.margin(ctx.eps)).max(0.0) as f32;
         let lo = if f64::from(lo) > ctx.eps - scene.margin(ctx.eps) { f32::from_bits(lo.to_bits().saturating_sub(1)) } else { lo };
+        let t = std::time::Instant::now();
         let raw = self.srb.pairs(scene, ctx.frames as u32, &pairs, lo, &ctx.probe_order)?;
+        trace("pairs (kernel)", pairs.len(), t);
         let mut at = 0;
         let mut state: Vec<Leaf> = leaves
             .iter()
@@ -358,27 +382,45 @@ impl Backend for GpuBackend {
 
     fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
         let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
-        let queries: Vec<Query> = tests.iter().flat_map(|&(m, n)| bodies[n as usize].nodes.iter().map(move |&i| Query { node: i, motion: m, f0: 0, f1: ctx.frames as u32 })).collect();
-        // Only the kernel's raw answers first: a test fails as soon as one node is reported
-        // and confirmed, so the CPU confirms node by node and stops there.
+        // Most tests fail, and fail on their first nodes (the CPU stops there). So the first
+        // PREFIX nodes of every test go first; only tests that pass them send the rest.
+        const PREFIX: usize = 4;
         let scene = self.scene();
         let rows = error_kernel::motion_rows(&motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
-        let raw = self.error.any_suspicious(scene, ctx.frames as u32, &rows, &queries, lo2, &error_kernel::probe_frames(ctx))?;
-        let mut offsets = Vec::with_capacity(tests.len());
-        let mut at = 0;
-        for &(_, n) in tests {
-            offsets.push(at);
-            at += bodies[n as usize].nodes.len();
-        }
-        Ok(tests
-            .par_iter()
-            .zip(offsets)
-            .map(|(&(m, n), o)| {
+        let order = error_kernel::probe_frames(ctx);
+        let mut verdict: Vec<Option<bool>> = vec![None; tests.len()];
+        for phase in 0..2 {
+            let mut queries = Vec::new();
+            let mut owner = Vec::new();
+            for (k, &(m, n)) in tests.iter().enumerate() {
                 let nodes = &bodies[n as usize].nodes;
-                nodes.iter().zip(&raw[o..o + nodes.len()]).all(|(&i, &r)| r == NONE || crate::error_eval::node_fits(ctx, i, motions[m as usize]))
-            })
-            .collect())
+                let part = if phase == 0 { &nodes[..nodes.len().min(PREFIX)] } else if verdict[k].is_none() { &nodes[PREFIX.min(nodes.len())..] } else { &[][..] };
+                for &i in part {
+                    queries.push(Query { node: i, motion: m, f0: 0, f1: ctx.frames as u32 });
+                    owner.push(k as u32);
+                }
+            }
+            let t = std::time::Instant::now();
+            let raw = self.error.any_suspicious(scene, ctx.frames as u32, &rows, &queries, lo2, &order)?;
+            trace("bodies hold (kernel)", queries.len(), t);
+            // A test fails if a reported node is confirmed outside ε; reported nodes are
+            // confirmed in node order, so the first confirmed miss ends that test.
+            let mut failed = vec![false; tests.len()];
+            let reported: Vec<usize> = (0..queries.len()).filter(|&q| raw[q] != NONE).collect();
+            let misses: Vec<bool> = reported.par_iter().map(|&q| !crate::error_eval::node_fits(ctx, queries[q].node, motions[queries[q].motion as usize])).collect();
+            for (&q, miss) in reported.iter().zip(misses) {
+                if miss {
+                    failed[owner[q] as usize] = true;
+                }
+            }
+            for (k, &(_, n)) in tests.iter().enumerate() {
+                if verdict[k].is_none() && (failed[k] || phase == 1 || bodies[n as usize].nodes.len() <= PREFIX) {
+                    verdict[k] = Some(!failed[k]);
+                }
+            }
+        }
+        Ok(verdict.into_iter().map(|v| v.expect("every test decided")).collect())
     }
 
     fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree> {

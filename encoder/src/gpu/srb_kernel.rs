@@ -314,7 +314,15 @@ pub fn fit_cpu(ctx: &Context, nodes: &[u32]) -> Vec<FittedFrame> {
             if !(w > 1e-6) {
                 break;
             }
-            q = (Quat::from_axis_angle(omega / w, w) * q).normalize();
+            let h = 0.5 * w;
+            let (s, c) = if h < 0.25 {
+                let h2 = h * h;
+                (h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0)), 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0))
+            } else {
+                h.sin_cos()
+            };
+            let v = omega / w * s;
+            q = (Quat::from_xyzw(v.x, v.y, v.z, c) * q).normalize();
         }
         out.push((q.to_array(), (c + xm).to_array()));
     }

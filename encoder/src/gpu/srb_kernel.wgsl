@@ -161,8 +161,18 @@ fn extract_rotation(a: mat3x3<f32>, q0: vec4<f32>) -> vec4<f32> {
         if !(w > MIN_STEP) {
             break;
         }
+        // Half-angle sine and cosine. WGSL (via Vulkan) only promises sin/cos to an absolute
+        // 2^-11, far too coarse for the small steps late in the iteration, so those use the
+        // Taylor series (error below 2e-8 for h < 0.25).
         let h = 0.5 * w;
-        let turn = vec4<f32>(omega / w * sin(h), cos(h));
+        var s = sin(h);
+        var c = cos(h);
+        if h < 0.25 {
+            let h2 = h * h;
+            s = h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0));
+            c = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0);
+        }
+        let turn = vec4<f32>(omega / w * s, c);
         q = normalize(quat_mul(turn, q));
     }
     return q;
