@@ -14,7 +14,7 @@ use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure, ErrorStats};
-use crate::{srb_combination, un_compression1, un_prediction};
+use crate::{crb_generation, srb_combination, un_compression1, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
@@ -147,6 +147,9 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     if !(opts.eps > 0.0 && opts.eps.is_finite()) {
         anyhow::bail!("the error bound must be a positive number, not {}", opts.eps);
     }
+    if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
+        anyhow::bail!("the frame rate must be a positive number, not {}", scene.frame_rate);
+    }
     if opts.block_frames == 0 {
         anyhow::bail!("blocks must hold at least one frame");
     }
@@ -180,9 +183,25 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     // Largest first: the first RB of a CRB lends it its transforms.
     rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
     lap(&mut times, Some(STAGES[3]));
-    let tree = backend.generate_crbs(&ctx, &rbs)?;
+    let mut tree = backend.generate_crbs(&ctx, &rbs)?;
+    let mut unassigned = un1.unassigned;
+    let costly = crb_generation::costly_rbs(&rbs, &tree, ctx.frames);
+    if !costly.is_empty() {
+        let mut dissolve = vec![false; rbs.len()];
+        costly.iter().for_each(|&rb| dissolve[rb as usize] = true);
+        let mut kept = Vec::with_capacity(rbs.len() - costly.len());
+        for (rb, body) in rbs.into_iter().enumerate() {
+            if dissolve[rb] {
+                unassigned.extend_from_slice(&body.nodes);
+            } else {
+                kept.push(body);
+            }
+        }
+        rbs = kept;
+        tree = backend.generate_crbs(&ctx, &rbs)?;
+    }
     lap(&mut times, Some(STAGES[4]));
-    let mut plans = backend.plan_uns(&ctx, &rbs, &tree, &un1.unassigned)?;
+    let mut plans = backend.plan_uns(&ctx, &rbs, &tree, &unassigned)?;
     plans.sort_by_key(|p| p.node);
     lap(&mut times, Some(STAGES[5]));
     let uns: Vec<CodedUn> = match opts.profile {

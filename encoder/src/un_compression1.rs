@@ -35,7 +35,7 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassi
     // Merge into existing bodies: each test reads only the body's fixed transforms, so all
     // nodes are tested at once (by the backend) and merged afterwards. Candidates: the first
     // MAX_CANDIDATE_BODIES distinct bodies among the nearest body nodes.
-    let hash = SpatialHash::new(points, (0..ctx.nodes as u32).filter(|&n| node_rb[n as usize] != u32::MAX), radius);
+    let hash = SpatialHash::new(points, (0..ctx.nodes as u32).filter(|&n| node_rb[n as usize] != u32::MAX), radius / 2.0);
     let candidates: Vec<(u32, Vec<u32>)> = unassigned
         .par_iter()
         .map(|&n| {
@@ -63,7 +63,7 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassi
 
     // RBD on what is left, each search limited to the neighbours within the radius. A node
     // whose own search fails may still join a body seeded from a later neighbour.
-    let hash = SpatialHash::new(points, rest.iter().copied(), radius);
+    let hash = SpatialHash::new(points, rest.iter().copied(), radius / 2.0);
     let mut taken = vec![false; ctx.nodes];
     for &n in &rest {
         if taken[n as usize] {
@@ -74,7 +74,8 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassi
         if pool.len() < 3 {
             continue;
         }
-        if let Some(body) = grow_body(ctx, &pool) {
+        // RBD seeds from the node at hand only: its neighbours get their own turn.
+        if let Some(body) = grow_body(ctx, &pool, 1) {
             for &m in &body.nodes {
                 taken[m as usize] = true;
             }

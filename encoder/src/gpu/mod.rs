@@ -134,6 +134,8 @@ impl GpuBackend {
 /// Where one leaf is in `build_leaf`'s loop (srb_construction.rs), which this replays with
 /// every error test of a round batched for all leaves.
 enum Step {
+    /// The whole leaf as one body (`build_leaf`'s first try).
+    WholeLeaf,
     /// Look for a seed from attempt `a` on.
     Seed(usize),
     /// Attempt `a` found `seed`; its fit and tests are due.
@@ -218,7 +220,7 @@ impl GpuBackend {
                     }
                 }
                 debug_assert!(leaf.windows(2).all(|w| w[0] < w[1]), "leaves are sorted");
-                Leaf { remaining: leaf.clone(), bodies: Vec::new(), step: Step::Seed(0), nodes: leaf.clone(), pair }
+                Leaf { remaining: leaf.clone(), bodies: Vec::new(), step: if len >= 3 { Step::WholeLeaf } else { Step::Seed(0) }, nodes: leaf.clone(), pair }
             })
             .collect();
         loop {
@@ -230,6 +232,7 @@ impl GpuBackend {
             let bodies: Vec<&[u32]> = active
                 .iter()
                 .map(|&k| match &state[k].step {
+                    Step::WholeLeaf => &state[k].remaining[..],
                     Step::FitSeed(_, seed) => &seed[..],
                     Step::Refit(body) => &body.nodes[..],
                     _ => unreachable!("active leaves fit a body"),
@@ -257,6 +260,14 @@ impl GpuBackend {
                 let fits = &fits_all[offsets[m]..offsets[m] + leaf.remaining.len()];
                 let fit = |n: u32| fits[leaf.remaining.iter().position(|&r| r == n).expect("pool node")];
                 match std::mem::replace(&mut leaf.step, Step::Done) {
+                    Step::WholeLeaf => {
+                        if fits.iter().all(|&ok| ok) {
+                            leaf.bodies.push(Body { nodes: std::mem::take(&mut leaf.remaining), motion });
+                            leaf.step = Step::Done;
+                        } else {
+                            leaf.step = Step::Seed(0);
+                        }
+                    }
                     Step::FitSeed(a, seed) => {
                         if !seed.iter().all(|&n| fit(n)) {
                             leaf.step = Step::Seed(a + 1);

@@ -305,7 +305,7 @@ pub fn fit_cpu(ctx: &Context, nodes: &[u32]) -> Vec<FittedFrame> {
         }
         let (xm, pm) = (sx / n, sp / n);
         let a = sxp - Mat3::from_cols(xm * (n * pm.x), xm * (n * pm.y), xm * (n * pm.z));
-        for _ in 0..24 {
+        for _ in 0..16 {
             let r = Mat3::from_quat(q);
             let num = r.x_axis.cross(a.x_axis) + r.y_axis.cross(a.y_axis) + r.z_axis.cross(a.z_axis);
             let den = (r.x_axis.dot(a.x_axis) + r.y_axis.dot(a.y_axis) + r.z_axis.dot(a.z_axis)).abs() + 1e-12;
@@ -314,15 +314,8 @@ pub fn fit_cpu(ctx: &Context, nodes: &[u32]) -> Vec<FittedFrame> {
             if !(w > 1e-6) {
                 break;
             }
-            let h = 0.5 * w;
-            let (s, c) = if h < 0.25 {
-                let h2 = h * h;
-                (h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0)), 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0))
-            } else {
-                h.sin_cos()
-            };
-            let v = omega / w * s;
-            q = (Quat::from_xyzw(v.x, v.y, v.z, c) * q).normalize();
+            let step = if w < 1e-2 { Quat::from_xyzw(omega.x * 0.5, omega.y * 0.5, omega.z * 0.5, 1.0).normalize() } else { Quat::from_axis_angle(omega / w, w) };
+            q = (step * q).normalize();
         }
         out.push((q.to_array(), (c + xm).to_array()));
     }

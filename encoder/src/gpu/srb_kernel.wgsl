@@ -53,7 +53,7 @@ struct FitItem {
 // 64 invocations: see WG_SIZE in device.rs (keep in sync).
 const WG_SIZE: u32 = 64u;
 // Most refinement steps per frame, as MAX_ITERATIONS in rigid_fit.rs.
-const MAX_ITERATIONS: u32 = 24u;
+const MAX_ITERATIONS: u32 = 16u;
 // Stop refining below this correction angle (radians): binary32 noise is about 1e-7.
 const MIN_STEP: f32 = 1e-6;
 
@@ -161,18 +161,15 @@ fn extract_rotation(a: mat3x3<f32>, q0: vec4<f32>) -> vec4<f32> {
         if !(w > MIN_STEP) {
             break;
         }
-        // Half-angle sine and cosine. WGSL (via Vulkan) only promises sin/cos to an absolute
-        // 2^-11, far too coarse for the small steps late in the iteration, so those use the
-        // Taylor series (error below 2e-8 for h < 0.25).
-        let h = 0.5 * w;
-        var s = sin(h);
-        var c = cos(h);
-        if h < 0.25 {
-            let h2 = h * h;
-            s = h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0));
-            c = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0);
+        // As rigid_fit.rs: small steps take the first-order quaternion, normalised (exact to
+        // O(w^3)), which also spares sin/cos, that WGSL (via Vulkan) only promises to an
+        // absolute 2^-11.
+        var turn: vec4<f32>;
+        if w < 1e-2 {
+            turn = normalize(vec4<f32>(omega * 0.5, 1.0));
+        } else {
+            turn = vec4<f32>(omega / w * sin(0.5 * w), cos(0.5 * w));
         }
-        let turn = vec4<f32>(omega / w * s, c);
         q = normalize(quat_mul(turn, q));
     }
     return q;
