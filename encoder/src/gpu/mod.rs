@@ -54,6 +54,10 @@ pub struct GpuBackend {
     pub fit_on_gpu: bool,
     /// Cap on each trajectory chunk (tests force chunking with a small value).
     pub max_chunk_bytes: Option<u64>,
+    /// Ask SRB combination's Algorithm 1 tests ahead in batches. On by default on hardware;
+    /// off on a software adapter (lavapipe), where the CPU's one-at-a-time tests with early
+    /// exits are cheaper than testing every prefetched pair. Tests turn it on to cover it.
+    pub batch_merges: bool,
 }
 
 impl GpuBackend {
@@ -64,6 +68,7 @@ impl GpuBackend {
 
     /// Uses the given device (tests inject one).
     pub fn with_device(gpu: Gpu) -> GpuBackend {
+        let gpu_is_software = gpu.is_software;
         GpuBackend {
             error: ErrorKernel::new(&gpu.device),
             srb: srb_kernel::SrbKernel::new(&gpu.device),
@@ -74,6 +79,7 @@ impl GpuBackend {
             scene: None,
             fit_on_gpu: true,
             max_chunk_bytes: None,
+            batch_merges: !gpu_is_software,
         }
     }
 
@@ -193,25 +199,38 @@ impl GpuBackend {
     /// then each leaf takes the step `build_leaf` would take on those answers.
     fn build_srbs_gpu(&self, ctx: &Context, leaves: &[Vec<u32>]) -> Result<SrbOutput, GpuError> {
         let scene = self.scene();
-        // The seed test for every pair of every leaf, once.
-        let mut pairs = Vec::new();
-        for leaf in leaves {
-            for (x, &i) in leaf.iter().enumerate() {
-                for &j in &leaf[x + 1..] {
-                    pairs.push([i, j]);
-                }
-            }
-        }
         let lo = (ctx.eps - scene.margin(ctx.eps)).max(0.0) as f32;
         let lo = if f64::from(lo) > ctx.eps - scene.margin(ctx.eps) { f32::from_bits(lo.to_bits().saturating_sub(1)) } else { lo };
-        let t = std::time::Instant::now();
-        let raw = self.srb.pairs(scene, ctx.frames as u32, &pairs, lo, &ctx.probe_order)?;
-        trace("pairs (kernel)", pairs.len(), t);
-        let mut at = 0;
         let mut state: Vec<Leaf> = leaves
             .iter()
             .map(|leaf| {
-                let len = leaf.len();
+                debug_assert!(leaf.windows(2).all(|w| w[0] < w[1]), "leaves are sorted");
+                let step = if leaf.len() >= 3 { Step::WholeLeaf } else { Step::Seed(0) };
+                Leaf { remaining: leaf.clone(), bodies: Vec::new(), step, nodes: leaf.clone(), pair: Vec::new() }
+            })
+            .collect();
+        // The seed test for every pair of a leaf, once, for the leaves that need seeds (those
+        // the whole-leaf fit did not settle).
+        let ensure_pairs = |state: &mut [Leaf]| -> Result<(), GpuError> {
+            let need: Vec<usize> = (0..state.len()).filter(|&k| matches!(state[k].step, Step::Seed(_)) && state[k].pair.is_empty() && state[k].nodes.len() >= 3).collect();
+            if need.is_empty() {
+                return Ok(());
+            }
+            let mut pairs = Vec::new();
+            for &k in &need {
+                let leaf = &state[k].nodes;
+                for (x, &i) in leaf.iter().enumerate() {
+                    for &j in &leaf[x + 1..] {
+                        pairs.push([i, j]);
+                    }
+                }
+            }
+            let t = std::time::Instant::now();
+            let raw = self.srb.pairs(scene, ctx.frames as u32, &pairs, lo, &ctx.probe_order)?;
+            trace("pairs (kernel)", pairs.len(), t);
+            let mut at = 0;
+            for &k in &need {
+                let len = state[k].nodes.len();
                 let mut pair = vec![0u32; len * len];
                 for a in 0..len {
                     for b in a + 1..len {
@@ -219,11 +238,12 @@ impl GpuBackend {
                         at += 1;
                     }
                 }
-                debug_assert!(leaf.windows(2).all(|w| w[0] < w[1]), "leaves are sorted");
-                Leaf { remaining: leaf.clone(), bodies: Vec::new(), step: if len >= 3 { Step::WholeLeaf } else { Step::Seed(0) }, nodes: leaf.clone(), pair }
-            })
-            .collect();
+                state[k].pair = pair;
+            }
+            Ok(())
+        };
         loop {
+            ensure_pairs(&mut state)?;
             state.par_iter_mut().for_each(|l| l.find_seed(ctx));
             let active: Vec<usize> = (0..state.len()).filter(|&k| !matches!(state[k].step, Step::Done)).collect();
             if active.is_empty() {
@@ -388,7 +408,7 @@ impl Backend for GpuBackend {
     }
 
     fn prefers_batches(&self) -> bool {
-        true
+        self.batch_merges
     }
 
     fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {

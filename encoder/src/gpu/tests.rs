@@ -240,6 +240,7 @@ fn datasets() -> std::path::PathBuf {
 fn shared_datasets_encode_alike_on_both_backends() {
     let Some(gpu) = test_gpu("end to end") else { return };
     let mut backend = GpuBackend::with_device(gpu);
+    backend.batch_merges = true;
     let root = datasets();
     assert!(root.exists(), "the shared datasets are missing at {}", root.display());
     let eps = 0.01;
