@@ -198,6 +198,8 @@ pub fn probe_frames(ctx: &Context) -> Vec<u32> {
 
 /// CPU twin of `error_kernel.wgsl`, operation for operation in binary32 (a GPU may still fuse
 /// multiply-adds, so the two agree to a few ulps, not bit for bit). `order`: probe mode.
+// `!(d2 <= lo2)` as in the shader: NaN must count as unsure.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn first_suspicious_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Query], lo2: f32, order: Option<&[u32]>) -> Vec<u32> {
     let frames = ctx.frames;
     queries

@@ -271,6 +271,8 @@ pub fn motions_from_fit(ctx: &Context, bodies: &[&[u32]], fitted: &[Vec<FittedFr
 }
 
 /// CPU twin of the `pairs` entry point, in binary32, frames in `ctx.probe_order`.
+// Negated comparisons as in the shader: NaN must count as unsure.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn pairs_cpu(ctx: &Context, pairs: &[[u32; 2]], lo: f32) -> Vec<u32> {
     let len = |a: [f32; 3], b: [f32; 3]| {
         let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
@@ -287,6 +289,7 @@ pub fn pairs_cpu(ctx: &Context, pairs: &[[u32; 2]], lo: f32) -> Vec<u32> {
 }
 
 /// CPU twin of `fit_sums` + `fit_rotation`, in binary32 (glam's f32 types).
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn fit_cpu(ctx: &Context, nodes: &[u32]) -> Vec<FittedFrame> {
     use glam::{Mat3, Quat, Vec3};
     let c64 = reference_mean(ctx, nodes);
