@@ -9,6 +9,9 @@
 //! One module per stage, in pipeline order: [`kd_tree`], [`srb_construction`],
 //! [`srb_combination`], [`un_compression1`], [`crb_generation`], [`un_compression2`],
 //! [`un_prediction`] and [`file_writer`] (entropy coding), [`verify`]; [`pipeline`] runs them.
+//! The heavy stages ask their error tests through a [`backend::Backend`]: the CPU (rayon), or
+//! with feature `gpu` (on by default) wgpu compute kernels in `gpu`, whose binary32 answers
+//! are only filters that the CPU confirms with the decoder's arithmetic.
 //!
 //! # Example
 //!
@@ -20,10 +23,13 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod backend;
 pub mod context;
 pub mod crb_generation;
 pub mod error_eval;
 pub mod file_writer;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod input;
 pub mod kd_tree;
 pub mod output;
@@ -43,5 +49,6 @@ pub mod verify;
 mod stage_tests;
 
 pub use crb_decoder::Profile;
-pub use pipeline::{encode, EncodeOptions, EncodeReport, Encoded};
+pub use backend::BackendChoice;
+pub use pipeline::{encode, encode_with, EncodeOptions, EncodeReport, Encoded};
 pub use scene::Scene;
