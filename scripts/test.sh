@@ -12,7 +12,7 @@ if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
     apt-get install -y mesa-vulkan-drivers >/dev/null || { apt-get update >/dev/null && apt-get install -y mesa-vulkan-drivers >/dev/null; }
 fi
 export WGPU_BACKEND=vulkan
-if [[ -z "${XDG_RUNTIME_DIR:-}" ]]; then
+if [[ -z "${XDG_RUNTIME_DIR:-}" || ! -d "$XDG_RUNTIME_DIR" ]]; then
     XDG_RUNTIME_DIR="$(mktemp -d)"
     export XDG_RUNTIME_DIR
 fi
