@@ -18,18 +18,7 @@ pub fn centroid(pts: &[[f64; 3]]) -> [f64; 3] {
 /// Rotation matrix (row-major) of quaternion `(w, x, y, z)`, normalised in f64 first.
 pub fn matrix(q: [f64; 4]) -> [f64; 9] {
     let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let [w, x, y, z] = if n > 0.0 { q.map(|v| v / n) } else { [1.0, 0.0, 0.0, 0.0] };
-    [
-        1.0 - 2.0 * (y * y + z * z),
-        2.0 * (x * y - w * z),
-        2.0 * (x * z + w * y),
-        2.0 * (x * y + w * z),
-        1.0 - 2.0 * (x * x + z * z),
-        2.0 * (y * z - w * x),
-        2.0 * (x * z - w * y),
-        2.0 * (y * z + w * x),
-        1.0 - 2.0 * (x * x + y * y),
-    ]
+    crb_decoder::transform::rotation_matrix(if n > 0.0 { q.map(|v| v / n) } else { [1.0, 0.0, 0.0, 0.0] })
 }
 
 /// A stored rigid transform `x = R(q)(p − c0) + t`, float32 as written to the stream, with the

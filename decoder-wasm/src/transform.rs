@@ -77,18 +77,7 @@ impl TransformGrid {
         if !n.is_finite() || n <= 0.0 {
             return None;
         }
-        let (w, x, y, z) = (w / n, x / n, y / n, z / n);
-        let r = [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ];
+        let r = rotation_matrix([w / n, x / n, y / n, z / n]);
         let d = q.trans.map(|c| f64::from(c) * self.translation_step);
         let p = self.pivot;
         let mut t = [0f32; 3];
@@ -98,6 +87,22 @@ impl TransformGrid {
         }
         Some(Affine { m: r.map(|v| v as f32), t })
     }
+}
+
+/// The row-major rotation matrix of the unit quaternion `(w, x, y, z)`, each entry computed as
+/// SPEC §12.1 writes it.
+pub fn rotation_matrix([w, x, y, z]: [f64; 4]) -> [f64; 9] {
+    [
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ]
 }
 
 /// A uniform grid of positions (SPEC §12.3): coordinate `q` means `origin + q * step`.
