@@ -41,12 +41,6 @@ pub fn first_miss(ctx: &Context, i: u32, motion: &[Affine], first: usize) -> Opt
     traj.iter().zip(motion).position(|(x, a)| dist2(a.apply(p), *x) > ctx.eps2).map(|k| first + k)
 }
 
-/// Largest error of node `i` over all frames under `motion` (for reports, not decisions).
-pub fn max_error(ctx: &Context, i: u32, motion: &[Affine]) -> f64 {
-    let p = ctx.reference[i as usize];
-    ctx.trajectory(i).iter().zip(motion).map(|(x, a)| dist2(a.apply(p), *x)).fold(0.0, f64::max).sqrt()
-}
-
 /// Whether the distance between nodes `i` and `j` stays within ε of its frame-0 value at every
 /// frame: the paper's test for growing a seed body (Section 3.2).
 pub fn pair_rigid(ctx: &Context, i: u32, j: u32) -> bool {
