@@ -169,17 +169,7 @@ impl ErrorKernel {
             }
         }
         // One submission for every dispatch, then one read-back of all results.
-        let total: u64 = pending.iter().map(|(p, _)| p.len() as u64 * 4).sum();
-        let all = gpu.storage_zeroed("all results", total);
-        let mut offset = 0;
-        for (part, result) in &pending {
-            let bytes = part.len() as u64 * 4;
-            enc.copy_buffer_to_buffer(result, 0, &all, offset, bytes);
-            offset += bytes;
-        }
-        gpu.queue.submit([enc.finish()]);
-        let bytes = gpu.read_back(&all, total)?;
-        let values: &[u32] = bytemuck::cast_slice(&bytes);
+        let values = super::srb_kernel::gather(scene, enc, &pending)?;
         let mut at = 0;
         for (part, _) in &pending {
             for &k in part.iter() {

@@ -223,7 +223,7 @@ impl SrbKernel {
 }
 
 /// Submits `enc` after copying every pending result buffer into one, and reads it back.
-fn gather<T>(scene: &GpuScene, mut enc: wgpu::CommandEncoder, pending: &[(T, wgpu::Buffer)]) -> Result<Vec<u32>, GpuError> {
+pub(super) fn gather<T>(scene: &GpuScene, mut enc: wgpu::CommandEncoder, pending: &[(T, wgpu::Buffer)]) -> Result<Vec<u32>, GpuError> {
     let gpu = &scene.gpu;
     let total: u64 = pending.iter().map(|(_, b)| b.size()).sum();
     let all = gpu.storage_zeroed("gathered", total);
