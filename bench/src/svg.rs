@@ -41,7 +41,7 @@ fn esc(s: &str) -> String {
 
 /// A "nice" tick step covering `range` with about `n` ticks.
 fn tick_step(range: f64, n: f64) -> f64 {
-    if !(range > 0.0) {
+    if range.is_nan() || range <= 0.0 {
         return 1.0;
     }
     let raw = range / n;

@@ -86,7 +86,7 @@ impl Method for Generic {
         let origin = lo.map(f64::from);
         let max_abs = (0..3).map(|a| f64::from(lo[a].abs().max(hi[a].abs()))).fold(0.0, f64::max);
         let step = grid_step(eps, max_abs + eps);
-        if !(step > 0.0) {
+        if step.is_nan() || step <= 0.0 {
             bail!("ε = {eps} is below float32 resolution at coordinates of {max_abs}");
         }
         let traj = node_major(scene);
