@@ -99,16 +99,17 @@ struct FrameCount {
     expected: usize,
 }
 
+/// Fails unless `positions` holds exactly `nodes` points.
+fn check_frame_len(positions: &[f32], nodes: usize) -> io::Result<()> {
+    if positions.len() != nodes * 3 {
+        return Err(invalid(format!("frame of {} values, expected {} ({nodes} nodes)", positions.len(), nodes * 3)));
+    }
+    Ok(())
+}
+
 impl FrameCount {
     fn next(&mut self, positions: &[f32]) -> io::Result<()> {
-        if positions.len() != self.nodes * 3 {
-            return Err(invalid(format!(
-                "frame of {} values, expected {} ({} nodes)",
-                positions.len(),
-                self.nodes * 3,
-                self.nodes
-            )));
-        }
+        check_frame_len(positions, self.nodes)?;
         if self.written == self.expected {
             return Err(invalid(format!("more than the {} frames announced", self.expected)));
         }
@@ -281,14 +282,7 @@ impl PlyDirSink {
 
 impl FrameSink for PlyDirSink {
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
-        if positions.len() != self.nodes * 3 {
-            return Err(invalid(format!(
-                "frame of {} values, expected {} ({} nodes)",
-                positions.len(),
-                self.nodes * 3,
-                self.nodes
-            )));
-        }
+        check_frame_len(positions, self.nodes)?;
         self.buf.clear();
         self.buf.extend_from_slice(&self.header);
         match &self.colors {

@@ -169,14 +169,7 @@ impl ErrorKernel {
             }
         }
         // One submission for every dispatch, then one read-back of all results.
-        let values = super::srb_kernel::gather(scene, enc, &pending)?;
-        let mut at = 0;
-        for (part, _) in &pending {
-            for &k in part.iter() {
-                out[k as usize] = values[at];
-                at += 1;
-            }
-        }
+        super::srb_kernel::scatter(&pending, &super::srb_kernel::gather(scene, enc, &pending)?, &mut out);
         Ok(out)
     }
 }

@@ -139,14 +139,7 @@ impl SrbKernel {
                 pending.push((part, result));
             }
         }
-        let values = gather(scene, enc, &pending)?;
-        let mut at = 0;
-        for (part, _) in &pending {
-            for &k in part.iter() {
-                out[k as usize] = values[at];
-                at += 1;
-            }
-        }
+        scatter(&pending, &gather(scene, enc, &pending)?, &mut out);
         Ok(out)
     }
 
@@ -235,6 +228,14 @@ pub(super) fn gather<T>(scene: &GpuScene, mut enc: wgpu::CommandEncoder, pending
     gpu.queue.submit([enc.finish()]);
     let bytes = gpu.read_back(&all, total)?;
     Ok(bytemuck::cast_slice(&bytes).to_vec())
+}
+
+/// Puts the gathered `values` of the batches in `pending` back at their query indices.
+pub(super) fn scatter<P: AsRef<[u32]>, B>(pending: &[(P, B)], values: &[u32], out: &mut [u32]) {
+    let indices = pending.iter().flat_map(|(part, _)| part.as_ref().iter());
+    for (&k, &v) in indices.zip(values) {
+        out[k as usize] = v;
+    }
 }
 
 /// Mean frame-0 (reference) position of `nodes`, binary64, as `fit_motion` computes it.
