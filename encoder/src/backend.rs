@@ -1,18 +1,23 @@
-//! The boundary between the pipeline and the hardware that runs its heavy stages.
+//! The boundary between the pipeline and the hardware that answers its error tests.
 //!
-//! A [`Backend`] answers the batched questions the stages ask: SRB construction for all
-//! KD-tree leaves, Err(i, Q) for batches of (node, body) pairs (UN compression 1's joins),
-//! the CRB division test (CRB generation) and the CRB-tree descents of UN compression 2. The
-//! [`CpuBackend`] is the stages' own code on rayon; [`crate::gpu::GpuBackend`] (feature
-//! `gpu`) runs the same decisions through wgpu compute kernels. Both give decisions that the
-//! decoder-exact error test accepts: the GPU only filters in binary32 and the CPU confirms.
+//! Every stage is written once, in `srb_construction`, `srb_combination`, `un_compression1`,
+//! `crb_generation` and `un_compression2`, as rounds of batched questions: rigid fits, "does
+//! this motion keep these nodes within ε", the first frame each candidate misses, pair tests,
+//! the frame each CRB divides at. A [`Backend`] answers only those questions. The
+//! [`CpuBackend`] answers them on rayon with early exits (a failing test stops at its first
+//! miss); [`crate::gpu::GpuBackend`] (feature `gpu`) answers them with wgpu compute kernels
+//! that filter in binary32 and confirm on the CPU with the decoder's arithmetic. The answers
+//! are exact either way, so both backends take the same decisions from the same fits, and the
+//! stages keep the bound whatever answers them.
+
+use crb_decoder::transform::Affine;
+use rayon::prelude::*;
 
 use crate::context::Context;
-use crate::crb_generation::{self, CrbTree};
-use crate::error_eval::node_fits;
-use crate::srb_construction::{self, Body, SrbOutput};
-use crate::un_compression2::{self, UnPlan};
-use rayon::prelude::*;
+use crate::error::EncodeError;
+use crate::error_eval::{first_miss, node_fits, node_fits_frame, pair_rigid};
+use crate::rigid_fit::{fit_motion, fit_motion_while, Motion};
+use crate::srb_construction::Body;
 
 /// Which backend `encode` should use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
@@ -34,43 +39,80 @@ pub enum BackendChoice {
 /// CPU path.
 pub const AUTO_MIN_NODE_FRAMES: usize = 1 << 20;
 
-/// The batched operations of the heavy stages.
+/// One "first miss" question: the first frame of `f0..f1` at which `node` leaves ε under
+/// motion `motion` (an index into the motions of the batch, each indexed by absolute frame).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "gpu", derive(bytemuck::Pod, bytemuck::Zeroable))]
+pub struct Query {
+    /// Node index.
+    pub node: u32,
+    /// Index into the motions passed with the batch.
+    pub motion: u32,
+    /// First frame tested.
+    pub f0: u32,
+    /// One past the last frame tested.
+    pub f1: u32,
+}
+
+/// A CRB whose division frame is asked: its RBs (the first leads) and the first frame searched.
+pub type DivisionAsk<'a> = (&'a [u32], u32);
+
+/// The batched questions of the stages. Every answer is exact (the decoder's arithmetic on
+/// the quantised values), so which backend answers changes no decision.
 pub trait Backend: Sync {
     /// "cpu" or "gpu: adapter name".
     fn name(&self) -> String;
 
     /// Called once per encode, before any stage: the GPU uploads the scene here.
-    fn prepare(&mut self, _ctx: &Context) -> anyhow::Result<()> {
+    fn prepare(&mut self, _ctx: &Context) -> Result<(), EncodeError> {
         Ok(())
     }
 
-    /// SRB construction for every leaf (`srb_construction::build_srbs`).
-    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> anyhow::Result<SrbOutput>;
-
-    /// For each `(node, candidate bodies)`, the first candidate whose motion keeps the node
-    /// within ε at every frame (UN compression 1's joins).
-    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>>;
-
-    /// Whether stages should ask their tests ahead in batches (a GPU: one round trip per
-    /// batch) rather than one at a time with early exits (the CPU).
+    /// Whether stages should ask questions ahead in large batches, answering some that the
+    /// early-exit order would never ask (a GPU: one round trip per batch), rather than one
+    /// at a time (the CPU).
     fn prefers_batches(&self) -> bool {
         false
     }
 
+    /// The least-squares motion of each body (`rigid_fit::fit_motion`).
+    fn fit(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, EncodeError>;
+
+    /// The motion of each body if it keeps every one of the body's nodes within ε at every
+    /// frame, else `None` ("fit while the nodes keep fitting": the CPU stops at the first
+    /// frame a node misses).
+    fn fit_holding(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Option<Motion>>, EncodeError>;
+
+    /// For each `(node, motion)`: whether the node stays within ε at every frame under
+    /// `motions[motion]`.
+    fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError>;
+
+    /// For each `(node, candidate motions)`: the first candidate that keeps the node within ε
+    /// at every frame.
+    fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError>;
+
     /// For each `(motion body, node body)`: whether every node of `bodies[node body]` stays
-    /// within ε at every frame under `bodies[motion body]`'s motion (Algorithm 1, batched).
-    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
-        Ok(tests.par_iter().map(|&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))).collect())
-    }
+    /// within ε at every frame under `bodies[motion body]`'s motion (Algorithm 1).
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError>;
 
-    /// CRB generation over `rbs`, sorted largest first (`crb_generation::generate`).
-    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree>;
+    /// For each pair of nodes: whether their distance stays within ε of its frame-0 value at
+    /// every frame (`error_eval::pair_rigid`).
+    fn pairs_rigid(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<bool>, EncodeError>;
 
-    /// UN compression 2 (`un_compression2::compress`).
-    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> anyhow::Result<Vec<UnPlan>>;
+    /// For each list of node pairs: the index of its first rigid pair.
+    fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError>;
+
+    /// For each query: the first frame the node misses, or `None`.
+    fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError>;
+
+    /// For each CRB `(members, from)`: the first frame at or after `from` at which some node
+    /// of an RB other than `members[0]` leaves ε under `members[0]`'s transform (the only
+    /// frames where Algorithm 5 divides it), or `None`.
+    fn division_frames(&self, ctx: &Context, rbs: &[Body], crbs: &[DivisionAsk]) -> Result<Vec<Option<u32>>, EncodeError>;
 }
 
-/// Today's stage code on rayon.
+/// The questions answered on rayon, each test stopping at its first miss.
 pub struct CpuBackend;
 
 impl Backend for CpuBackend {
@@ -78,31 +120,70 @@ impl Backend for CpuBackend {
         "cpu".to_string()
     }
 
-    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> anyhow::Result<SrbOutput> {
-        Ok(srb_construction::build_srbs(ctx, leaves))
+    fn fit(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, EncodeError> {
+        Ok(bodies.par_iter().map(|b| fit_motion(ctx, b)).collect())
     }
 
-    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>> {
-        Ok(candidates.par_iter().map(|(n, list)| list.iter().copied().find(|&b| node_fits(ctx, *n, &bodies[b as usize].motion.affine))).collect())
+    fn fit_holding(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Option<Motion>>, EncodeError> {
+        Ok(bodies
+            .par_iter()
+            .map(|nodes| {
+                let at_rest = nodes.iter().all(|&n| node_fits_frame(ctx, n, &Affine::IDENTITY, 0));
+                let motion = at_rest.then(|| fit_motion_while(ctx, nodes, |a, f| nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f))));
+                motion.flatten()
+            })
+            .collect())
     }
 
-    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree> {
-        Ok(crb_generation::generate(ctx, rbs))
+    fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
+        Ok(tests.par_iter().map(|&(n, m)| node_fits(ctx, n, motions[m as usize])).collect())
     }
 
-    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> anyhow::Result<Vec<UnPlan>> {
-        Ok(un_compression2::compress(ctx, rbs, tree, unassigned))
+    fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
+        Ok(candidates.par_iter().map(|(n, list)| list.iter().copied().find(|&m| node_fits(ctx, *n, motions[m as usize]))).collect())
+    }
+
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
+        Ok(tests.par_iter().map(|&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))).collect())
+    }
+
+    fn pairs_rigid(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<bool>, EncodeError> {
+        Ok(pairs.par_iter().map(|&[i, j]| pair_rigid(ctx, i, j)).collect())
+    }
+
+    fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError> {
+        Ok(lists.par_iter().map(|list| list.iter().position(|&[i, j]| pair_rigid(ctx, i, j))).collect())
+    }
+
+    fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
+        Ok(queries
+            .par_iter()
+            .map(|q| first_miss(ctx, q.node, &motions[q.motion as usize][q.f0 as usize..q.f1 as usize], q.f0 as usize).map(|f| f as u32))
+            .collect())
+    }
+
+    fn division_frames(&self, ctx: &Context, rbs: &[Body], crbs: &[DivisionAsk]) -> Result<Vec<Option<u32>>, EncodeError> {
+        Ok(crbs
+            .par_iter()
+            .map(|&(members, from)| {
+                let Some((&lead, others)) = members.split_first() else { return None };
+                let motion = &rbs[lead as usize].motion.affine;
+                (from as usize..ctx.frames)
+                    .find(|&f| others.iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, &motion[f], f))))
+                    .map(|f| f as u32)
+            })
+            .collect())
     }
 }
 
-/// The backend for `choice` on a scene of `nodes` × `frames`, and, for `auto`, why.
-pub fn select(choice: BackendChoice, nodes: usize, frames: usize) -> anyhow::Result<Box<dyn Backend>> {
+/// The backend for `choice` on a scene of `nodes` × `frames`.
+pub fn select(choice: BackendChoice, nodes: usize, frames: usize) -> Result<Box<dyn Backend>, EncodeError> {
     match choice {
         BackendChoice::Cpu => Ok(Box::new(CpuBackend)),
         #[cfg(feature = "gpu")]
         BackendChoice::Gpu => Ok(Box::new(crate::gpu::GpuBackend::new()?)),
         #[cfg(not(feature = "gpu"))]
-        BackendChoice::Gpu => anyhow::bail!("this crb was built without the `gpu` feature"),
+        BackendChoice::Gpu => Err(EncodeError::NoGpuAdapter("this crb was built without the `gpu` feature".to_string())),
         BackendChoice::Auto => {
             if nodes.saturating_mul(frames) < AUTO_MIN_NODE_FRAMES {
                 return Ok(Box::new(CpuBackend));

@@ -26,6 +26,7 @@
 pub mod backend;
 pub mod context;
 pub mod crb_generation;
+pub mod error;
 pub mod error_eval;
 pub mod file_writer;
 #[cfg(feature = "gpu")]

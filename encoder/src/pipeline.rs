@@ -14,7 +14,7 @@ use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure, ErrorStats};
-use crate::{crb_generation, srb_combination, un_compression1, un_prediction};
+use crate::{crb_generation, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
@@ -169,7 +169,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     backend.prepare(&ctx)?;
     let backend = &*backend;
     let leaves = build_leaves(&ctx.reference, opts.leaf_size);
-    let srbs = backend.build_srbs(&ctx, &leaves)?;
+    let srbs = srb_construction::build_srbs(&ctx, backend, &leaves)?;
     let srb_count = srbs.srbs.len();
     lap(&mut times, Some(STAGES[1]));
     let radius = search_radius(&ctx, &leaves);
@@ -183,7 +183,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     // Largest first: the first RB of a CRB lends it its transforms.
     rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
     lap(&mut times, Some(STAGES[3]));
-    let mut tree = backend.generate_crbs(&ctx, &rbs)?;
+    let mut tree = crb_generation::generate(&ctx, backend, &rbs)?;
     let mut unassigned = un1.unassigned;
     // The paper keeps every RB; dissolving costly ones is the default profile's improvement.
     let costly = match opts.profile {
@@ -202,10 +202,10 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
             }
         }
         rbs = kept;
-        tree = backend.generate_crbs(&ctx, &rbs)?;
+        tree = crb_generation::generate(&ctx, backend, &rbs)?;
     }
     lap(&mut times, Some(STAGES[4]));
-    let mut plans = backend.plan_uns(&ctx, &rbs, &tree, &unassigned)?;
+    let mut plans = un_compression2::compress(&ctx, backend, &rbs, &tree, &unassigned)?;
     plans.sort_by_key(|p| p.node);
     lap(&mut times, Some(STAGES[5]));
     let uns: Vec<CodedUn> = match opts.profile {

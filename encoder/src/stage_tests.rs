@@ -3,7 +3,24 @@
 use glam::{Quat, Vec3};
 
 use crate::procedural::{box_points, rigid_scene, RigidPart};
-use crate::{encode, EncodeOptions, Profile};
+use crate::{encode, EncodeOptions, Profile, Scene};
+
+/// The largest distance of any decoded node from the input, measured here from the decoded
+/// frames (not by the encoder's own check). A NaN or infinite position fails.
+fn decoded_max_error(bytes: &[u8], scene: &Scene) -> f64 {
+    let file = crb_decoder::CrbFile::parse(bytes).unwrap();
+    let mut frame = vec![0f32; scene.nodes * 3];
+    let mut max = 0f64;
+    for f in 0..scene.frames {
+        file.frame_into(f as u32, &mut frame).unwrap();
+        for (got, want) in frame.chunks_exact(3).zip(scene.frame(f).chunks_exact(3)) {
+            let d = got.iter().zip(want).map(|(&g, &w)| (f64::from(g) - f64::from(w)).powi(2)).sum::<f64>().sqrt();
+            assert!(d.is_finite(), "frame {f}: decoded {got:?} for {want:?}");
+            max = max.max(d);
+        }
+    }
+    max
+}
 
 fn three_boxes_moving_apart(frames: usize) -> crate::Scene {
     let dirs = [Vec3::X, Vec3::Y, -Vec3::X - Vec3::Z];
@@ -28,7 +45,8 @@ fn three_rigid_boxes_moving_apart_give_exactly_three_rigid_bodies() {
         let out = encode(&scene, &EncodeOptions { eps: 0.002, profile, ..Default::default() }).unwrap();
         assert_eq!(out.report.rbs, 3, "{profile:?}: {:?}", out.report);
         assert_eq!(out.report.uns, 0, "{profile:?}");
-        assert!(out.report.errors.max_error <= 0.002);
+        let measured = decoded_max_error(&out.bytes, &scene);
+        assert!(measured <= 0.002, "{profile:?}: {measured}");
     }
 }
 
@@ -99,7 +117,9 @@ fn free_particles_are_stored_within_the_bound_in_both_profiles() {
     let scene = crate::Scene { frames, nodes, positions, frame_rate: 30.0, ..Default::default() };
     for profile in [Profile::Default, Profile::Paper] {
         let out = encode(&scene, &EncodeOptions { eps: 0.01, profile, ..Default::default() }).unwrap();
-        assert!(out.report.errors.max_error <= 0.01, "{profile:?}");
-        assert!(out.report.uns > 0);
+        let measured = decoded_max_error(&out.bytes, &scene);
+        assert!(measured <= 0.01, "{profile:?}: {measured}");
+        // Free particles have no rigid partners: every node is stored.
+        assert_eq!(out.report.uns, nodes, "{profile:?}");
     }
 }

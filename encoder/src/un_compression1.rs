@@ -2,10 +2,12 @@
 //! existing rigid bodies nearby; the rest go through RBD, with the search for seed partners
 //! limited to a radius so it stays local instead of scanning the whole scene.
 
+use crb_decoder::transform::Affine;
 use rayon::prelude::*;
 
+use crate::backend::{Backend, CpuBackend};
 use crate::context::Context;
-use crate::backend::Backend;
+use crate::error::EncodeError;
 use crate::spatial_hash::SpatialHash;
 use crate::srb_construction::{grow_body, Body};
 
@@ -24,7 +26,7 @@ pub struct Un1Output {
 
 /// Runs UN compression 1 with search radius `radius` (scene units, frame 0); the joins' error
 /// tests go through `backend`.
-pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> anyhow::Result<Un1Output> {
+pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> Result<Un1Output, EncodeError> {
     let points = &ctx.reference;
     let mut node_rb = vec![u32::MAX; ctx.nodes];
     for (b, body) in rbs.iter().enumerate() {
@@ -52,7 +54,8 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassi
             (n, tried)
         })
         .collect();
-    let joins = backend.first_fitting(ctx, &rbs, &candidates)?;
+    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
+    let joins = backend.first_fitting(ctx, &motions, &candidates)?;
     let mut rest = Vec::new();
     for (&n, join) in unassigned.iter().zip(joins) {
         match join {
@@ -62,7 +65,9 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassi
     }
 
     // RBD on what is left, each search limited to the neighbours within the radius. A node
-    // whose own search fails may still join a body seeded from a later neighbour.
+    // whose own search fails may still join a body seeded from a later neighbour. Each search
+    // depends on the ones before it (taken nodes), so the questions come one body at a
+    // time: the CPU answers them, as batches of one would not pay for a device round trip.
     let hash = SpatialHash::new(points, rest.iter().copied(), radius / 2.0);
     let mut taken = vec![false; ctx.nodes];
     for &n in &rest {
@@ -75,7 +80,7 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassi
             continue;
         }
         // RBD seeds from the node at hand only: its neighbours get their own turn.
-        if let Some(body) = grow_body(ctx, &pool, 1) {
+        if let Some(body) = grow_body(ctx, &CpuBackend, &pool, 1)? {
             for &m in &body.nodes {
                 taken[m as usize] = true;
             }

@@ -2,11 +2,12 @@
 //! root as far as it stays within ε under the CRBs' transforms; from the first frame where it
 //! does not, its positions are stored.
 
-use rayon::prelude::*;
+use crb_decoder::transform::Affine;
 
+use crate::backend::{Backend, Query};
 use crate::context::Context;
 use crate::crb_generation::CrbTree;
-use crate::error_eval::first_miss;
+use crate::error::EncodeError;
 use crate::srb_construction::Body;
 
 /// Where an unassigned node follows the tree and where its stored positions begin.
@@ -20,40 +21,49 @@ pub struct UnPlan {
     pub rigid_end: u32,
 }
 
-/// Plans every unassigned node, in parallel (each descent only reads the tree).
-pub fn compress(ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> Vec<UnPlan> {
-    unassigned.par_iter().map(|&n| descend(ctx, rbs, tree, n)).collect()
-}
-
-/// How far node `n` follows CRB `c`: the first frame it misses, or one past `te`.
-fn reach(ctx: &Context, rbs: &[Body], tree: &CrbTree, c: u32, n: u32) -> u32 {
-    let crb = &tree.crbs[c as usize];
-    let motion = &rbs[crb.seed as usize].motion.affine[crb.ts as usize..=crb.te as usize];
-    first_miss(ctx, n, motion, crb.ts as usize).map_or(crb.te + 1, |f| f as u32)
-}
-
-fn descend(ctx: &Context, rbs: &[Body], tree: &CrbTree, n: u32) -> UnPlan {
-    let mut plan = UnPlan { node: n, path: Vec::new(), rigid_end: 0 };
+/// Plans every unassigned node: all nodes descend together, one tree level per round, each
+/// round one batch of first-miss questions (one per node and child CRB).
+pub fn compress(ctx: &Context, backend: &dyn Backend, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> Result<Vec<UnPlan>, EncodeError> {
+    let mut plans: Vec<UnPlan> = unassigned.iter().map(|&n| UnPlan { node: n, path: Vec::new(), rigid_end: 0 }).collect();
     if tree.crbs.is_empty() {
-        return plan;
+        return Ok(plans);
     }
-    let mut c = 0u32;
-    let mut end = reach(ctx, rbs, tree, c, n);
-    loop {
+    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
+    // How far node `n` follows CRB `c`: the first frame it misses, or one past `te`.
+    let query = |c: u32, n: u32| {
         let crb = &tree.crbs[c as usize];
-        if end == crb.ts {
-            return plan;
+        Query { node: n, motion: crb.seed, f0: crb.ts, f1: crb.te + 1 }
+    };
+    let reach = |c: u32, miss: Option<u32>| miss.unwrap_or(tree.crbs[c as usize].te + 1);
+    // (plan, CRB the node follows, how far)
+    let roots = backend.first_misses(ctx, &motions, &unassigned.iter().map(|&n| query(0, n)).collect::<Vec<_>>())?;
+    let mut active: Vec<(usize, u32, u32)> = roots.into_iter().enumerate().map(|(k, m)| (k, 0, reach(0, m))).collect();
+    while !active.is_empty() {
+        let mut descending = Vec::new();
+        for &(k, c, end) in &active {
+            let crb = &tree.crbs[c as usize];
+            if end == crb.ts {
+                continue;
+            }
+            plans[k].path.push(c);
+            plans[k].rigid_end = end;
+            if end > crb.te && !tree.children[c as usize].is_empty() {
+                descending.push((k, c));
+            }
         }
-        plan.path.push(c);
-        plan.rigid_end = end;
-        if end <= crb.te {
-            return plan;
-        }
-        // Follow the child the node stays with longest.
-        let best = tree.children[c as usize].iter().map(|&k| (reach(ctx, rbs, tree, k, n), k)).max_by_key(|&(r, k)| (r, std::cmp::Reverse(k)));
-        match best {
-            Some((r, k)) if r > tree.crbs[k as usize].ts => (c, end) = (k, r),
-            _ => return plan,
+        let queries: Vec<Query> = descending.iter().flat_map(|&(k, c)| tree.children[c as usize].iter().map(move |&child| (child, k))).map(|(child, k)| query(child, plans[k].node)).collect();
+        let misses = backend.first_misses(ctx, &motions, &queries)?;
+        let mut misses = misses.into_iter();
+        active.clear();
+        for &(k, c) in &descending {
+            // Follow the child the node stays with longest.
+            let best = tree.children[c as usize].iter().map(|&child| (reach(child, misses.next().expect("one answer per child")), child)).max_by_key(|&(r, child)| (r, std::cmp::Reverse(child)));
+            if let Some((r, child)) = best {
+                if r > tree.crbs[child as usize].ts {
+                    active.push((k, child, r));
+                }
+            }
         }
     }
+    Ok(plans)
 }

@@ -1,12 +1,7 @@
-//! CRB generation (paper Section 4.2, Algorithms 4–6) driven by division events found on the
-//! GPU (`crb_division.wgsl`).
-//!
-//! The CPU stage tests every live CRB at every frame. A CRB can only divide at a frame where
-//! some node of a non-leading RB leaves ε under the leading RB's transform, so this version
-//! asks the GPU for that frame for all live CRBs at once, confirms it exactly on the CPU
-//! (Algorithm 5 itself, [`divide`]), and jumps from event to event. Live CRBs are kept in the
-//! CPU stage's order and divisions at one frame are applied in that order, so the tree is
-//! the CPU stage's tree, CRB for CRB.
+//! The frame at which each CRB divides (`crate::crb_generation`'s question), found on the GPU
+//! (`crb_division.wgsl`): for every open CRB at once, the first frame at which a node of a
+//! non-leading RB is not surely within ε under the leading RB's transform, then confirmed
+//! exactly on the CPU.
 
 use bytemuck::{Pod, Zeroable};
 use crb_decoder::transform::Affine;
@@ -14,8 +9,9 @@ use rayon::prelude::*;
 
 use super::device::{GpuError, GpuScene};
 use super::error_kernel::NONE;
+use crate::backend::DivisionAsk;
 use crate::context::Context;
-use crate::crb_generation::{divide, CrbNode, CrbTree};
+use crate::error_eval::node_fits_frame;
 use crate::srb_construction::Body;
 
 /// Uniforms of one dispatch. Must be kept in sync with `DivisionParams` in crb_division.wgsl.
@@ -159,18 +155,20 @@ pub fn division_frames_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Divisio
     out
 }
 
-/// Finds, for each CRB of `crbs` (members, first frame searched), the first frame at which
-/// it divides, or `None`.
-type Earliest<'a> = dyn FnMut(&[DivisionQuery], usize) -> Result<Vec<u32>, GpuError> + 'a;
-
-fn division_frames(ctx: &Context, rbs: &[Body], motions: &[&[Affine]], crbs: &[(&[u32], u32)], earliest: &mut Earliest) -> Result<Vec<Option<u32>>, GpuError> {
-    let mut result: Vec<Option<Option<u32>>> = vec![None; crbs.len()];
-    let mut from: Vec<u32> = crbs.iter().map(|c| c.1).collect();
-    for (k, (members, f0)) in crbs.iter().enumerate() {
-        if members.len() < 2 || *f0 as usize >= ctx.frames {
-            result[k] = Some(None);
-        }
+/// [`crate::backend::Backend::division_frames`] on the GPU: the kernel finds, for all open
+/// CRBs at once, the first frame any of their nodes is not surely within ε; each reported
+/// frame is confirmed with Algorithm 5's own test, and a false alarm resumes the search one
+/// frame later.
+pub fn division_frames(scene: &GpuScene, kernel: &CrbDivision, ctx: &Context, rbs: &[Body], crbs: &[DivisionAsk]) -> Result<Vec<Option<u32>>, GpuError> {
+    let mut result: Vec<Option<Option<u32>>> = crbs.iter().map(|&(members, f0)| (members.len() < 2 || f0 as usize >= ctx.frames).then_some(None)).collect();
+    if result.iter().all(Option::is_some) {
+        return Ok(result.into_iter().map(Option::flatten).collect());
     }
+    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
+    let rows = super::error_kernel::motion_rows(&motions);
+    let uploaded = UploadedMotions::new(scene, ctx.frames as u32, &rows);
+    let lo2 = super::error_kernel::sure_bound2(scene, ctx.eps);
+    let mut from: Vec<u32> = crbs.iter().map(|c| c.1).collect();
     loop {
         let open: Vec<usize> = (0..crbs.len()).filter(|&k| result[k].is_none()).collect();
         if open.is_empty() {
@@ -185,9 +183,7 @@ fn division_frames(ctx: &Context, rbs: &[Body], motions: &[&[Affine]], crbs: &[(
                 }
             }
         }
-        let found = earliest(&queries, open.len())?;
-        // Confirm each reported frame with Algorithm 5's own test; a false alarm resumes
-        // the search one frame later.
+        let found = kernel.earliest(scene, ctx.frames as u32, &uploaded, &queries, open.len(), lo2)?;
         let checked: Vec<(usize, Option<Option<u32>>)> = open
             .par_iter()
             .zip(found)
@@ -197,7 +193,7 @@ fn division_frames(ctx: &Context, rbs: &[Body], motions: &[&[Affine]], crbs: &[(
                 }
                 let members = crbs[k].0;
                 let a = &motions[members[0] as usize][f as usize];
-                let splits = members[1..].iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| crate::error_eval::node_fits_frame(ctx, n, a, f as usize)));
+                let splits = members[1..].iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f as usize)));
                 (k, if splits { Some(Some(f)) } else { None })
             })
             .collect();
@@ -214,88 +210,4 @@ fn division_frames(ctx: &Context, rbs: &[Body], motions: &[&[Affine]], crbs: &[(
         }
     }
     Ok(result.into_iter().map(|r| r.expect("every CRB resolved")).collect())
-}
-
-/// A CRB before it has an id: its RBs, first frame, division frame and children.
-struct Proto {
-    members: Vec<u32>,
-    ts: u32,
-    div: Option<u32>,
-    children: Vec<usize>,
-}
-
-/// Algorithm 4 over `rbs` (sorted largest first), with division frames from `earliest`.
-///
-/// The subtrees of different CRBs never interact, so the tree is grown one depth level per
-/// round (one batch of division searches per level, not per frame), then numbered by
-/// replaying the CPU stage's frame loop: CRBs that divide at the same frame are numbered in
-/// the order of the live list, children in group order. The result is the CPU stage's tree.
-pub fn generate_with(ctx: &Context, rbs: &[Body], earliest: &mut Earliest) -> Result<CrbTree, GpuError> {
-    let mut tree = CrbTree::default();
-    if rbs.is_empty() {
-        return Ok(tree);
-    }
-    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
-    let mut protos = vec![Proto { members: (0..rbs.len() as u32).collect(), ts: 0, div: None, children: Vec::new() }];
-    let mut round = vec![0usize];
-    while !round.is_empty() {
-        let asks: Vec<(&[u32], u32)> = round.iter().map(|&p| (&protos[p].members[..], protos[p].ts + 1)).collect();
-        let found = division_frames(ctx, rbs, &motions, &asks, earliest)?;
-        let groups: Vec<Option<Vec<Vec<u32>>>> = round
-            .par_iter()
-            .zip(&found)
-            .map(|(&p, d)| d.map(|f| divide(ctx, rbs, &protos[p].members, f as usize)))
-            .collect();
-        let mut next = Vec::new();
-        for ((&p, d), g) in round.iter().zip(found).zip(groups) {
-            protos[p].div = d;
-            let (Some(f), Some(g)) = (d, g) else { continue };
-            debug_assert!(g.len() > 1, "a confirmed division frame divides");
-            for members in g {
-                protos.push(Proto { members, ts: f, div: None, children: Vec::new() });
-                let id = protos.len() - 1;
-                protos[p].children.push(id);
-                next.push(id);
-            }
-        }
-        round = next;
-    }
-    // Number the CRBs as the CPU stage's frame loop creates them.
-    let last = ctx.frames as u32 - 1;
-    let mut proto_of = vec![0usize];
-    tree.crbs.push(CrbNode { parent: None, ts: 0, te: last, rbs: std::mem::take(&mut protos[0].members), seed: 0 });
-    tree.children.push(Vec::new());
-    let mut live: Vec<u32> = vec![0];
-    while let Some(f) = live.iter().filter_map(|&c| protos[proto_of[c as usize]].div).min() {
-        let mut next = Vec::with_capacity(live.len());
-        for &c in &live {
-            let p = proto_of[c as usize];
-            if protos[p].div != Some(f) {
-                next.push(c);
-                continue;
-            }
-            tree.crbs[c as usize].te = f - 1;
-            for k in 0..protos[p].children.len() {
-                let child = protos[p].children[k];
-                let id = tree.crbs.len() as u32;
-                let members = std::mem::take(&mut protos[child].members);
-                tree.crbs.push(CrbNode { parent: Some(c), ts: protos[child].ts, te: last, seed: members[0], rbs: members });
-                tree.children.push(Vec::new());
-                tree.children[c as usize].push(id);
-                proto_of.push(child);
-                next.push(id);
-            }
-        }
-        live = next;
-    }
-    Ok(tree)
-}
-
-/// [`generate_with`] on the GPU.
-pub fn generate(scene: &GpuScene, kernel: &CrbDivision, ctx: &Context, rbs: &[Body]) -> Result<CrbTree, GpuError> {
-    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
-    let rows = super::error_kernel::motion_rows(&motions);
-    let uploaded = UploadedMotions::new(scene, ctx.frames as u32, &rows);
-    let lo2 = super::error_kernel::sure_bound2(scene, ctx.eps);
-    generate_with(ctx, rbs, &mut |q: &[DivisionQuery], slots: usize| kernel.earliest(scene, ctx.frames as u32, &uploaded, q, slots, lo2))
 }

@@ -35,19 +35,8 @@ pub struct ErrorParams {
     pub pad: [u32; 2],
 }
 
-/// One error test. Must be kept in sync with `Query` in error_kernel.wgsl.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
-pub struct Query {
-    /// Node index.
-    pub node: u32,
-    /// Index into the motions passed with the batch.
-    pub motion: u32,
-    /// First frame tested.
-    pub f0: u32,
-    /// One past the last frame tested.
-    pub f1: u32,
-}
+/// One error test (`Query` in error_kernel.wgsl; `#[repr(C)]` there and here).
+pub use crate::backend::Query;
 
 /// "No frame reported".
 pub const NONE: u32 = u32::MAX;

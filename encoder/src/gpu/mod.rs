@@ -22,15 +22,14 @@ pub mod srb_kernel;
 use crb_decoder::transform::Affine;
 use rayon::prelude::*;
 
-use crate::backend::Backend;
+use crate::backend::{Backend, DivisionAsk, Query};
 use crate::context::Context;
-use crate::crb_generation::CrbTree;
+use crate::error::EncodeError;
 use crate::error_eval::pair_rigid;
 use crate::rigid_fit::{fit_motion, Motion};
-use crate::srb_construction::{seed_triple_with, Body, SrbOutput, SEED_ATTEMPTS};
-use crate::un_compression2::UnPlan;
+use crate::srb_construction::Body;
 use device::{Gpu, GpuError, GpuScene};
-use error_kernel::{ErrorKernel, Query, NONE};
+use error_kernel::{ErrorKernel, NONE};
 
 /// With `CRB_GPU_TRACE` set, each batch prints its kind, size and time to stderr.
 fn trace(what: &str, items: usize, start: std::time::Instant) {
@@ -94,7 +93,7 @@ impl GpuBackend {
     }
 
     /// Exact first misses: the error kernel filters, [`error_kernel::confirm`] decides.
-    pub fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, GpuError> {
+    pub fn exact_first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, GpuError> {
         let scene = self.scene();
         let rows = error_kernel::motion_rows(motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
@@ -109,7 +108,7 @@ impl GpuBackend {
 
     /// Exact yes/no "does node stay within ε at every frame" for queries over all frames:
     /// the kernel probes coarse to fine, [`error_kernel::confirm_fits`] decides.
-    pub fn fits(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<bool>, GpuError> {
+    pub fn all_frames_fit(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<bool>, GpuError> {
         let scene = self.scene();
         let rows = error_kernel::motion_rows(motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
@@ -123,7 +122,7 @@ impl GpuBackend {
     }
 
     /// Motions of `bodies`, fitted on the GPU or (with `fit_on_gpu` off) by `fit_motion`.
-    fn fit(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, GpuError> {
+    fn fit_bodies(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, GpuError> {
         if !self.fit_on_gpu {
             return Ok(bodies.par_iter().map(|b| fit_motion(ctx, b)).collect());
         }
@@ -137,239 +136,25 @@ impl GpuBackend {
     }
 }
 
-/// Where one leaf is in `build_leaf`'s loop (srb_construction.rs), which this replays with
-/// every error test of a round batched for all leaves.
-enum Step {
-    /// The whole leaf as one body (`build_leaf`'s first try).
-    WholeLeaf,
-    /// Look for a seed from attempt `a` on.
-    Seed(usize),
-    /// Attempt `a` found `seed`; its fit and tests are due.
-    FitSeed(usize, [u32; 3]),
-    /// A grown body to refit over all its nodes.
-    Refit(Body),
-    /// No further body.
-    Done,
-}
-
-struct Leaf {
-    remaining: Vec<u32>,
-    bodies: Vec<Body>,
-    step: Step,
-    /// Leaf-local pair answers: `rigid[i * len + j]` for leaf indices, from the pair kernel
-    /// (confirmed on the CPU when reported).
-    nodes: Vec<u32>,
-    pair: Vec<u32>,
-}
-
-impl Leaf {
-    fn rigid(&self, ctx: &Context, i: u32, j: u32) -> bool {
-        let (a, b) = (self.nodes.binary_search(&i).expect("leaf node"), self.nodes.binary_search(&j).expect("leaf node"));
-        let (a, b) = (a.min(b), a.max(b));
-        let len = self.nodes.len();
-        let raw = self.pair[a * len + b];
-        raw == NONE || pair_rigid(ctx, i, j)
-    }
-
-    /// Advances a `Seed` step to `FitSeed` or `Done`.
-    fn find_seed(&mut self, ctx: &Context) {
-        let Step::Seed(from) = self.step else { return };
-        self.step = Step::Done;
-        if self.remaining.len() < 3 {
-            return;
-        }
-        for a in from..self.remaining.len().min(SEED_ATTEMPTS) {
-            if let Some(seed) = seed_triple_with(ctx, &self.remaining, a, |i, j| self.rigid(ctx, i, j)) {
-                self.step = Step::FitSeed(a, seed);
-                return;
-            }
-        }
-    }
-
-    fn finish_body(&mut self, body: Body) {
-        self.remaining.retain(|n| !body.nodes.contains(n));
-        self.bodies.push(body);
-        self.step = Step::Seed(0);
-    }
-}
-
 impl GpuBackend {
-    /// SRB construction in rounds: every round fits the pending body of every leaf at once
-    /// and tests all of the leaf's remaining nodes against it in one error-kernel batch,
-    /// then each leaf takes the step `build_leaf` would take on those answers.
-    fn build_srbs_gpu(&self, ctx: &Context, leaves: &[Vec<u32>]) -> Result<SrbOutput, GpuError> {
-        let scene = self.scene();
-        let lo = (ctx.eps - scene.margin(ctx.eps)).max(0.0) as f32;
-        let lo = if f64::from(lo) > ctx.eps - scene.margin(ctx.eps) { f32::from_bits(lo.to_bits().saturating_sub(1)) } else { lo };
-        let mut state: Vec<Leaf> = leaves
-            .iter()
-            .map(|leaf| {
-                debug_assert!(leaf.windows(2).all(|w| w[0] < w[1]), "leaves are sorted");
-                let step = if leaf.len() >= 3 { Step::WholeLeaf } else { Step::Seed(0) };
-                Leaf { remaining: leaf.clone(), bodies: Vec::new(), step, nodes: leaf.clone(), pair: Vec::new() }
-            })
-            .collect();
-        // The seed test for every pair of a leaf, once, for the leaves that need seeds (those
-        // the whole-leaf fit did not settle).
-        let ensure_pairs = |state: &mut [Leaf]| -> Result<(), GpuError> {
-            let need: Vec<usize> = (0..state.len()).filter(|&k| matches!(state[k].step, Step::Seed(_)) && state[k].pair.is_empty() && state[k].nodes.len() >= 3).collect();
-            if need.is_empty() {
-                return Ok(());
-            }
-            let mut pairs = Vec::new();
-            for &k in &need {
-                let leaf = &state[k].nodes;
-                for (x, &i) in leaf.iter().enumerate() {
-                    for &j in &leaf[x + 1..] {
-                        pairs.push([i, j]);
-                    }
-                }
-            }
-            let t = std::time::Instant::now();
-            let raw = self.srb.pairs(scene, ctx.frames as u32, &pairs, lo, &ctx.probe_order)?;
-            trace("pairs (kernel)", pairs.len(), t);
-            let mut at = 0;
-            for &k in &need {
-                let len = state[k].nodes.len();
-                let mut pair = vec![0u32; len * len];
-                for a in 0..len {
-                    for b in a + 1..len {
-                        pair[a * len + b] = raw[at];
-                        at += 1;
-                    }
-                }
-                state[k].pair = pair;
-            }
-            Ok(())
-        };
-        loop {
-            ensure_pairs(&mut state)?;
-            state.par_iter_mut().for_each(|l| l.find_seed(ctx));
-            let active: Vec<usize> = (0..state.len()).filter(|&k| !matches!(state[k].step, Step::Done)).collect();
-            if active.is_empty() {
-                break;
-            }
-            let bodies: Vec<&[u32]> = active
-                .iter()
-                .map(|&k| match &state[k].step {
-                    Step::WholeLeaf => &state[k].remaining[..],
-                    Step::FitSeed(_, seed) => &seed[..],
-                    Step::Refit(body) => &body.nodes[..],
-                    _ => unreachable!("active leaves fit a body"),
-                })
-                .collect();
-            let motions = self.fit(ctx, &bodies)?;
-            let mut queries = Vec::new();
-            for (m, &k) in active.iter().enumerate() {
-                for &n in &state[k].remaining {
-                    queries.push(Query { node: n, motion: m as u32, f0: 0, f1: ctx.frames as u32 });
-                }
-            }
-            let affines: Vec<&[Affine]> = motions.iter().map(|m| &m.affine[..]).collect();
-            let fits_all = self.fits(ctx, &affines, &queries)?;
-            let mut offsets = Vec::with_capacity(active.len());
-            let mut o = 0;
-            for &k in &active {
-                offsets.push(o);
-                o += state[k].remaining.len();
-            }
-            let mut motions = motions.into_iter();
-            for (m, &k) in active.iter().enumerate() {
-                let motion = motions.next().expect("one motion per active leaf");
-                let leaf = &mut state[k];
-                let fits = &fits_all[offsets[m]..offsets[m] + leaf.remaining.len()];
-                let fit = |n: u32| fits[leaf.remaining.iter().position(|&r| r == n).expect("pool node")];
-                match std::mem::replace(&mut leaf.step, Step::Done) {
-                    Step::WholeLeaf => {
-                        if fits.iter().all(|&ok| ok) {
-                            leaf.bodies.push(Body { nodes: std::mem::take(&mut leaf.remaining), motion });
-                            leaf.step = Step::Done;
-                        } else {
-                            leaf.step = Step::Seed(0);
-                        }
-                    }
-                    Step::FitSeed(a, seed) => {
-                        if !seed.iter().all(|&n| fit(n)) {
-                            leaf.step = Step::Seed(a + 1);
-                            continue;
-                        }
-                        let members: Vec<u32> = std::iter::once(seed[0])
-                            .chain(leaf.remaining.iter().copied().zip(fits).filter(|&(n, &ok)| n == seed[1] || n == seed[2] || (!seed.contains(&n) && ok)).map(|(n, _)| n))
-                            .collect();
-                        let body = Body { nodes: members, motion };
-                        if body.nodes.len() <= 3 {
-                            leaf.finish_body(body);
-                        } else {
-                            leaf.step = Step::Refit(body);
-                        }
-                    }
-                    Step::Refit(body) => {
-                        // `refit`: the members are the first node and the pool, all tested.
-                        let first = body.nodes[0];
-                        let members: Vec<u32> = std::iter::once(first)
-                            .filter(|&n| fit(n))
-                            .chain(leaf.remaining.iter().copied().zip(fits).filter(|&(n, &ok)| n != first && ok).map(|(n, _)| n))
-                            .collect();
-                        let keep = members.len() >= body.nodes.len() && members.first() == body.nodes.first();
-                        leaf.finish_body(if keep { Body { nodes: members, motion } } else { body });
-                    }
-                    _ => unreachable!("active leaves fit a body"),
-                }
-            }
+    /// `ε` less the kernel's rounding margin, rounded down to binary32: a pair whose distance
+    /// changes by less is surely rigid.
+    fn pair_bound(&self, ctx: &Context) -> f32 {
+        let lo = (ctx.eps - self.scene().margin(ctx.eps)).max(0.0);
+        let lo32 = lo as f32;
+        if f64::from(lo32) > lo {
+            f32::from_bits(lo32.to_bits().saturating_sub(1))
+        } else {
+            lo32
         }
-        let mut out = SrbOutput { srbs: Vec::new(), unassigned: Vec::new() };
-        for leaf in state {
-            out.srbs.extend(leaf.bodies);
-            out.unassigned.extend(leaf.remaining);
-        }
-        Ok(out)
     }
 
-    /// UN compression 2 in rounds of the tree's depth: `descend` for every node at once.
-    fn plan_uns_gpu(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> Result<Vec<UnPlan>, GpuError> {
-        let mut plans: Vec<UnPlan> = unassigned.iter().map(|&n| UnPlan { node: n, path: Vec::new(), rigid_end: 0 }).collect();
-        if tree.crbs.is_empty() {
-            return Ok(plans);
-        }
-        let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
-        let query = |c: u32, n: u32| {
-            let crb = &tree.crbs[c as usize];
-            Query { node: n, motion: crb.seed, f0: crb.ts, f1: crb.te + 1 }
-        };
-        let reach = |c: u32, miss: Option<u32>| miss.unwrap_or(tree.crbs[c as usize].te + 1);
-        // (plan index, current CRB, its reach)
-        let first = self.first_misses(ctx, &motions, &unassigned.iter().map(|&n| query(0, n)).collect::<Vec<_>>())?;
-        let mut active: Vec<(usize, u32, u32)> = first.into_iter().enumerate().map(|(k, m)| (k, 0, reach(0, m))).collect();
-        while !active.is_empty() {
-            let mut next_round = Vec::new();
-            for &(k, c, end) in &active {
-                let crb = &tree.crbs[c as usize];
-                if end == crb.ts {
-                    continue;
-                }
-                plans[k].path.push(c);
-                plans[k].rigid_end = end;
-                if end <= crb.te || tree.children[c as usize].is_empty() {
-                    continue;
-                }
-                next_round.push((k, c));
-            }
-            let queries: Vec<Query> = next_round.iter().flat_map(|&(k, c)| tree.children[c as usize].iter().map(move |&ch| (ch, k))).map(|(ch, k)| query(ch, plans[k].node)).collect();
-            let misses = self.first_misses(ctx, &motions, &queries)?;
-            let mut at = 0;
-            active.clear();
-            for &(k, c) in &next_round {
-                let kids = &tree.children[c as usize];
-                let best = kids.iter().zip(&misses[at..at + kids.len()]).map(|(&ch, &m)| (reach(ch, m), ch)).max_by_key(|&(r, ch)| (r, std::cmp::Reverse(ch)));
-                at += kids.len();
-                if let Some((r, ch)) = best {
-                    if r > tree.crbs[ch as usize].ts {
-                        active.push((k, ch, r));
-                    }
-                }
-            }
-        }
-        Ok(plans)
+    /// The pair kernel's raw answers: [`NONE`] where a pair is surely rigid.
+    fn pairs_raw(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<u32>, GpuError> {
+        let t = std::time::Instant::now();
+        let raw = self.srb.pairs(self.scene(), ctx.frames as u32, pairs, self.pair_bound(ctx), &ctx.probe_order)?;
+        trace("pairs (kernel)", pairs.len(), t);
+        Ok(raw)
     }
 }
 
@@ -378,7 +163,7 @@ impl Backend for GpuBackend {
         format!("gpu: {}", self.name)
     }
 
-    fn prepare(&mut self, ctx: &Context) -> anyhow::Result<()> {
+    fn prepare(&mut self, ctx: &Context) -> Result<(), EncodeError> {
         let gpu = match (self.scene.take(), self.gpu.take()) {
             (Some(scene), _) => scene.gpu,
             (None, Some(gpu)) => gpu,
@@ -388,30 +173,62 @@ impl Backend for GpuBackend {
         Ok(())
     }
 
-    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> anyhow::Result<SrbOutput> {
-        Ok(self.build_srbs_gpu(ctx, leaves)?)
+    fn fit(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, EncodeError> {
+        Ok(self.fit_bodies(ctx, bodies)?)
     }
 
-    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>> {
-        let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
+    fn fit_holding(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Option<Motion>>, EncodeError> {
+        let motions = self.fit_bodies(ctx, bodies)?;
+        let affines: Vec<&[Affine]> = motions.iter().map(|m| &m.affine[..]).collect();
+        let tests: Vec<(u32, u32)> = bodies.iter().enumerate().flat_map(|(m, nodes)| nodes.iter().map(move |&n| (n, m as u32))).collect();
+        let mut holds = self.fits(ctx, &affines, &tests)?.into_iter();
+        Ok(bodies.iter().zip(motions).map(|(nodes, motion)| holds.by_ref().take(nodes.len()).fold(true, |all, ok| all & ok).then_some(motion)).collect())
+    }
+
+    fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
+        let queries: Vec<Query> = tests.iter().map(|&(node, motion)| Query { node, motion, f0: 0, f1: ctx.frames as u32 }).collect();
+        Ok(self.all_frames_fit(ctx, motions, &queries)?)
+    }
+
+    fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
         let queries: Vec<Query> = candidates.iter().flat_map(|(n, list)| list.iter().map(|&b| Query { node: *n, motion: b, f0: 0, f1: ctx.frames as u32 })).collect();
-        let fits = self.fits(ctx, &motions, &queries)?;
+        let mut fits = self.all_frames_fit(ctx, motions, &queries)?.into_iter();
+        Ok(candidates.iter().map(|(_, list)| list.iter().zip(fits.by_ref().take(list.len())).fold(None, |pick, (&b, ok)| pick.or(ok.then_some(b)))).collect())
+    }
+
+    fn pairs_rigid(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<bool>, EncodeError> {
+        let raw = self.pairs_raw(ctx, pairs)?;
+        Ok(pairs.par_iter().zip(raw).map(|(&[i, j], r)| r == NONE || pair_rigid(ctx, i, j)).collect())
+    }
+
+    fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError> {
+        let pairs: Vec<[u32; 2]> = lists.iter().flatten().copied().collect();
+        let raw = self.pairs_raw(ctx, &pairs)?;
         let mut at = 0;
-        Ok(candidates
+        let spans: Vec<(&Vec<[u32; 2]>, &[u32])> = lists
             .iter()
-            .map(|(_, list)| {
-                let pick = list.iter().zip(&fits[at..at + list.len()]).find(|(_, &ok)| ok).map(|(&b, _)| b);
+            .map(|list| {
                 at += list.len();
-                pick
+                (list, &raw[at - list.len()..at])
             })
-            .collect())
+            .collect();
+        // In list order, a reported pair is confirmed before a later one is looked at.
+        Ok(spans.par_iter().map(|(list, raw)| list.iter().zip(raw.iter()).position(|(&[i, j], &r)| r == NONE || pair_rigid(ctx, i, j))).collect())
+    }
+
+    fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
+        Ok(self.exact_first_misses(ctx, motions, queries)?)
+    }
+
+    fn division_frames(&self, ctx: &Context, rbs: &[Body], crbs: &[DivisionAsk]) -> Result<Vec<Option<u32>>, EncodeError> {
+        Ok(crb_division::division_frames(self.scene(), &self.division, ctx, rbs, crbs)?)
     }
 
     fn prefers_batches(&self) -> bool {
         self.batch_merges
     }
 
-    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
         let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
         // Most tests fail, and fail on their first nodes (the CPU stops there). So the first
         // PREFIX nodes of every test go first; only tests that pass them send the rest.
@@ -452,14 +269,6 @@ impl Backend for GpuBackend {
             }
         }
         Ok(verdict.into_iter().map(|v| v.expect("every test decided")).collect())
-    }
-
-    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree> {
-        Ok(crb_division::generate(self.scene(), &self.division, ctx, rbs)?)
-    }
-
-    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> anyhow::Result<Vec<UnPlan>> {
-        Ok(self.plan_uns_gpu(ctx, rbs, tree, unassigned)?)
     }
 }
 

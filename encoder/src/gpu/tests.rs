@@ -12,6 +12,7 @@ use super::device::{Gpu, GpuScene};
 use super::error_kernel::{self, ErrorKernel, Query, NONE};
 use super::srb_kernel::{self, SrbKernel};
 use super::GpuBackend;
+use crate::backend::Backend as _;
 use crate::context::Context;
 use crate::error_eval::{first_miss, pair_rigid};
 use crate::procedural::Rng;
@@ -223,8 +224,11 @@ fn crb_division_matches_its_twin_and_the_cpu_tree() {
             crate::srb_construction::Body { nodes, motion: crate::rigid_fit::Motion { affine: motions[(b % 4) as usize].clone(), quant: Vec::new() } }
         })
         .collect();
-    let cpu = crate::crb_generation::generate(&ctx, &bodies);
-    let gpu_tree = crb_division::generate(&gs, &kernel, &ctx, &bodies).unwrap();
+    let cpu = crate::crb_generation::generate(&ctx, &crate::backend::CpuBackend, &bodies).unwrap();
+    let mut backend = GpuBackend::with_device(gs.gpu);
+    backend.max_chunk_bytes = Some(32 << 10);
+    backend.prepare(&ctx).unwrap();
+    let gpu_tree = crate::crb_generation::generate(&ctx, &backend, &bodies).unwrap();
     assert_eq!(cpu.crbs, gpu_tree.crbs);
     assert_eq!(cpu.children, gpu_tree.children);
 }
