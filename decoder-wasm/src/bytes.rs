@@ -57,11 +57,6 @@ impl<'a> Reader<'a> {
         Ok(self.array::<1>()?[0])
     }
 
-    /// Little-endian u16.
-    pub fn u16(&mut self) -> Result<u16> {
-        Ok(u16::from_le_bytes(self.array()?))
-    }
-
     /// Little-endian u32.
     pub fn u32(&mut self) -> Result<u32> {
         Ok(u32::from_le_bytes(self.array()?))
@@ -99,6 +94,15 @@ impl<'a> Reader<'a> {
     pub fn svarint(&mut self) -> Result<i64> {
         let u = self.uvarint()?;
         Ok(((u >> 1) as i64) ^ -((u & 1) as i64))
+    }
+
+    /// `prev` plus the next zigzag varint: one step of a delta-coded sequence (node
+    /// coordinates, face and UN node indices). A delta that would carry the sum past i64 is an
+    /// error naming `what`, not a wrap.
+    pub fn svarint_delta(&mut self, prev: i64, what: &str) -> Result<i64> {
+        let delta = self.svarint()?;
+        prev.checked_add(delta)
+            .ok_or_else(|| Error::malformed(format!("{}: {what} delta {delta} overflows 64 bits", self.context)))
     }
 
     /// Unsigned varint that must fit a `u32` and be at most `max`; `what` names the field.

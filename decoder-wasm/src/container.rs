@@ -128,7 +128,9 @@ pub fn unpack_body(section: &Section<'_>, budget: &mut Budget) -> Result<Vec<u8>
                 )));
             }
             budget.reserve(raw_len)?;
-            let mut out = Vec::with_capacity(raw_len as usize);
+            let capacity = usize::try_from(raw_len)
+                .map_err(|_| Error::malformed(format!("section {name} declares {raw_len} bytes, more than this machine addresses")))?;
+            let mut out = Vec::with_capacity(capacity);
             let mut inflater = flate2::read::DeflateDecoder::new(data).take(raw_len + 1);
             inflater
                 .read_to_end(&mut out)

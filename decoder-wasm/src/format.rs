@@ -54,7 +54,7 @@ pub const DEFLATE_MAX_RATIO: u64 = 1032;
 /// Encoding profile (SPEC §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Profile {
-    /// Quantised, delta-coded and deflated: the product's default.
+    /// Quantised, predicted and range coded: the product's default.
     Default = 0,
     /// What Ma et al. 2014 store: raw float transforms, raw float UN and initial positions.
     Paper = 1,
@@ -116,7 +116,17 @@ impl Predictor {
     pub fn has_reference(self) -> bool {
         self == Predictor::NeighborVelocity
     }
+
+    /// The position model (SPEC §11) that codes `axis` (x, y, z = 0, 1, 2) of a UN with this
+    /// predictor: `3 × (code − 1) + axis`, below [`POSITION_MODELS`]. `None` for
+    /// [`Predictor::RawFloat`], whose positions are not range coded.
+    pub fn position_model(self, axis: usize) -> Option<usize> {
+        (self as usize).checked_sub(1).map(|k| 3 * k + axis)
+    }
 }
+
+/// Position models per frame block (SPEC §11): three axes for each range-coded predictor.
+pub const POSITION_MODELS: usize = 3 * 3;
 
 /// Longest unit string in the header, in bytes (SPEC §4).
 pub const MAX_UNITS_BYTES: usize = 32;

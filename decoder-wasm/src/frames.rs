@@ -99,23 +99,22 @@ pub fn lineage_quant(t: &Tables, d: &FrameData, mut c: usize, g: u32) -> QuantTr
     d.crb_quant[c][(g - t.crbs[c].ts) as usize]
 }
 
-/// SPEC §11.2: second-order prediction of CRB `c`'s grid transform at frame `f ≥ 1`.
-pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> [i64; 7] {
-    let flat = |q: QuantTransform| [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]].map(i64::from);
+/// SPEC §11.2: second-order prediction of CRB `c`'s grid transform at frame `f ≥ 1`, in
+/// [`QuantTransform::components`] order.
+pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> [i64; QuantTransform::COMPONENTS] {
+    let flat = |q: QuantTransform| q.components().map(i64::from);
     let p1 = flat(lineage_quant(t, d, c, f - 1));
     if f < 2 {
         return p1;
     }
     let p2 = flat(lineage_quant(t, d, c, f - 2));
-    let mut out = [0i64; 7];
-    for k in 0..7 {
-        out[k] = 2 * p1[k] - p2[k];
-    }
-    out
+    // Components fit i32, so this cannot overflow i64.
+    std::array::from_fn(|k| 2 * p1[k] - p2[k])
 }
 
+/// Prediction + residual as the i32 the spec requires; `what` names the value and its section.
 fn to_i32(v: i64, what: &str) -> Result<i32> {
-    i32::try_from(v).map_err(|_| Error::malformed(format!("{what} outside 32 bits (SPEC §11)")))
+    i32::try_from(v).map_err(|_| Error::malformed(format!("FRAM: {what} outside 32 bits")))
 }
 
 impl FrameData {
@@ -128,7 +127,10 @@ impl FrameData {
 
     /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2).
     pub fn new(h: &Header, t: &Tables, budget: &mut Budget) -> Result<FrameData> {
-        budget.reserve_items(t.crbs.len() as u64 + t.uns.len() as u64, 64)?;
+        budget.reserve_items::<(Vec<Affine>, Vec<QuantTransform>)>(t.crbs.len() as u64)?;
+        if h.profile == Profile::Default {
+            budget.reserve_items::<[[i32; 3]; 3]>(t.uns.len() as u64)?;
+        }
         let mut d = FrameData {
             crb_affine: vec![Vec::new(); t.crbs.len()],
             crb_quant: vec![Vec::new(); t.crbs.len()],
@@ -156,10 +158,11 @@ impl FrameData {
         if count != h.block_frames.min(h.frames - first) {
             return Err(Error::malformed(format!("FRAM: block of {count} frames, expected {} (SPEC §11)", h.block_frames.min(h.frames - first))));
         }
-        // Default profile: the rest of the body is one range-coded stream (SPEC §11.1).
+        // Default profile: the rest of the body is one range-coded stream (SPEC §11, §3.3).
+        let model_bytes = BlockModels::heap_bytes(t.crbs.len() as u64, t.uns.len() as u64);
         let mut coded = match h.profile {
             Profile::Default => {
-                budget.reserve_items(t.crbs.len() as u64 * 56 + t.uns.len() as u64 * 24, 1)?;
+                budget.reserve(model_bytes)?;
                 Some((RangeDecoder::new(&body[r.position()..])?, BlockModels::new(t.crbs.len(), t.uns.len())))
             }
             Profile::Paper => None,
@@ -177,16 +180,15 @@ impl FrameData {
                     self.read_position(&mut r, coded.as_mut(), h, t, budget, u, f)?;
                 }
             }
+            budget.reserve_items::<usize>(1)?;
             self.un_frame_start.push(self.un_stored.len());
             self.frames_ready = f + 1;
         }
         match coded {
-            Some((dec, models)) => {
-                budget.release(t.crbs.len() as u64 * 56 + t.uns.len() as u64 * 24);
-                drop(models);
-                if r.position() + dec.position() > body.len() {
-                    return Err(Error::truncated("FRAM: range-coded stream ends early (SPEC §11.1)"));
-                }
+            // The decoder already failed on any read past the end; bytes left over are the
+            // coder's flush padding (SPEC §11).
+            Some(_) => {
+                budget.release(model_bytes);
                 Ok(())
             }
             None => r.finish(),
@@ -204,7 +206,7 @@ impl FrameData {
 
     #[allow(clippy::too_many_arguments)]
     fn read_transform(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
-        budget.reserve(48 + 28)?;
+        budget.reserve_items::<Affine>(1)?;
         let affine = match h.profile {
             Profile::Paper => {
                 let mut rows = [0f32; 12];
@@ -218,19 +220,20 @@ impl FrameData {
             }
             Profile::Default => {
                 let (dec, models) = coded.expect("the default profile is range coded");
+                budget.reserve_items::<QuantTransform>(1)?;
                 let pred = predict_transform(t, self, c, f);
-                let mut v = [0i32; 7];
-                for k in 0..7 {
+                let mut v = [0i32; QuantTransform::COMPONENTS];
+                for k in 0..QuantTransform::COMPONENTS {
                     let prev = &mut models.prev_transform[c][k];
                     let res = dec.residual(&mut models.transform[k], context_class(*prev))?;
                     *prev = res;
-                    v[k] = to_i32(pred[k] + res, "transform component")?;
+                    v[k] = to_i32(pred[k] + res, "transform component (SPEC §11.2)")?;
                 }
-                let q = QuantTransform { rot: [v[0], v[1], v[2], v[3]], trans: [v[4], v[5], v[6]] };
+                let q = QuantTransform::from_components(v);
                 let affine = h
                     .transform_grid
                     .affine(&q)
-                    .ok_or_else(|| Error::malformed(format!("FRAM: CRB {c} has a zero rotation at frame {f} (SPEC §12.1)")))?;
+                    .ok_or_else(|| Error::malformed(format!("FRAM: CRB {c} has a zero rotation at frame {f} (SPEC §11.2)")))?;
                 self.crb_quant[c].push(q);
                 affine
             }
@@ -241,12 +244,12 @@ impl FrameData {
 
     #[allow(clippy::too_many_arguments)]
     fn read_position(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
-        budget.reserve(12)?;
+        budget.reserve_items::<[f32; 3]>(1)?;
         match h.profile {
             Profile::Paper => {
                 let p = [r.f32()?, r.f32()?, r.f32()?];
                 if !p.iter().all(|v| v.is_finite()) {
-                    return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.3)")));
+                    return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.1)")));
                 }
                 self.un_stored.push(p);
             }
@@ -262,10 +265,11 @@ impl FrameData {
                 let (dec, models) = coded.expect("the default profile is range coded");
                 let mut q = [0i32; 3];
                 for a in 0..3 {
+                    let model = un.predictor.position_model(a).expect("parse_uns allows only range-coded predictors here");
                     let prev = &mut models.prev_position[u][a];
-                    let res = dec.residual(&mut models.position[3 * (un.predictor as usize - 1) + a], context_class(*prev))?;
+                    let res = dec.residual(&mut models.position[model], context_class(*prev))?;
                     *prev = res;
-                    q[a] = to_i32(pred[a] + res, "UN grid position")?;
+                    q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
                 }
                 self.recent[u * 3 + (f % 3) as usize] = q;
                 self.un_stored.push(h.un_grid.position(q));

@@ -65,11 +65,6 @@ impl Header {
         u64::from(self.frames) * u64::from(self.nodes) * 12
     }
 
-    /// Number of `FRAM` blocks the file must hold.
-    pub fn block_count(&self) -> u32 {
-        self.frames.div_ceil(self.block_frames)
-    }
-
     /// Serialises the header body (the encoder's half of [`Header::parse`]).
     pub fn write(&self, out: &mut Vec<u8>) {
         out.push(self.profile as u8);
@@ -166,6 +161,14 @@ impl Header {
                 && transform_grid.rotation_step <= 1.0)
         {
             return Err(Error::malformed("quantisation steps must be positive and finite (SPEC §4)"));
+        }
+        // The roots' frame-0 transform has w = round(1 / rotation step) (SPEC §11.2): it must be
+        // a grid value like every other, not a float-to-int cast that saturates.
+        if profile == Profile::Default && (1.0 / transform_grid.rotation_step).round() > f64::from(i32::MAX) {
+            return Err(Error::malformed(format!(
+                "rotation step {} is too small: the identity round(1 / step) does not fit 32 bits (SPEC §4)",
+                transform_grid.rotation_step
+            )));
         }
         if !node_grid.origin.iter().chain(&un_grid.origin).chain(&transform_grid.pivot).all(|&v| finite(v)) {
             return Err(Error::malformed("grid origin or pivot is not finite (SPEC §4)"));

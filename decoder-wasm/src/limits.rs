@@ -44,8 +44,13 @@ impl Budget {
         self.used = self.used.saturating_sub(bytes);
     }
 
-    /// Charges `count` items of `size` bytes each, overflow-safe.
-    pub fn reserve_items(&mut self, count: u64, size: u64) -> Result<()> {
-        self.reserve(count.saturating_mul(size))
+    /// Charges `count` items of type `T`, overflow-safe.
+    pub fn reserve_items<T>(&mut self, count: u64) -> Result<()> {
+        self.reserve(count.saturating_mul(std::mem::size_of::<T>() as u64))
+    }
+
+    /// Returns what [`Budget::reserve_items`] charged for `count` items of `T`.
+    pub fn release_items<T>(&mut self, count: u64) {
+        self.release(count.saturating_mul(std::mem::size_of::<T>() as u64));
     }
 }

@@ -9,6 +9,8 @@
 //! way; on particle data this saves about a quarter of the bytes.
 
 use crate::error::{Error, Result};
+use crate::format::POSITION_MODELS;
+use crate::transform::QuantTransform;
 
 /// Bits of a probability (SPEC §3.3).
 const PROB_BITS: u32 = 11;
@@ -27,13 +29,13 @@ pub const CONTEXT_CLASSES: usize = 12;
 /// per UN axis, each with the previous residual of every track for its context.
 #[derive(Clone, Debug)]
 pub struct BlockModels {
-    /// Transform components: quaternion w, x, y, z, translation x, y, z.
-    pub transform: [ResidualModel; 7],
-    /// UN position axes x, y, z, for each range-coded predictor (index
-    /// `3 × (code − 1) + axis`): residuals of different predictors have different spreads.
-    pub position: [ResidualModel; 9],
+    /// Transform components, in [`QuantTransform::components`] order.
+    pub transform: [ResidualModel; QuantTransform::COMPONENTS],
+    /// UN position axes, indexed by [`crate::format::Predictor::position_model`]: residuals of different
+    /// predictors have different spreads.
+    pub position: [ResidualModel; POSITION_MODELS],
     /// Previous residual of each CRB's components in this block (0 before any).
-    pub prev_transform: Vec<[i64; 7]>,
+    pub prev_transform: Vec<[i64; QuantTransform::COMPONENTS]>,
     /// Previous residual of each UN's axes in this block (0 before any).
     pub prev_position: Vec<[i64; 3]>,
 }
@@ -44,9 +46,17 @@ impl BlockModels {
         BlockModels {
             transform: std::array::from_fn(|_| ResidualModel::new()),
             position: std::array::from_fn(|_| ResidualModel::new()),
-            prev_transform: vec![[0; 7]; crbs],
+            prev_transform: vec![[0; QuantTransform::COMPONENTS]; crbs],
             prev_position: vec![[0; 3]; uns],
         }
+    }
+
+    /// Heap bytes [`BlockModels::new`] allocates for `crbs` CRBs and `uns` UNs, for the
+    /// memory budget.
+    pub fn heap_bytes(crbs: u64, uns: u64) -> u64 {
+        use std::mem::size_of;
+        let probs = (QuantTransform::COMPONENTS + POSITION_MODELS) * CONTEXT_CLASSES * PER_CLASS * size_of::<u16>();
+        probs as u64 + crbs * size_of::<[i64; QuantTransform::COMPONENTS]>() as u64 + uns * size_of::<[i64; 3]>() as u64
     }
 }
 

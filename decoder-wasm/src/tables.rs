@@ -92,6 +92,12 @@ impl Tables {
     }
 }
 
+/// The end of a table that [`Crb::rbs`] or [`Un::path`] ranges index, as a u32 (each earlier
+/// start fits too). Only a memory limit over 16 GiB lets a file get past 2^32 entries.
+fn table_end(len: usize, what: &str) -> Result<u32> {
+    u32::try_from(len).map_err(|_| Error::malformed(format!("{what} hold more than 2^32 entries")))
+}
+
 /// SPEC §5: reference positions.
 pub fn parse_nodes(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let n = h.nodes as usize;
@@ -99,7 +105,7 @@ pub fn parse_nodes(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables)
     if body.len() < min_bytes {
         return Err(Error::truncated(format!("NODE section holds {} bytes, {n} nodes need at least {min_bytes} (SPEC §5)", body.len())));
     }
-    budget.reserve_items(n as u64, 12)?;
+    budget.reserve_items::<[f32; 3]>(n as u64)?;
     let mut r = Reader::new(body, "NODE section");
     t.reference = Vec::with_capacity(n * 3);
     match h.profile {
@@ -117,7 +123,7 @@ pub fn parse_nodes(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables)
             for _ in 0..n {
                 let mut g = [0i32; 3];
                 for a in 0..3 {
-                    q[a] += r.svarint()?;
+                    q[a] = r.svarint_delta(q[a], "grid coordinate (SPEC §5)")?;
                     g[a] = i32::try_from(q[a]).map_err(|_| Error::malformed("NODE: grid coordinate outside 32 bits (SPEC §5)"))?;
                 }
                 t.reference.extend_from_slice(&h.node_grid.position(g));
@@ -133,7 +139,7 @@ pub fn parse_colors(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables
     if body.len() != 3 * n {
         return Err(Error::malformed(format!("COLR holds {} bytes, {n} nodes need {} (SPEC §6)", body.len(), 3 * n)));
     }
-    budget.reserve_items(n as u64, 3)?;
+    budget.reserve_items::<[u8; 3]>(n as u64)?;
     t.colors = Some(body.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect());
     Ok(())
 }
@@ -142,13 +148,13 @@ pub fn parse_colors(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables
 pub fn parse_faces(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "FACE section");
     let count = r.count(body.len() as u64 / 3, "triangle count")? as usize;
-    budget.reserve_items(count as u64, 12)?;
+    budget.reserve_items::<[u32; 3]>(count as u64)?;
     let mut faces = Vec::with_capacity(count);
     let mut prev = 0i64;
     for _ in 0..count {
         let mut tri = [0u32; 3];
         for v in &mut tri {
-            prev += r.svarint()?;
+            prev = r.svarint_delta(prev, "vertex index (SPEC §7)")?;
             if prev < 0 || prev >= i64::from(h.nodes) {
                 return Err(Error::malformed(format!("FACE: vertex index {prev} outside 0..{} (SPEC §7)", h.nodes)));
             }
@@ -161,19 +167,19 @@ pub fn parse_faces(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables)
     Ok(())
 }
 
-/// Reads `count` strictly increasing indices below `bound`: the first as is, then gaps − 1.
+/// Reads an increasing list (SPEC §3.2) of `count` indices below `bound`: the first as is, then
+/// each gap to the previous minus one.
 fn increasing_list(r: &mut Reader<'_>, count: u32, bound: u32, what: &str, out: &mut Vec<u32>) -> Result<()> {
-    let mut prev: i64 = -1;
+    // The smallest value the next index may take: 0, then the previous index + 1.
+    let mut next = 0u64;
     for _ in 0..count {
-        let gap = r.uvarint()?;
-        let v = prev.checked_add(gap as i64).and_then(|v| v.checked_add(1)).filter(|_| gap < u64::from(u32::MAX));
-        match v {
-            Some(v) if v < i64::from(bound) => {
-                out.push(v as u32);
-                prev = v;
-            }
-            _ => return Err(Error::malformed(format!("{what}: index past {bound}"))),
-        }
+        let v = r
+            .uvarint()?
+            .checked_add(next)
+            .filter(|&v| v < u64::from(bound))
+            .ok_or_else(|| Error::malformed(format!("{what}: index past {bound}")))?;
+        out.push(v as u32); // v < bound, a u32
+        next = v + 1;
     }
     Ok(())
 }
@@ -181,9 +187,9 @@ fn increasing_list(r: &mut Reader<'_>, count: u32, bound: u32, what: &str, out: 
 /// SPEC §8: rigid bodies, each a node count and an increasing node list.
 pub fn parse_rigid_bodies(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "RBOD section");
-    budget.reserve_items(u64::from(h.nodes), 4)?;
+    budget.reserve_items::<u32>(u64::from(h.nodes))?;
     t.node_rb = vec![NO_RB; h.nodes as usize];
-    budget.reserve_items(u64::from(h.rb_count) + 1, 4)?;
+    budget.reserve_items::<u32>(u64::from(h.rb_count) + 1)?;
     t.rb_offsets = Vec::with_capacity(h.rb_count as usize + 1);
     t.rb_offsets.push(0);
     for rb in 0..h.rb_count {
@@ -191,7 +197,7 @@ pub fn parse_rigid_bodies(body: &[u8], h: &Header, budget: &mut Budget, t: &mut 
         if n == 0 || n as usize > r.remaining() {
             return Err(Error::malformed(format!("RBOD: rigid body {rb} has {n} nodes (SPEC §8)")));
         }
-        budget.reserve_items(u64::from(n), 4)?;
+        budget.reserve_items::<u32>(u64::from(n))?;
         let start = t.rb_members.len();
         increasing_list(&mut r, n, h.nodes, "RBOD node list (SPEC §8)", &mut t.rb_members)?;
         for &node in &t.rb_members[start..] {
@@ -200,6 +206,7 @@ pub fn parse_rigid_bodies(body: &[u8], h: &Header, budget: &mut Budget, t: &mut 
             }
             t.node_rb[node as usize] = rb;
         }
+        // At most N members in all (no node is in two RBs), so the length fits u32.
         t.rb_offsets.push(t.rb_members.len() as u32);
     }
     r.finish()
@@ -213,8 +220,9 @@ pub fn parse_crb_tree(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tabl
     if u64::from(crb_count) * 4 > body.len() as u64 {
         return Err(Error::truncated(format!("CRBT holds {} bytes for {crb_count} CRBs (SPEC §9)", body.len())));
     }
-    budget.reserve_items(u64::from(crb_count), 24)?;
-    budget.reserve_items(u64::from(h.rb_count), 4)?;
+    // The CRBs and per-CRB child counts; per RB its holder.
+    budget.reserve_items::<(Crb, u64)>(u64::from(crb_count))?;
+    budget.reserve_items::<u32>(u64::from(h.rb_count))?;
     // holder[rb]: the deepest CRB seen so far that contains rb.
     let mut holder = vec![u32::MAX; h.rb_count as usize];
     let mut children_rbs = vec![0u64; crb_count as usize];
@@ -244,7 +252,7 @@ pub fn parse_crb_tree(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tabl
         if m == 0 || m as usize > r.remaining() {
             return Err(Error::malformed(format!("CRBT: CRB {c} has {m} rigid bodies (SPEC §9)")));
         }
-        budget.reserve_items(u64::from(m), 4)?;
+        budget.reserve_items::<u32>(u64::from(m))?;
         let start = t.crb_rbs.len();
         increasing_list(&mut r, m, h.rb_count, "CRBT rigid body list (SPEC §9)", &mut t.crb_rbs)?;
         let expected_holder = parent.unwrap_or(u32::MAX);
@@ -260,7 +268,7 @@ pub fn parse_crb_tree(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tabl
             Some(p) => children_rbs[p as usize] += u64::from(m),
             None => root_rbs += u64::from(m),
         }
-        t.crbs.push(Crb { parent, ts, te, rbs: start as u32..t.crb_rbs.len() as u32 });
+        t.crbs.push(Crb { parent, ts, te, rbs: start as u32..table_end(t.crb_rbs.len(), "CRBT: CRB rigid-body lists")? });
     }
     r.finish()?;
     if root_rbs != u64::from(h.rb_count) {
@@ -283,12 +291,14 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
     if un_count * 4 > body.len() {
         return Err(Error::truncated(format!("UNOD holds {} bytes for {un_count} UNs (SPEC §10)", body.len())));
     }
-    budget.reserve_items(un_count as u64, 28)?;
+    // The UNs; per node whether it was listed.
+    budget.reserve_items::<Un>(un_count as u64)?;
+    budget.reserve_items::<bool>(u64::from(h.nodes))?;
     t.uns = Vec::with_capacity(un_count);
     let mut node = 0i64;
     let mut seen_un = vec![false; h.nodes as usize];
     for u in 0..un_count {
-        node += r.svarint()?;
+        node = r.svarint_delta(node, "node index (SPEC §10)")?;
         if node < 0 || node >= i64::from(h.nodes) {
             return Err(Error::malformed(format!("UNOD: UN {u} names node {node}, outside 0..{} (SPEC §10)", h.nodes)));
         }
@@ -301,7 +311,7 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
         if len as usize > r.remaining() {
             return Err(Error::truncated(format!("UNOD: UN {u} path of {len} CRBs (SPEC §10)")));
         }
-        budget.reserve_items(u64::from(len), 4)?;
+        budget.reserve_items::<u32>(u64::from(len))?;
         let start = t.un_paths.len();
         for i in 0..len {
             let c = r.count(u64::from(h.crb_count.saturating_sub(1)), "CRB index")?;
@@ -340,7 +350,7 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
         } else {
             0
         };
-        t.uns.push(Un { node: n as u32, path: start as u32..t.un_paths.len() as u32, rigid_end, predictor, reference });
+        t.uns.push(Un { node: n as u32, path: start as u32..table_end(t.un_paths.len(), "UNOD: UN paths")?, rigid_end, predictor, reference });
     }
     r.finish()?;
     let assigned = t.node_rb.iter().filter(|&&rb| rb != NO_RB).count() + un_count;

@@ -51,6 +51,23 @@ pub struct QuantTransform {
     pub trans: [i32; 3],
 }
 
+impl QuantTransform {
+    /// Number of integer components: quaternion w, x, y, z, then translation x, y, z.
+    pub const COMPONENTS: usize = 7;
+
+    /// The components in file order (SPEC §11.2): `(w, x, y, z, tx, ty, tz)`. Prediction,
+    /// residuals and the seven transform models are all indexed by this order.
+    pub fn components(&self) -> [i32; QuantTransform::COMPONENTS] {
+        let (r, t) = (self.rot, self.trans);
+        [r[0], r[1], r[2], r[3], t[0], t[1], t[2]]
+    }
+
+    /// Inverse of [`QuantTransform::components`].
+    pub fn from_components(v: [i32; QuantTransform::COMPONENTS]) -> QuantTransform {
+        QuantTransform { rot: [v[0], v[1], v[2], v[3]], trans: [v[4], v[5], v[6]] }
+    }
+}
+
 /// The scene-wide constants that turn a [`QuantTransform`] into an [`Affine`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TransformGrid {

@@ -1,0 +1,105 @@
+//! Hostile arithmetic: files whose deltas or steps would overflow the decoder's integers. Each
+//! test rebuilds a test vector with one section body replaced (CRCs recomputed, so the damage
+//! reaches the parser) and expects the specific error, not a panic (debug) or a silent wrap
+//! (release).
+
+use std::path::Path;
+
+use crb_decoder::bytes::{put_svarint, put_uvarint};
+use crb_decoder::container::{pack_body, write_section};
+use crb_decoder::format::{flags, tag, PREAMBLE_BYTES};
+use crb_decoder::{CrbFile, ErrorKind};
+
+/// The preamble and the `(type, payload)` sections of a vector.
+fn sections(name: &str) -> (Vec<u8>, Vec<([u8; 4], Vec<u8>)>) {
+    let b = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors").join(name)).unwrap();
+    let mut out = Vec::new();
+    let mut at = PREAMBLE_BYTES;
+    while at < b.len() {
+        let len = u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
+        out.push((b[at + 4..at + 8].try_into().unwrap(), b[at + 8..at + 8 + len].to_vec()));
+        at += 12 + len;
+    }
+    (b[..PREAMBLE_BYTES].to_vec(), out)
+}
+
+/// `name` with the body of section `which` replaced by `raw` (stored), every CRC valid.
+fn with_body(name: &str, which: [u8; 4], raw: &[u8]) -> Vec<u8> {
+    let (mut out, secs) = sections(name);
+    for (t, payload) in secs {
+        let payload = if t == which { pack_body(raw, false) } else { payload };
+        write_section(&mut out, t, &payload);
+    }
+    out
+}
+
+/// The error message of parsing `bytes`, which must be a malformed-file error.
+fn malformed(bytes: &[u8]) -> String {
+    match CrbFile::parse(bytes).unwrap_err().kind() {
+        ErrorKind::Malformed(msg) => msg.clone(),
+        other => panic!("expected a malformed-file error, got {other:?}"),
+    }
+}
+
+#[test]
+fn node_delta_accumulation_overflow_is_an_error() {
+    // two_boxes: default profile, 432 nodes. x goes to 1, then 1 + i64::MAX; zeros pad the body
+    // past the "3 bytes a node" minimum so the overflow is what is reached.
+    let mut raw = Vec::new();
+    put_svarint(&mut raw, 1);
+    put_svarint(&mut raw, 0);
+    put_svarint(&mut raw, 0);
+    put_svarint(&mut raw, i64::MAX);
+    raw.resize(3 * 432, 0);
+    let msg = malformed(&with_body("two_boxes.crb", tag::NODE, &raw));
+    assert!(msg.contains("NODE") && msg.contains("overflow"), "{msg}");
+}
+
+#[test]
+fn face_index_delta_overflow_is_an_error() {
+    // demo_small has a FACE section (flag bit 0): one triangle whose second index is 1 + i64::MAX.
+    let (_, secs) = sections("demo_small.crb");
+    let (_, head) = secs.iter().find(|(t, _)| *t == tag::HEAD).unwrap();
+    assert_ne!(head[1] & flags::HAS_FACES, 0);
+    let mut raw = Vec::new();
+    put_uvarint(&mut raw, 1);
+    put_svarint(&mut raw, 1);
+    put_svarint(&mut raw, i64::MAX);
+    put_svarint(&mut raw, 0);
+    let msg = malformed(&with_body("demo_small.crb", tag::FACE, &raw));
+    assert!(msg.contains("FACE") && msg.contains("overflow"), "{msg}");
+}
+
+#[test]
+fn un_node_delta_overflow_is_an_error() {
+    // demo_small: a valid first UN record (a real unassigned node other than 0, no path,
+    // order-1 predictor), then a node delta of i64::MAX on top of it.
+    let file = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap();
+    let node = *file.un_nodes().iter().max().unwrap();
+    assert!(node > 0 && file.un_nodes().len() >= 2);
+    let mut raw = Vec::new();
+    put_svarint(&mut raw, i64::from(node));
+    put_uvarint(&mut raw, 0); // path length
+    put_uvarint(&mut raw, 0); // rigid end
+    raw.push(1); // order 1
+    put_svarint(&mut raw, i64::MAX);
+    raw.resize(4 * file.un_nodes().len(), 0);
+    let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &raw));
+    assert!(msg.contains("UNOD") && msg.contains("overflow"), "{msg}");
+}
+
+#[test]
+fn rotation_step_too_small_for_an_i32_identity_is_an_error() {
+    // HEAD: profile, flags, frames, nodes, eps, frame rate, units (u8 length + bytes), bounding
+    // box, two grids, then the rotation step. 1e-12 puts round(1 / step) far past i32::MAX.
+    let (_, secs) = sections("two_boxes.crb");
+    let (_, mut head) = secs.into_iter().find(|(t, _)| *t == tag::HEAD).unwrap();
+    let at = 23 + usize::from(head[22]) + 24 + 2 * 32;
+    head[at..at + 8].copy_from_slice(&1e-12f64.to_le_bytes());
+    let (mut out, secs) = sections("two_boxes.crb");
+    for (t, payload) in secs {
+        write_section(&mut out, t, if t == tag::HEAD { &head } else { &payload });
+    }
+    let msg = malformed(&out);
+    assert!(msg.contains("rotation step"), "{msg}");
+}
