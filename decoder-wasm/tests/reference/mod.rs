@@ -1,0 +1,744 @@
+//! A slow reference decoder for `.crb` files, written from `format-spec/SPEC.md` alone.
+//!
+//! It shares no code with `crb_decoder` (only the CRC-32 and inflate libraries), holds the
+//! whole file in memory, keeps every frame of every track, and follows the spec's wording
+//! step by step, section numbers in the comments, so that it can be checked by reading it
+//! beside the spec. The tests compare it bit for bit with `crb_decoder`: where the two
+//! disagree, either the fast decoder or the spec is wrong.
+//!
+//! Errors are plain strings: this decoder is for agreement on valid files, and checks the
+//! rules it needs to decode (lengths, ranges, order) rather than every rule of the spec.
+
+use std::io::Read;
+
+/// Every node at every frame: `positions[(f * nodes + i) * 3 + axis]`.
+pub struct Decoded {
+    pub frames: usize,
+    pub nodes: usize,
+    pub positions: Vec<f32>,
+}
+
+type Res<T> = Result<T, String>;
+
+fn bad<T>(msg: impl Into<String>) -> Res<T> {
+    Err(msg.into())
+}
+
+/// A cursor over bytes; every read checks the length first.
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn new(bytes: &'a [u8]) -> Cursor<'a> {
+        Cursor { bytes, at: 0 }
+    }
+
+    fn left(&self) -> usize {
+        self.bytes.len() - self.at
+    }
+
+    fn take(&mut self, n: usize) -> Res<&'a [u8]> {
+        if n > self.left() {
+            return bad(format!("truncated: {n} bytes wanted at {}, {} left", self.at, self.left()));
+        }
+        self.at += n;
+        Ok(&self.bytes[self.at - n..self.at])
+    }
+
+    fn u8(&mut self) -> Res<u8> {
+        Ok(self.take(1)?[0])
+    }
+
+    // §3.2: little-endian integers and IEEE-754 floats.
+    fn u16(&mut self) -> Res<u16> {
+        Ok(u16::from_le_bytes(self.take(2)?.try_into().unwrap()))
+    }
+
+    fn u32(&mut self) -> Res<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+
+    fn f32(&mut self) -> Res<f32> {
+        Ok(f32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+
+    fn f64(&mut self) -> Res<f64> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+
+    /// §3.2 `varint`: unsigned LEB128, at most 10 bytes, value below 2^64.
+    fn varint(&mut self) -> Res<u64> {
+        let mut value: u128 = 0;
+        for i in 0..10 {
+            let byte = self.u8()?;
+            value |= u128::from(byte & 0x7f) << (7 * i);
+            if byte & 0x80 == 0 {
+                return u64::try_from(value).or_else(|_| bad("varint of 2^64 or more"));
+            }
+        }
+        bad("varint longer than 10 bytes")
+    }
+
+    /// §3.2 `svarint`: `u` decodes to `(u >> 1) XOR -(u AND 1)`.
+    fn svarint(&mut self) -> Res<i64> {
+        let u = self.varint()?;
+        Ok(((u >> 1) as i64) ^ -((u & 1) as i64))
+    }
+
+    /// A varint that must lie in `0..=max` (§3.2: counts and indices fit u32).
+    fn index(&mut self, max: u64) -> Res<u64> {
+        let v = self.varint()?;
+        if v > max || v > u64::from(u32::MAX) {
+            return bad(format!("value {v} over {max}"));
+        }
+        Ok(v)
+    }
+
+    /// §3.2 increasing list of `n` values below `bound`.
+    fn increasing_list(&mut self, n: u64, bound: u64) -> Res<Vec<u64>> {
+        let mut out: Vec<u64> = Vec::new();
+        for k in 0..n {
+            let d = u128::from(self.varint()?);
+            let v = if k == 0 { d } else { d + u128::from(out[k as usize - 1]) + 1 };
+            if v >= u128::from(bound) {
+                return bad(format!("list value {v} not below {bound}"));
+            }
+            out.push(v as u64);
+        }
+        Ok(out)
+    }
+
+    fn finish(&self, what: &str) -> Res<()> {
+        if self.left() != 0 {
+            return bad(format!("{what}: {} bytes left over", self.left()));
+        }
+        Ok(())
+    }
+}
+
+/// §4 `HEAD`, the fields this decoder uses.
+struct Head {
+    paper: bool,
+    flags: u8,
+    frames: usize,
+    nodes: usize,
+    node_grid: ([f64; 3], f64),
+    un_grid: ([f64; 3], f64),
+    rotation_step: f64,
+    translation_step: f64,
+    pivot: [f64; 3],
+    rbs: usize,
+    crbs: usize,
+    uns: usize,
+    block_frames: usize,
+}
+
+fn parse_head(p: &[u8]) -> Res<Head> {
+    let mut c = Cursor::new(p);
+    let profile = c.u8()?;
+    if profile > 1 {
+        return bad("unknown profile");
+    }
+    let flags = c.u8()?;
+    if flags & !3 != 0 {
+        return bad("unknown flag bits");
+    }
+    let frames = c.u32()?;
+    let nodes = c.u32()?;
+    if !(1..=1 << 24).contains(&frames) || !(1..=1 << 28).contains(&nodes) {
+        return bad("frame or node count out of range");
+    }
+    let eps = c.f64()?;
+    let frame_rate = c.f32()?;
+    if !(eps > 0.0 && eps.is_finite() && frame_rate > 0.0 && frame_rate.is_finite()) {
+        return bad("bad eps or frame rate");
+    }
+    let units_len = c.u8()? as usize;
+    if units_len > 32 || std::str::from_utf8(c.take(units_len)?).is_err() {
+        return bad("bad units");
+    }
+    for _ in 0..6 {
+        c.f32()?; // bounding box: not needed to decode
+    }
+    let grid = |c: &mut Cursor<'_>| -> Res<([f64; 3], f64)> { Ok(([c.f64()?, c.f64()?, c.f64()?], c.f64()?)) };
+    let node_grid = grid(&mut c)?;
+    let un_grid = grid(&mut c)?;
+    let rotation_step = c.f64()?;
+    let translation_step = c.f64()?;
+    let pivot = [c.f64()?, c.f64()?, c.f64()?];
+    let (rbs, crbs, uns, block_frames) = (c.u32()?, c.u32()?, c.u32()?, c.u32()?);
+    c.finish("HEAD")?;
+    let paper = profile == 1;
+    let positive = |s: f64| s > 0.0 && s.is_finite();
+    if !paper
+        && !(positive(node_grid.1) && positive(un_grid.1) && positive(rotation_step) && positive(translation_step) && rotation_step <= 1.0)
+    {
+        return bad("bad steps");
+    }
+    if !paper && (1.0 / rotation_step).round() > f64::from(i32::MAX) {
+        return bad("the identity round(1 / rotation step) does not fit i32");
+    }
+    if rbs > nodes || uns > nodes || (rbs == 0) != (crbs == 0) || block_frames == 0 {
+        return bad("bad counts");
+    }
+    let z = |v: u32| v as usize;
+    Ok(Head {
+        paper,
+        flags,
+        frames: z(frames),
+        nodes: z(nodes),
+        node_grid,
+        un_grid,
+        rotation_step,
+        translation_step,
+        pivot,
+        rbs: z(rbs),
+        crbs: z(crbs),
+        uns: z(uns),
+        block_frames: z(block_frames),
+    })
+}
+
+/// §3.1: a section body, decoded.
+fn body(payload: &[u8]) -> Res<Vec<u8>> {
+    let mut c = Cursor::new(payload);
+    let codec = c.u8()?;
+    let raw_length = c.varint()?;
+    let data = &payload[c.at..];
+    match codec {
+        0 if raw_length == data.len() as u64 => Ok(data.to_vec()),
+        1 if u128::from(raw_length) <= 1032 * data.len() as u128 + 64 => {
+            let mut out = Vec::new();
+            flate2::read::DeflateDecoder::new(data).take(raw_length + 1).read_to_end(&mut out).map_err(|e| e.to_string())?;
+            if out.len() as u64 != raw_length {
+                return bad("deflate output length differs from raw_length");
+            }
+            Ok(out)
+        }
+        _ => bad("bad codec or raw_length"),
+    }
+}
+
+/// §12.3: grid point `q` at `o_a + q_a × s`, in binary64, rounded once to binary32.
+fn grid_point((o, s): ([f64; 3], f64), q: [i64; 3]) -> [f32; 3] {
+    [0, 1, 2].map(|a| (o[a] + q[a] as f64 * s) as f32)
+}
+
+/// §12.3 `nearest(x)`: `round((x_a - o_a) / s)` in binary64, halves away from zero; outside
+/// the i32 range is an error (§10.1).
+fn nearest((o, s): ([f64; 3], f64), x: [f32; 3]) -> Res<[i64; 3]> {
+    let mut q = [0i64; 3];
+    for a in 0..3 {
+        let v = ((f64::from(x[a]) - o[a]) / s).round();
+        if !(v >= f64::from(i32::MIN) && v <= f64::from(i32::MAX)) {
+            return bad("nearest grid point outside i32");
+        }
+        q[a] = v as i64;
+    }
+    Ok(q)
+}
+
+/// An affine transform in binary32: row-major `m`, translation `t`.
+#[derive(Clone, Copy)]
+struct Affine {
+    m: [[f32; 3]; 3],
+    t: [f32; 3],
+}
+
+const IDENTITY: Affine = Affine { m: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], t: [0.0; 3] };
+
+impl Affine {
+    /// §12.2: in binary32, no fused multiply-add, `((M_r0 x + M_r1 y) + M_r2 z) + T_r`.
+    fn apply(&self, p: [f32; 3]) -> [f32; 3] {
+        [0, 1, 2].map(|r| ((self.m[r][0] * p[0] + self.m[r][1] * p[1]) + self.m[r][2] * p[2]) + self.t[r])
+    }
+}
+
+/// §12.1: grid transform `(qw, qx, qy, qz, tx, ty, tz)` → affine.
+fn grid_affine(h: &Head, g: [i64; 7]) -> Res<Affine> {
+    let s = h.rotation_step;
+    let (w, x, y, z) = (g[0] as f64 * s, g[1] as f64 * s, g[2] as f64 * s, g[3] as f64 * s);
+    let n = (((w * w + x * x) + y * y) + z * z).sqrt();
+    if n == 0.0 {
+        return bad("all-zero quaternion (§11.2)");
+    }
+    let (w, x, y, z) = (w / n, x / n, y / n, z / n);
+    let r = [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ];
+    let t = h.translation_step;
+    let d = [g[4] as f64 * t, g[5] as f64 * t, g[6] as f64 * t];
+    let c = h.pivot;
+    let tr = [0, 1, 2].map(|row| (c[row] + d[row]) - ((r[row][0] * c[0] + r[row][1] * c[1]) + r[row][2] * c[2]));
+    Ok(Affine { m: r.map(|row| row.map(|v| v as f32)), t: tr.map(|v| v as f32) })
+}
+
+/// §3.3.1: LZMA's binary range decoder.
+struct RangeDecoder<'a> {
+    bytes: Cursor<'a>,
+    range: u32,
+    code: u32,
+}
+
+impl<'a> RangeDecoder<'a> {
+    fn new(stream: &'a [u8]) -> Res<RangeDecoder<'a>> {
+        let mut bytes = Cursor::new(stream);
+        if bytes.u8()? != 0 {
+            return bad("range-coded stream does not start with 0");
+        }
+        let code = u32::from_be_bytes(bytes.take(4)?.try_into().unwrap());
+        Ok(RangeDecoder { bytes, range: 0xFFFF_FFFF, code })
+    }
+
+    fn bit(&mut self, prob: &mut u16) -> Res<u32> {
+        let bound = (self.range >> 11) * u32::from(*prob);
+        let bit = if self.code < bound {
+            self.range = bound;
+            *prob += (2048 - *prob) >> 5;
+            0
+        } else {
+            self.range -= bound;
+            self.code -= bound;
+            *prob -= *prob >> 5;
+            1
+        };
+        if self.range < 1 << 24 {
+            self.range <<= 8;
+            self.code = (self.code << 8) | u32::from(self.bytes.u8()?);
+        }
+        Ok(bit)
+    }
+}
+
+/// §3.3.2: a model, 12 context classes of `Z`, `S`, `U[0..41)`, `M[len][i]`; all at 1024.
+struct Model {
+    z: [u16; 12],
+    s: [u16; 12],
+    u: [[u16; 41]; 12],
+    m: Vec<[[u16; 40]; 41]>, // m[class][len][i], len 1..=40 (index 0 unused)
+}
+
+impl Model {
+    fn new() -> Model {
+        Model { z: [1024; 12], s: [1024; 12], u: [[1024; 41]; 12], m: vec![[[1024; 40]; 41]; 12] }
+    }
+
+    /// §3.3.2 steps 1–5.
+    fn residual(&mut self, rc: &mut RangeDecoder<'_>, k: usize) -> Res<i64> {
+        if rc.bit(&mut self.z[k])? == 0 {
+            return Ok(0);
+        }
+        let negative = rc.bit(&mut self.s[k])? == 1;
+        let mut len = 1;
+        while rc.bit(&mut self.u[k][len - 1])? == 1 {
+            len += 1;
+            if len > 40 {
+                return bad("residual length over 40");
+            }
+        }
+        let mut m: i64 = 1;
+        for i in 0..len - 1 {
+            m = 2 * m + i64::from(rc.bit(&mut self.m[k][len][i])?);
+        }
+        Ok(if negative { -m } else { m })
+    }
+}
+
+/// §3.3.2: the context class after previous residual `r`: `min(bitlength(|r|), 11)`.
+fn class(r: i64) -> usize {
+    let bitlength = 64 - r.unsigned_abs().leading_zeros() as usize;
+    bitlength.min(11)
+}
+
+/// §9: one CRB record.
+struct Crb {
+    parent: Option<usize>,
+    ts: usize,
+    te: usize,
+    rbs: Vec<usize>,
+}
+
+/// §10: one UN record.
+struct Un {
+    node: usize,
+    path: Vec<usize>,
+    rigid_end: usize,
+    predictor: u8,
+    reference: usize,
+}
+
+/// Fits i32 or is an error (§10.1, §11.2).
+fn fit_i32(v: i64, what: &str) -> Res<i64> {
+    if v < i64::from(i32::MIN) || v > i64::from(i32::MAX) {
+        return bad(format!("{what} outside i32"));
+    }
+    Ok(v)
+}
+
+/// Decodes a whole `.crb` file.
+pub fn decode(file: &[u8]) -> Res<Decoded> {
+    // §2 preamble.
+    let mut c = Cursor::new(file);
+    if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
+        return bad("bad signature");
+    }
+    if c.u16()? != 1 {
+        return bad("major version is not 1");
+    }
+    c.u16()?; // any minor
+
+    // §3 sections, ancillary ones dropped, until END_.
+    let mut sections: Vec<([u8; 4], &[u8])> = Vec::new();
+    loop {
+        let length = c.u32()?;
+        if length > 1 << 30 {
+            return bad("section over 2^30 bytes");
+        }
+        let tag: [u8; 4] = c.take(4)?.try_into().unwrap();
+        if !tag.iter().all(|&b| b.is_ascii_alphabetic() || b == b'_') {
+            return bad("section type is not four letters");
+        }
+        let payload = c.take(length as usize)?;
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&tag);
+        crc.update(payload);
+        if crc.finalize() != c.u32()? {
+            return bad("CRC mismatch");
+        }
+        if &tag == b"END_" {
+            if !payload.is_empty() {
+                return bad("END_ not empty");
+            }
+            break;
+        }
+        if !tag[0].is_ascii_lowercase() {
+            sections.push((tag, payload));
+        }
+    }
+    c.finish("file after END_")?;
+
+    // §3: the critical sections, in their order.
+    let (head_tag, head_payload) = *sections.first().ok_or("no sections")?;
+    if &head_tag != b"HEAD" {
+        return bad("first section is not HEAD");
+    }
+    let h = parse_head(head_payload)?;
+    let mut expected: Vec<&[u8; 4]> = vec![b"HEAD", b"NODE"];
+    if h.flags & 2 != 0 {
+        expected.push(b"COLR");
+    }
+    if h.flags & 1 != 0 {
+        expected.push(b"FACE");
+    }
+    expected.extend([b"RBOD", b"CRBT", b"UNOD"]);
+    let blocks = h.frames.div_ceil(h.block_frames);
+    expected.extend(std::iter::repeat_n(b"FRAM", blocks));
+    if sections.len() != expected.len() || sections.iter().zip(&expected).any(|((t, _), e)| t != *e) {
+        return bad("critical sections out of order or missing");
+    }
+    let mut bodies = sections[1..].iter().map(|(tag, p)| body(p).map(|b| (*tag, b)));
+    let mut next = |want: &[u8; 4]| -> Res<Vec<u8>> {
+        let (tag, b) = bodies.next().unwrap()?;
+        assert_eq!(&tag, want);
+        Ok(b)
+    };
+    let (n, r_count, c_count, u_count, f_count) = (h.nodes, h.rbs, h.crbs, h.uns, h.frames);
+
+    // §5 NODE: reference positions p_i.
+    let node_body = next(b"NODE")?;
+    let mut c = Cursor::new(&node_body);
+    let mut p: Vec<[f32; 3]> = Vec::new();
+    let mut q = [0i64; 3];
+    for _ in 0..n {
+        if h.paper {
+            let v = [c.f32()?, c.f32()?, c.f32()?];
+            if !v.iter().all(|x| x.is_finite()) {
+                return bad("NODE: not finite");
+            }
+            p.push(v);
+        } else {
+            for qa in &mut q {
+                *qa = fit_i32(qa.checked_add(c.svarint()?).ok_or("NODE: overflow")?, "NODE coordinate")?;
+            }
+            p.push(grid_point(h.node_grid, q));
+        }
+    }
+    c.finish("NODE")?;
+
+    // §6 COLR and §7 FACE carry nothing positions depend on; check their shape only.
+    if h.flags & 2 != 0 && next(b"COLR")?.len() != 3 * n {
+        return bad("COLR length");
+    }
+    if h.flags & 1 != 0 {
+        let face_body = next(b"FACE")?;
+        let mut c = Cursor::new(&face_body);
+        let t = c.index(face_body.len() as u64 / 3)?;
+        let mut index: i64 = 0;
+        for _ in 0..3 * t {
+            index = index.checked_add(c.svarint()?).ok_or("FACE: overflow")?;
+            if index < 0 || index >= n as i64 {
+                return bad("FACE: index out of range");
+            }
+        }
+        c.finish("FACE")?;
+    }
+
+    // §8 RBOD.
+    let rbod_body = next(b"RBOD")?;
+    let mut c = Cursor::new(&rbod_body);
+    let mut rb_nodes: Vec<Vec<usize>> = Vec::new();
+    let mut rb_of_node: Vec<Option<usize>> = vec![None; n];
+    for rb in 0..r_count {
+        let count = c.index(n as u64)?;
+        if count == 0 {
+            return bad("RBOD: empty rigid body");
+        }
+        let list: Vec<usize> = c.increasing_list(count, n as u64)?.into_iter().map(|v| v as usize).collect();
+        for &i in &list {
+            if rb_of_node[i].replace(rb).is_some() {
+                return bad("RBOD: node in two rigid bodies");
+            }
+        }
+        rb_nodes.push(list);
+    }
+    c.finish("RBOD")?;
+
+    // §9 CRBT.
+    let crbt_body = next(b"CRBT")?;
+    let mut c = Cursor::new(&crbt_body);
+    let mut crbs: Vec<Crb> = Vec::new();
+    for k in 0..c_count {
+        let parent = c.index(k as u64)?.checked_sub(1).map(|v| v as usize);
+        let ts = c.index(f_count as u64 - 1)? as usize;
+        let te = c.index(f_count as u64 - 1)? as usize;
+        let m = c.index(r_count as u64)?;
+        let rbs: Vec<usize> = c.increasing_list(m, r_count as u64)?.into_iter().map(|v| v as usize).collect();
+        let ts_ok = match parent {
+            None => ts == 0,
+            Some(pa) => ts == crbs[pa].te + 1,
+        };
+        if !ts_ok || te < ts || m == 0 || crbs.last().is_some_and(|prev| prev.ts > ts) {
+            return bad(format!("CRBT: record {k} breaks §9"));
+        }
+        crbs.push(Crb { parent, ts, te, rbs });
+    }
+    c.finish("CRBT")?;
+    // §1: at every frame every RB is in exactly one live CRB; this is that CRB.
+    let mut live_crb_of_rb = vec![vec![0usize; r_count]; f_count];
+    for (f, row) in live_crb_of_rb.iter_mut().enumerate() {
+        for (rb, slot) in row.iter_mut().enumerate() {
+            let holders: Vec<usize> = (0..c_count).filter(|&k| crbs[k].ts <= f && f <= crbs[k].te && crbs[k].rbs.contains(&rb)).collect();
+            if holders.len() != 1 {
+                return bad(format!("RB {rb} is in {} live CRBs at frame {f}", holders.len()));
+            }
+            *slot = holders[0];
+        }
+    }
+
+    // §10 UNOD.
+    let unod_body = next(b"UNOD")?;
+    let mut c = Cursor::new(&unod_body);
+    let mut uns: Vec<Un> = Vec::new();
+    let mut node: i64 = 0;
+    for u in 0..u_count {
+        node = node.checked_add(c.svarint()?).ok_or("UNOD: overflow")?;
+        if node < 0 || node >= n as i64 {
+            return bad("UNOD: node out of range");
+        }
+        let len = c.index(c_count as u64)?;
+        let mut path = Vec::new();
+        for i in 0..len {
+            let k = c.index((c_count as u64).saturating_sub(1))? as usize;
+            let ok = if i == 0 { crbs.get(k).is_some_and(|x| x.parent.is_none()) } else { crbs.get(k).is_some_and(|x| x.parent == path.last().copied()) };
+            if !ok {
+                return bad("UNOD: path does not descend the tree");
+            }
+            path.push(k);
+        }
+        let rigid_end = c.index(f_count as u64)? as usize;
+        let ok = match path.last() {
+            None => rigid_end == 0,
+            Some(&k) => crbs[k].ts < rigid_end && rigid_end <= crbs[k].te + 1,
+        };
+        let predictor = c.u8()?;
+        let allowed = if h.paper { predictor == 0 } else { (1..=3).contains(&predictor) };
+        if !ok || !allowed {
+            return bad(format!("UNOD: record {u} breaks §10"));
+        }
+        let reference = if predictor == 3 { c.index((u as u64).checked_sub(1).ok_or("UNOD: first UN has a reference")?)? as usize } else { 0 };
+        uns.push(Un { node: node as usize, path, rigid_end, predictor, reference });
+    }
+    c.finish("UNOD")?;
+    let mut listed = vec![false; n];
+    for un in &uns {
+        if rb_of_node[un.node].is_some() || std::mem::replace(&mut listed[un.node], true) {
+            return bad("UNOD: node in an RB or listed twice");
+        }
+    }
+    if (0..n).any(|i| rb_of_node[i].is_none() && !listed[i]) {
+        return bad("a node is neither in an RB nor a UN");
+    }
+
+    // §11 FRAM blocks. Per CRB and frame: its grid transform (default) and affine; per UN and
+    // frame: its stored grid coordinates (default) or position (paper).
+    let mut grid_tf: Vec<Vec<Option<[i64; 7]>>> = vec![vec![None; f_count]; c_count];
+    let mut affine: Vec<Vec<Option<Affine>>> = vec![vec![None; f_count]; c_count];
+    let mut stored_grid: Vec<Vec<Option<[i64; 3]>>> = vec![vec![None; f_count]; u_count];
+    let mut stored_f32: Vec<Vec<Option<[f32; 3]>>> = vec![vec![None; f_count]; u_count];
+    // §11.2: roots at frame 0 hold the identity; round halves away from zero (f64::round).
+    let identity = [(1.0 / h.rotation_step).round() as i64, 0, 0, 0, 0, 0, 0];
+    for k in 0..c_count {
+        if crbs[k].parent.is_none() {
+            grid_tf[k][0] = Some(identity);
+            affine[k][0] = Some(IDENTITY);
+        }
+    }
+    // §10: the path CRB of UN u at g < rigid_end: the last path CRB with ts ≤ g.
+    let path_crb = |un: &Un, g: usize| -> usize { *un.path.iter().rev().find(|&&k| crbs[k].ts <= g).unwrap() };
+    // §11.2 L(c, g): c's grid transform if ts(c) ≤ g, else its ancestor's live at g.
+    let lineage = |grid_tf: &Vec<Vec<Option<[i64; 7]>>>, mut k: usize, g: usize| -> [i64; 7] {
+        while crbs[k].ts > g {
+            k = crbs[k].parent.unwrap();
+        }
+        grid_tf[k][g].unwrap()
+    };
+    // §10.1 the grid track P_u(g), g ≥ -1.
+    let track = |stored_grid: &Vec<Vec<Option<[i64; 3]>>>, affine: &Vec<Vec<Option<Affine>>>, u: usize, g: i64| -> Res<[i64; 3]> {
+        let un = &uns[u];
+        if g >= un.rigid_end as i64 {
+            Ok(stored_grid[u][g as usize].unwrap())
+        } else if g >= 0 {
+            let k = path_crb(un, g as usize);
+            nearest(h.un_grid, affine[k][g as usize].unwrap().apply(p[un.node]))
+        } else {
+            nearest(h.un_grid, p[un.node])
+        }
+    };
+
+    for block in 0..blocks {
+        let fram_body = next(b"FRAM")?;
+        let mut c = Cursor::new(&fram_body);
+        let first = c.varint()? as usize;
+        let count = c.varint()? as usize;
+        if first != block * h.block_frames || count != h.block_frames.min(f_count - first) {
+            return bad("FRAM: wrong first frame or count");
+        }
+        // Default profile: fresh models and previous residuals for the block.
+        let mut coded = if h.paper {
+            None
+        } else {
+            let rc = RangeDecoder::new(&fram_body[c.at..])?;
+            let transform_models: Vec<Model> = (0..7).map(|_| Model::new()).collect();
+            let position_models: Vec<Model> = (0..9).map(|_| Model::new()).collect();
+            Some((rc, transform_models, position_models, vec![[0i64; 7]; c_count], vec![[0i64; 3]; u_count]))
+        };
+        for f in first..first + count {
+            // 1. transforms of the CRBs live at f, in index order.
+            if f >= 1 {
+                for k in (0..c_count).filter(|&k| crbs[k].ts <= f && f <= crbs[k].te) {
+                    match &mut coded {
+                        None => {
+                            // §11.1: the row-major 3×4 matrix [m00 m01 m02 tx m10 … tz].
+                            let mut v = [0f32; 12];
+                            for x in &mut v {
+                                *x = c.f32()?;
+                                if !x.is_finite() {
+                                    return bad("FRAM: transform not finite");
+                                }
+                            }
+                            let m = [[v[0], v[1], v[2]], [v[4], v[5], v[6]], [v[8], v[9], v[10]]];
+                            affine[k][f] = Some(Affine { m, t: [v[3], v[7], v[11]] });
+                        }
+                        Some((rc, models, _, prev, _)) => {
+                            let l1 = lineage(&grid_tf, k, f - 1);
+                            let prediction: [i64; 7] = if f >= 2 {
+                                let l2 = lineage(&grid_tf, k, f - 2);
+                                [0, 1, 2, 3, 4, 5, 6].map(|i| 2 * l1[i] - l2[i])
+                            } else {
+                                l1
+                            };
+                            let mut value = [0i64; 7];
+                            for i in 0..7 {
+                                let res = models[i].residual(rc, class(prev[k][i]))?;
+                                prev[k][i] = res;
+                                value[i] = fit_i32(prediction[i] + res, "transform component")?;
+                            }
+                            grid_tf[k][f] = Some(value);
+                            affine[k][f] = Some(grid_affine(&h, value)?);
+                        }
+                    }
+                }
+            }
+            // 2. positions of the UNs with rigid_end ≤ f, in coding order.
+            for u in (0..u_count).filter(|&u| uns[u].rigid_end <= f) {
+                match &mut coded {
+                    None => {
+                        let v = [c.f32()?, c.f32()?, c.f32()?];
+                        if !v.iter().all(|x| x.is_finite()) {
+                            return bad("FRAM: UN position not finite");
+                        }
+                        stored_f32[u][f] = Some(v);
+                    }
+                    Some((rc, _, models, _, prev)) => {
+                        let un = &uns[u];
+                        let g = f as i64;
+                        let own = |g| track(&stored_grid, &affine, u, g);
+                        let p1 = own(g - 1)?;
+                        let prediction: [i64; 3] = match un.predictor {
+                            1 => p1,
+                            2 if f >= 1 => {
+                                let p2 = own(g - 2)?;
+                                [0, 1, 2].map(|a| 2 * p1[a] - p2[a])
+                            }
+                            2 => p1,
+                            _ => {
+                                let (r0, r1) = (track(&stored_grid, &affine, un.reference, g)?, track(&stored_grid, &affine, un.reference, g - 1)?);
+                                [0, 1, 2].map(|a| p1[a] + r0[a] - r1[a])
+                            }
+                        };
+                        let mut value = [0i64; 3];
+                        for a in 0..3 {
+                            let model = 3 * (un.predictor as usize - 1) + a;
+                            let res = models[model].residual(rc, class(prev[u][a]))?;
+                            prev[u][a] = res;
+                            value[a] = fit_i32(prediction[a] + res, "UN grid coordinate")?;
+                        }
+                        stored_grid[u][f] = Some(value);
+                    }
+                }
+            }
+        }
+        if h.paper {
+            c.finish("FRAM")?;
+        }
+    }
+
+    // §13: reconstruct every frame.
+    let mut positions = vec![0f32; f_count * n * 3];
+    for f in 0..f_count {
+        let out = &mut positions[f * n * 3..(f + 1) * n * 3];
+        for (rb, nodes) in rb_nodes.iter().enumerate() {
+            let a = affine[live_crb_of_rb[f][rb]][f].unwrap();
+            for &i in nodes {
+                out[i * 3..i * 3 + 3].copy_from_slice(&a.apply(p[i]));
+            }
+        }
+        for (u, un) in uns.iter().enumerate() {
+            let x = if f >= un.rigid_end {
+                if h.paper {
+                    stored_f32[u][f].unwrap()
+                } else {
+                    grid_point(h.un_grid, stored_grid[u][f].unwrap())
+                }
+            } else {
+                affine[path_crb(un, f)][f].unwrap().apply(p[un.node])
+            };
+            out[un.node * 3..un.node * 3 + 3].copy_from_slice(&x);
+        }
+    }
+    Ok(Decoded { frames: f_count, nodes: n, positions })
+}
