@@ -48,9 +48,4 @@ impl Budget {
     pub fn reserve_items<T>(&mut self, count: u64) -> Result<()> {
         self.reserve(count.saturating_mul(std::mem::size_of::<T>() as u64))
     }
-
-    /// Returns what [`Budget::reserve_items`] charged for `count` items of `T`.
-    pub fn release_items<T>(&mut self, count: u64) {
-        self.release(count.saturating_mul(std::mem::size_of::<T>() as u64));
-    }
 }

@@ -200,7 +200,7 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
                             Some((enc, models)) => {
                                 let pred = predict_transform(&tables, &tracks, c, f);
                                 let q = tracks.crb_quant[c][k];
-                                let actual = [q.rot[0], q.rot[1], q.rot[2], q.rot[3], q.trans[0], q.trans[1], q.trans[2]];
+                                let actual = q.components();
                                 for i in 0..7 {
                                     let res = i64::from(actual[i]) - pred[i];
                                     let prev = &mut models.prev_transform[c][i];
@@ -221,7 +221,7 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
                             for a in 0..3 {
                                 let res = i64::from(q[a]) - pred[a];
                                 let prev = &mut models.prev_position[u][a];
-                                enc.residual(&mut models.position[3 * (un.predictor as usize - 1) + a], context_class(*prev), res);
+                                enc.residual(&mut models.position[un.predictor.position_model(a).expect("default-profile UNs are range coded")], context_class(*prev), res);
                                 *prev = res;
                             }
                         }
