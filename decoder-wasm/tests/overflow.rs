@@ -10,8 +10,11 @@ use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, PREAMBLE_BYTES};
 use crb_decoder::{CrbFile, ErrorKind};
 
-/// The preamble and the `(type, payload)` sections of a vector.
-fn sections(name: &str) -> (Vec<u8>, Vec<([u8; 4], Vec<u8>)>) {
+/// A file's sections as `(type, payload)`, in order.
+type Sections = Vec<([u8; 4], Vec<u8>)>;
+
+/// The preamble and the sections of a vector.
+fn sections(name: &str) -> (Vec<u8>, Sections) {
     let b = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors").join(name)).unwrap();
     let mut out = Vec::new();
     let mut at = PREAMBLE_BYTES;

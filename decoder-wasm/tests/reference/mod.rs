@@ -172,9 +172,8 @@ fn parse_head(p: &[u8]) -> Res<Head> {
     c.finish("HEAD")?;
     let paper = profile == 1;
     let positive = |s: f64| s > 0.0 && s.is_finite();
-    if !paper
-        && !(positive(node_grid.1) && positive(un_grid.1) && positive(rotation_step) && positive(translation_step) && rotation_step <= 1.0)
-    {
+    let steps_ok = positive(node_grid.1) && positive(un_grid.1) && positive(rotation_step) && positive(translation_step) && rotation_step <= 1.0;
+    if !paper && !steps_ok {
         return bad("bad steps");
     }
     if !paper && (1.0 / rotation_step).round() > f64::from(i32::MAX) {
