@@ -14,7 +14,7 @@ struct Rng(u64);
 
 impl Rng {
     /// Uniform in [-1, 1).
-    fn next(&mut self) -> f32 {
+    fn uniform(&mut self) -> f32 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
@@ -35,8 +35,8 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
     };
     let a = cube(5, 0.1, [0.0, 0.0, 0.0]);
     let b = cube(4, 0.12, [1.0, 0.2, 0.0]);
-    let mut particles: Vec<[f32; 3]> = (0..40).map(|_| [rng.next(), rng.next(), rng.next() + 1.0]).collect();
-    let (spin, drift) = (0.05 * rng.next(), [0.03 * rng.next(), 0.03 * rng.next(), 0.01]);
+    let mut particles: Vec<[f32; 3]> = (0..40).map(|_| [rng.uniform(), rng.uniform(), rng.uniform() + 1.0]).collect();
+    let (spin, drift) = (0.05 * rng.uniform(), [0.03 * rng.uniform(), 0.03 * rng.uniform(), 0.01]);
     let nodes = a.len() + b.len() + particles.len();
     let mut positions = Vec::with_capacity(frames * nodes * 3);
     for f in 0..frames {
@@ -50,7 +50,7 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
         }
         for p in &mut particles {
             for x in p.iter_mut() {
-                *x += 0.04 * rng.next();
+                *x += 0.04 * rng.uniform();
             }
             positions.extend(*p);
         }
