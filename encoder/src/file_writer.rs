@@ -8,7 +8,7 @@ use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
 use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder};
-use crb_decoder::transform::Affine;
+use crb_decoder::transform::{Affine, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
 use rayon::prelude::*;
@@ -54,13 +54,53 @@ fn put_f32s(out: &mut Vec<u8>, values: &[f32]) {
     }
 }
 
-/// Serialises the file.
+/// Serialises the file: signature, HEAD, the static tables, the FRAM blocks, END_.
 pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
     let ctx = parts.ctx;
-    let scene = parts.scene;
     let deflate = ctx.profile == Profile::Default;
+    let mut out = Vec::new();
+    out.extend_from_slice(&SIGNATURE);
+    out.extend_from_slice(&VERSION_MAJOR.to_le_bytes());
+    out.extend_from_slice(&VERSION_MINOR.to_le_bytes());
+    let mut body = Vec::new();
+    header(parts).write(&mut body);
+    write_section(&mut out, tag::HEAD, &body);
+    let section = |out: &mut Vec<u8>, t: [u8; 4], raw: &[u8]| write_section(out, t, &pack_body(raw, deflate));
+    section(&mut out, tag::NODE, &node_section(ctx));
+    if let Some(colors) = &parts.scene.colors {
+        section(&mut out, tag::COLR, colors.as_flattened());
+    }
+    if let Some(faces) = &parts.scene.faces {
+        section(&mut out, tag::FACE, &face_section(faces));
+    }
+    section(&mut out, tag::RBOD, &rb_section(parts.rbs));
+    // The decoder-side tables the frame predictions read, built beside their sections.
+    let mut tables = Tables { reference: ctx.reference.as_flattened().to_vec(), ..Tables::default() };
+    section(&mut out, tag::CRBT, &crb_section(parts.tree, &mut tables));
+    section(&mut out, tag::UNOD, &un_section(parts.uns, &mut tables));
+    let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
+        let m = &parts.rbs[crb.seed as usize].motion;
+        let range = crb.ts as usize..=crb.te as usize;
+        (m.affine[range.clone()].to_vec(), if m.quant.is_empty() { Vec::new() } else { m.quant[range].to_vec() })
+    };
+    let (crb_affine, crb_quant): (Vec<_>, Vec<_>) = parts.tree.crbs.iter().map(seed_track).unzip();
+    let tracks = FrameData::from_tracks(crb_affine, crb_quant, ctx.frames as u32);
+    // Blocks are independent (fresh models, predictions from complete tracks): code them in
+    // parallel, then append them in order.
+    let blocks: Vec<u32> = (0..(ctx.frames as u32).div_ceil(parts.block_frames)).collect();
+    let coded: Vec<Vec<u8>> = blocks.par_iter().map(|&b| frame_block(parts, &tables, &tracks, b)).collect();
+    for block in coded {
+        write_section(&mut out, tag::FRAM, &block);
+    }
+    write_section(&mut out, tag::END, &[]);
+    out
+}
+
+/// HEAD (SPEC §4).
+fn header(parts: &FileParts<'_>) -> Header {
+    let (ctx, scene) = (parts.ctx, parts.scene);
     let (bbox_min, bbox_max) = scene.bounding_box();
-    let header = Header {
+    Header {
         version_minor: VERSION_MINOR,
         profile: ctx.profile,
         frames: ctx.frames as u32,
@@ -78,17 +118,11 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
         un_count: parts.uns.len() as u32,
         block_frames: parts.block_frames,
         flags: if scene.faces.is_some() { flags::HAS_FACES } else { 0 } | if scene.colors.is_some() { flags::HAS_COLORS } else { 0 },
-    };
-    let mut out = Vec::new();
-    out.extend_from_slice(&SIGNATURE);
-    out.extend_from_slice(&VERSION_MAJOR.to_le_bytes());
-    out.extend_from_slice(&VERSION_MINOR.to_le_bytes());
-    let mut body = Vec::new();
-    header.write(&mut body);
-    write_section(&mut out, tag::HEAD, &body);
-    let section = |out: &mut Vec<u8>, t: [u8; 4], raw: &[u8]| write_section(out, t, &pack_body(raw, deflate));
+    }
+}
 
-    // NODE (SPEC §5).
+/// NODE (SPEC §5): raw floats (paper) or grid coordinates as deltas from the previous node.
+fn node_section(ctx: &Context) -> Vec<u8> {
     let mut raw = Vec::new();
     match ctx.profile {
         Profile::Paper => ctx.reference.iter().for_each(|p| put_f32s(&mut raw, p)),
@@ -103,34 +137,37 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
             }
         }
     }
-    section(&mut out, tag::NODE, &raw);
-    // COLR (SPEC §6) and FACE (SPEC §7).
-    if let Some(colors) = &scene.colors {
-        section(&mut out, tag::COLR, colors.as_flattened());
-    }
-    if let Some(faces) = &scene.faces {
-        let mut raw = Vec::new();
-        put_uvarint(&mut raw, faces.len() as u64);
-        let mut prev = 0i64;
-        for &v in faces.as_flattened() {
-            put_svarint(&mut raw, i64::from(v) - prev);
-            prev = i64::from(v);
-        }
-        section(&mut out, tag::FACE, &raw);
-    }
-    // RBOD (SPEC §8).
+    raw
+}
+
+/// FACE (SPEC §7): the count, then every index as a delta from the previous one.
+fn face_section(faces: &[[u32; 3]]) -> Vec<u8> {
     let mut raw = Vec::new();
-    for body in parts.rbs {
+    put_uvarint(&mut raw, faces.len() as u64);
+    let mut prev = 0i64;
+    for &v in faces.as_flattened() {
+        put_svarint(&mut raw, i64::from(v) - prev);
+        prev = i64::from(v);
+    }
+    raw
+}
+
+/// RBOD (SPEC §8): each RB's sorted nodes.
+fn rb_section(rbs: &[Body]) -> Vec<u8> {
+    let mut raw = Vec::new();
+    for body in rbs {
         let mut nodes = body.nodes.clone();
         nodes.sort_unstable();
         put_uvarint(&mut raw, nodes.len() as u64);
         put_increasing(&mut raw, &nodes);
     }
-    section(&mut out, tag::RBOD, &raw);
-    // CRBT (SPEC §9), and the decoder-side tables the predictions read.
-    let mut tables = Tables { reference: ctx.reference.as_flattened().to_vec(), ..Tables::default() };
+    raw
+}
+
+/// CRBT (SPEC §9); adds the CRBs to `tables`.
+fn crb_section(tree: &CrbTree, tables: &mut Tables) -> Vec<u8> {
     let mut raw = Vec::new();
-    for crb in &parts.tree.crbs {
+    for crb in &tree.crbs {
         let mut rbs = crb.rbs.clone();
         rbs.sort_unstable();
         put_uvarint(&mut raw, crb.parent.map_or(0, |p| u64::from(p) + 1));
@@ -142,11 +179,14 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
         tables.crb_rbs.extend_from_slice(&rbs);
         tables.crbs.push(Crb { parent: crb.parent, ts: crb.ts, te: crb.te, rbs: start..tables.crb_rbs.len() as u32 });
     }
-    section(&mut out, tag::CRBT, &raw);
-    // UNOD (SPEC §10).
+    raw
+}
+
+/// UNOD (SPEC §10); adds the UNs to `tables`.
+fn un_section(uns: &[CodedUn], tables: &mut Tables) -> Vec<u8> {
     let mut raw = Vec::new();
     let mut prev_node = 0i64;
-    for un in parts.uns {
+    for un in uns {
         let p = &un.plan;
         put_svarint(&mut raw, i64::from(p.node) - prev_node);
         prev_node = i64::from(p.node);
@@ -163,80 +203,62 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
         tables.un_paths.extend_from_slice(&p.path);
         tables.uns.push(Un { node: p.node, path: start..tables.un_paths.len() as u32, rigid_end: p.rigid_end, predictor: un.predictor, reference: un.reference });
     }
-    section(&mut out, tag::UNOD, &raw);
+    raw
+}
 
-    // FRAM blocks (SPEC §11).
-    let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
-        let m = &parts.rbs[crb.seed as usize].motion;
-        let range = crb.ts as usize..=crb.te as usize;
-        (m.affine[range.clone()].to_vec(), if m.quant.is_empty() { Vec::new() } else { m.quant[range].to_vec() })
-    };
-    let (crb_affine, crb_quant): (Vec<_>, Vec<_>) = parts.tree.crbs.iter().map(seed_track).unzip();
-    let tracks = FrameData::from_tracks(crb_affine, crb_quant, ctx.frames as u32);
+/// FRAM block `b` (SPEC §11): per frame, the live CRBs' transforms, then the stored UN
+/// positions; raw floats (paper) or residuals against the decoder's predictions in one
+/// range-coded stream with fresh models (default, SPEC §11 and §3.3).
+fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, b: u32) -> Vec<u8> {
+    let ctx = parts.ctx;
+    let first = b * parts.block_frames;
+    let count = parts.block_frames.min(ctx.frames as u32 - first);
+    let mut raw = Vec::new();
+    put_uvarint(&mut raw, u64::from(first));
+    put_uvarint(&mut raw, u64::from(count));
     let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
-    let frames = ctx.frames as u32;
-    // Blocks are independent (fresh models, predictions from complete tracks): code them in
-    // parallel, then append them in order.
-    let blocks: Vec<u32> = (0..frames.div_ceil(parts.block_frames)).collect();
-    let coded: Vec<Vec<u8>> = blocks
-        .par_iter()
-        .map(|&b| {
-            let first = b * parts.block_frames;
-            let count = parts.block_frames.min(frames - first);
-            let mut raw = Vec::new();
-            put_uvarint(&mut raw, u64::from(first));
-            put_uvarint(&mut raw, u64::from(count));
-            // Default profile: one range-coded stream with fresh models per block (SPEC §11.1).
-            let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
-            for f in first..first + count {
-                if f >= 1 {
-                    for (c, crb) in tables.crbs.iter().enumerate() {
-                        if crb.ts > f || crb.te < f {
-                            continue;
-                        }
-                        let k = (f - crb.ts) as usize;
-                        match &mut coder {
-                            None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
-                            Some((enc, models)) => {
-                                let pred = predict_transform(&tables, &tracks, c, f);
-                                let q = tracks.crb_quant[c][k];
-                                let actual = q.components();
-                                for i in 0..7 {
-                                    let res = i64::from(actual[i]) - pred[i];
-                                    let prev = &mut models.prev_transform[c][i];
-                                    enc.residual(&mut models.transform[i], context_class(*prev), res);
-                                    *prev = res;
-                                }
-                            }
-                        }
-                    }
+    let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
+    for f in first..first + count {
+        if f >= 1 {
+            for (c, crb) in tables.crbs.iter().enumerate() {
+                if crb.ts > f || crb.te < f {
+                    continue;
                 }
-                for (u, un) in parts.uns.iter().enumerate().filter(|(_, u)| u.plan.rigid_end <= f) {
-                    match &mut coder {
-                        None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
-                        Some((enc, models)) => {
-                            let reference = &parts.uns[un.reference as usize].track;
-                            let pred = predict_position(un.predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
-                            let q = un.track[f as usize + 1];
-                            for a in 0..3 {
-                                let res = i64::from(q[a]) - pred[a];
-                                let prev = &mut models.prev_position[u][a];
-                                enc.residual(&mut models.position[un.predictor.position_model(a).expect("default-profile UNs are range coded")], context_class(*prev), res);
-                                *prev = res;
-                            }
+                let k = (f - crb.ts) as usize;
+                match &mut coder {
+                    None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
+                    Some((enc, models)) => {
+                        let pred = predict_transform(tables, tracks, c, f);
+                        let actual = tracks.crb_quant[c][k].components();
+                        for i in 0..QuantTransform::COMPONENTS {
+                            let res = i64::from(actual[i]) - pred[i];
+                            let prev = &mut models.prev_transform[c][i];
+                            enc.residual(&mut models.transform[i], context_class(*prev), res);
+                            *prev = res;
                         }
                     }
                 }
             }
-            if let Some((enc, _)) = coder {
-                raw.extend_from_slice(&enc.finish());
+        }
+        for (u, un) in parts.uns.iter().enumerate().filter(|(_, u)| u.plan.rigid_end <= f) {
+            match &mut coder {
+                None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
+                Some((enc, models)) => {
+                    let reference = &parts.uns[un.reference as usize].track;
+                    let pred = predict_position(un.predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
+                    let q = un.track[f as usize + 1];
+                    for a in 0..3 {
+                        let res = i64::from(q[a]) - pred[a];
+                        let prev = &mut models.prev_position[u][a];
+                        enc.residual(&mut models.position[un.predictor.position_model(a).expect("default-profile UNs are range coded")], context_class(*prev), res);
+                        *prev = res;
+                    }
+                }
             }
-            pack_body(&raw, false)
-        })
-        .collect();
-    for block in coded {
-        write_section(&mut out, tag::FRAM, &block);
+        }
     }
-    write_section(&mut out, tag::END, &[]);
-    out
+    if let Some((enc, _)) = coder {
+        raw.extend_from_slice(&enc.finish());
+    }
+    pack_body(&raw, false)
 }

@@ -23,15 +23,7 @@ fn split(points: &[[f32; 3]], ids: &mut [u32], leaf_size: usize, leaves: &mut Ve
         }
         return;
     }
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for &i in ids.iter() {
-        let p = points[i as usize];
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
+    let (lo, hi) = crate::scene::bounding_box(ids.iter().map(|&i| points[i as usize]));
     let axis = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
     let mid = ids.len() / 2;
     ids.select_nth_unstable_by(mid, |&a, &b| points[a as usize][axis].total_cmp(&points[b as usize][axis]));

@@ -111,15 +111,7 @@ fn search_radius(ctx: &Context, leaves: &[Vec<u32>]) -> f32 {
         .iter()
         .filter(|l| l.len() >= 3)
         .map(|leaf| {
-            let mut lo = [f32::INFINITY; 3];
-            let mut hi = [f32::NEG_INFINITY; 3];
-            for &n in leaf {
-                let p = ctx.reference[n as usize];
-                for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
-                }
-            }
+            let (lo, hi) = crate::scene::bounding_box(leaf.iter().map(|&n| ctx.reference[n as usize]));
             (0..3).map(|a| (hi[a] - lo[a]).powi(2)).sum::<f32>().sqrt()
         })
         .collect();

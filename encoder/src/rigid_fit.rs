@@ -23,8 +23,9 @@ pub struct Motion {
     pub quant: Vec<QuantTransform>,
 }
 
-/// Most rotation-refinement steps per frame (a warm start needs one or two).
-const MAX_ITERATIONS: usize = 16;
+/// Most rotation-refinement steps per frame (a warm start needs one or two); the GPU fit
+/// (`gpu::srb_kernel`) uses the same count.
+pub const MAX_ITERATIONS: usize = 16;
 /// Rotation steps below this many radians end the refinement: far below any quantisation
 /// step the file can use.
 const CONVERGED: f64 = 1e-9;

@@ -35,15 +35,7 @@ impl Scene {
 
     /// Axis-aligned bounding box over all frames: (min, max).
     pub fn bounding_box(&self) -> ([f32; 3], [f32; 3]) {
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in self.positions.chunks_exact(3) {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
-        (lo, hi)
+        bounding_box(self.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]))
     }
 
     /// Length of the bounding-box diagonal over all frames.
@@ -89,4 +81,9 @@ impl Scene {
             narrowing_error: self.narrowing_error,
         }
     }
+}
+
+/// Axis-aligned bounding box of `points`: (min, max); (+∞, −∞) when there are none.
+pub fn bounding_box(points: impl IntoIterator<Item = [f32; 3]>) -> ([f32; 3], [f32; 3]) {
+    points.into_iter().fold(([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]), |(lo, hi), p| ([0, 1, 2].map(|a| lo[a].min(p[a])), [0, 1, 2].map(|a| hi[a].max(p[a]))))
 }

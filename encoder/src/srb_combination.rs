@@ -8,6 +8,8 @@ use std::collections::HashMap;
 
 use crate::backend::Backend;
 use crate::context::Context;
+use crate::error::EncodeError;
+use crate::scene::bounding_box;
 use crate::error_eval::node_fits;
 use crate::srb_construction::Body;
 
@@ -33,11 +35,11 @@ struct Prefetched {
 }
 
 impl Prefetched {
-    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Option<Body>], tests: Vec<(usize, usize)>) -> anyhow::Result<Option<Prefetched>> {
+    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Body], tests: Vec<(usize, usize)>) -> Result<Option<Prefetched>, EncodeError> {
         if !backend.prefers_batches() {
             return Ok(None);
         }
-        let live: Vec<&Body> = bodies.iter().map(|b| b.as_ref().expect("bodies are live before the union")).collect();
+        let live: Vec<&Body> = bodies.iter().collect();
         // Only the direction the union will most likely ask: the larger body's motion against
         // the smaller's nodes (ranks only grow, so a smaller original rarely leads). Testing
         // a small body's motion against every node of a large one would mostly be wasted.
@@ -79,30 +81,56 @@ pub struct Combination {
     pub unassigned: Vec<u32>,
 }
 
+/// The `grid`³ cells over the frame-0 bounding box.
+struct Grid {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    n: usize,
+}
+
+impl Grid {
+    fn new(ctx: &Context, n: usize) -> Grid {
+        let (lo, hi) = bounding_box(ctx.reference.iter().copied());
+        Grid { lo, hi, n: n.max(1) }
+    }
+
+    /// The cell holding `p`, as one index.
+    fn cell_of(&self, p: [f32; 3]) -> usize {
+        let c = [0, 1, 2].map(|a| {
+            let span = (self.hi[a] - self.lo[a]).max(f32::MIN_POSITIVE);
+            (((p[a] - self.lo[a]) / span * self.n as f32) as usize).min(self.n - 1)
+        });
+        (c[0] * self.n + c[1]) * self.n + c[2]
+    }
+
+    /// The +x, +y and +z neighbours of `cell` inside the grid.
+    fn forward_neighbours(&self, cell: usize) -> impl Iterator<Item = usize> {
+        let n = self.n;
+        let (x, y, z) = (cell / (n * n), cell / n % n, cell % n);
+        [(x + 1 < n).then(|| cell + n * n), (y + 1 < n).then(|| cell + n), (z + 1 < n).then(|| cell + 1)].into_iter().flatten()
+    }
+}
+
 /// Runs Algorithms 1–3 on `srbs` with a `grid`³ grid over the frame-0 bounding box; a
 /// backend that prefers batches answers the Algorithm 1 tests ahead, in two batches.
-pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usize) -> anyhow::Result<Combination> {
-    let grid = grid.max(1);
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in &ctx.reference {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    let cell_of = |p: [f32; 3]| -> [usize; 3] {
-        [0, 1, 2].map(|a| {
-            let span = (hi[a] - lo[a]).max(f32::MIN_POSITIVE);
-            (((p[a] - lo[a]) / span * grid as f32) as usize).min(grid - 1)
-        })
-    };
-    let index = |c: [usize; 3]| (c[0] * grid + c[1]) * grid + c[2];
+pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usize) -> Result<Combination, EncodeError> {
+    let grid = Grid::new(ctx, grid);
+    let (cell_body, bodies, unassigned) = claim_cells(ctx, backend, &grid, srbs)?;
+    // Algorithms 2 and 3: cells in index order, each with its forward neighbours.
+    let mut cells: Vec<(usize, usize)> = cell_body.iter().map(|(&c, &b)| (c, b)).collect();
+    cells.sort_unstable();
+    let pairs: Vec<(usize, usize)> = cells.iter().flat_map(|&(cell, b)| grid.forward_neighbours(cell).filter_map(|n| cell_body.get(&n)).map(move |&nb| (b, nb))).collect();
+    let rbs = union(ctx, backend, bodies, &pairs)?;
+    Ok(Combination { rbs, unassigned })
+}
 
-    // Step 1: one SRB per cell, others merged into it or dropped (Algorithm 1). Which SRB
-    // holds a cell does not depend on the tests, so they can all be asked ahead.
-    let cells_of: Vec<usize> = srbs.iter().map(|srb| index(cell_of(ctx.reference[srb.nodes[0] as usize]))).collect();
-    let step1 = if backend.prefers_batches() {
+/// Step 1: one SRB per cell (by its representative node); the others of the cell are merged
+/// into it (Algorithm 1) or dropped to the unassigned nodes. Returns each cell's body, the
+/// bodies and the dropped nodes. Which SRB holds a cell does not depend on the tests, so a
+/// backend that prefers batches gets them all at once.
+fn claim_cells(ctx: &Context, backend: &dyn Backend, grid: &Grid, srbs: Vec<Body>) -> Result<(HashMap<usize, usize>, Vec<Body>, Vec<u32>), EncodeError> {
+    let cells_of: Vec<usize> = srbs.iter().map(|srb| grid.cell_of(ctx.reference[srb.nodes[0] as usize])).collect();
+    let mut ahead = if backend.prefers_batches() {
         let mut holder: HashMap<usize, usize> = HashMap::new();
         let tests: Vec<(u32, u32)> = cells_of
             .iter()
@@ -116,34 +144,36 @@ pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usiz
     } else {
         None
     };
-    let mut step1 = step1;
     let mut cell_body: HashMap<usize, usize> = HashMap::new();
-    let mut bodies: Vec<Option<Body>> = Vec::with_capacity(srbs.len());
+    let mut bodies: Vec<Body> = Vec::with_capacity(srbs.len());
     let mut unassigned = Vec::new();
     for (srb, cell) in srbs.into_iter().zip(cells_of) {
-        match cell_body.get(&cell) {
-            None => {
-                cell_body.insert(cell, bodies.len());
-                bodies.push(Some(srb));
-            }
-            Some(&b) => {
-                let first = bodies[b].as_mut().expect("cells hold live bodies");
-                let holds = match &mut step1 {
-                    Some(answers) => answers.next().expect("one answer per test"),
-                    None => can_merge(ctx, first, &srb),
-                };
-                if holds {
-                    first.nodes.extend_from_slice(&srb.nodes);
-                } else {
-                    unassigned.extend_from_slice(&srb.nodes);
-                }
-            }
+        let Some(&b) = cell_body.get(&cell) else {
+            cell_body.insert(cell, bodies.len());
+            bodies.push(srb);
+            continue;
+        };
+        let holds = match &mut ahead {
+            Some(answers) => answers.next().expect("one answer per test"),
+            None => can_merge(ctx, &bodies[b], &srb),
+        };
+        if holds {
+            bodies[b].nodes.extend_from_slice(&srb.nodes);
+        } else {
+            unassigned.extend_from_slice(&srb.nodes);
         }
     }
+    Ok((cell_body, bodies, unassigned))
+}
 
-    // Step 2: disjoint union over neighbouring cells (Algorithms 2 and 3), rank = node count.
+/// Disjoint union over `pairs` of body indices, in order (Algorithm 3): wherever two
+/// different roots meet, the smaller (fewer nodes; rank) joins the larger if Algorithm 1
+/// allows. Returns the roots.
+fn union(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, pairs: &[(usize, usize)]) -> Result<Vec<Body>, EncodeError> {
+    let tests: Vec<(usize, usize)> = pairs.iter().flat_map(|&(a, b)| [(a, b), (b, a)]).collect();
+    let mut pre = Prefetched::new(ctx, backend, &bodies, tests)?;
+    let mut bodies: Vec<Option<Body>> = bodies.into_iter().map(Some).collect();
     let mut parent: Vec<usize> = (0..bodies.len()).collect();
-    let mut rank: Vec<usize> = bodies.iter().map(|b| b.as_ref().map_or(0, |b| b.nodes.len())).collect();
     fn find(parent: &mut [usize], mut x: usize) -> usize {
         while parent[x] != x {
             parent[x] = parent[parent[x]];
@@ -151,42 +181,28 @@ pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usiz
         }
         x
     }
-    let mut cells: Vec<(usize, usize)> = cell_body.iter().map(|(&c, &b)| (c, b)).collect();
-    cells.sort_unstable();
-    let neighbours_of = |cell: usize| {
-        let (x, y, z) = (cell / (grid * grid), cell / grid % grid, cell % grid);
-        [(x + 1 < grid).then(|| cell + grid * grid), (y + 1 < grid).then(|| cell + grid), (z + 1 < grid).then(|| cell + 1)]
-    };
-    let tests: Vec<(usize, usize)> = cells
-        .iter()
-        .flat_map(|&(cell, b)| neighbours_of(cell).into_iter().flatten().filter_map(|n| cell_body.get(&n)).flat_map(move |&nb| [(b, nb), (nb, b)]))
-        .collect();
-    let mut pre = Prefetched::new(ctx, backend, &bodies, tests)?;
-    for &(cell, b) in &cells {
-        for n in neighbours_of(cell).into_iter().flatten() {
-            let Some(&nb) = cell_body.get(&n) else { continue };
-            let (r1, r2) = (find(&mut parent, b), find(&mut parent, nb));
-            if r1 == r2 {
-                continue;
+    for &(a, b) in pairs {
+        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        if ra == rb {
+            continue;
+        }
+        let size = |r: usize| bodies[r].as_ref().map_or(0, |b| b.nodes.len());
+        let (big, small) = if size(ra) >= size(rb) { (ra, rb) } else { (rb, ra) };
+        let big_body = bodies[big].as_ref().expect("roots are live");
+        let ok = match &pre {
+            Some(p) => p.can_merge(ctx, big_body, big, small),
+            None => can_merge(ctx, big_body, bodies[small].as_ref().expect("roots are live")),
+        };
+        if ok {
+            if let Some(p) = &mut pre {
+                p.merged(big, small);
             }
-            let (big, small) = if rank[r1] >= rank[r2] { (r1, r2) } else { (r2, r1) };
-            let ok = match &pre {
-                Some(p) => p.can_merge(ctx, bodies[big].as_ref().expect("roots are live"), big, small),
-                None => can_merge(ctx, bodies[big].as_ref().expect("roots are live"), bodies[small].as_ref().expect("roots are live")),
-            };
-            if ok {
-                if let Some(p) = &mut pre {
-                    p.merged(big, small);
-                }
-                let moved = bodies[small].take().expect("roots are live").nodes;
-                bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
-                rank[big] += rank[small];
-                rank[small] = 0;
-                parent[small] = big;
-            }
+            let moved = bodies[small].take().expect("roots are live").nodes;
+            bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
+            parent[small] = big;
         }
     }
-    Ok(Combination { rbs: bodies.into_iter().flatten().collect(), unassigned })
+    Ok(bodies.into_iter().flatten().collect())
 }
 
 /// Beyond the paper: a second disjoint union whose neighbourhoods come from the bodies' nodes
@@ -195,7 +211,7 @@ pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usiz
 /// merged, smaller into larger, when Algorithm 1 allows. On surface meshes the 64³ grid leaves
 /// most representative nodes without an occupied neighbour cell, so one rigid object would
 /// otherwise stay split into many RBs.
-pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, cell: f32) -> anyhow::Result<Vec<Body>> {
+pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, cell: f32) -> Result<Vec<Body>, EncodeError> {
     use std::collections::BTreeSet;
     let cell = cell.max(f32::MIN_POSITIVE);
     let mut cells: HashMap<[i32; 3], BTreeSet<u32>> = HashMap::new();
@@ -225,37 +241,6 @@ pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>,
             }
         }
     }
-    let mut bodies: Vec<Option<Body>> = bodies.into_iter().map(Some).collect();
-    let tests: Vec<(usize, usize)> = pairs.iter().flat_map(|&(a, b)| [(a as usize, b as usize), (b as usize, a as usize)]).collect();
-    let mut pre = Prefetched::new(ctx, backend, &bodies, tests)?;
-    let mut parent: Vec<usize> = (0..bodies.len()).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
-    for (a, b) in pairs {
-        let (ra, rb) = (find(&mut parent, a as usize), find(&mut parent, b as usize));
-        if ra == rb {
-            continue;
-        }
-        let size = |r: usize| bodies[r].as_ref().map_or(0, |b| b.nodes.len());
-        let (big, small) = if size(ra) >= size(rb) { (ra, rb) } else { (rb, ra) };
-        let big_body = bodies[big].as_ref().expect("roots are live");
-        let ok = match &pre {
-            Some(p) => p.can_merge(ctx, big_body, big, small),
-            None => can_merge(ctx, big_body, bodies[small].as_ref().expect("roots are live")),
-        };
-        if ok {
-            if let Some(p) = &mut pre {
-                p.merged(big, small);
-            }
-            let moved = bodies[small].take().expect("roots are live").nodes;
-            bodies[big].as_mut().expect("roots are live").nodes.extend(moved);
-            parent[small] = big;
-        }
-    }
-    Ok(bodies.into_iter().flatten().collect())
+    let pairs: Vec<(usize, usize)> = pairs.into_iter().map(|(a, b)| (a as usize, b as usize)).collect();
+    union(ctx, backend, bodies, &pairs)
 }

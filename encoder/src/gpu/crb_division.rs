@@ -77,7 +77,7 @@ pub struct CrbDivision {
 impl CrbDivision {
     /// Compiles the kernel for `device`.
     pub fn new(device: &wgpu::Device) -> CrbDivision {
-        let module = device.create_shader_module(wgpu::include_wgsl!("crb_division.wgsl"));
+        let module = super::device::shader(device, "crb_division", include_str!("crb_division.wgsl"));
         // Layout derived from the shader: this pipeline shares no bind groups.
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("crb_division"),

@@ -34,8 +34,7 @@ struct DivisionQuery {
 // Per CRB slot: earliest reported frame, initialised to 0xffffffff by the host.
 @group(0) @binding(5) var<storage, read_write> earliest: array<atomic<u32>>;
 
-// 64 invocations: see WG_SIZE in device.rs (keep in sync).
-const WG_SIZE: u32 = 64u;
+// WG_SIZE (and MAX_ITERATIONS) come from Rust: `device::shader` prepends them.
 
 @compute @workgroup_size(WG_SIZE)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

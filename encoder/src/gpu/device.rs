@@ -11,9 +11,20 @@ use crate::context::Context;
 
 /// Workgroup size of every kernel in this module tree. 64 is a multiple of every vendor's
 /// SIMD width (32 on NVIDIA, 32/64 on AMD, 8–16 on Intel, 8 for lavapipe's llvmpipe lanes) and
-/// well under the WebGPU minimum of 256 invocations per workgroup. Must be kept in sync with
-/// `WG_SIZE` in every `.wgsl` file beside this one.
+/// well under the WebGPU minimum of 256 invocations per workgroup. [`shader`] gives it to
+/// every `.wgsl` file beside this one.
 pub const WG_SIZE: u32 = 64;
+
+/// The constants the kernels share with the Rust code, as WGSL.
+pub fn shared_constants() -> String {
+    format!("const WG_SIZE: u32 = {WG_SIZE}u;\nconst MAX_ITERATIONS: u32 = {}u;\n", crate::rigid_fit::MAX_ITERATIONS)
+}
+
+/// Compiles the kernel `source` with [`shared_constants`] prepended, so the two cannot drift.
+pub fn shader(device: &wgpu::Device, label: &str, source: &str) -> wgpu::ShaderModule {
+    let source = format!("{}{source}", shared_constants());
+    device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) })
+}
 
 /// Why no GPU is available.
 #[derive(Debug, thiserror::Error)]

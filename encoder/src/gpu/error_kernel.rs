@@ -65,7 +65,7 @@ pub fn sure_bound2(scene: &GpuScene, eps: f64) -> f32 {
 impl ErrorKernel {
     /// Compiles the kernel for `device`.
     pub fn new(device: &wgpu::Device) -> ErrorKernel {
-        let module = device.create_shader_module(wgpu::include_wgsl!("error_kernel.wgsl"));
+        let module = super::device::shader(device, "error_kernel", include_str!("error_kernel.wgsl"));
         // The layout is derived from the shader (one group, six bindings): nothing is shared
         // with other pipelines, so an explicit layout would only restate the WGSL.
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {

@@ -41,9 +41,8 @@ struct Query {
 @group(0) @binding(6) var<storage, read> order: array<u32>;
 
 // One query per invocation: each loops over its frames, so work per invocation is a
-// trajectory walk, and 64 queries per workgroup keep a SIMD group busy. Keep in sync with
-// WG_SIZE in device.rs.
-const WG_SIZE: u32 = 64u;
+// trajectory walk, and WG_SIZE queries per workgroup keep a SIMD group busy. WG_SIZE comes
+// from Rust: `device::shader` prepends it.
 
 @compute @workgroup_size(WG_SIZE)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

@@ -69,7 +69,7 @@ fn entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntr
 impl SrbKernel {
     /// Compiles the kernel for `device`.
     pub fn new(device: &wgpu::Device) -> SrbKernel {
-        let module = device.create_shader_module(wgpu::include_wgsl!("srb_kernel.wgsl"));
+        let module = super::device::shader(device, "srb_kernel", include_str!("srb_kernel.wgsl"));
         // One explicit layout for all three entry points, so one bind-group recipe serves
         // them all (each entry point leaves some bindings unused).
         let ro = wgpu::BufferBindingType::Storage { read_only: true };

@@ -50,10 +50,7 @@ struct FitItem {
 // pairs: frames 1.. in Context::probe_order (coarse to fine, so a non-rigid pair fails early).
 @group(0) @binding(9) var<storage, read> order: array<u32>;
 
-// 64 invocations: see WG_SIZE in device.rs (keep in sync).
-const WG_SIZE: u32 = 64u;
-// Most refinement steps per frame, as MAX_ITERATIONS in rigid_fit.rs.
-const MAX_ITERATIONS: u32 = 16u;
+// WG_SIZE (and MAX_ITERATIONS) come from Rust: `device::shader` prepends them.
 // Stop refining below this correction angle (radians): binary32 noise is about 1e-7.
 const MIN_STEP: f32 = 1e-6;
 
