@@ -40,16 +40,16 @@ pub trait Backend: Sync {
     fn name(&self) -> String;
 
     /// Called once per encode, before any stage: the GPU uploads the scene here.
-    fn prepare(&mut self, _ctx: &Context) -> anyhow::Result<()> {
+    fn prepare(&mut self, _ctx: &Context) -> crate::error::Result<()> {
         Ok(())
     }
 
     /// SRB construction for every leaf (`srb_construction::build_srbs`).
-    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> anyhow::Result<SrbOutput>;
+    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> crate::error::Result<SrbOutput>;
 
     /// For each `(node, candidate bodies)`, the first candidate whose motion keeps the node
     /// within ε at every frame (UN compression 1's joins).
-    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>>;
+    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> crate::error::Result<Vec<Option<u32>>>;
 
     /// Whether stages should ask their tests ahead in batches (a GPU: one round trip per
     /// batch) rather than one at a time with early exits (the CPU).
@@ -59,15 +59,15 @@ pub trait Backend: Sync {
 
     /// For each `(motion body, node body)`: whether every node of `bodies[node body]` stays
     /// within ε at every frame under `bodies[motion body]`'s motion (Algorithm 1, batched).
-    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> crate::error::Result<Vec<bool>> {
         Ok(tests.par_iter().map(|&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))).collect())
     }
 
     /// CRB generation over `rbs`, sorted largest first (`crb_generation::generate`).
-    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree>;
+    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> crate::error::Result<CrbTree>;
 
     /// UN compression 2 (`un_compression2::compress`).
-    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> anyhow::Result<Vec<UnPlan>>;
+    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> crate::error::Result<Vec<UnPlan>>;
 }
 
 /// Today's stage code on rayon.
@@ -78,31 +78,31 @@ impl Backend for CpuBackend {
         "cpu".to_string()
     }
 
-    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> anyhow::Result<SrbOutput> {
+    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> crate::error::Result<SrbOutput> {
         Ok(srb_construction::build_srbs(ctx, leaves))
     }
 
-    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>> {
+    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> crate::error::Result<Vec<Option<u32>>> {
         Ok(candidates.par_iter().map(|(n, list)| list.iter().copied().find(|&b| node_fits(ctx, *n, &bodies[b as usize].motion.affine))).collect())
     }
 
-    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree> {
+    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> crate::error::Result<CrbTree> {
         Ok(crb_generation::generate(ctx, rbs))
     }
 
-    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> anyhow::Result<Vec<UnPlan>> {
+    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> crate::error::Result<Vec<UnPlan>> {
         Ok(un_compression2::compress(ctx, rbs, tree, unassigned))
     }
 }
 
 /// The backend for `choice` on a scene of `nodes` × `frames`, and, for `auto`, why.
-pub fn select(choice: BackendChoice, nodes: usize, frames: usize) -> anyhow::Result<Box<dyn Backend>> {
+pub fn select(choice: BackendChoice, nodes: usize, frames: usize) -> crate::error::Result<Box<dyn Backend>> {
     match choice {
         BackendChoice::Cpu => Ok(Box::new(CpuBackend)),
         #[cfg(feature = "gpu")]
         BackendChoice::Gpu => Ok(Box::new(crate::gpu::GpuBackend::new()?)),
         #[cfg(not(feature = "gpu"))]
-        BackendChoice::Gpu => anyhow::bail!("this crb was built without the `gpu` feature"),
+        BackendChoice::Gpu => Err(crate::error::EncodeError::NoGpuAdapter("this crb was built without the `gpu` feature".into())),
         BackendChoice::Auto => {
             if nodes.saturating_mul(frames) < AUTO_MIN_NODE_FRAMES {
                 return Ok(Box::new(CpuBackend));

@@ -5,6 +5,7 @@ use crb_decoder::transform::{PositionGrid, TransformGrid};
 use crb_decoder::Profile;
 use rayon::prelude::*;
 
+use crate::error::EncodeError;
 use crate::scene::Scene;
 
 /// Share of ε spent on quantising reference positions (default profile). The rest is left
@@ -43,7 +44,7 @@ pub struct Context {
 
 impl Context {
     /// Prepares the shared state for `scene` at bound `eps` (scene units).
-    pub fn new(scene: &Scene, eps: f64, profile: Profile) -> anyhow::Result<Context> {
+    pub fn new(scene: &Scene, eps: f64, profile: Profile) -> crate::error::Result<Context> {
         let (frames, nodes) = (scene.frames, scene.nodes);
         let (lo, hi) = scene.bounding_box();
         let max_abs = lo.iter().chain(&hi).fold(0f64, |m, &v| m.max(f64::from(v).abs()));
@@ -51,9 +52,11 @@ impl Context {
         let rounding = max_abs * 3f64.sqrt() * 2f64.powi(-23);
         let eps_work = eps - scene.narrowing_error - rounding;
         if eps_work.is_nan() || eps_work <= 0.0 {
-            anyhow::bail!(
-                "error bound {eps} is too small for this scene: float32 coordinates of magnitude {max_abs:.3} are only exact to {rounding:.2e}"
-            );
+            return Err(EncodeError::EpsilonTooSmall {
+                eps,
+                min_eps: scene.narrowing_error + rounding,
+                reason: format!("float32 coordinates of magnitude {max_abs:.3e} are only exact to {rounding:.2e}"),
+            });
         }
         let mut trajectories = vec![[0f32; 3]; frames * nodes];
         trajectories.par_chunks_mut(frames).enumerate().for_each(|(i, traj)| {
@@ -90,7 +93,11 @@ impl Context {
         };
         for (what, extent, step) in [("positions", max_abs + lever, un_step.min(node_step)), ("rotations", 1.0, transform_grid.rotation_step)] {
             if extent / step > f64::from(i32::MAX) / 4.0 {
-                anyhow::bail!("error bound {eps} is too small for this scene: {what} would need more than 30 bits");
+                return Err(EncodeError::EpsilonTooSmall {
+                    eps,
+                    min_eps: eps - eps_work + eps_work * extent / step / (f64::from(i32::MAX) / 4.0),
+                    reason: format!("{what} would need more than 30 bits"),
+                });
             }
         }
         let reference = (0..nodes)

@@ -26,6 +26,7 @@
 pub mod backend;
 pub mod context;
 pub mod crb_generation;
+pub mod error;
 pub mod error_eval;
 pub mod file_writer;
 #[cfg(feature = "gpu")]
@@ -50,5 +51,6 @@ mod stage_tests;
 
 pub use crb_decoder::Profile;
 pub use backend::BackendChoice;
+pub use error::EncodeError;
 pub use pipeline::{encode, encode_with, EncodeOptions, EncodeReport, Encoded};
 pub use scene::Scene;

@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, BackendChoice};
 use crate::context::Context;
+use crate::error::EncodeError;
 use crate::file_writer::{write_file, FileParts};
 use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
 use crate::scene::Scene;
@@ -132,26 +133,26 @@ fn search_radius(ctx: &Context, leaves: &[Vec<u32>]) -> f32 {
 
 /// Encodes `scene` and verifies the result: the returned bytes decode to within `opts.eps` of
 /// the scene at every node and frame, or this returns an error.
-pub fn encode(scene: &Scene, opts: &EncodeOptions) -> anyhow::Result<Encoded> {
+pub fn encode(scene: &Scene, opts: &EncodeOptions) -> crate::error::Result<Encoded> {
     let mut backend = crate::backend::select(opts.backend, scene.nodes, scene.frames)?;
     encode_with(scene, opts, &mut *backend)
 }
 
 /// [`encode`] on a given backend (`opts.backend` is not consulted): tests inject a configured
 /// GPU backend here, and a caller encoding many scenes keeps one device open.
-pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backend) -> anyhow::Result<Encoded> {
+pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backend) -> crate::error::Result<Encoded> {
     let start = Instant::now();
     if scene.frames == 0 || scene.nodes == 0 {
-        anyhow::bail!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes);
+        return Err(EncodeError::InvalidScene(format!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes)));
     }
     if !(opts.eps > 0.0 && opts.eps.is_finite()) {
-        anyhow::bail!("the error bound must be a positive number, not {}", opts.eps);
+        return Err(EncodeError::InvalidOptions(format!("the error bound must be a positive number, not {}", opts.eps)));
     }
     if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
-        anyhow::bail!("the frame rate must be a positive number, not {}", scene.frame_rate);
+        return Err(EncodeError::InvalidScene(format!("the frame rate must be a positive number, not {}", scene.frame_rate)));
     }
     if opts.block_frames == 0 {
-        anyhow::bail!("blocks must hold at least one frame");
+        return Err(EncodeError::InvalidOptions("blocks must hold at least one frame".into()));
     }
     let mut times = Vec::with_capacity(STAGES.len());
     let mut clock = Instant::now();
@@ -215,16 +216,13 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
     let bytes = write_file(&FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps });
     lap(&mut times, Some(STAGES[6]));
-    let file = CrbFile::parse(&bytes).map_err(|e| anyhow::anyhow!("internal error: the encoder wrote a file its decoder rejects: {e}"))?;
+    let file = CrbFile::parse(&bytes).map_err(|e| EncodeError::Verification(format!("the encoder wrote a file its decoder rejects: {e}")))?;
     let errors = measure(&file, scene)?;
     if errors.max_error > opts.eps {
-        anyhow::bail!(
-            "internal error: verification found an error of {:.6} > ε = {} at frame {}, node {}; no file written",
-            errors.max_error,
-            opts.eps,
-            errors.worst.0,
-            errors.worst.1
-        );
+        return Err(EncodeError::Verification(format!(
+            "verification found an error of {:.6} > ε = {} at frame {}, node {}; no file written",
+            errors.max_error, opts.eps, errors.worst.0, errors.worst.1
+        )));
     }
     lap(&mut times, None);
     let report = EncodeReport {

@@ -33,7 +33,7 @@ struct Prefetched {
 }
 
 impl Prefetched {
-    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Option<Body>], tests: Vec<(usize, usize)>) -> anyhow::Result<Option<Prefetched>> {
+    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Option<Body>], tests: Vec<(usize, usize)>) -> crate::error::Result<Option<Prefetched>> {
         if !backend.prefers_batches() {
             return Ok(None);
         }
@@ -81,7 +81,7 @@ pub struct Combination {
 
 /// Runs Algorithms 1–3 on `srbs` with a `grid`³ grid over the frame-0 bounding box; a
 /// backend that prefers batches answers the Algorithm 1 tests ahead, in two batches.
-pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usize) -> anyhow::Result<Combination> {
+pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usize) -> crate::error::Result<Combination> {
     let grid = grid.max(1);
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
@@ -195,7 +195,7 @@ pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usiz
 /// merged, smaller into larger, when Algorithm 1 allows. On surface meshes the 64³ grid leaves
 /// most representative nodes without an occupied neighbour cell, so one rigid object would
 /// otherwise stay split into many RBs.
-pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, cell: f32) -> anyhow::Result<Vec<Body>> {
+pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, cell: f32) -> crate::error::Result<Vec<Body>> {
     use std::collections::BTreeSet;
     let cell = cell.max(f32::MIN_POSITIVE);
     let mut cells: HashMap<[i32; 3], BTreeSet<u32>> = HashMap::new();

@@ -24,7 +24,7 @@ pub struct Un1Output {
 
 /// Runs UN compression 1 with search radius `radius` (scene units, frame 0); the joins' error
 /// tests go through `backend`.
-pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> anyhow::Result<Un1Output> {
+pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> crate::error::Result<Un1Output> {
     let points = &ctx.reference;
     let mut node_rb = vec![u32::MAX; ctx.nodes];
     for (b, body) in rbs.iter().enumerate() {

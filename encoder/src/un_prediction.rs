@@ -9,6 +9,7 @@ use crb_decoder::format::Predictor;
 use rayon::prelude::*;
 
 use crate::context::Context;
+use crate::error::EncodeError;
 use crate::crb_generation::CrbTree;
 use crate::srb_construction::Body;
 use crate::un_compression2::UnPlan;
@@ -29,11 +30,11 @@ pub struct CodedUn {
 }
 
 /// The grid positions of `plan`'s node at frames −1..frames, as the decoder derives them.
-fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> anyhow::Result<Vec<[i32; 3]>> {
+fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> crate::error::Result<Vec<[i32; 3]>> {
     let n = plan.node;
     let p = ctx.reference[n as usize];
     let traj = ctx.trajectory(n);
-    let near = |x: [f32; 3]| ctx.un_grid.nearest(x).ok_or_else(|| anyhow::anyhow!("node {n} leaves the position grid"));
+    let near = |x: [f32; 3]| ctx.un_grid.nearest(x).ok_or_else(|| EncodeError::Verification(format!("node {n} leaves the position grid")));
     let mut track = Vec::with_capacity(ctx.frames + 1);
     track.push(near(p)?);
     for g in 0..ctx.frames as u32 {
@@ -97,8 +98,8 @@ fn morton(q: [u32; 3]) -> u64 {
 }
 
 /// Orders the UNs for coding and picks each one's predictor (default profile).
-pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> anyhow::Result<Vec<CodedUn>> {
-    let tracks: Vec<Vec<[i32; 3]>> = plans.par_iter().map(|p| grid_track(ctx, rbs, tree, p)).collect::<anyhow::Result<_>>()?;
+pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<Vec<CodedUn>> {
+    let tracks: Vec<Vec<[i32; 3]>> = plans.par_iter().map(|p| grid_track(ctx, rbs, tree, p)).collect::<crate::error::Result<_>>()?;
     // Morton order of the frame-0 grid positions, relative to their minimum.
     let lo = tracks.iter().fold([i32::MAX; 3], |m, t| [0, 1, 2].map(|a| m[a].min(t[0][a])));
     let mut order: Vec<usize> = (0..plans.len()).collect();

@@ -6,6 +6,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error_eval::dist2;
+use crate::error::EncodeError;
 use crate::scene::Scene;
 
 /// Error statistics of a decoded file against its input, scene units.
@@ -22,16 +23,13 @@ pub struct ErrorStats {
 }
 
 /// Decodes `file` frame by frame (in parallel) and measures it against `scene`.
-pub fn measure(file: &CrbFile, scene: &Scene) -> anyhow::Result<ErrorStats> {
+pub fn measure(file: &CrbFile, scene: &Scene) -> crate::error::Result<ErrorStats> {
     let h = file.header();
     if h.frames as usize != scene.frames || h.nodes as usize != scene.nodes {
-        anyhow::bail!(
+        return Err(EncodeError::InvalidScene(format!(
             "the file has {} frames of {} nodes, the original {} frames of {} nodes",
-            h.frames,
-            h.nodes,
-            scene.frames,
-            scene.nodes
-        );
+            h.frames, h.nodes, scene.frames, scene.nodes
+        )));
     }
     let per_frame: Vec<(f64, usize, f64, f64)> = (0..scene.frames)
         .into_par_iter()

@@ -378,7 +378,7 @@ impl Backend for GpuBackend {
         format!("gpu: {}", self.name)
     }
 
-    fn prepare(&mut self, ctx: &Context) -> anyhow::Result<()> {
+    fn prepare(&mut self, ctx: &Context) -> crate::error::Result<()> {
         let gpu = match (self.scene.take(), self.gpu.take()) {
             (Some(scene), _) => scene.gpu,
             (None, Some(gpu)) => gpu,
@@ -388,11 +388,11 @@ impl Backend for GpuBackend {
         Ok(())
     }
 
-    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> anyhow::Result<SrbOutput> {
+    fn build_srbs(&self, ctx: &Context, leaves: &[Vec<u32>]) -> crate::error::Result<SrbOutput> {
         Ok(self.build_srbs_gpu(ctx, leaves)?)
     }
 
-    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> anyhow::Result<Vec<Option<u32>>> {
+    fn first_fitting(&self, ctx: &Context, bodies: &[Body], candidates: &[(u32, Vec<u32>)]) -> crate::error::Result<Vec<Option<u32>>> {
         let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
         let queries: Vec<Query> = candidates.iter().flat_map(|(n, list)| list.iter().map(|&b| Query { node: *n, motion: b, f0: 0, f1: ctx.frames as u32 })).collect();
         let fits = self.fits(ctx, &motions, &queries)?;
@@ -411,7 +411,7 @@ impl Backend for GpuBackend {
         self.batch_merges
     }
 
-    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> anyhow::Result<Vec<bool>> {
+    fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> crate::error::Result<Vec<bool>> {
         let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
         // Most tests fail, and fail on their first nodes (the CPU stops there). So the first
         // PREFIX nodes of every test go first; only tests that pass them send the rest.
@@ -454,11 +454,11 @@ impl Backend for GpuBackend {
         Ok(verdict.into_iter().map(|v| v.expect("every test decided")).collect())
     }
 
-    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> anyhow::Result<CrbTree> {
+    fn generate_crbs(&self, ctx: &Context, rbs: &[Body]) -> crate::error::Result<CrbTree> {
         Ok(crb_division::generate(self.scene(), &self.division, ctx, rbs)?)
     }
 
-    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> anyhow::Result<Vec<UnPlan>> {
+    fn plan_uns(&self, ctx: &Context, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> crate::error::Result<Vec<UnPlan>> {
         Ok(self.plan_uns_gpu(ctx, rbs, tree, unassigned)?)
     }
 }
