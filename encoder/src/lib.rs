@@ -51,5 +51,6 @@ mod stage_tests;
 
 pub use crb_decoder::Profile;
 pub use backend::BackendChoice;
+pub use error::EncodeError;
 pub use pipeline::{encode, encode_with, EncodeOptions, EncodeReport, Encoded};
 pub use scene::Scene;
