@@ -166,7 +166,7 @@ impl Backend for CpuBackend {
         Ok(crbs
             .par_iter()
             .map(|&(members, from)| {
-                let Some((&lead, others)) = members.split_first() else { return None };
+                let (&lead, others) = members.split_first()?;
                 let motion = &rbs[lead as usize].motion.affine;
                 (from as usize..ctx.frames)
                     .find(|&f| others.iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, &motion[f], f))))

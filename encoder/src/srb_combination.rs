@@ -115,7 +115,7 @@ impl Grid {
 /// backend that prefers batches answers the Algorithm 1 tests ahead, in two batches.
 pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usize) -> Result<Combination, EncodeError> {
     let grid = Grid::new(ctx, grid);
-    let (cell_body, bodies, unassigned) = claim_cells(ctx, backend, &grid, srbs)?;
+    let Claimed { cell_body, bodies, unassigned } = claim_cells(ctx, backend, &grid, srbs)?;
     // Algorithms 2 and 3: cells in index order, each with its forward neighbours.
     let mut cells: Vec<(usize, usize)> = cell_body.iter().map(|(&c, &b)| (c, b)).collect();
     cells.sort_unstable();
@@ -124,11 +124,19 @@ pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usiz
     Ok(Combination { rbs, unassigned })
 }
 
+/// The cells after step 1.
+struct Claimed {
+    /// The body holding each occupied cell.
+    cell_body: HashMap<usize, usize>,
+    bodies: Vec<Body>,
+    /// Nodes of SRBs that could not join their cell's body.
+    unassigned: Vec<u32>,
+}
+
 /// Step 1: one SRB per cell (by its representative node); the others of the cell are merged
-/// into it (Algorithm 1) or dropped to the unassigned nodes. Returns each cell's body, the
-/// bodies and the dropped nodes. Which SRB holds a cell does not depend on the tests, so a
-/// backend that prefers batches gets them all at once.
-fn claim_cells(ctx: &Context, backend: &dyn Backend, grid: &Grid, srbs: Vec<Body>) -> Result<(HashMap<usize, usize>, Vec<Body>, Vec<u32>), EncodeError> {
+/// into it (Algorithm 1) or dropped to the unassigned nodes. Which SRB holds a cell does not
+/// depend on the tests, so a backend that prefers batches gets them all at once.
+fn claim_cells(ctx: &Context, backend: &dyn Backend, grid: &Grid, srbs: Vec<Body>) -> Result<Claimed, EncodeError> {
     let cells_of: Vec<usize> = srbs.iter().map(|srb| grid.cell_of(ctx.reference[srb.nodes[0] as usize])).collect();
     let mut ahead = if backend.prefers_batches() {
         let mut holder: HashMap<usize, usize> = HashMap::new();
@@ -163,7 +171,7 @@ fn claim_cells(ctx: &Context, backend: &dyn Backend, grid: &Grid, srbs: Vec<Body
             unassigned.extend_from_slice(&srb.nodes);
         }
     }
-    Ok((cell_body, bodies, unassigned))
+    Ok(Claimed { cell_body, bodies, unassigned })
 }
 
 /// Disjoint union over `pairs` of body indices, in order (Algorithm 3): wherever two
