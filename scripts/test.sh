@@ -24,4 +24,7 @@ npm test
 step "cargo test (workspace, optimised tests)"
 cargo test --workspace --release --locked
 
+step "fuzzing the decoder (CRB_FUZZ_SECONDS per target, default 60)"
+bash scripts/fuzz.sh
+
 echo "all tests passed"
