@@ -139,6 +139,7 @@ impl CrbDivision {
     }
 }
 
+#[cfg(test)]
 /// CPU twin of `crb_division.wgsl` (binary32, no early exit across nodes: same minimum).
 pub fn division_frames_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[DivisionQuery], slots: usize, lo2: f32) -> Vec<u32> {
     let per_query: Vec<(u32, u32)> = queries

@@ -168,6 +168,7 @@ pub fn probe_frames(ctx: &Context) -> Vec<u32> {
     std::iter::once(0).chain(ctx.probe_order.iter().copied()).collect()
 }
 
+#[cfg(test)]
 /// CPU twin of `error_kernel.wgsl`, operation for operation in binary32 (a GPU may still fuse
 /// multiply-adds, so the two agree to a few ulps, not bit for bit). `order`: probe mode.
 // `!(d2 <= lo2)` as in the shader: NaN must count as unsure.

@@ -271,6 +271,7 @@ pub fn motions_from_fit(ctx: &Context, bodies: &[&[u32]], fitted: &[Vec<FittedFr
         .collect()
 }
 
+#[cfg(test)]
 /// CPU twin of the `pairs` entry point, in binary32, frames in `ctx.probe_order`.
 // Negated comparisons as in the shader: NaN must count as unsure.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -289,6 +290,7 @@ pub fn pairs_cpu(ctx: &Context, pairs: &[[u32; 2]], lo: f32) -> Vec<u32> {
         .collect()
 }
 
+#[cfg(test)]
 /// CPU twin of `fit_sums` + `fit_rotation`, in binary32 (glam's f32 types).
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn fit_cpu(ctx: &Context, nodes: &[u32]) -> Vec<FittedFrame> {
