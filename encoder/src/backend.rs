@@ -115,61 +115,71 @@ pub trait Backend: Sync {
 /// The questions answered on rayon, each test stopping at its first miss.
 pub struct CpuBackend;
 
+/// Smallest batch answered in parallel. UN compression 1 asks one body's questions at a time
+/// (a handful of tests each); handing those to the thread pool costs more than answering them.
+const PARALLEL_MIN: usize = 32;
+
+/// `f` over `items`, on rayon when the batch is large enough to pay for it.
+fn answer<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) -> Vec<R> {
+    if items.len() < PARALLEL_MIN {
+        items.iter().map(f).collect()
+    } else {
+        items.par_iter().map(f).collect()
+    }
+}
+
 impl Backend for CpuBackend {
     fn name(&self) -> String {
         "cpu".to_string()
     }
 
     fn fit(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Motion>, EncodeError> {
-        Ok(bodies.par_iter().map(|b| fit_motion(ctx, b)).collect())
+        Ok(answer(bodies, |b| fit_motion(ctx, b)))
     }
 
     fn fit_holding(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Option<Motion>>, EncodeError> {
-        Ok(bodies
-            .par_iter()
-            .map(|nodes| {
-                let at_rest = nodes.iter().all(|&n| node_fits_frame(ctx, n, &Affine::IDENTITY, 0));
-                let motion = at_rest.then(|| fit_motion_while(ctx, nodes, |a, f| nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f))));
-                motion.flatten()
-            })
-            .collect())
+        Ok(answer(bodies, |nodes| {
+            let at_rest = nodes.iter().all(|&n| node_fits_frame(ctx, n, &Affine::IDENTITY, 0));
+            let motion = at_rest.then(|| fit_motion_while(ctx, nodes, |a, f| nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f))));
+            motion.flatten()
+        }))
     }
 
     fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
-        Ok(tests.par_iter().map(|&(n, m)| node_fits(ctx, n, motions[m as usize])).collect())
+        Ok(answer(tests, |&(n, m)| node_fits(ctx, n, motions[m as usize])))
     }
 
     fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
-        Ok(candidates.par_iter().map(|(n, list)| list.iter().copied().find(|&m| node_fits(ctx, *n, motions[m as usize]))).collect())
+        Ok(answer(candidates, |(n, list)| list.iter().copied().find(|&m| node_fits(ctx, *n, motions[m as usize]))))
     }
 
     fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
-        Ok(tests.par_iter().map(|&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))).collect())
+        Ok(answer(tests, |&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))))
     }
 
     fn pairs_rigid(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<bool>, EncodeError> {
-        Ok(pairs.par_iter().map(|&[i, j]| pair_rigid(ctx, i, j)).collect())
+        Ok(answer(pairs, |&[i, j]| pair_rigid(ctx, i, j)))
     }
 
     fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError> {
-        Ok(lists.par_iter().map(|list| list.iter().position(|&[i, j]| pair_rigid(ctx, i, j))).collect())
+        Ok(answer(lists, |list| list.iter().position(|&[i, j]| pair_rigid(ctx, i, j))))
     }
 
     fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
-        Ok(queries
-            .par_iter()
-            .map(|q| first_miss(ctx, q.node, &motions[q.motion as usize][q.f0 as usize..q.f1 as usize], q.f0 as usize).map(|f| f as u32))
-            .collect())
+        Ok(answer(queries, |q| first_miss(ctx, q.node, &motions[q.motion as usize][q.f0 as usize..q.f1 as usize], q.f0 as usize).map(|f| f as u32)))
     }
 
     fn division_frames(&self, ctx: &Context, rbs: &[Body], crbs: &[DivisionAsk]) -> Result<Vec<Option<u32>>, EncodeError> {
+        // A CRB's frames are scanned in order on one thread (its first division ends the
+        // scan); CRBs run in parallel, and so do a large CRB's RBs at each frame.
         Ok(crbs
             .par_iter()
             .map(|&(members, from)| {
                 let (&lead, others) = members.split_first()?;
                 let motion = &rbs[lead as usize].motion.affine;
+                let splits = |f: usize, rb: &u32| !rbs[*rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, &motion[f], f));
                 (from as usize..ctx.frames)
-                    .find(|&f| others.iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, &motion[f], f))))
+                    .find(|&f| if others.len() < PARALLEL_MIN { others.iter().any(|rb| splits(f, rb)) } else { others.par_iter().any(|rb| splits(f, rb)) })
                     .map(|f| f as u32)
             })
             .collect())
