@@ -27,7 +27,7 @@ if ( ! args.includes( '--skip-build' ) ) {
 
 	run( 'bash', [ path.join( here, 'build-wasm.sh' ) ] );
 	run( process.execPath, [ path.join( here, 'build-js.mjs' ) ] );
-	run( 'cargo', [ 'build', '--release', '--locked', '--quiet', '-p', 'crb-encoder', '--bin', 'crb' ] );
+	run( 'cargo', [ 'build', '--release', '--locked', '--quiet', '-p', 'crb-cli', '--bin', 'crb' ] );
 	fs.mkdirSync( dataDir, { recursive: true } );
 	run( path.join( root, 'target', 'release', 'crb' ), [ 'demo', '-o', path.join( dataDir, 'demo.crb' ), '--eps', '0.01' ] );
 

@@ -48,29 +48,6 @@ impl Context {
         let (frames, nodes) = (scene.frames, scene.nodes);
         let (lo, hi) = scene.bounding_box();
         let max_abs = lo.iter().chain(&hi).fold(0f64, |m, &v| m.max(f64::from(v).abs()));
-        // A binary32 rounding moves a coordinate by at most 2^-24 of its magnitude; three axes.
-        let rounding = max_abs * 3f64.sqrt() * 2f64.powi(-23);
-        let eps_work = eps - scene.narrowing_error - rounding;
-        if eps_work.is_nan() || eps_work <= 0.0 {
-            return Err(EncodeError::EpsilonTooSmall {
-                eps,
-                min_eps: scene.narrowing_error + rounding,
-                reason: format!("float32 coordinates of magnitude {max_abs:.3e} are only exact to {rounding:.2e}"),
-            });
-        }
-        let mut trajectories = vec![[0f32; 3]; frames * nodes];
-        trajectories.par_chunks_mut(frames).enumerate().for_each(|(i, traj)| {
-            for (f, p) in traj.iter_mut().enumerate() {
-                *p = scene.position(f, i);
-            }
-        });
-        let center = [0, 1, 2].map(|a| ((f64::from(lo[a]) + f64::from(hi[a])) / 2.0).round());
-        // Grid steps so that rounding to the grid moves a point by at most the share of ε:
-        // half a step per axis is √3/2 of a step in all.
-        let node_step = 2.0 * eps_work * NODE_ERROR_SHARE / 3f64.sqrt();
-        let un_step = 2.0 * eps_work / 3f64.sqrt();
-        let node_grid = PositionGrid { origin: center, step: node_step };
-        let un_grid = PositionGrid { origin: center, step: un_step };
         // Lever arm of a rotation about the pivot: the farthest frame-0 point.
         let frame0 = scene.frame(0);
         let pivot = [0, 1, 2].map(|a| {
@@ -85,21 +62,38 @@ impl Context {
             .chunks_exact(3)
             .map(|p| (0..3).map(|a| (f64::from(p[a]) - pivot[a]).powi(2)).sum::<f64>().sqrt())
             .fold(1e-6f64, f64::max);
+        let budget = Budget::new(scene, max_abs, lever, eps);
+        let eps_work = eps - budget.float32;
+        if !(eps_work >= budget.min_work) {
+            let reason = if eps_work > 0.0 {
+                "its quantisation grids would need indices of more than 30 bits".to_string()
+            } else {
+                format!(
+                    "float32 coordinates of magnitude up to {max_abs:.3e} are only exact to {:.3e} (half a float32 step per axis)",
+                    budget.float32
+                )
+            };
+            return Err(EncodeError::EpsilonTooSmall { eps, min_eps: budget.float32 + budget.min_work, reason });
+        }
+        let mut trajectories = vec![[0f32; 3]; frames * nodes];
+        trajectories.par_chunks_mut(frames).enumerate().for_each(|(i, traj)| {
+            for (f, p) in traj.iter_mut().enumerate() {
+                *p = scene.position(f, i);
+            }
+        });
+        let center = [0, 1, 2].map(|a| ((f64::from(lo[a]) + f64::from(hi[a])) / 2.0).round());
+        // Grid steps so that rounding to the grid moves a point by at most the share of ε:
+        // half a step per axis is √3/2 of a step in all.
+        let node_step = 2.0 * eps_work * NODE_ERROR_SHARE / 3f64.sqrt();
+        let un_step = 2.0 * eps_work / 3f64.sqrt();
+        let node_grid = PositionGrid { origin: center, step: node_step };
+        let un_grid = PositionGrid { origin: center, step: un_step };
         // A unit of quaternion component turns a point at distance L by about 2L.
         let transform_grid = TransformGrid {
             rotation_step: (eps_work * TRANSFORM_ERROR_SHARE / (2.0 * lever)).min(1.0 / 64.0),
             translation_step: eps_work * TRANSFORM_ERROR_SHARE,
             pivot,
         };
-        for (what, extent, step) in [("positions", max_abs + lever, un_step.min(node_step)), ("rotations", 1.0, transform_grid.rotation_step)] {
-            if extent / step > f64::from(i32::MAX) / 4.0 {
-                return Err(EncodeError::EpsilonTooSmall {
-                    eps,
-                    min_eps: eps - eps_work + eps_work * extent / step / (f64::from(i32::MAX) / 4.0),
-                    reason: format!("{what} would need more than 30 bits"),
-                });
-            }
-        }
         let reference = (0..nodes)
             .map(|i| {
                 let x = trajectories[i * frames];
@@ -132,4 +126,45 @@ impl Context {
         let f = self.frames;
         &self.trajectories[i as usize * f..(i as usize + 1) * f]
     }
+}
+
+/// Largest grid index the quantisation grids may use: 30 bits, so that sums and differences of
+/// two indices in the decoder's arithmetic stay inside i32.
+const MAX_GRID_INDEX: f64 = (i32::MAX / 4) as f64;
+
+/// How ε is spent before any stage runs, for a scene whose coordinates reach `max_abs`.
+struct Budget {
+    /// What float32 storage itself costs, Euclidean: the float64→32 narrowing of the input plus
+    /// the rounding of decoded positions to float32.
+    float32: f64,
+    /// The smallest working bound (ε less `float32`) the grids can represent in 30 bits.
+    min_work: f64,
+}
+
+impl Budget {
+    fn new(scene: &Scene, max_abs: f64, lever: f64, eps: f64) -> Budget {
+        // Decoded positions are float32 and lie within ε of the input, so their magnitude is
+        // at most M = max_abs + ε. Below M every float32 is a multiple of ulp(M), the spacing
+        // in M's binade, so rounding to float32 moves a coordinate by at most ulp(M)/2 and a
+        // point (three axes) by √3/2 · ulp(M). This is exact, not a relative 2^-23 guess: at
+        // M ≈ 1000, ulp = 2^-14 and the cost is 5.3e-5.
+        let rounding = 3f64.sqrt() / 2.0 * f32_ulp(max_abs + eps);
+        // Narrowing moved each coordinate by at most `narrowing_error`: a point by √3 of that.
+        let narrowing = 3f64.sqrt() * scene.narrowing_error;
+        // Positions: the finest grid's step, 2·w·NODE_ERROR_SHARE/√3, must cover the extent
+        // max_abs + lever in MAX_GRID_INDEX steps. Rotations: the step w·TRANSFORM_ERROR_SHARE
+        // /(2·lever) must cover a unit quaternion component likewise.
+        let positions = (max_abs + lever) * 3f64.sqrt() / (2.0 * NODE_ERROR_SHARE.min(1.0) * MAX_GRID_INDEX);
+        let rotations = 2.0 * lever / (TRANSFORM_ERROR_SHARE * MAX_GRID_INDEX);
+        Budget { float32: rounding + narrowing, min_work: positions.max(rotations) }
+    }
+}
+
+/// The spacing of float32 values in the binade of `m` (at least the smallest normal's): every
+/// float32 of magnitude at most `m` is a multiple of it.
+fn f32_ulp(m: f64) -> f64 {
+    let m = m.max(f64::from(f32::MIN_POSITIVE));
+    // The f64 exponent field is floor(log2 m), exactly.
+    let exponent = ((m.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    2f64.powi(exponent - 23)
 }

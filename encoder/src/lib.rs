@@ -19,10 +19,11 @@
 //! use crb_encoder::{encode, EncodeOptions, input};
 //! let scene = input::load("scene.npy".as_ref(), &input::InputOptions::default()).unwrap();
 //! let out = encode(&scene, &EncodeOptions { eps: 0.01, ..Default::default() }).unwrap();
-//! std::fs::write("scene.crb", &out.bytes).unwrap();
+//! crb_encoder::atomic_file::write("scene.crb".as_ref(), &out.bytes).unwrap();
 //! ```
 #![deny(missing_docs)]
 
+pub mod atomic_file;
 pub mod backend;
 pub mod context;
 pub mod crb_generation;

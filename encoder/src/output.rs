@@ -3,16 +3,21 @@
 //!
 //! [`create_sink`] picks the format from the path:
 //! - `.npy`: float32 `[frames, nodes, 3]`, plus `faces.npy` (int32 `[F, 3]`) and `colors.npy`
-//!   (uint8 `[nodes, 3]`) beside it when the scene has them, which is the layout
+//!   (uint8 `[nodes, 3]`) beside it when the scene has them (its sidecars), which is the layout
 //!   [`crate::input::load`] picks up again;
 //! - `.pc2`: a point cache (start frame 0, one frame per sample);
-//! - a directory (an existing one, or a path without an extension), created, holding
+//! - a directory (an existing one, or a path without an extension) holding
 //!   `frame_00000.ply`, ... in binary little-endian PLY with colours and faces when present.
+//!
+//! Nothing appears at the output paths before [`FrameSink::finish`] succeeds: every file is
+//! written through [`crate::atomic_file`] and renamed into place complete (the sidecars first,
+//! then the positions), a directory is filled under a temporary name and renamed. An existing
+//! output keeps its old contents until then, whatever stops the writer.
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
+use crate::atomic_file::{AtomicDir, AtomicFile};
 use crate::input::{npy, pc2};
 
 /// A destination for decoded frames.
@@ -23,8 +28,9 @@ pub trait FrameSink {
     /// more frames are written than the sink was created for.
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()>;
 
-    /// Flushes everything. For `.npy` and `.pc2`, fails when fewer frames were written than the
-    /// sink was created for (the file's header already announced them).
+    /// Flushes everything and moves the finished files into place. Fails when fewer frames were
+    /// written than the sink was created for; dropped without `finish`, a sink leaves its
+    /// output paths as they were.
     fn finish(self: Box<Self>) -> io::Result<()>;
 }
 
@@ -43,6 +49,15 @@ pub enum OutputError {
         /// Which count overflows which field.
         reason: String,
     },
+    /// A file the caller did not name (a sidecar, a non-empty frame directory's contents)
+    /// exists and would be replaced, and the sink was created without `replace_unnamed`.
+    #[error("{}: exists and would be replaced by the output {}", path.display(), named.display())]
+    WouldReplace {
+        /// The file or directory that would be replaced.
+        path: PathBuf,
+        /// The output path the caller gave.
+        named: PathBuf,
+    },
     /// A file or directory could not be created or written.
     #[error("{}: cannot write: {error}", path.display())]
     Io {
@@ -54,8 +69,9 @@ pub enum OutputError {
 }
 
 /// Opens a sink for `frames` frames of `nodes` nodes at `path` (format from the path, see the
-/// [module docs](self)), writing the headers and, for `.npy` and `.ply`, the mesh data now.
+/// [module docs](self)), preparing the headers and, for `.npy` and `.ply`, the mesh data now.
 /// `faces` must index below `nodes` and `colors` hold `nodes` entries, as a loaded scene's do.
+/// Replaces whatever is at the output paths; see [`create_sink_with`] to refuse that.
 pub fn create_sink(
     path: &Path,
     frames: usize,
@@ -63,15 +79,39 @@ pub fn create_sink(
     faces: Option<&[[u32; 3]]>,
     colors: Option<&[[u8; 3]]>,
 ) -> Result<Box<dyn FrameSink>, OutputError> {
+    create_sink_with(path, frames, nodes, faces, colors, true)
+}
+
+/// [`create_sink`], but unless `replace_unnamed`, refuses ([`OutputError::WouldReplace`]) to
+/// replace what the caller did not name: a `faces.npy` or `colors.npy` sidecar that exists with other contents,
+/// or a non-empty frame directory. `path` itself, a file, is always replaced.
+pub fn create_sink_with(
+    path: &Path,
+    frames: usize,
+    nodes: usize,
+    faces: Option<&[[u32; 3]]>,
+    colors: Option<&[[u8; 3]]>,
+    replace_unnamed: bool,
+) -> Result<Box<dyn FrameSink>, OutputError> {
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
-        Some("npy") => Ok(Box::new(NpySink::create(path, frames, nodes, faces, colors)?)),
+        Some("npy") => Ok(Box::new(NpySink::create(path, frames, nodes, faces, colors, replace_unnamed)?)),
         Some("pc2") => Ok(Box::new(Pc2Sink::create(path, frames, nodes)?)),
-        _ if ext.is_none() || path.is_dir() => {
-            Ok(Box::new(PlyDirSink::create(path, nodes, faces, colors)?))
+        _ if is_frame_dir(path) => {
+            let non_empty = std::fs::read_dir(path).is_ok_and(|mut d| d.next().is_some());
+            if non_empty && !replace_unnamed {
+                return Err(OutputError::WouldReplace { path: path.to_path_buf(), named: path.to_path_buf() });
+            }
+            Ok(Box::new(PlyDirSink::create(path, frames, nodes, faces, colors)?))
         }
         _ => Err(OutputError::UnknownFormat(path.to_path_buf())),
     }
+}
+
+/// Whether [`create_sink`] writes a directory of `.ply` frames at `path`: it is a directory,
+/// or has no extension.
+fn is_frame_dir(path: &Path) -> bool {
+    path.extension().is_none() || path.is_dir()
 }
 
 fn io_error(path: &Path) -> impl Fn(io::Error) -> OutputError + '_ {
@@ -131,7 +171,7 @@ impl FrameCount {
 /// A file of raw little-endian f32 frames after a fixed header (`.npy`, `.pc2`).
 struct RawSink {
     path: PathBuf,
-    out: BufWriter<File>,
+    out: AtomicFile,
     count: FrameCount,
     /// Reused encoding buffer: one frame.
     buf: Vec<u8>,
@@ -144,7 +184,7 @@ impl RawSink {
         frames: usize,
         nodes: usize,
     ) -> Result<RawSink, OutputError> {
-        let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
+        let mut out = AtomicFile::create(path).map_err(io_error(path))?;
         out.write_all(header).map_err(io_error(path))?;
         let count = FrameCount { nodes, written: 0, expected: frames };
         Ok(RawSink { path: path.to_path_buf(), out, count, buf: Vec::new() })
@@ -157,14 +197,18 @@ impl RawSink {
         self.out.write_all(&self.buf).map_err(|e| with_path(&self.path, e))
     }
 
-    fn finish(mut self) -> io::Result<()> {
+    fn finish(self) -> io::Result<()> {
         self.count.finish()?;
-        self.out.flush().map_err(|e| with_path(&self.path, e))
+        self.out.commit().map_err(|e| with_path(&self.path, e))
     }
 }
 
-/// `.npy` output, with `faces.npy` and `colors.npy` written beside it on creation.
-struct NpySink(RawSink);
+/// `.npy` output, with `faces.npy` and `colors.npy` written beside it on creation and moved
+/// into place on `finish`, before the positions.
+struct NpySink {
+    positions: RawSink,
+    sidecars: Vec<AtomicFile>,
+}
 
 impl NpySink {
     fn create(
@@ -173,7 +217,16 @@ impl NpySink {
         nodes: usize,
         faces: Option<&[[u32; 3]]>,
         colors: Option<&[[u8; 3]]>,
+        replace_unnamed: bool,
     ) -> Result<NpySink, OutputError> {
+        // A sidecar that already holds these bytes (decoding twice into one directory) is not lost.
+        let sidecar = |side: &Path, bytes: &[u8]| {
+            if !replace_unnamed && side.exists() && std::fs::read(side).map_or(true, |old| old != bytes) {
+                return Err(OutputError::WouldReplace { path: side.to_path_buf(), named: path.to_path_buf() });
+            }
+            prepared(side, bytes)
+        };
+        let mut sidecars = Vec::new();
         if let Some(faces) = faces {
             // int32, the type NumPy users and the datasets use; the reader also takes int64.
             if nodes > i32::MAX as usize {
@@ -184,29 +237,39 @@ impl NpySink {
             }
             let mut bytes = npy::header("<i4", &[faces.len(), 3]);
             bytes.extend(faces.iter().flatten().flat_map(|&v| (v as i32).to_le_bytes()));
-            write_file(&path.with_file_name("faces.npy"), &bytes)?;
+            sidecars.push(sidecar(&path.with_file_name("faces.npy"), &bytes)?);
         }
         if let Some(colors) = colors {
             let mut bytes = npy::header("|u1", &[colors.len(), 3]);
             bytes.extend(colors.iter().flatten());
-            write_file(&path.with_file_name("colors.npy"), &bytes)?;
+            sidecars.push(sidecar(&path.with_file_name("colors.npy"), &bytes)?);
         }
-        Ok(NpySink(RawSink::create(path, &npy::header("<f4", &[frames, nodes, 3]), frames, nodes)?))
+        let positions = RawSink::create(path, &npy::header("<f4", &[frames, nodes, 3]), frames, nodes)?;
+        Ok(NpySink { positions, sidecars })
     }
 }
 
 impl FrameSink for NpySink {
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
-        self.0.write_frame(positions)
+        self.positions.write_frame(positions)
     }
 
     fn finish(self: Box<Self>) -> io::Result<()> {
-        self.0.finish()
+        // Check the frame count before any file moves into place.
+        self.positions.count.finish()?;
+        for side in self.sidecars {
+            let path = side.path().to_path_buf();
+            side.commit().map_err(|e| with_path(&path, e))?;
+        }
+        self.positions.finish()
     }
 }
 
-fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    std::fs::write(path, bytes).map_err(io_error(path))
+/// A complete file, written to its temporary but not yet in place.
+fn prepared(path: &Path, bytes: &[u8]) -> Result<AtomicFile, OutputError> {
+    let mut file = AtomicFile::create(path).map_err(io_error(path))?;
+    file.write_all(bytes).map_err(io_error(path))?;
+    Ok(file)
 }
 
 /// `.pc2` output.
@@ -234,9 +297,8 @@ impl FrameSink for Pc2Sink {
 
 /// A directory of binary little-endian `.ply` frames; header and faces are encoded once.
 struct PlyDirSink {
-    dir: PathBuf,
-    nodes: usize,
-    frame: usize,
+    dir: AtomicDir,
+    count: FrameCount,
     colors: Option<Vec<[u8; 3]>>,
     header: Vec<u8>,
     /// The face element's bytes, the same in every frame.
@@ -247,12 +309,16 @@ struct PlyDirSink {
 
 impl PlyDirSink {
     fn create(
-        dir: &Path,
+        path: &Path,
+        frames: usize,
         nodes: usize,
         faces: Option<&[[u32; 3]]>,
         colors: Option<&[[u8; 3]]>,
     ) -> Result<PlyDirSink, OutputError> {
-        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(io_error(parent))?;
+        }
+        let dir = AtomicDir::create(path).map_err(io_error(path))?;
         let mut header = format!("ply\nformat binary_little_endian 1.0\ncomment written by crb\nelement vertex {nodes}\n");
         header += "property float x\nproperty float y\nproperty float z\n";
         if colors.is_some() {
@@ -269,9 +335,8 @@ impl PlyDirSink {
         }
         header += "end_header\n";
         Ok(PlyDirSink {
-            dir: dir.to_path_buf(),
-            nodes,
-            frame: 0,
+            dir,
+            count: FrameCount { nodes, written: 0, expected: frames },
             colors: colors.map(<[_]>::to_vec),
             header: header.into_bytes(),
             faces: face_bytes,
@@ -282,7 +347,7 @@ impl PlyDirSink {
 
 impl FrameSink for PlyDirSink {
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
-        check_frame_len(positions, self.nodes)?;
+        self.count.next(positions)?;
         self.buf.clear();
         self.buf.extend_from_slice(&self.header);
         match &self.colors {
@@ -295,15 +360,16 @@ impl FrameSink for PlyDirSink {
             None => extend_f32_le(&mut self.buf, positions),
         }
         self.buf.extend_from_slice(&self.faces);
-        let path = self.dir.join(format!("frame_{:05}.ply", self.frame));
-        std::fs::write(&path, &self.buf).map_err(|e| with_path(&path, e))?;
-        self.frame += 1;
-        Ok(())
+        // Inside the temporary directory: plain writes, made durable by the directory commit.
+        let path = self.dir.dir().join(format!("frame_{:05}.ply", self.count.written - 1));
+        let mut file = std::fs::File::create(&path).map_err(|e| with_path(&path, e))?;
+        file.write_all(&self.buf).and_then(|()| file.sync_all()).map_err(|e| with_path(&path, e))
     }
 
-    /// Every frame is a complete file once written, so there is nothing left to flush.
     fn finish(self: Box<Self>) -> io::Result<()> {
-        Ok(())
+        self.count.finish()?;
+        let path = self.dir.path().to_path_buf();
+        self.dir.commit().map_err(|e| with_path(&path, e))
     }
 }
 
@@ -323,7 +389,7 @@ mod tests {
             faces: Some(vec![[0, 1, 2], [2, 3, 0]]),
             colors: Some(vec![[1, 2, 3], [4, 5, 6], [7, 8, 9], [10, 11, 12]]),
             frame_rate: 30.0,
-            narrowing_error: 0.0,
+            ..Scene::default()
         }
     }
 

@@ -2,7 +2,8 @@
 
 use std::time::Instant;
 
-use crb_decoder::format::Predictor;
+use crb_decoder::format::{Predictor, MAX_UNITS_BYTES};
+use crb_decoder::header::{MAX_FRAMES, MAX_NODES};
 use crb_decoder::{CrbFile, Profile};
 use serde::Serialize;
 
@@ -55,7 +56,7 @@ impl Default for EncodeOptions {
             block_frames: DEFAULT_BLOCK_FRAMES,
             units: "m".to_string(),
             on_stage: None,
-            backend: BackendChoice::Cpu,
+            backend: BackendChoice::default(),
         }
     }
 }
@@ -131,6 +132,45 @@ fn search_radius(ctx: &Context, leaves: &[Vec<u32>]) -> f32 {
     *diagonals.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
+/// Refuses, before any work, what the stages or the format cannot take: each limit is the
+/// format's (SPEC §4), so a file that passes here is one the decoder accepts.
+fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> {
+    let invalid_scene = |m: String| Err(EncodeError::InvalidScene(m));
+    let invalid_option = |m: String| Err(EncodeError::InvalidOptions(m));
+    if scene.frames == 0 || scene.nodes == 0 {
+        return invalid_scene(format!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes));
+    }
+    if scene.frames > MAX_FRAMES as usize {
+        return invalid_scene(format!("{} frames, more than the format's {MAX_FRAMES}", scene.frames));
+    }
+    if scene.nodes > MAX_NODES as usize {
+        return invalid_scene(format!("{} nodes, more than the format's {MAX_NODES}", scene.nodes));
+    }
+    if scene.positions.len() != scene.frames * scene.nodes * 3 {
+        return invalid_scene(format!("{} coordinates for {} frames of {} nodes", scene.positions.len(), scene.frames, scene.nodes));
+    }
+    if let Some(at) = scene.positions.iter().position(|v| !v.is_finite()) {
+        let (frame, node) = (at / 3 / scene.nodes, at / 3 % scene.nodes);
+        return invalid_scene(format!("frame {frame}, node {node}: non-finite coordinate {}", scene.positions[at]));
+    }
+    if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
+        return invalid_scene(format!("the frame rate must be a positive number, not {}", scene.frame_rate));
+    }
+    if !(opts.eps > 0.0 && opts.eps.is_finite()) {
+        return invalid_option(format!("the error bound must be a positive number, not {}", opts.eps));
+    }
+    if opts.block_frames == 0 {
+        return invalid_option("blocks must hold at least one frame".into());
+    }
+    if opts.units.len() > MAX_UNITS_BYTES {
+        return invalid_option(format!("the unit name is {} bytes long; the format stores at most {MAX_UNITS_BYTES}", opts.units.len()));
+    }
+    if opts.leaf_size == 0 || opts.grid == 0 {
+        return invalid_option(format!("the leaf size ({}) and the grid ({}) must be at least 1", opts.leaf_size, opts.grid));
+    }
+    Ok(())
+}
+
 /// Encodes `scene` and verifies the result: the returned bytes decode to within `opts.eps` of
 /// the scene at every node and frame, or this returns an error.
 pub fn encode(scene: &Scene, opts: &EncodeOptions) -> crate::error::Result<Encoded> {
@@ -142,18 +182,7 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> crate::error::Result<Encod
 /// GPU backend here, and a caller encoding many scenes keeps one device open.
 pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backend) -> crate::error::Result<Encoded> {
     let start = Instant::now();
-    if scene.frames == 0 || scene.nodes == 0 {
-        return Err(EncodeError::InvalidScene(format!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes)));
-    }
-    if !(opts.eps > 0.0 && opts.eps.is_finite()) {
-        return Err(EncodeError::InvalidOptions(format!("the error bound must be a positive number, not {}", opts.eps)));
-    }
-    if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
-        return Err(EncodeError::InvalidScene(format!("the frame rate must be a positive number, not {}", scene.frame_rate)));
-    }
-    if opts.block_frames == 0 {
-        return Err(EncodeError::InvalidOptions("blocks must hold at least one frame".into()));
-    }
+    check_inputs(scene, opts)?;
     let mut times = Vec::with_capacity(STAGES.len());
     let mut clock = Instant::now();
     let mut lap = |times: &mut Vec<(&'static str, f64)>, next: Option<&str>| {

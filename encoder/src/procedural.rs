@@ -137,5 +137,5 @@ pub fn demo_scene() -> Scene {
     colors[parts[0].points.len()..rigid.nodes].fill([60, 120, 200]);
     colors[rigid.nodes..rigid.nodes + sheet * sheet].fill([90, 180, 90]);
     colors[rigid.nodes + sheet * sheet..].fill([230, 230, 240]);
-    Scene { frames, nodes, positions, faces: Some(faces), colors: Some(colors), frame_rate: 30.0, narrowing_error: 0.0 }
+    Scene { frames, nodes, positions, faces: Some(faces), colors: Some(colors), frame_rate: 30.0, ..Scene::default() }
 }

@@ -16,8 +16,12 @@ pub struct Scene {
     /// Playback rate, frames per second.
     pub frame_rate: f32,
     /// Largest coordinate change made when the input was narrowed from float64 to float32
-    /// (0 for float32 input). The encoder takes it off ε so the bound holds against the input.
+    /// (0 for float32 input); a node moves by at most √3 times this. The encoder takes that
+    /// off ε so the bound holds against the input.
     pub narrowing_error: f64,
+    /// The positions as given, when they were float64 and narrowed (laid out as `positions`):
+    /// verification measures against these, not the narrowed copy.
+    pub positions_f64: Option<Vec<f64>>,
 }
 
 impl Scene {
@@ -31,6 +35,17 @@ impl Scene {
     /// All nodes of frame `f`, as a flat `[x, y, z, x, y, z, ...]` slice.
     pub fn frame(&self, f: usize) -> &[f32] {
         &self.positions[f * self.nodes * 3..(f + 1) * self.nodes * 3]
+    }
+
+    /// Node `i` at frame `f` as given: from [`Scene::positions_f64`] when the input was
+    /// float64, else widened from `positions`.
+    #[inline(always)]
+    pub fn original_position(&self, f: usize, i: usize) -> [f64; 3] {
+        let o = (f * self.nodes + i) * 3;
+        match &self.positions_f64 {
+            Some(p) => [p[o], p[o + 1], p[o + 2]],
+            None => self.position(f, i).map(f64::from),
+        }
     }
 
     /// Axis-aligned bounding box over all frames: (min, max).
@@ -61,9 +76,13 @@ impl Scene {
     /// quick benchmarks. Faces are kept when every corner survives, renumbered.
     pub fn subset(&self, frames: std::ops::Range<usize>, nodes: &[usize]) -> Scene {
         let mut positions = Vec::with_capacity(frames.len() * nodes.len() * 3);
+        let mut positions_f64 = self.positions_f64.as_ref().map(|_| Vec::with_capacity(positions.capacity()));
         for f in frames.clone() {
             for &i in nodes {
                 positions.extend_from_slice(&self.position(f, i));
+                if let Some(p) = &mut positions_f64 {
+                    p.extend_from_slice(&self.original_position(f, i));
+                }
             }
         }
         let mut new_index = vec![u32::MAX; self.nodes];
@@ -87,6 +106,7 @@ impl Scene {
             colors: self.colors.as_ref().map(|c| nodes.iter().map(|&i| c[i]).collect()),
             frame_rate: self.frame_rate,
             narrowing_error: self.narrowing_error,
+            positions_f64,
         }
     }
 }

@@ -5,25 +5,41 @@ use crb_decoder::CrbFile;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::error_eval::dist2;
 use crate::error::EncodeError;
 use crate::scene::Scene;
 
 /// Error statistics of a decoded file against its input, scene units.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct ErrorStats {
-    /// Largest distance over all node-frames.
+    /// Largest distance over all node-frames; infinite when a decoded coordinate is NaN or
+    /// infinite, so it is over any bound.
     pub max_error: f64,
     /// Mean distance.
     pub mean_error: f64,
     /// Root mean square distance.
     pub rms_error: f64,
-    /// Where the largest distance is: (frame, node).
+    /// Where the largest distance is (the first non-finite node when there are any):
+    /// (frame, node).
     pub worst: (usize, usize),
+    /// Node-frames that decoded to a NaN or infinite coordinate.
+    pub non_finite: u64,
 }
 
-/// Decodes `file` frame by frame (in parallel) and measures it against `scene`.
-pub fn measure(file: &CrbFile, scene: &Scene) -> crate::error::Result<ErrorStats> {
+/// One frame's share of [`ErrorStats`].
+#[derive(Clone, Copy, Default)]
+struct FrameStats {
+    max: f64,
+    worst: usize,
+    sum: f64,
+    sum2: f64,
+    non_finite: u64,
+}
+
+/// Decodes `file` frame by frame (in parallel) and measures it against `scene` as given: in
+/// float64 against [`Scene::positions_f64`] when the input was float64, so no narrowing term
+/// is needed. A decoded NaN or infinity counts as an infinite error (a plain `d > max` would
+/// let NaN through).
+pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError> {
     let h = file.header();
     if h.frames as usize != scene.frames || h.nodes as usize != scene.nodes {
         return Err(EncodeError::InvalidScene(format!(
@@ -31,40 +47,50 @@ pub fn measure(file: &CrbFile, scene: &Scene) -> crate::error::Result<ErrorStats
             h.frames, h.nodes, scene.frames, scene.nodes
         )));
     }
-    let per_frame: Vec<(f64, usize, f64, f64)> = (0..scene.frames)
+    let per_frame: Vec<FrameStats> = (0..scene.frames)
         .into_par_iter()
         .map_init(
             || vec![0f32; scene.nodes * 3],
             |buf, f| {
                 file.frame_into(f as u32, buf).expect("frames of a parsed file decode");
-                let input = scene.frame(f);
-                let (mut max, mut worst, mut sum, mut sum2) = (0f64, 0usize, 0f64, 0f64);
-                for i in 0..scene.nodes {
-                    let d2 = dist2([buf[i * 3], buf[i * 3 + 1], buf[i * 3 + 2]], [input[i * 3], input[i * 3 + 1], input[i * 3 + 2]]);
-                    let d = d2.sqrt();
-                    if d > max {
-                        (max, worst) = (d, i);
+                let mut s = FrameStats::default();
+                for (i, p) in buf.chunks_exact(3).enumerate() {
+                    if !p.iter().all(|v| v.is_finite()) {
+                        if s.non_finite == 0 {
+                            s.worst = i;
+                        }
+                        s.non_finite += 1;
+                        continue;
                     }
-                    sum += d;
-                    sum2 += d2;
+                    let x = scene.original_position(f, i);
+                    let d2: f64 = (0..3).map(|a| (f64::from(p[a]) - x[a]).powi(2)).sum();
+                    let d = d2.sqrt();
+                    if d > s.max && s.non_finite == 0 {
+                        (s.max, s.worst) = (d, i);
+                    }
+                    s.sum += d;
+                    s.sum2 += d2;
                 }
-                (max, worst, sum, sum2)
+                if s.non_finite > 0 {
+                    s.max = f64::INFINITY;
+                }
+                s
             },
         )
         .collect();
     let count = (scene.frames * scene.nodes) as f64;
     let mut stats = ErrorStats::default();
     let (mut sum, mut sum2) = (0.0, 0.0);
-    for (f, &(max, node, s, s2)) in per_frame.iter().enumerate() {
-        if max > stats.max_error {
-            (stats.max_error, stats.worst) = (max, (f, node));
+    for (f, s) in per_frame.iter().enumerate() {
+        // `>` keeps the first frame with an infinite error as the worst.
+        if s.max > stats.max_error {
+            (stats.max_error, stats.worst) = (s.max, (f, s.worst));
         }
-        sum += s;
-        sum2 += s2;
+        sum += s.sum;
+        sum2 += s.sum2;
+        stats.non_finite += s.non_finite;
     }
-    stats.mean_error = sum / count;
-    stats.rms_error = (sum2 / count).sqrt();
-    // The bound is against the input: add back what narrowing float64 input cost.
-    stats.max_error += scene.narrowing_error;
+    stats.mean_error = if stats.non_finite > 0 { f64::INFINITY } else { sum / count };
+    stats.rms_error = if stats.non_finite > 0 { f64::INFINITY } else { (sum2 / count).sqrt() };
     Ok(stats)
 }

@@ -152,7 +152,7 @@ export async function ensureFixtures( { bench = false, dir = DEFAULT_DIR, reuse 
 	const have = names.every( ( n ) => fs.existsSync( path.join( dir, `native-${n}`, 'frames.npy' ) ) ) && ( ! bench || fs.existsSync( path.join( dir, 'bench.crb' ) ) );
 	if ( ! ( reuse && have ) ) {
 
-		execFileSync( 'cargo', [ 'build', '--release', '--locked', '--quiet', '-p', 'crb-encoder', '--bin', 'crb' ], { cwd: ROOT, stdio: [ 'ignore', 'inherit', 'inherit' ] } );
+		execFileSync( 'cargo', [ 'build', '--release', '--locked', '--quiet', '-p', 'crb-cli', '--bin', 'crb' ], { cwd: ROOT, stdio: [ 'ignore', 'inherit', 'inherit' ] } );
 		fs.mkdirSync( dir, { recursive: true } );
 		crb( 'demo', '-o', path.join( dir, 'demo.crb' ), '--eps', '0.01' );
 		const scenes = { points: { clusters: 12, perEdge: 8, frames: 90, particles: 300, seed: 11 } };

@@ -57,7 +57,13 @@ pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
     match (array.dtype.kind, array.dtype.size) {
         (b'f', 4) => array.for_each(path, |b| positions.push(f32::from_bits(b as u32)))?,
         (b'f', 8) => {
-            array.for_each(path, |b| positions.push(narrow(f64::from_bits(b), &mut error)))?
+            // Kept as given too: verification measures against the float64 original.
+            let mut given = Vec::with_capacity(array.elements);
+            array.for_each(path, |b| {
+                given.push(f64::from_bits(b));
+                positions.push(narrow(f64::from_bits(b), &mut error));
+            })?;
+            scene.positions_f64 = Some(given);
         }
         _ => {
             return Err(unsupported(

@@ -1,16 +1,21 @@
-//! `crb`: the command line. Thin: argument parsing, progress and printing; the work is in the
-//! library. Exit codes: 0 success, 1 a check failed, 2 bad usage or bad input.
+//! `crb`: the command line. Thin: argument parsing, progress and printing; the work, including
+//! atomic output files, is in the `crb-encoder` library.
+//!
+//! Exit codes: 0 success, 1 a check failed (`verify` over ε), 2 bad usage, bad input or an
+//! output that cannot be written.
 
+use std::fmt::Write as _;
+use std::io::{self, Write as _};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::Context as _;
+use anyhow::{anyhow, Context as _};
 use clap::{Parser, Subcommand, ValueEnum};
 use crb_decoder::CrbFile;
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::{encode, output, procedural, verify, BackendChoice, EncodeOptions, EncodeReport, Profile, Scene};
+use crb_encoder::{atomic_file, encode, output, procedural, verify, BackendChoice, EncodeError, EncodeOptions, EncodeReport, Profile, Scene};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -39,7 +44,7 @@ struct EncodeArgs {
     /// Encoding profile.
     #[arg(long, value_enum, default_value = "default")]
     profile: ProfileArg,
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; at most 4 per core).
     #[arg(long)]
     threads: Option<usize>,
     /// No progress bar and no summary line.
@@ -54,7 +59,7 @@ struct EncodeArgs {
     /// Frames per streamed block.
     #[arg(long, default_value_t = crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES)]
     block_frames: u32,
-    /// Unit name stored in the file.
+    /// Unit name stored in the file (UTF-8, at most 32 bytes).
     #[arg(long, default_value = "m")]
     units: String,
     /// Print the report as JSON on stdout.
@@ -66,7 +71,7 @@ struct EncodeArgs {
     backend: BackendArg,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum BackendArg {
     /// rayon on all cores.
     Cpu,
@@ -82,7 +87,7 @@ enum Command {
     Encode {
         /// Input scene.
         input: PathBuf,
-        /// Output .crb file.
+        /// Output .crb file (replaced atomically; it may not be one of the inputs).
         #[arg(short, long)]
         output: PathBuf,
         /// Triangles (.npy int32 [F,3]) to store with the scene.
@@ -104,9 +109,16 @@ enum Command {
     Decode {
         /// Input .crb file.
         input: PathBuf,
-        /// Output path; its extension picks the format (a directory gets .ply frames).
+        /// Output path; its extension picks the format. `x.npy` also gets `faces.npy` and
+        /// `colors.npy` beside it when the file has faces and colours; a directory gets
+        /// `frame_00000.ply`, ... Every file is replaced atomically.
         #[arg(short, long)]
         output: PathBuf,
+        /// Replace an existing faces.npy or colors.npy (with other contents) beside a .npy
+        /// output, or a non-empty output directory; without it crb refuses, as those are files
+        /// you did not name.
+        #[arg(long)]
+        force: bool,
     },
     /// Print a .crb file's header, counts and bytes per section.
     Inspect {
@@ -120,7 +132,7 @@ enum Command {
     Verify {
         /// The .crb file.
         input: PathBuf,
-        /// The original scene it was encoded from.
+        /// The original scene it was encoded from (float64 .npy is measured in float64).
         original: PathBuf,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -140,23 +152,30 @@ enum Command {
     },
 }
 
-/// An error with the exit code it should produce.
-struct Failure {
-    code: u8,
-    error: anyhow::Error,
+/// Why crb stops early.
+enum Failure {
+    /// An error, with the exit code it should produce.
+    Error { code: u8, error: anyhow::Error },
+    /// Whoever read standard output stopped (`crb inspect | head`): not an error.
+    StdoutClosed,
 }
 
 impl<E: Into<anyhow::Error>> From<E> for Failure {
     fn from(e: E) -> Failure {
-        Failure { code: 2, error: e.into() }
+        Failure::Error { code: 2, error: e.into() }
     }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Held to the end: the private runtime directory lives as long as crb does.
+    let _runtime_dir = match &cli.command {
+        Command::Encode { args, .. } | Command::Demo { args, .. } if args.backend != BackendArg::Cpu => quiet_gpu_probe(),
+        _ => None,
+    };
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(Failure { code, error }) => {
+        Ok(()) | Err(Failure::StdoutClosed) => ExitCode::SUCCESS,
+        Err(Failure::Error { code, error }) => {
             let chain: Vec<String> = error.chain().map(|e| e.to_string()).collect();
             eprintln!("crb: error: {}", chain.join(": "));
             ExitCode::from(code)
@@ -164,13 +183,46 @@ fn main() -> ExitCode {
     }
 }
 
+/// Looking for a GPU adapter makes Mesa's Wayland client print `error: XDG_RUNTIME_DIR is
+/// invalid or not set in the environment` (twice) on headless machines, which reads as crb's
+/// error. When the variable is unset or not an absolute directory, point it at a private
+/// empty one (mode 0700, removed on exit): the probe then finds no compositor, quietly. This
+/// runs before any thread or wgpu call, so changing the environment is race-free.
+fn quiet_gpu_probe() -> Option<tempfile::TempDir> {
+    let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| Path::new(&d).is_absolute() && Path::new(&d).is_dir());
+    if valid {
+        return None;
+    }
+    let dir = tempfile::Builder::new().prefix("crb-runtime-").tempdir().ok()?;
+    std::env::set_var("XDG_RUNTIME_DIR", dir.path());
+    Some(dir)
+}
+
+/// Every byte crb prints on standard output goes through here. A full disk (`> /dev/full`) is
+/// an error; a closed pipe ends crb quietly with success, as Unix tools do.
+fn emit(text: &str) -> Result<(), Failure> {
+    let mut out = io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == io::ErrorKind::BrokenPipe => Err(Failure::StdoutClosed),
+        Err(e) => Err(anyhow!(e).context("cannot write to standard output").into()),
+    }
+}
+
+/// [`emit`] of a value as pretty JSON and a newline.
+fn emit_json(value: &impl serde::Serialize) -> Result<(), Failure> {
+    emit(&format!("{}\n", serde_json::to_string_pretty(value)?))
+}
+
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Encode { input, output, faces, colors, topology, frame_rate, args } => {
+            let inputs: Vec<&Path> = [Some(&input), faces.as_ref(), colors.as_ref(), topology.as_ref()].into_iter().flatten().map(PathBuf::as_path).collect();
+            refuse_overwriting_inputs(&output, &inputs)?;
             let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate })?;
-            run_encode(&scene, &output, &args)
+            run_encode(&scene, &input.display().to_string(), &output, &args)
         }
-        Command::Decode { input, output } => run_decode(&input, &output),
+        Command::Decode { input, output, force } => run_decode(&input, &output, force),
         Command::Inspect { input, json } => run_inspect(&input, json),
         Command::Verify { input, original, json } => run_verify(&input, &original, json),
         Command::Demo { output, scene_output, args } => {
@@ -178,9 +230,35 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if let Some(path) = scene_output {
                 write_scene(&scene, &path)?;
             }
-            run_encode(&scene, &output, &args)?;
+            run_encode(&scene, "the demo scene", &output, &args)?;
             run_inspect(&output, false)
         }
+    }
+}
+
+/// Whether `a` and `b` name one file (the same inode on Unix, so `./x`, `x` and a hard link
+/// all match); false when either does not exist.
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => (x.dev(), x.ino()) == (y.dev(), y.ino()),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// Refuses to write `output` over any of `inputs` (`crb encode x.npy -o x.npy`).
+fn refuse_overwriting_inputs(output: &Path, inputs: &[&Path]) -> Result<(), Failure> {
+    match inputs.iter().find(|i| same_file(output, i)) {
+        Some(i) => Err(anyhow!("{}: the output is the input {}; choose another output path", output.display(), i.display()).into()),
+        None => Ok(()),
     }
 }
 
@@ -192,15 +270,25 @@ fn read_crb(path: &Path) -> Result<CrbFile, Failure> {
 fn write_scene(scene: &Scene, path: &Path) -> Result<(), Failure> {
     let mut sink = output::create_sink(path, scene.frames, scene.nodes, scene.faces.as_deref(), scene.colors.as_deref())?;
     for f in 0..scene.frames {
-        sink.write_frame(scene.frame(f)).with_context(|| format!("{}", path.display()))?;
+        sink.write_frame(scene.frame(f))?;
     }
-    sink.finish().with_context(|| format!("{}", path.display()))?;
+    sink.finish()?;
     Ok(())
 }
 
-fn run_encode(scene: &Scene, out_path: &Path, args: &EncodeArgs) -> Result<(), Failure> {
+/// Most worker threads `--threads` takes: 4 per core. More only costs memory (every rayon
+/// worker has its own stack) and time; `--threads 100000` would exhaust the machine.
+fn max_threads() -> usize {
+    4 * std::thread::available_parallelism().map_or(1, usize::from)
+}
+
+fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -> Result<(), Failure> {
     if let Some(n) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build_global().context("cannot start the worker threads")?;
+        let max = max_threads();
+        if n == 0 || n > max {
+            return Err(anyhow!("--threads {n}: give 1 to {max} (4 per core)").into());
+        }
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("cannot start the worker threads")?;
     }
     let eps = match (args.eps, args.eps_rel) {
         (Some(e), _) => e,
@@ -243,47 +331,56 @@ fn run_encode(scene: &Scene, out_path: &Path, args: &EncodeArgs) -> Result<(), F
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    let encoded = result?;
-    std::fs::write(out_path, &encoded.bytes).with_context(|| format!("cannot write {}", out_path.display()))?;
+    let encoded = result.map_err(|e| match e {
+        // These name their own file, or are about the machine, not the scene.
+        EncodeError::Input(_) | EncodeError::NoGpuAdapter(_) | EncodeError::Gpu(_) => anyhow!(e),
+        _ => anyhow!(e).context(source.to_string()),
+    })?;
+    atomic_file::write(out_path, &encoded.bytes).with_context(|| format!("cannot write {}", out_path.display()))?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&encoded.report)?);
+        emit_json(&encoded.report)
     } else if !args.quiet {
-        print_summary(&encoded.report, eps, start.elapsed().as_secs_f64());
+        emit(&summary(&encoded.report, eps, start.elapsed().as_secs_f64()))
+    } else {
+        Ok(())
     }
-    Ok(())
 }
 
-fn print_summary(r: &EncodeReport, eps: f64, seconds: f64) {
-    println!(
-        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}",
+fn summary(r: &EncodeReport, eps: f64, seconds: f64) -> String {
+    format!(
+        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}\n",
         r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, eps, seconds, r.backend
-    );
+    )
 }
 
-fn run_decode(input: &Path, out_path: &Path) -> Result<(), Failure> {
+fn run_decode(input: &Path, out_path: &Path, force: bool) -> Result<(), Failure> {
+    refuse_overwriting_inputs(out_path, &[input])?;
     let file = read_crb(input)?;
     let h = file.header();
-    let mut sink = output::create_sink(out_path, h.frames as usize, h.nodes as usize, file.faces(), file.colors())?;
+    let mut sink = output::create_sink_with(out_path, h.frames as usize, h.nodes as usize, file.faces(), file.colors(), force).map_err(|e| match e {
+        output::OutputError::WouldReplace { .. } => anyhow!("{e}; pass --force to replace it"),
+        e => anyhow!(e),
+    })?;
     let mut buf = vec![0f32; h.nodes as usize * 3];
     for f in 0..h.frames {
-        file.frame_into(f, &mut buf)?;
-        sink.write_frame(&buf).with_context(|| format!("{}", out_path.display()))?;
+        file.frame_into(f, &mut buf).with_context(|| format!("{}", input.display()))?;
+        sink.write_frame(&buf)?;
     }
-    sink.finish().with_context(|| format!("{}", out_path.display()))?;
+    sink.finish()?;
     Ok(())
 }
 
 fn run_inspect(input: &Path, json: bool) -> Result<(), Failure> {
     let file = read_crb(input)?;
     let h = file.header();
-    let bytes = std::fs::metadata(input)?.len();
+    let bytes = std::fs::metadata(input).with_context(|| format!("cannot read {}", input.display()))?.len();
     let t = file.tables();
     let stored: u64 = t.uns.iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
     let cf = h.raw_bytes() as f64 / bytes as f64;
     let max_live = (0..h.frames).map(|f| file.live_crb_count(f)).max().unwrap_or(0);
     if json {
         let sections: serde_json::Map<String, serde_json::Value> = file.section_sizes().iter().map(|(n, b)| (n.clone(), (*b).into())).collect();
-        let v = serde_json::json!({
+        return emit_json(&serde_json::json!({
             "version": format!("{}.{}", crb_decoder::format::VERSION_MAJOR, h.version_minor),
             "profile": h.profile.name(),
             "nodes": h.nodes, "frames": h.frames, "eps": h.eps, "units": h.units, "frame_rate": h.frame_rate,
@@ -292,49 +389,51 @@ fn run_inspect(input: &Path, json: bool) -> Result<(), Failure> {
             "rbs": h.rb_count, "crbs": h.crb_count, "uns": h.un_count, "max_live_crbs": max_live,
             "un_stored_node_frames": stored, "faces": file.faces().map_or(0, |f| f.len()), "has_colors": h.has_colors(),
             "block_frames": h.block_frames, "sections": sections,
-        });
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
+        }));
     }
-    println!("{}: crb {}.{}, profile {}", input.display(), crb_decoder::format::VERSION_MAJOR, h.version_minor, h.profile.name());
-    println!("  {} nodes × {} frames at {} fps, ε = {} {}", h.nodes, h.frames, h.frame_rate, h.eps, h.units);
-    println!("  bounding box {:?} .. {:?}", h.bbox_min, h.bbox_max);
-    println!("  {} RBs, {} CRBs (at most {max_live} live), {} UNs ({stored} stored node-frames)", h.rb_count, h.crb_count, h.un_count);
-    println!("  {} faces, colours: {}", file.faces().map_or(0, |f| f.len()), if h.has_colors() { "yes" } else { "no" });
-    println!("  {bytes} bytes, raw float32 {} bytes, compression {cf:.1}:1", h.raw_bytes());
+    // Writing to a String cannot fail.
+    let mut s = String::new();
+    let _ = writeln!(s, "{}: crb {}.{}, profile {}", input.display(), crb_decoder::format::VERSION_MAJOR, h.version_minor, h.profile.name());
+    let _ = writeln!(s, "  {} nodes × {} frames at {} fps, ε = {} {}", h.nodes, h.frames, h.frame_rate, h.eps, h.units);
+    let _ = writeln!(s, "  bounding box {:?} .. {:?}", h.bbox_min, h.bbox_max);
+    let _ = writeln!(s, "  {} RBs, {} CRBs (at most {max_live} live), {} UNs ({stored} stored node-frames)", h.rb_count, h.crb_count, h.un_count);
+    let _ = writeln!(s, "  {} faces, colours: {}", file.faces().map_or(0, |f| f.len()), if h.has_colors() { "yes" } else { "no" });
+    let _ = writeln!(s, "  {bytes} bytes, raw float32 {} bytes, compression {cf:.1}:1", h.raw_bytes());
     for (name, b) in file.section_sizes() {
-        println!("    {name}  {b:>12} bytes  {:5.1} %", *b as f64 * 100.0 / bytes as f64);
+        let _ = writeln!(s, "    {name}  {b:>12} bytes  {:5.1} %", *b as f64 * 100.0 / bytes as f64);
     }
-    Ok(())
+    emit(&s)
 }
 
 fn run_verify(input: &Path, original: &Path, json: bool) -> Result<(), Failure> {
     let file = read_crb(input)?;
     let scene = input::load(original, &InputOptions::default())?;
-    let stats = verify::measure(&file, &scene)?;
+    let stats = verify::measure(&file, &scene).with_context(|| format!("{} against {}", input.display(), original.display()))?;
     let eps = file.header().eps;
     let ok = stats.max_error <= eps;
     if json {
-        let v = serde_json::json!({
+        emit_json(&serde_json::json!({
             "max_error": stats.max_error, "mean_error": stats.mean_error, "rms_error": stats.rms_error,
             "eps": eps, "within_bound": ok, "worst_frame": stats.worst.0, "worst_node": stats.worst.1,
-        });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+            "non_finite": stats.non_finite,
+        }))?;
     } else {
-        println!(
-            "max error {:.6}, mean {:.6}, rms {:.6} (ε {eps}): {}",
+        emit(&format!(
+            "max error {:.6}, mean {:.6}, rms {:.6} (ε {eps}): {}\n",
             stats.max_error,
             stats.mean_error,
             stats.rms_error,
             if ok { "within the bound" } else { "OVER THE BOUND" }
-        );
+        ))?;
     }
     if ok {
-        Ok(())
-    } else {
-        Err(Failure {
-            code: 1,
-            error: anyhow::anyhow!("max error {:.6} at frame {}, node {} exceeds ε = {eps}", stats.max_error, stats.worst.0, stats.worst.1),
-        })
+        return Ok(());
     }
+    let (frame, node) = stats.worst;
+    let what = if stats.non_finite > 0 {
+        format!("{} decoded coordinates are not finite, the first at frame {frame}, node {node}", stats.non_finite)
+    } else {
+        format!("max error {:.6} at frame {frame}, node {node} exceeds ε = {eps}", stats.max_error)
+    };
+    Err(Failure::Error { code: 1, error: anyhow!("{}: {what} (against {})", input.display(), original.display()) })
 }
