@@ -54,7 +54,9 @@ fn quick_mode_runs_every_method_and_writes_the_report() {
     assert!(json["meta"]["cpu"].is_string());
     for f in ["quick-fig14-synthetic.svg", "quick-fig12-synthetic.svg"] {
         let svg = std::fs::read_to_string(out.figures.join(f)).unwrap();
-        assert!(svg.starts_with("<svg") && svg.contains("polyline") || svg.contains("<rect x="), "{f}");
+        // Both conditions hold for every figure: an SVG document that draws data.
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{f}");
+        assert!(svg.contains("<polyline") || svg.contains("<rect x="), "{f}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -431,7 +431,7 @@ fn run_verify(input: &Path, original: &Path, json: bool) -> Result<(), Failure> 
     }
     let (frame, node) = stats.worst;
     let what = if stats.non_finite > 0 {
-        format!("{} decoded coordinates are not finite, the first at frame {frame}, node {node}", stats.non_finite)
+        format!("{} node-frames decode to a non-finite error, the first at frame {frame}, node {node}", stats.non_finite)
     } else {
         format!("max error {:.6} at frame {frame}, node {node} exceeds ε = {eps}", stats.max_error)
     };

@@ -168,3 +168,48 @@ fn f32_ulp(m: f64) -> f64 {
     let exponent = ((m.to_bits() >> 52) & 0x7ff) as i32 - 1023;
     2f64.powi(exponent - 23)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::EncodeError;
+
+    /// Three nodes a metre apart near (999, 999, 999) m, moving a little: float32's step there
+    /// is 2^-14, and the short lever keeps the rotation grid from being the limit.
+    fn scene_at_1000_m() -> Scene {
+        let positions = (0..4).flat_map(|f| [999.0, 999.5, 998.0, 999.0, 999.9 - f as f32 * 0.01, 998.5, 999.25, 998.75, 999.5]).collect();
+        Scene { frames: 4, nodes: 3, positions, frame_rate: 30.0, ..Scene::default() }
+    }
+
+    fn min_eps(scene: &Scene) -> f64 {
+        match Context::new(scene, 1e-9, Profile::Default) {
+            Err(EncodeError::EpsilonTooSmall { min_eps, .. }) => min_eps,
+            _ => panic!("1e-9 is refused at 1000 m"),
+        }
+    }
+
+    #[test]
+    fn eps_1e_4_at_1000_m_is_accepted() {
+        // Half a float32 step per axis is 2^-15 ≈ 3.05e-5: √3 of it is 5.3e-5 < 1e-4.
+        assert!(Context::new(&scene_at_1000_m(), 1e-4, Profile::Default).is_ok());
+    }
+
+    #[test]
+    fn float32_limit_is_exact_at_the_boundary() {
+        let scene = scene_at_1000_m();
+        let limit = min_eps(&scene);
+        // √3/2 · 2^-14 for float32, plus what 30-bit grids need at this extent and lever.
+        let float32 = 3f64.sqrt() / 2.0 * 2f64.powi(-14);
+        assert!(limit > float32 && limit < float32 * 1.5, "{limit}");
+        assert!(Context::new(&scene, limit * (1.0 + 1e-9), Profile::Default).is_ok());
+        assert!(matches!(Context::new(&scene, limit * (1.0 - 1e-9), Profile::Default), Err(EncodeError::EpsilonTooSmall { .. })));
+    }
+
+    #[test]
+    fn float64_narrowing_costs_sqrt_3_per_axis_term() {
+        let mut scene = scene_at_1000_m();
+        let plain = min_eps(&scene);
+        scene.narrowing_error = 1e-5;
+        assert!((min_eps(&scene) - plain - 3f64.sqrt() * 1e-5).abs() < 1e-12);
+    }
+}

@@ -61,3 +61,57 @@ impl From<crate::gpu::device::GpuError> for EncodeError {
 
 /// Short for results of the encoder library.
 pub type Result<T, E = EncodeError> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{encode, EncodeOptions, Scene};
+
+    fn scene() -> Scene {
+        let positions = (0..3).flat_map(|f| [0.0, 0.0, f as f32, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]).collect();
+        Scene { frames: 3, nodes: 3, positions, frame_rate: 30.0, ..Scene::default() }
+    }
+
+    fn message(scene: &Scene, opts: &EncodeOptions) -> (String, EncodeError) {
+        let e = encode(scene, opts).err().expect("refused");
+        (e.to_string(), e)
+    }
+
+    #[test]
+    fn units_longer_than_the_format_allows_are_invalid_options() {
+        for len in [33, 300] {
+            let opts = EncodeOptions { units: "m".repeat(len), ..Default::default() };
+            let (m, e) = message(&scene(), &opts);
+            assert!(matches!(e, EncodeError::InvalidOptions(_)), "{m}");
+            assert_eq!(m, format!("the unit name is {len} bytes long; the format stores at most 32"));
+        }
+        assert!(encode(&scene(), &EncodeOptions { units: "m".repeat(32), ..Default::default() }).is_ok());
+    }
+
+    #[test]
+    fn nan_and_infinite_positions_are_an_invalid_scene_naming_frame_and_node() {
+        for v in [f32::NAN, f32::INFINITY] {
+            let mut s = scene();
+            s.positions[(2 * 3 + 1) * 3 + 2] = v;
+            let (m, e) = message(&s, &EncodeOptions::default());
+            assert!(matches!(e, EncodeError::InvalidScene(_)), "{m}");
+            assert_eq!(m, format!("frame 2, node 1: non-finite coordinate {v}"));
+        }
+    }
+
+    #[test]
+    fn an_eps_too_small_for_float32_says_so_with_short_numbers() {
+        let mut s = scene();
+        s.positions.iter_mut().for_each(|v| *v = *v * 1e30 + 1e38);
+        let (m, e) = message(&s, &EncodeOptions { eps: 0.01, ..Default::default() });
+        let EncodeError::EpsilonTooSmall { min_eps, .. } = e else { panic!("{m}") };
+        assert!(min_eps > 1e30, "{m}");
+        assert!(m.starts_with("error bound 1e-2 is too small for this scene: float32 coordinates"), "{m}");
+        assert!(m.split(|c: char| !c.is_ascii_digit()).all(|d| d.len() < 8), "{m}");
+    }
+
+    #[test]
+    fn default_options_use_the_default_backend() {
+        assert_eq!(EncodeOptions::default().backend, crate::BackendChoice::default());
+    }
+}

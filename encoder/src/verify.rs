@@ -21,7 +21,7 @@ pub struct ErrorStats {
     /// Where the largest distance is (the first non-finite node when there are any):
     /// (frame, node).
     pub worst: (usize, usize),
-    /// Node-frames that decoded to a NaN or infinite coordinate.
+    /// Node-frames whose distance is NaN or infinite: a decoded (or original) coordinate is.
     pub non_finite: u64,
 }
 
@@ -37,7 +37,7 @@ struct FrameStats {
 
 /// Decodes `file` frame by frame (in parallel) and measures it against `scene` as given: in
 /// float64 against [`Scene::positions_f64`] when the input was float64, so no narrowing term
-/// is needed. A decoded NaN or infinity counts as an infinite error (a plain `d > max` would
+/// is needed. A NaN or infinite distance counts as an infinite error (a plain `d > max` would
 /// let NaN through).
 pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError> {
     let h = file.header();
@@ -55,15 +55,15 @@ pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError>
                 file.frame_into(f as u32, buf).expect("frames of a parsed file decode");
                 let mut s = FrameStats::default();
                 for (i, p) in buf.chunks_exact(3).enumerate() {
-                    if !p.iter().all(|v| v.is_finite()) {
+                    let x = scene.original_position(f, i);
+                    let d2: f64 = (0..3).map(|a| (f64::from(p[a]) - x[a]).powi(2)).sum();
+                    if !d2.is_finite() {
                         if s.non_finite == 0 {
                             s.worst = i;
                         }
                         s.non_finite += 1;
                         continue;
                     }
-                    let x = scene.original_position(f, i);
-                    let d2: f64 = (0..3).map(|a| (f64::from(p[a]) - x[a]).powi(2)).sum();
                     let d = d2.sqrt();
                     if d > s.max && s.non_finite == 0 {
                         (s.max, s.worst) = (d, i);
@@ -93,4 +93,34 @@ pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError>
     stats.mean_error = if stats.non_finite > 0 { f64::INFINITY } else { sum / count };
     stats.rms_error = if stats.non_finite > 0 { f64::INFINITY } else { (sum2 / count).sqrt() };
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::procedural::demo_scene;
+
+    #[test]
+    fn a_nan_distance_is_an_infinite_error_not_skipped() {
+        let scene = demo_scene().subset(0..8, &(0..200).collect::<Vec<_>>());
+        let out = crate::encode(&scene, &crate::EncodeOptions { eps: 0.01, ..Default::default() }).unwrap();
+        let file = CrbFile::parse(&out.bytes).unwrap();
+        let mut poisoned = scene.clone();
+        poisoned.positions[(5 * scene.nodes + 17) * 3 + 1] = f32::NAN;
+        let stats = measure(&file, &poisoned).unwrap();
+        assert_eq!((stats.max_error, stats.worst, stats.non_finite), (f64::INFINITY, (5, 17), 1));
+    }
+
+    #[test]
+    fn a_float64_original_is_measured_in_float64() {
+        let scene = demo_scene().subset(0..4, &(0..100).collect::<Vec<_>>());
+        let out = crate::encode(&scene, &crate::EncodeOptions { eps: 0.01, ..Default::default() }).unwrap();
+        let file = CrbFile::parse(&out.bytes).unwrap();
+        let exact = measure(&file, &scene).unwrap().max_error;
+        // The same float32 positions, but "given" 0.004 higher on every axis in float64.
+        let mut shifted = scene.clone();
+        shifted.positions_f64 = Some(scene.positions.iter().map(|&v| f64::from(v) + 0.004).collect());
+        let shifted_error = measure(&file, &shifted).unwrap().max_error;
+        assert!(shifted_error > exact + 0.004, "{shifted_error} vs {exact}");
+    }
 }
