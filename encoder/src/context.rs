@@ -64,7 +64,7 @@ impl Context {
             .fold(1e-6f64, f64::max);
         let budget = Budget::new(scene, max_abs, lever, eps);
         let eps_work = eps - budget.float32;
-        if !(eps_work >= budget.min_work) {
+        if eps_work.is_nan() || eps_work < budget.min_work {
             let reason = if eps_work > 0.0 {
                 "its quantisation grids would need indices of more than 30 bits".to_string()
             } else {
