@@ -50,14 +50,8 @@ impl Context {
         let max_abs = lo.iter().chain(&hi).fold(0f64, |m, &v| m.max(f64::from(v).abs()));
         // Lever arm of a rotation about the pivot: the farthest frame-0 point.
         let frame0 = scene.frame(0);
-        let pivot = [0, 1, 2].map(|a| {
-            let (mut l, mut h) = (f32::INFINITY, f32::NEG_INFINITY);
-            for p in frame0.chunks_exact(3) {
-                l = l.min(p[a]);
-                h = h.max(p[a]);
-            }
-            ((f64::from(l) + f64::from(h)) / 2.0 * 1024.0).round() / 1024.0
-        });
+        let (l, h) = crate::scene::bounding_box(frame0.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
+        let pivot = [0, 1, 2].map(|a| ((f64::from(l[a]) + f64::from(h[a])) / 2.0 * 1024.0).round() / 1024.0);
         let lever = frame0
             .chunks_exact(3)
             .map(|p| (0..3).map(|a| (f64::from(p[a]) - pivot[a]).powi(2)).sum::<f64>().sqrt())

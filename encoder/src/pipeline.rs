@@ -14,6 +14,8 @@ use crate::file_writer::{write_file, FileParts};
 use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
 use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
+use crate::crb_generation::CrbTree;
+use crate::srb_construction::Body;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure, ErrorStats};
 use crate::{crb_generation, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
@@ -175,77 +177,25 @@ pub fn encode(scene: &Scene, opts: &EncodeOptions) -> crate::error::Result<Encod
 pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backend) -> crate::error::Result<Encoded> {
     let start = Instant::now();
     check_inputs(scene, opts)?;
-    let mut times = Vec::with_capacity(STAGES.len());
-    let mut clock = Instant::now();
-    let mut lap = |times: &mut Vec<(&'static str, f64)>, next: Option<&str>| {
-        times.push((STAGES[times.len()], clock.elapsed().as_secs_f64()));
-        clock = Instant::now();
-        if let (Some(cb), Some(n)) = (&opts.on_stage, next) {
-            cb(n);
-        }
-    };
-    if let Some(cb) = &opts.on_stage {
-        cb(STAGES[0]);
-    }
+    let mut clock = StageClock::start(opts.on_stage.as_ref());
     let ctx = Context::new(scene, opts.eps, opts.profile)?;
     backend.prepare(&ctx)?;
     let backend = &*backend;
-    let leaves = build_leaves(&ctx.reference, opts.leaf_size);
-    let srbs = srb_construction::build_srbs(&ctx, backend, &leaves)?;
-    let srb_count = srbs.srbs.len();
-    lap(&mut times, Some(STAGES[1]));
-    let radius = search_radius(&ctx, &leaves);
-    let combined = srb_combination::combine(&ctx, backend, srbs.srbs, opts.grid)?;
-    let combined_rbs = srb_combination::union_neighbours(&ctx, backend, combined.rbs, radius)?;
-    let mut unassigned = srbs.unassigned;
-    unassigned.extend(combined.unassigned);
-    lap(&mut times, Some(STAGES[2]));
-    let un1 = un_compression1::compress(&ctx, backend, combined_rbs, unassigned, radius)?;
-    let mut rbs = srb_combination::union_neighbours(&ctx, backend, un1.rbs, radius)?;
-    // Largest first: the first RB of a CRB lends it its transforms.
-    rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
-    lap(&mut times, Some(STAGES[3]));
-    let mut tree = crb_generation::generate(&ctx, backend, &rbs)?;
-    let mut unassigned = un1.unassigned;
-    // The paper keeps every RB; dissolving costly ones is the default profile's improvement.
-    let costly = match opts.profile {
-        Profile::Default => crb_generation::costly_rbs(&rbs, &tree, ctx.frames),
-        Profile::Paper => Vec::new(),
-    };
-    if !costly.is_empty() {
-        let mut dissolve = vec![false; rbs.len()];
-        costly.iter().for_each(|&rb| dissolve[rb as usize] = true);
-        let mut kept = Vec::with_capacity(rbs.len() - costly.len());
-        for (rb, body) in rbs.into_iter().enumerate() {
-            if dissolve[rb] {
-                unassigned.extend_from_slice(&body.nodes);
-            } else {
-                kept.push(body);
-            }
-        }
-        rbs = kept;
-        tree = crb_generation::generate(&ctx, backend, &rbs)?;
-    }
-    lap(&mut times, Some(STAGES[4]));
+    let found = rigid_bodies(&ctx, backend, opts, &mut clock)?;
+    let (rbs, tree, unassigned) = composite_bodies(&ctx, backend, found.rbs, found.unassigned)?;
+    clock.next();
     let mut plans = un_compression2::compress(&ctx, backend, &rbs, &tree, &unassigned)?;
     plans.sort_by_key(|p| p.node);
-    lap(&mut times, Some(STAGES[5]));
+    clock.next();
     let uns: Vec<CodedUn> = match opts.profile {
         Profile::Default => un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?,
         Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0, track: Vec::new() }).collect(),
     };
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
     let bytes = write_file(&FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps });
-    lap(&mut times, Some(STAGES[6]));
-    let file = CrbFile::parse(&bytes).map_err(|e| EncodeError::Verification(format!("the encoder wrote a file its decoder rejects: {e}")))?;
-    let errors = measure(&file, scene)?;
-    if errors.max_error > opts.eps {
-        return Err(EncodeError::Verification(format!(
-            "verification found an error of {:.6} > ε = {} at frame {}, node {}; no file written",
-            errors.max_error, opts.eps, errors.worst.0, errors.worst.1
-        )));
-    }
-    lap(&mut times, None);
+    clock.next();
+    let errors = verify(&bytes, scene, opts.eps)?;
+    clock.next();
     let report = EncodeReport {
         nodes: scene.nodes,
         frames: scene.frames,
@@ -253,14 +203,108 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         crbs: tree.crbs.len(),
         uns: uns.len(),
         un_stored_node_frames,
-        srbs: srb_count,
+        srbs: found.srbs,
         bytes: bytes.len(),
         compression_factor: scene.raw_bytes() as f64 / bytes.len() as f64,
         errors,
-        stage_seconds: times,
+        stage_seconds: clock.times,
         total_seconds: start.elapsed().as_secs_f64(),
         live_crbs_per_frame: tree.live_per_frame(scene.frames),
         backend: backend.name(),
     };
     Ok(Encoded { bytes, report })
+}
+
+/// Times the stages of [`STAGES`] and tells `on_stage` as each starts.
+struct StageClock<'a> {
+    on_stage: Option<&'a StageCallback>,
+    started: Instant,
+    times: Vec<(&'static str, f64)>,
+}
+
+impl<'a> StageClock<'a> {
+    fn start(on_stage: Option<&'a StageCallback>) -> StageClock<'a> {
+        if let Some(cb) = on_stage {
+            cb(STAGES[0]);
+        }
+        StageClock { on_stage, started: Instant::now(), times: Vec::with_capacity(STAGES.len()) }
+    }
+
+    /// Ends the current stage and starts the next, if any.
+    fn next(&mut self) {
+        self.times.push((STAGES[self.times.len()], self.started.elapsed().as_secs_f64()));
+        self.started = Instant::now();
+        if let (Some(cb), Some(next)) = (self.on_stage, STAGES.get(self.times.len())) {
+            cb(next);
+        }
+    }
+}
+
+/// The rigid bodies, largest first, and the nodes of none.
+struct RigidBodies {
+    rbs: Vec<Body>,
+    unassigned: Vec<u32>,
+    /// SRBs built from the KD-tree leaves.
+    srbs: usize,
+}
+
+/// SRB construction, SRB combination and UN compression 1 (three stages of the clock).
+fn rigid_bodies(ctx: &Context, backend: &dyn Backend, opts: &EncodeOptions, clock: &mut StageClock) -> crate::error::Result<RigidBodies> {
+    let leaves = build_leaves(&ctx.reference, opts.leaf_size);
+    let built = srb_construction::build_srbs(ctx, backend, &leaves)?;
+    let srbs = built.srbs.len();
+    clock.next();
+    let radius = search_radius(ctx, &leaves);
+    let combined = srb_combination::combine(ctx, backend, built.srbs, opts.grid)?;
+    let combined_rbs = srb_combination::union_neighbours(ctx, backend, combined.rbs, radius)?;
+    let mut unassigned = built.unassigned;
+    unassigned.extend(combined.unassigned);
+    clock.next();
+    let un1 = un_compression1::compress(ctx, backend, combined_rbs, unassigned, radius)?;
+    let mut rbs = srb_combination::union_neighbours(ctx, backend, un1.rbs, radius)?;
+    // Largest first: the first RB of a CRB lends it its transforms.
+    rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
+    clock.next();
+    Ok(RigidBodies { rbs, unassigned: un1.unassigned, srbs })
+}
+
+/// CRB generation. The paper keeps every RB; the default profile dissolves the RBs whose
+/// transforms cost more than their nodes as UNs ([`crb_generation::costly_rbs`]) and
+/// generates the tree again without them. Returns the RBs kept, the tree and the UNs.
+fn composite_bodies(ctx: &Context, backend: &dyn Backend, rbs: Vec<Body>, mut unassigned: Vec<u32>) -> crate::error::Result<(Vec<Body>, CrbTree, Vec<u32>)> {
+    let tree = crb_generation::generate(ctx, backend, &rbs)?;
+    let costly = match ctx.profile {
+        Profile::Default => crb_generation::costly_rbs(&rbs, &tree, ctx.frames),
+        Profile::Paper => Vec::new(),
+    };
+    if costly.is_empty() {
+        return Ok((rbs, tree, unassigned));
+    }
+    let mut dissolve = vec![false; rbs.len()];
+    costly.iter().for_each(|&rb| dissolve[rb as usize] = true);
+    let mut kept = Vec::with_capacity(rbs.len() - costly.len());
+    for (body, gone) in rbs.into_iter().zip(dissolve) {
+        if gone {
+            unassigned.extend_from_slice(&body.nodes);
+        } else {
+            kept.push(body);
+        }
+    }
+    let tree = crb_generation::generate(ctx, backend, &kept)?;
+    Ok((kept, tree, unassigned))
+}
+
+/// Decodes `bytes` with the decoder crate and measures every node-frame against `scene`: the
+/// encoder's own check, so a file over ε is never returned.
+fn verify(bytes: &[u8], scene: &Scene, eps: f64) -> crate::error::Result<ErrorStats> {
+    let file = CrbFile::parse(bytes).map_err(|e| EncodeError::Verification(format!("the encoder wrote a file its decoder rejects: {e}")))?;
+    let errors = measure(&file, scene)?;
+    // `measure` counts a non-finite position as an infinite error.
+    if errors.max_error > eps {
+        return Err(EncodeError::Verification(format!(
+            "verification found an error of {:.6} > ε = {} at frame {}, node {}; no file written",
+            errors.max_error, eps, errors.worst.0, errors.worst.1
+        )));
+    }
+    Ok(errors)
 }
