@@ -115,9 +115,10 @@ pub trait Backend: Sync {
 /// The questions answered on rayon, each test stopping at its first miss.
 pub struct CpuBackend;
 
-/// Smallest batch answered in parallel. UN compression 1 asks one body's questions at a time
-/// (a handful of tests each); handing those to the thread pool costs more than answering them.
-const PARALLEL_MIN: usize = 32;
+/// Smallest batch answered in parallel. UN compression 1 asks one body's questions at a time,
+/// thousands of times (at most a pool of 33 nodes each: its seed partners, pairs and fits);
+/// handing each to the thread pool would cost more than answering it here.
+const PARALLEL_MIN: usize = 256;
 
 /// `f` over `items`, on rayon when the batch is large enough to pay for it.
 fn answer<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) -> Vec<R> {
