@@ -6,6 +6,7 @@
 //!   (uint8 `[nodes, 3]`) beside it when the scene has them, which is the layout
 //!   [`crate::input::load`] picks up again;
 //! - `.pc2`: a point cache (start frame 0, one frame per sample);
+//! - `.mdd`: a big-endian point cache, frame `f` timed at `f / 30` seconds;
 //! - a directory (an existing one, or a path without an extension), created, holding
 //!   `frame_00000.ply`, ... in binary little-endian PLY with colours and faces when present.
 
@@ -13,7 +14,7 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::input::{npy, pc2};
+use crate::input::{mdd, npy, pc2};
 
 /// A destination for decoded frames.
 pub trait FrameSink {
@@ -33,7 +34,7 @@ pub trait FrameSink {
 #[non_exhaustive]
 pub enum OutputError {
     /// The path names no format crb writes.
-    #[error("{}: unknown output format (expected .npy, .pc2 or a directory for .ply frames)", .0.display())]
+    #[error("{}: unknown output format (expected .npy, .pc2, .mdd or a directory for .ply frames)", .0.display())]
     UnknownFormat(PathBuf),
     /// The scene does not fit the format (the payload says why).
     #[error("{}: {reason}", path.display())]
@@ -65,13 +66,26 @@ pub fn create_sink(
 ) -> Result<Box<dyn FrameSink>, OutputError> {
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
-        Some("npy") => Ok(Box::new(NpySink::create(path, frames, nodes, faces, colors)?)),
-        Some("pc2") => Ok(Box::new(Pc2Sink::create(path, frames, nodes)?)),
+        Some("npy") => Ok(Box::new(npy_sink(path, frames, nodes, faces, colors)?)),
+        Some("pc2") => {
+            let header = pc2::header(nodes, frames).ok_or_else(|| too_large_for_i32(path, ".pc2", frames, nodes))?;
+            Ok(Box::new(RawSink::create(path, &header, frames, nodes, f32::to_le_bytes)?))
+        }
+        Some("mdd") => {
+            let header = mdd::header(nodes, frames).ok_or_else(|| too_large_for_i32(path, ".mdd", frames, nodes))?;
+            Ok(Box::new(RawSink::create(path, &header, frames, nodes, f32::to_be_bytes)?))
+        }
         _ if ext.is_none() || path.is_dir() => {
             Ok(Box::new(PlyDirSink::create(path, nodes, faces, colors)?))
         }
         _ => Err(OutputError::UnknownFormat(path.to_path_buf())),
     }
+}
+
+/// The error of a point-cache format whose counts are i32.
+fn too_large_for_i32(path: &Path, format: &str, frames: usize, nodes: usize) -> OutputError {
+    let reason = format!("{frames} frames of {nodes} nodes do not fit {format}'s i32 counts");
+    OutputError::TooLarge { path: path.to_path_buf(), reason }
 }
 
 fn io_error(path: &Path) -> impl Fn(io::Error) -> OutputError + '_ {
@@ -128,11 +142,13 @@ impl FrameCount {
     }
 }
 
-/// A file of raw little-endian f32 frames after a fixed header (`.npy`, `.pc2`).
+/// A file of raw f32 frames after a fixed header (`.npy`, `.pc2`, `.mdd`).
 struct RawSink {
     path: PathBuf,
     out: BufWriter<File>,
     count: FrameCount,
+    /// The format's byte order: `f32::to_le_bytes` or `f32::to_be_bytes`.
+    to_bytes: fn(f32) -> [u8; 4],
     /// Reused encoding buffer: one frame.
     buf: Vec<u8>,
 }
@@ -143,93 +159,59 @@ impl RawSink {
         header: &[u8],
         frames: usize,
         nodes: usize,
+        to_bytes: fn(f32) -> [u8; 4],
     ) -> Result<RawSink, OutputError> {
         let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
         out.write_all(header).map_err(io_error(path))?;
         let count = FrameCount { nodes, written: 0, expected: frames };
-        Ok(RawSink { path: path.to_path_buf(), out, count, buf: Vec::new() })
+        Ok(RawSink { path: path.to_path_buf(), out, count, to_bytes, buf: Vec::new() })
     }
+}
 
+impl FrameSink for RawSink {
     fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
         self.count.next(positions)?;
         self.buf.clear();
-        extend_f32_le(&mut self.buf, positions);
+        self.buf.extend(positions.iter().flat_map(|&v| (self.to_bytes)(v)));
         self.out.write_all(&self.buf).map_err(|e| with_path(&self.path, e))
     }
 
-    fn finish(mut self) -> io::Result<()> {
+    fn finish(mut self: Box<Self>) -> io::Result<()> {
         self.count.finish()?;
         self.out.flush().map_err(|e| with_path(&self.path, e))
     }
 }
 
-/// `.npy` output, with `faces.npy` and `colors.npy` written beside it on creation.
-struct NpySink(RawSink);
-
-impl NpySink {
-    fn create(
-        path: &Path,
-        frames: usize,
-        nodes: usize,
-        faces: Option<&[[u32; 3]]>,
-        colors: Option<&[[u8; 3]]>,
-    ) -> Result<NpySink, OutputError> {
-        if let Some(faces) = faces {
-            // int32, the type NumPy users and the datasets use; the reader also takes int64.
-            if nodes > i32::MAX as usize {
-                return Err(OutputError::TooLarge {
-                    path: path.to_path_buf(),
-                    reason: format!("{nodes} nodes do not fit int32 faces"),
-                });
-            }
-            let mut bytes = npy::header("<i4", &[faces.len(), 3]);
-            bytes.extend(faces.iter().flatten().flat_map(|&v| (v as i32).to_le_bytes()));
-            write_file(&path.with_file_name("faces.npy"), &bytes)?;
+/// `.npy` output, with `faces.npy` and `colors.npy` written beside it now.
+fn npy_sink(
+    path: &Path,
+    frames: usize,
+    nodes: usize,
+    faces: Option<&[[u32; 3]]>,
+    colors: Option<&[[u8; 3]]>,
+) -> Result<RawSink, OutputError> {
+    if let Some(faces) = faces {
+        // int32, the type NumPy users and the datasets use; the reader also takes int64.
+        if nodes > i32::MAX as usize {
+            return Err(OutputError::TooLarge {
+                path: path.to_path_buf(),
+                reason: format!("{nodes} nodes do not fit int32 faces"),
+            });
         }
-        if let Some(colors) = colors {
-            let mut bytes = npy::header("|u1", &[colors.len(), 3]);
-            bytes.extend(colors.iter().flatten());
-            write_file(&path.with_file_name("colors.npy"), &bytes)?;
-        }
-        Ok(NpySink(RawSink::create(path, &npy::header("<f4", &[frames, nodes, 3]), frames, nodes)?))
+        let mut bytes = npy::header("<i4", &[faces.len(), 3]);
+        bytes.extend(faces.iter().flatten().flat_map(|&v| (v as i32).to_le_bytes()));
+        write_file(&path.with_file_name("faces.npy"), &bytes)?;
     }
-}
-
-impl FrameSink for NpySink {
-    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
-        self.0.write_frame(positions)
+    if let Some(colors) = colors {
+        let mut bytes = npy::header("|u1", &[colors.len(), 3]);
+        bytes.extend(colors.iter().flatten());
+        write_file(&path.with_file_name("colors.npy"), &bytes)?;
     }
-
-    fn finish(self: Box<Self>) -> io::Result<()> {
-        self.0.finish()
-    }
+    RawSink::create(path, &npy::header("<f4", &[frames, nodes, 3]), frames, nodes, f32::to_le_bytes)
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     std::fs::write(path, bytes).map_err(io_error(path))
-}
-
-/// `.pc2` output.
-struct Pc2Sink(RawSink);
-
-impl Pc2Sink {
-    fn create(path: &Path, frames: usize, nodes: usize) -> Result<Pc2Sink, OutputError> {
-        let header = pc2::header(nodes, frames).ok_or_else(|| OutputError::TooLarge {
-            path: path.to_path_buf(),
-            reason: format!("{frames} frames of {nodes} nodes do not fit .pc2's i32 counts"),
-        })?;
-        Ok(Pc2Sink(RawSink::create(path, &header, frames, nodes)?))
-    }
-}
-
-impl FrameSink for Pc2Sink {
-    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
-        self.0.write_frame(positions)
-    }
-
-    fn finish(self: Box<Self>) -> io::Result<()> {
-        self.0.finish()
-    }
 }
 
 /// A directory of binary little-endian `.ply` frames; header and faces are encoded once.
@@ -360,6 +342,17 @@ mod tests {
     }
 
     #[test]
+    fn mdd_round_trips_byte_for_byte() {
+        let (dir, s) = (temp_dir("out-mdd"), scene());
+        let original = dir.join("original.mdd");
+        std::fs::write(&original, crate::input::mdd::tests::mdd(s.nodes, s.frames, &s.positions)).unwrap();
+        let back = load(&original, &InputOptions::default()).unwrap();
+        assert_eq!((back.frames, back.nodes, &back.positions), (s.frames, s.nodes, &s.positions));
+        write(&back, &dir.join("decoded.mdd"));
+        assert_eq!(std::fs::read(dir.join("decoded.mdd")).unwrap(), std::fs::read(&original).unwrap());
+    }
+
+    #[test]
     fn ply_directory_round_trips_with_faces_and_colors() {
         let (dir, s) = (temp_dir("out-ply"), scene());
         let frames = dir.join("frames");
@@ -386,6 +379,9 @@ mod tests {
         let mut sink = create_sink(&dir.join("a.pc2"), 1, 4, None, None).unwrap();
         sink.write_frame(&[0.0; 12]).unwrap();
         assert!(sink.write_frame(&[0.0; 12]).is_err());
+        let mut sink = create_sink(&dir.join("a.mdd"), 2, 4, None, None).unwrap();
+        sink.write_frame(&[0.0; 12]).unwrap();
+        assert!(sink.finish().unwrap_err().to_string().contains("1 frames written, 2 announced"));
     }
 
     #[test]
