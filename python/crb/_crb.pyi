@@ -1,0 +1,134 @@
+"""Type stubs of the compiled core ``crb._crb`` (``python/src/lib.rs``); import from ``crb``."""
+
+import os
+from collections.abc import Callable, Iterator
+from typing import Literal, Optional, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+STAGES: tuple[str, ...]
+"""The encoder's stages in the order they run; ``progress`` is called with each."""
+
+class EncodeReport:
+    """What an encode did: counts, size, the error measured by decoding the output, time."""
+
+    nodes: int
+    """Nodes of the scene."""
+    frames: int
+    """Frames of the scene."""
+    rbs: int
+    """Rigid bodies."""
+    crbs: int
+    """Composite rigid bodies."""
+    uns: int
+    """Unassigned nodes (stored as residuals)."""
+    bytes: int
+    """Size of the ``.crb`` file."""
+    compression_factor: float
+    """frames × nodes × 12 (the scene as float32) over ``bytes``."""
+    max_error: float
+    """Largest distance of a decoded node from the input, over all nodes and frames."""
+    mean_error: float
+    """Mean distance."""
+    rms_error: float
+    """Root mean square distance."""
+    eps: float
+    """The error bound the file was encoded with, scene units (``eps_rel`` resolved)."""
+    seconds: float
+    """Wall time of the encode."""
+    backend: str
+    """What ran the heavy stages: ``"cpu"``."""
+    stage_seconds: list[tuple[str, float]]
+    """Seconds per stage, in ``STAGES`` order."""
+
+class CrbFile:
+    """A parsed ``.crb`` file (from ``crb.open``): header fields, mesh data, and any frame in
+    O(nodes) whatever its index. ``len(f)`` is the frame count, ``f[i]`` is ``f.frame(i)``, and
+    iterating yields every frame in order."""
+
+    @property
+    def frames(self) -> int:
+        """Number of frames."""
+    @property
+    def nodes(self) -> int:
+        """Number of nodes per frame."""
+    @property
+    def eps(self) -> float:
+        """The bound the file promises: every decoded node is within ``eps`` of the input."""
+    @property
+    def frame_rate(self) -> float:
+        """Playback rate, frames per second."""
+    @property
+    def units(self) -> str:
+        """Name of the scene unit."""
+    @property
+    def profile(self) -> Literal["default", "paper"]:
+        """The profile the file was encoded with."""
+    @property
+    def faces(self) -> Optional[npt.NDArray[np.int32]]:
+        """Triangles as an int32 ``[faces, 3]`` array of node indices, or None."""
+    @property
+    def colors(self) -> Optional[npt.NDArray[np.uint8]]:
+        """Per-node RGB colours as a uint8 ``[nodes, 3]`` array, or None."""
+    def frame(self, index: int) -> npt.NDArray[np.float32]:
+        """Frame ``index`` (negative counts from the end) as a float32 ``[nodes, 3]`` array.
+        Raises ``IndexError`` when it is out of range."""
+    def __getitem__(self, index: int) -> npt.NDArray[np.float32]: ...
+    def __len__(self) -> int: ...
+    def __iter__(self) -> Iterator[npt.NDArray[np.float32]]: ...
+
+def encode(
+    positions: npt.NDArray[Union[np.float32, np.float64]],
+    eps: Optional[float] = None,
+    eps_rel: Optional[float] = None,
+    faces: Optional[npt.NDArray[Union[np.int32, np.int64, np.uint32]]] = None,
+    colors: Optional[npt.NDArray[np.uint8]] = None,
+    profile: Literal["default", "paper"] = "default",
+    progress: Optional[Callable[[str, float], object]] = None,
+    *,
+    frame_rate: float = 30.0,
+) -> bytes:
+    """Encodes ``positions`` to ``.crb`` bytes; every decoded node is within ``eps`` of its
+    input at every frame (the encoder decodes its output to check before returning it).
+
+    ``positions`` is a numpy array ``[frames, nodes, 3]``, float32 or float64 (narrowed to
+    float32, the change taken off ``eps``), any strides. Give exactly one of ``eps`` (scene
+    units) or ``eps_rel`` (a fraction of the bounding-box diagonal over all frames). ``faces``
+    is an int32, int64 or uint32 ``[F, 3]`` array of node indices, ``colors`` a uint8
+    ``[nodes, 3]`` array. ``profile`` is "default" or "paper" (what Ma et al. 2014 store, for
+    comparisons). ``progress(stage, percent)`` is called as each of ``STAGES`` starts (percent
+    done before it), then with ``("done", 100.0)``. Encoding runs on the CPU with the GIL
+    released, so other threads run meanwhile; Ctrl-C or an exception from ``progress`` ends
+    the call at once.
+
+    Raises ``crb.InputError`` (a ``ValueError``) for bad arrays or options, and
+    ``crb.EpsilonTooSmallError`` when float32 cannot resolve ``eps`` (see its ``min_eps``).
+    """
+
+def encode_report(
+    positions: npt.NDArray[Union[np.float32, np.float64]],
+    eps: Optional[float] = None,
+    eps_rel: Optional[float] = None,
+    faces: Optional[npt.NDArray[Union[np.int32, np.int64, np.uint32]]] = None,
+    colors: Optional[npt.NDArray[np.uint8]] = None,
+    profile: Literal["default", "paper"] = "default",
+    progress: Optional[Callable[[str, float], object]] = None,
+    *,
+    frame_rate: float = 30.0,
+) -> tuple[bytes, EncodeReport]:
+    """Encodes like ``encode`` and returns ``(data, report)``: the ``.crb`` bytes and what the
+    encode did."""
+
+def decode(data: bytes) -> npt.NDArray[np.float32]:
+    """Decodes ``.crb`` bytes to a float32 ``[frames, nodes, 3]`` array.
+
+    Safe for untrusted data: a bad file raises ``crb.FormatError`` (a ``ValueError``), and the
+    decoder's memory limit caps what a file can make it allocate; ``MemoryError`` when the
+    array itself does not fit (read such files frame by frame with ``crb.open``)."""
+
+def open(source: Union[str, os.PathLike[str], bytes]) -> CrbFile:
+    """Opens a ``.crb`` file from a path or from ``bytes``. A bad file raises
+    ``crb.FormatError``, naming the path; a missing one ``FileNotFoundError``."""

@@ -1,0 +1,563 @@
+//! # Brief overview
+//!
+//! `crb._crb`, the compiled core of the `crb` Python package: NumPy arrays in, `.crb` bytes out
+//! ([`encode`], [`encode_report`]), and `.crb` bytes or files back to arrays ([`decode`],
+//! [`open`]). The work is the `crb-encoder` and `crb-decoder` crates'; this module only converts
+//! arguments, releases the GIL around the long calls and turns Rust errors into the exceptions of
+//! `crb/_errors.py`. The encoder runs on the CPU: the wheel is built without its `gpu` feature.
+//!
+//! # Example
+//!
+//! ```python
+//! import numpy as np, crb
+//! positions = np.random.default_rng(0).random((10, 500, 3), dtype=np.float32)
+//! data = crb.encode(positions, eps=0.01)
+//! assert np.abs(crb.decode(data) - positions).max() <= 0.01
+//! ```
+#![deny(missing_docs)]
+
+use std::any::Any;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::Duration;
+
+use crb_decoder::{CrbFile, Profile};
+use crb_encoder::input::InputErrorKind;
+use crb_encoder::pipeline::{StageCallback, STAGES};
+use crb_encoder::{EncodeError, EncodeOptions, Encoded, Scene};
+use numpy::ndarray::{Array2, Array3};
+use numpy::{Element, IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyIndexError, PyMemoryError, PyOSError, PyRuntimeError, PyTypeError};
+use pyo3::prelude::*;
+use pyo3::PyErrArguments;
+use pyo3::types::{PyBytes, PyTuple, PyType};
+use rayon::prelude::*;
+
+/// How often a waiting [`encode`] takes the GIL back to look for Ctrl-C (and for an exception
+/// from `progress`): rarely enough to cost nothing, often enough to feel immediate.
+const SIGNAL_POLL: Duration = Duration::from_millis(100);
+
+/// The exception `crb.<class>` (defined in `crb/_errors.py`, so that a class can derive from both
+/// `CrbError` and `ValueError`), raised with constructor arguments `args`.
+fn crb_error(py: Python<'_>, class: &str, args: impl PyErrArguments + 'static) -> PyErr {
+    let ty = py.import("crb._errors").and_then(|m| m.getattr(class)).and_then(|t| Ok(t.cast_into::<PyType>()?));
+    match ty {
+        Ok(ty) => PyErr::from_type(ty, args),
+        Err(e) => e,
+    }
+}
+
+/// `crb.InputError`: the caller's arrays or options are unusable.
+fn input_error(py: Python<'_>, message: String) -> PyErr {
+    crb_error(py, "InputError", (message,))
+}
+
+/// `crb.InternalError`: a bug in crb.
+fn internal_error(py: Python<'_>, message: String) -> PyErr {
+    crb_error(py, "InternalError", (message,))
+}
+
+/// The exception for each way the encoder fails, grouped as [`EncodeError`] groups them.
+fn encode_error(py: Python<'_>, e: EncodeError) -> PyErr {
+    match e {
+        EncodeError::EpsilonTooSmall { min_eps, .. } => crb_error(py, "EpsilonTooSmallError", (e.to_string(), min_eps)),
+        EncodeError::InvalidScene(_) | EncodeError::InvalidOptions(_) | EncodeError::Input(_) => input_error(py, e.to_string()),
+        // No GPU variant can happen in a CPU-only build; anything else is crb's fault.
+        _ => internal_error(py, e.to_string()),
+    }
+}
+
+/// `crb.FormatError` for a file the decoder rejects, naming `path` when there is one.
+fn format_error(py: Python<'_>, e: crb_decoder::Error, path: Option<&Path>) -> PyErr {
+    let message = match path {
+        Some(path) => format!("{}: {e}", path.display()),
+        None => e.to_string(),
+    };
+    crb_error(py, "FormatError", (message,))
+}
+
+/// The text of a caught panic.
+fn panic_message(payload: &(dyn Any + Send)) -> &str {
+    payload.downcast_ref::<&str>().copied().or_else(|| payload.downcast_ref::<String>().map(String::as_str)).unwrap_or("unknown panic")
+}
+
+/// `obj` as a NumPy array of `dims` dimensions whose last is `last` (for messages, `what` names
+/// the argument and `layout` its expected shape).
+fn array_of_shape<'py>(obj: &Bound<'py, PyAny>, what: &str, layout: &str, dims: usize, last: usize) -> Result<Bound<'py, PyUntypedArray>, String> {
+    let array = obj.cast::<PyUntypedArray>().map_err(|_| format!("{what} must be a numpy array of shape {layout}, not {}", type_name(obj)))?;
+    if array.ndim() != dims || array.shape()[dims - 1] != last {
+        return Err(format!("{what} must have shape {layout}, not {:?}", array.shape()));
+    }
+    Ok(array.clone())
+}
+
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type().name().map_or_else(|_| "an unknown type".into(), |n| n.to_string())
+}
+
+/// Copies `[frames, nodes, 3]` positions of any strides into a scene, narrowing float64 to
+/// float32 the way the file readers do (the change is taken off ε) and refusing NaN and ±inf.
+fn scene_positions(obj: &Bound<'_, PyAny>) -> Result<Scene, String> {
+    let array = array_of_shape(obj, "positions", "[frames, nodes, 3]", 3, 3)?;
+    let (frames, nodes) = (array.shape()[0], array.shape()[1]);
+    let mut narrowing_error = 0f64;
+    // Copied with the GIL held: the encoder then runs on values no other thread can change.
+    let positions: Vec<f32> = if let Ok(a) = obj.cast::<PyArray3<f32>>() {
+        a.readonly().as_array().iter().copied().collect()
+    } else if let Ok(a) = obj.cast::<PyArray3<f64>>() {
+        let narrow = |&v: &f64| {
+            let n = v as f32;
+            narrowing_error = narrowing_error.max((v - f64::from(n)).abs());
+            n
+        };
+        a.readonly().as_array().iter().map(narrow).collect()
+    } else {
+        return Err(format!("positions must be float32 or float64, not {}", array.dtype()));
+    };
+    if let Some(i) = positions.iter().position(|v| !v.is_finite()) {
+        let kind = InputErrorKind::NotFinite { frame: i / (nodes * 3), node: i / 3 % nodes, value: positions[i] };
+        return Err(format!("positions: {kind}"));
+    }
+    Ok(Scene { frames, nodes, positions, narrowing_error, ..Scene::default() })
+}
+
+/// Triangles from an int32, int64 or uint32 `[F, 3]` array, each corner below `nodes`.
+fn scene_faces(obj: &Bound<'_, PyAny>, nodes: usize) -> Result<Vec<[u32; 3]>, String> {
+    fn corners<T: Element + Copy + Into<i64>>(a: &Bound<'_, PyArray2<T>>, nodes: usize) -> Result<Vec<[u32; 3]>, String> {
+        let view = a.readonly();
+        let mut faces = Vec::with_capacity(view.as_array().nrows());
+        for (face, row) in view.as_array().rows().into_iter().enumerate() {
+            let mut t = [0u32; 3];
+            for (corner, &v) in t.iter_mut().zip(&row) {
+                let v: i64 = v.into();
+                *corner = u32::try_from(v).ok().filter(|&c| (c as usize) < nodes).ok_or_else(|| match u32::try_from(v) {
+                    Ok(index) => format!("faces: {}", InputErrorKind::FaceIndex { face, index, nodes }),
+                    Err(_) => format!("faces: face {face} refers to node {v}, which does not exist"),
+                })?;
+            }
+            faces.push(t);
+        }
+        Ok(faces)
+    }
+    let array = array_of_shape(obj, "faces", "[faces, 3]", 2, 3)?;
+    if let Ok(a) = obj.cast::<PyArray2<i32>>() {
+        corners(a, nodes)
+    } else if let Ok(a) = obj.cast::<PyArray2<i64>>() {
+        corners(a, nodes)
+    } else if let Ok(a) = obj.cast::<PyArray2<u32>>() {
+        corners(a, nodes)
+    } else {
+        Err(format!("faces must be int32, int64 or uint32, not {}", array.dtype()))
+    }
+}
+
+/// Per-node RGB colours from a uint8 `[nodes, 3]` array.
+fn scene_colors(obj: &Bound<'_, PyAny>, nodes: usize) -> Result<Vec<[u8; 3]>, String> {
+    let layout = format!("[nodes, 3] = [{nodes}, 3]");
+    let array = array_of_shape(obj, "colors", &layout, 2, 3)?;
+    let Ok(a) = obj.cast::<PyArray2<u8>>() else {
+        return Err(format!("colors must be uint8, not {}", array.dtype()));
+    };
+    if array.shape()[0] != nodes {
+        return Err(format!("colors must have shape {layout}, not {:?}", array.shape()));
+    }
+    Ok(a.readonly().as_array().rows().into_iter().map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+/// What a `progress` callable needs while the encoder calls it from another thread.
+struct Progress {
+    callback: Py<PyAny>,
+    /// The first exception `callback` raised; no further calls are made after one.
+    failure: Mutex<Option<PyErr>>,
+    /// Set when the caller stopped waiting: from then on Python is not entered (it may be
+    /// shutting down).
+    abandoned: AtomicBool,
+}
+
+impl Progress {
+    /// Calls `callback(stage, percent)` with the GIL held, keeping the first exception.
+    fn report(&self, py: Python<'_>, stage: &str, percent: f64) {
+        let mut failure = self.failure.lock().unwrap_or_else(|e| e.into_inner());
+        if failure.is_none() {
+            if let Err(e) = self.callback.call1(py, (stage, percent)) {
+                *failure = Some(e);
+            }
+        }
+    }
+
+    fn take_failure(&self) -> Option<PyErr> {
+        self.failure.lock().unwrap_or_else(|e| e.into_inner()).take()
+    }
+
+    /// The encoder's stage callback: percent is the share of [`STAGES`] done before `stage`.
+    fn stage_callback(self: &Arc<Progress>) -> StageCallback {
+        let progress = Arc::clone(self);
+        Arc::new(move |stage: &str| {
+            if progress.abandoned.load(Ordering::Acquire) {
+                return;
+            }
+            let done = STAGES.iter().position(|s| *s == stage).unwrap_or(STAGES.len());
+            Python::attach(|py| progress.report(py, stage, 100.0 * done as f64 / STAGES.len() as f64));
+        })
+    }
+}
+
+/// Runs the encoder on its own thread with the GIL released, so other Python threads run and
+/// Ctrl-C (or an exception from `progress`) ends the call at once; an encode abandoned that way
+/// finishes in the background and its result is dropped.
+fn run_encode(py: Python<'_>, scene: Scene, mut opts: EncodeOptions, progress: Option<Arc<Progress>>) -> PyResult<Encoded> {
+    opts.on_stage = progress.as_ref().map(Progress::stage_callback);
+    let (tx, mut rx) = mpsc::channel();
+    std::thread::Builder::new()
+        .name("crb-encode".into())
+        .spawn(move || {
+            let result = catch_unwind(AssertUnwindSafe(|| crb_encoder::encode(&scene, &opts)));
+            // The receiver is gone when the caller stopped waiting; the result is not wanted.
+            let _ = tx.send(result);
+        })
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot start the encoder thread: {e}")))?;
+    let outcome = loop {
+        let interrupted = py.check_signals().err().or_else(|| progress.as_ref().and_then(|p| p.take_failure()));
+        if let Some(e) = interrupted {
+            break Err(e);
+        }
+        // The receiver is Send but not Sync, so it moves into the detached closure and back.
+        let (received, back) = py.detach(move || (rx.recv_timeout(SIGNAL_POLL), rx));
+        rx = back;
+        match received {
+            Ok(Ok(result)) => break result.map_err(|e| encode_error(py, e)),
+            Ok(Err(panic)) => break Err(internal_error(py, format!("the encoder panicked: {}; please report it", panic_message(&*panic)))),
+            Err(mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(mpsc::RecvTimeoutError::Disconnected) => break Err(internal_error(py, "the encoder thread ended without a result".into())),
+        }
+    };
+    if let Some(p) = &progress {
+        p.abandoned.store(true, Ordering::Release);
+        // A failure in the last stage's call arrives with the result.
+        if let Some(e) = p.take_failure() {
+            return Err(e);
+        }
+        if outcome.is_ok() {
+            p.report(py, "done", 100.0);
+            p.take_failure().map_or(Ok(()), Err)?;
+        }
+    }
+    outcome
+}
+
+/// What an encode did: sizes, counts, the error measured by decoding the output, and time.
+#[pyclass(frozen, get_all, module = "crb")]
+struct EncodeReport {
+    /// Nodes of the scene.
+    nodes: usize,
+    /// Frames of the scene.
+    frames: usize,
+    /// Rigid bodies.
+    rbs: usize,
+    /// Composite rigid bodies.
+    crbs: usize,
+    /// Unassigned nodes.
+    uns: usize,
+    /// Size of the `.crb` file.
+    bytes: usize,
+    /// frames × nodes × 12 (the scene as float32) over `bytes`.
+    compression_factor: f64,
+    /// Largest distance of a decoded node from the input, over all nodes and frames.
+    max_error: f64,
+    /// Mean distance.
+    mean_error: f64,
+    /// Root mean square distance.
+    rms_error: f64,
+    /// The error bound the file was encoded with, scene units.
+    eps: f64,
+    /// Wall time of the encode.
+    seconds: f64,
+    /// What ran the heavy stages ("cpu").
+    backend: String,
+    /// Seconds per stage, in `crb.STAGES` order.
+    stage_seconds: Vec<(String, f64)>,
+}
+
+#[pymethods]
+impl EncodeReport {
+    fn __repr__(&self) -> String {
+        format!(
+            "EncodeReport(nodes={}, frames={}, rbs={}, crbs={}, uns={}, bytes={}, compression_factor={:.2}, max_error={:.6}, eps={}, seconds={:.3})",
+            self.nodes, self.frames, self.rbs, self.crbs, self.uns, self.bytes, self.compression_factor, self.max_error, self.eps, self.seconds
+        )
+    }
+}
+
+/// Encodes like `encode` and returns `(data, report)`: the `.crb` bytes and an `EncodeReport`
+/// (counts, size, compression factor, the error measured by decoding `data`, seconds).
+#[pyfunction]
+#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0))]
+#[allow(clippy::too_many_arguments)]
+fn encode_report<'py>(
+    py: Python<'py>,
+    positions: &Bound<'py, PyAny>,
+    eps: Option<f64>,
+    eps_rel: Option<f64>,
+    faces: Option<&Bound<'py, PyAny>>,
+    colors: Option<&Bound<'py, PyAny>>,
+    profile: &str,
+    progress: Option<Bound<'py, PyAny>>,
+    frame_rate: f32,
+) -> PyResult<(Bound<'py, PyBytes>, EncodeReport)> {
+    let bad = |message: String| input_error(py, message);
+    let profile = [Profile::Default, Profile::Paper]
+        .into_iter()
+        .find(|p| p.name() == profile)
+        .ok_or_else(|| bad(format!("profile must be 'default' or 'paper', not {profile:?}")))?;
+    if progress.as_ref().is_some_and(|p| !p.is_callable()) {
+        return Err(PyTypeError::new_err("progress must be a callable taking (stage: str, percent: float)"));
+    }
+    let mut scene = scene_positions(positions).map_err(bad)?;
+    scene.faces = faces.map(|f| scene_faces(f, scene.nodes)).transpose().map_err(bad)?.filter(|f| !f.is_empty());
+    scene.colors = colors.map(|c| scene_colors(c, scene.nodes)).transpose().map_err(bad)?;
+    scene.frame_rate = frame_rate;
+    let eps = match (eps, eps_rel) {
+        (Some(eps), None) => eps,
+        (None, Some(rel)) if rel > 0.0 && rel.is_finite() => rel * scene.diagonal(),
+        (None, Some(rel)) => return Err(bad(format!("eps_rel must be a positive number, not {rel}"))),
+        _ => return Err(bad("give exactly one of eps (scene units) and eps_rel (a fraction of the bounding-box diagonal)".into())),
+    };
+    let progress = progress.map(|p| Arc::new(Progress { callback: p.unbind(), failure: Mutex::new(None), abandoned: AtomicBool::new(false) }));
+    let opts = EncodeOptions { eps, profile, ..EncodeOptions::default() };
+    let Encoded { bytes, report: r } = run_encode(py, scene, opts, progress)?;
+    let report = EncodeReport {
+        nodes: r.nodes,
+        frames: r.frames,
+        rbs: r.rbs,
+        crbs: r.crbs,
+        uns: r.uns,
+        bytes: r.bytes,
+        compression_factor: r.compression_factor,
+        max_error: r.errors.max_error,
+        mean_error: r.errors.mean_error,
+        rms_error: r.errors.rms_error,
+        eps,
+        seconds: r.total_seconds,
+        backend: r.backend,
+        stage_seconds: r.stage_seconds.into_iter().map(|(s, t)| (s.to_string(), t)).collect(),
+    };
+    Ok((PyBytes::new(py, &bytes), report))
+}
+
+/// Encodes `positions` to `.crb` bytes; every decoded node is within `eps` of its input at
+/// every frame (the encoder decodes its output to check before returning it).
+///
+/// `positions` is a numpy array `[frames, nodes, 3]`, float32 or float64 (narrowed to float32,
+/// the change taken off `eps`), any strides. Give exactly one of `eps` (scene units) or
+/// `eps_rel` (a fraction of the bounding-box diagonal over all frames). `faces` is an int32,
+/// int64 or uint32 `[F, 3]` array of node indices, `colors` a uint8 `[nodes, 3]` array.
+/// `profile` is "default" or "paper" (what Ma et al. 2014 store, for comparisons).
+/// `progress(stage, percent)` is called as each of `crb.STAGES` starts (percent done before
+/// it), then with ("done", 100.0). Encoding runs on the CPU with the GIL released, so other
+/// threads run meanwhile; Ctrl-C or an exception from `progress` ends the call at once.
+///
+/// Raises `crb.InputError` (a `ValueError`) for bad arrays or options,
+/// `crb.EpsilonTooSmallError` when float32 cannot resolve `eps` (see its `min_eps`).
+#[pyfunction]
+#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0))]
+#[allow(clippy::too_many_arguments)]
+fn encode<'py>(
+    py: Python<'py>,
+    positions: &Bound<'py, PyAny>,
+    eps: Option<f64>,
+    eps_rel: Option<f64>,
+    faces: Option<&Bound<'py, PyAny>>,
+    colors: Option<&Bound<'py, PyAny>>,
+    profile: &str,
+    progress: Option<Bound<'py, PyAny>>,
+    frame_rate: f32,
+) -> PyResult<Bound<'py, PyBytes>> {
+    Ok(encode_report(py, positions, eps, eps_rel, faces, colors, profile, progress, frame_rate)?.0)
+}
+
+/// Parses a whole `.crb` file with the GIL released. Safe for untrusted bytes: a bad file is a
+/// `crb.FormatError`, and the decoder's memory limit caps what a file can make it allocate.
+fn parse(py: Python<'_>, data: &[u8], path: Option<&Path>) -> PyResult<CrbFile> {
+    py.detach(|| CrbFile::parse(data)).map_err(|e| format_error(py, e, path))
+}
+
+/// Every frame of `file` as one float32 `[frames, nodes, 3]` array, frames decoded in parallel
+/// with the GIL released. A `MemoryError` when the array cannot be allocated.
+fn all_frames<'py>(py: Python<'py>, file: &CrbFile) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let (frames, nodes) = (file.header().frames as usize, file.header().nodes as usize);
+    let too_big = || PyMemoryError::new_err(format!("{frames} frames of {nodes} nodes do not fit in memory; read them one at a time with crb.open"));
+    let len = frames.checked_mul(nodes * 3).ok_or_else(too_big)?;
+    let mut out = Vec::new();
+    out.try_reserve_exact(len).map_err(|_| too_big())?;
+    out.resize(len, 0f32);
+    if len > 0 {
+        py.detach(|| out.par_chunks_mut(nodes * 3).enumerate().try_for_each(|(f, frame)| file.frame_into(f as u32, frame)))
+            .map_err(|e| internal_error(py, format!("a parsed file failed to decode: {e}")))?;
+    }
+    let array = Array3::from_shape_vec((frames, nodes, 3), out).map_err(|e| internal_error(py, e.to_string()))?;
+    Ok(array.into_pyarray(py))
+}
+
+/// Decodes `.crb` bytes to a float32 `[frames, nodes, 3]` array (with the GIL released).
+///
+/// Safe for untrusted data: a bad file raises `crb.FormatError` (a `ValueError`), and the
+/// decoder's memory limit caps what a file can make it allocate; `MemoryError` when the
+/// array itself does not fit (read such files frame by frame with `crb.open`).
+#[pyfunction]
+fn decode<'py>(py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    all_frames(py, &parse(py, data, None)?)
+}
+
+/// Opens a `.crb` file from a path (`str` or `os.PathLike`) or from `bytes`, parsing it whole
+/// with the GIL released, and returns a `CrbFile`. A bad file raises `crb.FormatError`, naming
+/// the path; a missing one `FileNotFoundError` (any `OSError`).
+#[pyfunction]
+fn open(py: Python<'_>, source: &Bound<'_, PyAny>) -> PyResult<File> {
+    if let Ok(bytes) = source.cast::<PyBytes>() {
+        return Ok(File { file: parse(py, bytes.as_bytes(), None)? });
+    }
+    let path: PathBuf = source.extract().map_err(|_| PyTypeError::new_err(format!("open() takes a path or bytes, not {}", type_name(source))))?;
+    // OSError(errno, text, path) is raised as its subclass: FileNotFoundError for ENOENT, etc.
+    let data = py.detach(|| std::fs::read(&path)).map_err(|e| PyOSError::new_err((e.raw_os_error().unwrap_or(0), e.to_string(), path.clone())))?;
+    Ok(File { file: parse(py, &data, Some(&path))? })
+}
+
+/// A parsed `.crb` file: header fields, mesh data, and any frame in O(nodes) whatever its index.
+#[pyclass(frozen, module = "crb", name = "CrbFile")]
+struct File {
+    file: CrbFile,
+}
+
+impl File {
+    /// Frame `index` (negative counts from the end) as a float32 `[nodes, 3]` array.
+    fn frame_at<'py>(&self, py: Python<'py>, index: i64) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let frames = i64::from(self.file.header().frames);
+        let f = if index < 0 { index + frames } else { index };
+        if !(0..frames).contains(&f) {
+            return Err(PyIndexError::new_err(format!("frame {index} is out of range: the file has {frames} frames")));
+        }
+        let nodes = self.file.header().nodes as usize;
+        let mut out = vec![0f32; nodes * 3];
+        self.file.frame_into(f as u32, &mut out).map_err(|e| internal_error(py, format!("a parsed file failed to decode: {e}")))?;
+        let array = Array2::from_shape_vec((nodes, 3), out).map_err(|e| internal_error(py, e.to_string()))?;
+        Ok(array.into_pyarray(py))
+    }
+}
+
+#[pymethods]
+impl File {
+    /// Number of frames.
+    #[getter]
+    fn frames(&self) -> u32 {
+        self.file.header().frames
+    }
+
+    /// Number of nodes per frame.
+    #[getter]
+    fn nodes(&self) -> u32 {
+        self.file.header().nodes
+    }
+
+    /// The bound the file promises: every decoded node is within `eps` of the input.
+    #[getter]
+    fn eps(&self) -> f64 {
+        self.file.header().eps
+    }
+
+    /// Playback rate, frames per second.
+    #[getter]
+    fn frame_rate(&self) -> f32 {
+        self.file.header().frame_rate
+    }
+
+    /// Name of the scene unit.
+    #[getter]
+    fn units(&self) -> String {
+        self.file.header().units.clone()
+    }
+
+    /// "default" or "paper".
+    #[getter]
+    fn profile(&self) -> &'static str {
+        self.file.header().profile.name()
+    }
+
+    /// Triangles as an int32 `[faces, 3]` array of node indices, or None.
+    #[getter]
+    fn faces<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<i32>>> {
+        // Node indices are below 2^28 (SPEC §4), so int32 holds them.
+        let faces = self.file.faces()?;
+        let flat: Vec<i32> = faces.iter().flatten().map(|&v| v as i32).collect();
+        Some(Array2::from_shape_vec((faces.len(), 3), flat).ok()?.into_pyarray(py))
+    }
+
+    /// Per-node RGB colours as a uint8 `[nodes, 3]` array, or None.
+    #[getter]
+    fn colors<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<u8>>> {
+        let colors = self.file.colors()?;
+        let flat: Vec<u8> = colors.iter().flatten().copied().collect();
+        Some(Array2::from_shape_vec((colors.len(), 3), flat).ok()?.into_pyarray(py))
+    }
+
+    /// Frame `index` as a float32 `[nodes, 3]` array; IndexError when out of range.
+    fn frame<'py>(&self, py: Python<'py>, index: i64) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        self.frame_at(py, index)
+    }
+
+    fn __getitem__<'py>(&self, py: Python<'py>, index: i64) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        self.frame_at(py, index)
+    }
+
+    fn __len__(&self) -> usize {
+        self.file.header().frames as usize
+    }
+
+    fn __iter__(slf: Py<File>) -> Frames {
+        Frames { file: slf, next: 0 }
+    }
+
+    fn __repr__(&self) -> String {
+        let h = self.file.header();
+        format!("CrbFile(frames={}, nodes={}, eps={}, profile={:?})", h.frames, h.nodes, h.eps, h.profile.name())
+    }
+}
+
+/// Iterator over the frames of a [`File`], each a float32 `[nodes, 3]` array.
+#[pyclass(module = "crb")]
+struct Frames {
+    file: Py<File>,
+    next: u32,
+}
+
+#[pymethods]
+impl Frames {
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f32>>>> {
+        let file = self.file.get();
+        if self.next >= file.file.header().frames {
+            return Ok(None);
+        }
+        self.next += 1;
+        file.frame_at(py, i64::from(self.next - 1)).map(Some)
+    }
+}
+
+/// The compiled module `crb._crb`.
+#[pymodule]
+fn _crb(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(encode, m)?)?;
+    m.add_function(wrap_pyfunction!(encode_report, m)?)?;
+    m.add_function(wrap_pyfunction!(decode, m)?)?;
+    m.add_function(wrap_pyfunction!(open, m)?)?;
+    m.add_class::<File>()?;
+    m.add_class::<Frames>()?;
+    m.add_class::<EncodeReport>()?;
+    m.add("STAGES", PyTuple::new(m.py(), STAGES)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
