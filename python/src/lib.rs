@@ -132,10 +132,11 @@ fn scene_faces(obj: &Bound<'_, PyAny>, nodes: usize) -> Result<Vec<[u32; 3]>, St
             let mut t = [0u32; 3];
             for (corner, &v) in t.iter_mut().zip(&row) {
                 let v: i64 = v.into();
-                *corner = u32::try_from(v).ok().filter(|&c| (c as usize) < nodes).ok_or_else(|| match u32::try_from(v) {
-                    Ok(index) => format!("faces: {}", InputErrorKind::FaceIndex { face, index, nodes }),
-                    Err(_) => format!("faces: face {face} refers to node {v}, which does not exist"),
-                })?;
+                let index = u32::try_from(v).map_err(|_| format!("faces: face {face} refers to node {v}, which does not exist"))?;
+                if index as usize >= nodes {
+                    return Err(format!("faces: {}", InputErrorKind::FaceIndex { face, index, nodes }));
+                }
+                *corner = index;
             }
             faces.push(t);
         }
@@ -179,16 +180,23 @@ struct Progress {
 impl Progress {
     /// Calls `callback(stage, percent)` with the GIL held, keeping the first exception.
     fn report(&self, py: Python<'_>, stage: &str, percent: f64) {
-        let mut failure = self.failure.lock().unwrap_or_else(|e| e.into_inner());
-        if failure.is_none() {
-            if let Err(e) = self.callback.call1(py, (stage, percent)) {
-                *failure = Some(e);
-            }
+        // The lock is never held across the call: Python may hand the GIL to the waiting
+        // thread mid-call, and that thread takes the lock with the GIL held.
+        if self.lock().is_some() {
+            return;
+        }
+        if let Err(e) = self.callback.call1(py, (stage, percent)) {
+            self.lock().get_or_insert(e);
         }
     }
 
     fn take_failure(&self) -> Option<PyErr> {
-        self.failure.lock().unwrap_or_else(|e| e.into_inner()).take()
+        self.lock().take()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<PyErr>> {
+        // A panic while holding the lock leaves a valid Option behind.
+        self.failure.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// The encoder's stage callback: percent is the share of [`STAGES`] done before `stage`.

@@ -1,6 +1,8 @@
 """Round trips through crb.encode and crb.decode, measured here with numpy (independently of
 the encoder's own check), and the encode call's threading: progress and the released GIL."""
 
+import _thread
+import signal
 import threading
 import time
 
@@ -97,6 +99,30 @@ def test_an_exception_from_progress_is_raised_by_encode(bunny: np.ndarray) -> No
     with pytest.raises(KeyError, match="stop here"):
         crb.encode(bunny, eps=0.01, progress=progress)
     assert seen == list(crb.STAGES[:3])
+
+
+def test_a_progress_callback_that_releases_the_gil_does_not_deadlock(bunny: np.ndarray) -> None:
+    # While the callback sleeps, the waiting thread takes the GIL to look for Ctrl-C.
+    calls: list[str] = []
+    crb.encode(bunny, eps=0.01, progress=lambda stage, percent: (time.sleep(0.15), calls.append(stage)))
+    assert calls == [*crb.STAGES, "done"]
+
+
+def test_ctrl_c_interrupts_a_running_encode() -> None:
+    positions = load_dataset("sph_dragon", frames=30, node_step=4)
+    # Python's own handler, also where SIGINT was inherited as ignored (a background job).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        threading.Timer(0.02, _thread.interrupt_main).start()
+        start = time.perf_counter()
+        with pytest.raises(KeyboardInterrupt):
+            crb.encode(positions, eps_rel=0.001)
+            time.sleep(5)  # only reached when the encode beat the timer: the sleep is interrupted
+        assert time.perf_counter() - start < 5
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    # The abandoned encode finishes in the background; the next one is unaffected.
+    assert max_error(crb.decode(crb.encode(positions[:4], eps=0.01)), positions[:4]) <= 0.01
 
 
 def test_encode_releases_the_gil() -> None:
