@@ -24,6 +24,9 @@ npm test
 step "cargo test (workspace, optimised tests)"
 cargo test --workspace --release --locked
 
+step "Python package (maturin wheel, pytest)"
+bash scripts/test-python.sh
+
 step "fuzzing the decoder (CRB_FUZZ_SECONDS per target, default 60)"
 bash scripts/fuzz.sh
 
