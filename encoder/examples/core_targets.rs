@@ -1,7 +1,7 @@
 //! The encoder core's targets, measured: `cargo run --release -p crb-encoder --example core_targets`
 //! (optionally a datasets folder and ε in scene units; defaults `../shared/datasets`, 0.01).
 //! For every dataset: compression of the default and paper profiles, encode seconds (median of
-//! three, input already in memory), and native decode speed of all frames, split into parsing
+//! three, input already in memory, CPU backend), and native decode speed of all frames, split into parsing
 //! (entropy decoding, once per file) and frame reconstruction. Prints a markdown table.
 
 use std::path::PathBuf;
@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use crb_decoder::CrbFile;
 use crb_encoder::input::{load, InputOptions};
-use crb_encoder::{encode, EncodeOptions, Profile};
+use crb_encoder::{encode, BackendChoice, EncodeOptions, Profile};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -31,12 +31,12 @@ fn main() -> anyhow::Result<()> {
         let mut out = None;
         for _ in 0..3 {
             let t = Instant::now();
-            let o = encode(&scene, &EncodeOptions { eps, ..Default::default() })?;
+            let o = encode(&scene, &EncodeOptions { eps, backend: BackendChoice::Cpu, ..Default::default() })?;
             times.push(t.elapsed().as_secs_f64());
             out = Some(o);
         }
         let out = out.expect("three runs");
-        let paper = encode(&scene, &EncodeOptions { eps, profile: Profile::Paper, ..Default::default() })?;
+        let paper = encode(&scene, &EncodeOptions { eps, profile: Profile::Paper, backend: BackendChoice::Cpu, ..Default::default() })?;
         let (mut parse, mut frames) = (Vec::new(), Vec::new());
         let mut buf = vec![0f32; scene.nodes * 3];
         for _ in 0..3 {

@@ -101,7 +101,7 @@ pub trait Backend: Sync {
     fn pairs_rigid(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<bool>, EncodeError>;
 
     /// For each list of node pairs: the index of its first rigid pair.
-    fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError>;
+    fn first_rigid_pair(&self, ctx: &Context, lists: &[&[[u32; 2]]]) -> Result<Vec<Option<usize>>, EncodeError>;
 
     /// For each query: the first frame the node misses, or `None`.
     fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError>;
@@ -162,7 +162,7 @@ impl Backend for CpuBackend {
         Ok(answer(pairs, |&[i, j]| pair_rigid(ctx, i, j)))
     }
 
-    fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError> {
+    fn first_rigid_pair(&self, ctx: &Context, lists: &[&[[u32; 2]]]) -> Result<Vec<Option<usize>>, EncodeError> {
         Ok(answer(lists, |list| list.iter().position(|&[i, j]| pair_rigid(ctx, i, j))))
     }
 

@@ -203,14 +203,14 @@ fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth]) -> Res
             let (mut holding, mut fit, mut rigid, mut first_pair, mut fits) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for (k, g) in growths.iter().enumerate() {
                 match &g.step {
-                    Step::WholePool => holding.push((k, g.remaining.clone())),
-                    Step::FitSeed(_, seed) => holding.push((k, seed.to_vec())),
+                    Step::WholePool => holding.push((k, &g.remaining[..])),
+                    Step::FitSeed(_, seed) => holding.push((k, &seed[..])),
                     Step::Refit(body) => fit.push((k, &body.nodes[..])),
                     Step::Seed(a) => {
                         let i = g.remaining[*a];
                         rigid.push((k, g.remaining.iter().filter(|&&j| j != i).map(|&j| [i, j]).collect::<Vec<_>>()));
                     }
-                    Step::Partners { pairs, .. } => first_pair.push((k, pairs.clone())),
+                    Step::Partners { pairs, .. } => first_pair.push((k, &pairs[..])),
                     Step::Grow(_, motion) | Step::RefitTest(_, motion) => fits.push((k, &motion.affine[..], g.candidates())),
                     Step::Done => {}
                 }
@@ -219,7 +219,7 @@ fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth]) -> Res
                 return Ok(());
             }
             if !holding.is_empty() {
-                let bodies: Vec<&[u32]> = holding.iter().map(|(_, b)| &b[..]).collect();
+                let bodies: Vec<&[u32]> = holding.iter().map(|&(_, b)| b).collect();
                 let motions = backend.fit_holding(ctx, &bodies)?;
                 answers.extend(holding.iter().map(|&(k, _)| k).zip(motions.into_iter().map(Answer::Motion)));
             }
@@ -234,7 +234,7 @@ fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth]) -> Res
                 answers.extend(rigid.iter().map(|(k, p)| (*k, Answer::Rigid(answer.by_ref().take(p.len()).collect()))));
             }
             if !first_pair.is_empty() {
-                let lists: Vec<Vec<[u32; 2]>> = first_pair.iter().map(|(_, l)| l.clone()).collect();
+                let lists: Vec<&[[u32; 2]]> = first_pair.iter().map(|&(_, l)| l).collect();
                 let found = backend.first_rigid_pair(ctx, &lists)?;
                 answers.extend(first_pair.iter().map(|&(k, _)| k).zip(found.into_iter().map(Answer::FirstPair)));
             }

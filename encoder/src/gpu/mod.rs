@@ -201,13 +201,13 @@ impl Backend for GpuBackend {
         Ok(pairs.par_iter().zip(raw).map(|(&[i, j], r)| r == NONE || pair_rigid(ctx, i, j)).collect())
     }
 
-    fn first_rigid_pair(&self, ctx: &Context, lists: &[Vec<[u32; 2]>]) -> Result<Vec<Option<usize>>, EncodeError> {
-        let pairs: Vec<[u32; 2]> = lists.iter().flatten().copied().collect();
+    fn first_rigid_pair(&self, ctx: &Context, lists: &[&[[u32; 2]]]) -> Result<Vec<Option<usize>>, EncodeError> {
+        let pairs: Vec<[u32; 2]> = lists.iter().flat_map(|l| l.iter().copied()).collect();
         let raw = self.pairs_raw(ctx, &pairs)?;
         let mut at = 0;
-        let spans: Vec<(&Vec<[u32; 2]>, &[u32])> = lists
+        let spans: Vec<(&[[u32; 2]], &[u32])> = lists
             .iter()
-            .map(|list| {
+            .map(|&list| {
                 at += list.len();
                 (list, &raw[at - list.len()..at])
             })
