@@ -15,21 +15,15 @@
  * Colours come from CrbPalette, computed on the CPU in both paths: per-RB RGBA8 texels for the
  * shader, per-node RGB8 for the fallback, so both show the same bytes.
  *
- * Texture layouts must be kept in sync with decoder-worker.js (RB_PER_ROW, UN_PER_ROW).
+ * The texture layouts are CrbLayout's (shared with the worker that fills them).
  */
 import * as THREE from 'three';
+import { CrbLayout } from './crb-layout.js';
 import { CrbPalette } from './crb-palette.js';
 
-/** Must match decoder-worker.js. */
-const RB_PER_ROW = 512;
-/** Must match decoder-worker.js. */
-const UN_PER_ROW = 1024;
-/** Per-RB colour texels per row. */
-const RB_COLOR_PER_ROW = 1024;
-/** Slots travel as float attributes: exact for integers up to 2^24. */
-const MAX_EXACT_SLOT = 1 << 24;
+const { NO_RB, TEXELS_PER_RB, RB_PER_ROW, UN_PER_ROW, RB_COLOR_PER_ROW, MAX_EXACT_SLOT } = CrbLayout;
 
-const GLSL_DECLARATIONS = /* glsl */`
+const GLSL_DECLARATIONS = CrbLayout.glsl + /* glsl */`
 attribute float aSlot;
 uniform highp sampler2D uRbTex;
 uniform highp sampler2D uUnTex;
@@ -44,7 +38,7 @@ int crbSlot = int( floor( aSlot + 0.5 ) );
 #include <color_vertex>
 if ( uPaletteMode == 1 ) {
 	vColor.rgb = crbSlot >= 0
-		? texelFetch( uRbColor, ivec2( crbSlot % ${RB_COLOR_PER_ROW}, crbSlot / ${RB_COLOR_PER_ROW} ), 0 ).rgb
+		? texelFetch( uRbColor, ivec2( crbSlot % CRB_RB_COLOR_PER_ROW, crbSlot / CRB_RB_COLOR_PER_ROW ), 0 ).rgb
 		: uUnColor;
 }
 `;
@@ -59,15 +53,15 @@ vColor.rgb = mix( pow( vColor.rgb * 0.9478672986 + 0.0521327014, vec3( 2.4 ) ), 
 const GLSL_BEGIN = /* glsl */`
 vec3 transformed;
 if ( crbSlot >= 0 ) {
-	int texel = crbSlot * 3;
-	ivec2 at = ivec2( texel % ${RB_PER_ROW * 3}, texel / ${RB_PER_ROW * 3} );
+	int texel = crbSlot * CRB_TEXELS_PER_RB;
+	ivec2 at = ivec2( texel % CRB_RB_TEXELS_PER_ROW, texel / CRB_RB_TEXELS_PER_ROW );
 	vec4 r0 = texelFetch( uRbTex, at, 0 );
 	vec4 r1 = texelFetch( uRbTex, at + ivec2( 1, 0 ), 0 );
 	vec4 r2 = texelFetch( uRbTex, at + ivec2( 2, 0 ), 0 );
 	transformed = vec3( dot( r0.xyz, position ) + r0.w, dot( r1.xyz, position ) + r1.w, dot( r2.xyz, position ) + r2.w );
 } else {
 	int u = - crbSlot - 1;
-	transformed = texelFetch( uUnTex, ivec2( u % ${UN_PER_ROW}, u / ${UN_PER_ROW} ), 0 ).xyz;
+	transformed = texelFetch( uUnTex, ivec2( u % CRB_UN_PER_ROW, u / CRB_UN_PER_ROW ), 0 ).xyz;
 }
 `;
 
@@ -93,9 +87,9 @@ class CrbObject {
 		this.header = header;
 		this._static = staticData;
 		this.isMesh = !! staticData.faces;
-		const rbRows = Math.max( 1, Math.ceil( header.rbCount / RB_PER_ROW ) );
-		const unRows = Math.max( 1, Math.ceil( header.unCount / UN_PER_ROW ) );
-		const colorRows = Math.max( 1, Math.ceil( header.rbCount / RB_COLOR_PER_ROW ) );
+		const rbRows = CrbLayout.rbRows( header.rbCount );
+		const unRows = CrbLayout.unRows( header.unCount );
+		const colorRows = CrbLayout.colorRows( header.rbCount );
 		const maxTex = options.maxTextureSize ?? 2048;
 		this.gpuReason = null;
 		if ( options.gpu === false ) this.gpuReason = 'asked for the CPU path';
@@ -128,8 +122,8 @@ class CrbObject {
 
 		this._rbColorData = new Uint8Array( colorRows * RB_COLOR_PER_ROW * 4 );
 		this._uniforms = {
-			uRbTex: { value: floatTexture( new Float32Array( rbRows * RB_PER_ROW * 12 ), RB_PER_ROW * 3, rbRows ) },
-			uUnTex: { value: floatTexture( new Float32Array( unRows * UN_PER_ROW * 4 ), UN_PER_ROW, unRows ) },
+			uRbTex: { value: floatTexture( new Float32Array( CrbLayout.rbTexFloats( header.rbCount ) ), RB_PER_ROW * TEXELS_PER_RB, rbRows ) },
+			uUnTex: { value: floatTexture( new Float32Array( CrbLayout.unTexFloats( header.unCount ) ), UN_PER_ROW, unRows ) },
 			uRbColor: { value: new THREE.DataTexture( this._rbColorData, RB_COLOR_PER_ROW, colorRows, THREE.RGBAFormat, THREE.UnsignedByteType ) },
 			uPaletteMode: { value: 0 },
 			uUnColor: { value: new THREE.Color() },
@@ -259,7 +253,7 @@ class CrbObject {
 
 				for ( let r = 0; r < 3; r ++ ) {
 
-					const m = s * 12 + r * 4;
+					const m = ( s * TEXELS_PER_RB + r ) * 4;
 					out[ i * 3 + r ] = f( f( f( f( rb[ m ] * x ) + f( rb[ m + 1 ] * y ) ) + f( rb[ m + 2 ] * z ) ) + rb[ m + 3 ] );
 
 				}
@@ -366,7 +360,7 @@ class CrbObject {
 			for ( let i = 0; i < this.header.nodes; i ++ ) {
 
 				const rb = nodeRb[ i ];
-				if ( rb === 0xffffffff ) {
+				if ( rb === NO_RB ) {
 
 					out[ i * 3 ] = unColor[ 0 ]; out[ i * 3 + 1 ] = unColor[ 1 ]; out[ i * 3 + 2 ] = unColor[ 2 ];
 

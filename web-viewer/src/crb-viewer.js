@@ -16,6 +16,7 @@
  */
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { CrbLayout } from './crb-layout.js';
 import { CrbLoader } from './crb-loader.js';
 import { CrbObject } from './crb-object.js';
 
@@ -305,7 +306,7 @@ class CrbViewer {
 
 		const header = { nodes: 3, frames: 1, rbCount: 1, crbCount: 1, unCount: 1, bboxMin: [ 0, 0, 0 ], bboxMax: [ 1, 1, 1 ] };
 		const staticData = {
-			positions: new Float32Array( [ 0, 0, 0, 1, 0, 0, 0, 1, 0 ] ), nodeRb: new Uint32Array( [ 0, 0, 0xffffffff ] ),
+			positions: new Float32Array( [ 0, 0, 0, 1, 0, 0, 0, 1, 0 ] ), nodeRb: new Uint32Array( [ 0, 0, CrbLayout.NO_RB ] ),
 			unNodes: new Uint32Array( [ 2 ] ), slot: new Float32Array( [ 0, 0, - 1 ] ), faces: new Uint32Array( [ 0, 1, 1 ] ), colors: null,
 		};
 		const caps = this.renderer.capabilities;

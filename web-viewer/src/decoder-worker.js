@@ -16,11 +16,7 @@
  * Every ArrayBuffer sent is transferred, not copied.
  */
 import { CrbDecoder } from './crb-decoder.js';
-
-/** RBs per row of the transform texture: 3 RGBA32F texels each, 1536 texels a row (< 2048, WebGL2's minimum). */
-export const RB_PER_ROW = 512;
-/** UNs per row of the UN position texture, one RGBA32F texel each. */
-export const UN_PER_ROW = 1024;
+import { CrbLayout } from './crb-layout.js';
 
 /** Bytes pushed into the decoder at a time. */
 const PUSH_SLICE_BYTES = 16 * 1024;
@@ -173,7 +169,7 @@ class DecoderWorker {
 		const unNodes = d.unNodes();
 		// Per-node slot for the GPU path: the RB index (≥ 0), or −(UN index + 1).
 		const slot = new Float32Array( header.nodes );
-		for ( let i = 0; i < nodeRb.length; i ++ ) slot[ i ] = nodeRb[ i ] === 0xffffffff ? - 1 : nodeRb[ i ];
+		for ( let i = 0; i < nodeRb.length; i ++ ) slot[ i ] = nodeRb[ i ] === CrbLayout.NO_RB ? - 1 : nodeRb[ i ];
 		for ( let u = 0; u < unNodes.length; u ++ ) slot[ unNodes[ u ] ] = - ( u + 1 );
 		const faces = d.faces();
 		const colors = d.colors();
@@ -214,12 +210,10 @@ class DecoderWorker {
 		const transfer = [];
 		if ( msg.gpu ) {
 
-			// Laid out as the textures CrbObject uploads: rows of RB_PER_ROW RBs, 3 texels each.
-			const rbRows = Math.max( 1, Math.ceil( h.rbCount / RB_PER_ROW ) );
-			out.rbTex = this._take( Float32Array, rbRows * RB_PER_ROW * 12 );
+			// Laid out as the textures CrbObject uploads (CrbLayout): 12 floats per RB, in order.
+			out.rbTex = this._take( Float32Array, CrbLayout.rbTexFloats( h.rbCount ) );
 			d.rbTransformsInto( f, out.rbTex );
-			const unRows = Math.max( 1, Math.ceil( h.unCount / UN_PER_ROW ) );
-			out.unTex = this._take( Float32Array, unRows * UN_PER_ROW * 4 );
+			out.unTex = this._take( Float32Array, CrbLayout.unTexFloats( h.unCount ) );
 			if ( h.unCount > 0 ) {
 
 				if ( this._unScratch === null ) this._unScratch = new Float32Array( h.unCount * 3 );
