@@ -1,45 +1,56 @@
-// The viewer page: init / onWindowResize / render, as three.js examples are laid out.
-// URL parameters: ?file=<url of a .crb> (default data/demo.crb), &path=cpu (CPU fallback),
-// &autoplay=0 (start paused), &dev (the unbundled modules, three.js through the import map,
-// instead of src/viewer.bundle.js from build-js.mjs). window.__crbViewer exposes the viewer.
-//
-// The download starts first, from this small module, before three.js (the minified bundle)
-// and the WebGL context exist: the worker fetches and decodes while they load.
-import { CrbLoader } from './src/crb-loader.js';
-
-performance.mark( 'crb-main-start' );
+// The viewer page: one full-window <crb-player>, plus the page's ways to open a file: the URL,
+// a file picker and drag and drop. URL parameters: ?file=<url of a .crb> (default
+// data/demo.crb), &path=cpu (CPU fallback), &autoplay=0 (start paused), &dev (the unbundled
+// modules, three.js through the import map, instead of the package in dist/).
+// window.__crbViewer is the player's CrbViewer (for tests and the console).
 const params = new URLSearchParams( location.search );
-const loader = new CrbLoader().load( params.get( 'file' ) || 'data/demo.crb' );
-const { CrbViewer, CrbUi } = await import( params.has( 'dev' ) ? './src/viewer-entry.js' : './src/viewer.bundle.js' );
-performance.mark( 'crb-modules-loaded' );
+await import( params.has( 'dev' ) ? './src/crb-player.js' : './dist/crb-player.js' );
 
-let viewer, ui;
+const player = document.getElementById( 'player' );
+const fileName = document.getElementById( 'file-name' );
 
 init();
 
 function init() {
 
-	viewer = new CrbViewer( document.getElementById( 'view' ), { gpu: params.get( 'path' ) !== 'cpu', warmUp: params.get( 'warm' ) !== '0' } );
-	performance.mark( 'crb-renderer-ready' );
-	ui = new CrbUi( document, viewer ).setOnOpen( ( file ) => viewer.load( file ).setPlaying( true ) );
-	viewer.setOnState( ( state ) => ui.update( state ) ).setOnError( ( error ) => ui.showError( error ) );
-	if ( params.get( 'autoplay' ) === '0' ) viewer.setPlaying( false );
-	viewer.load( loader );
-	window.addEventListener( 'resize', onWindowResize );
-	window.__crbViewer = viewer;
-	requestAnimationFrame( render );
+	if ( params.get( 'path' ) === 'cpu' ) player.setAttribute( 'path', 'cpu' );
+	player.autoplay = params.get( 'autoplay' ) !== '0';
+	player.src = params.get( 'file' ) || 'data/demo.crb';
+	player.addEventListener( 'load', () => { fileName.textContent = player.stats.fileName; } );
+	player.focus();
+	Object.defineProperty( window, '__crbViewer', { get: () => player.viewer ?? undefined } );
+
+	const input = document.getElementById( 'file-input' );
+	document.getElementById( 'open-button' ).addEventListener( 'click', () => input.click() );
+	input.addEventListener( 'change', () => {
+
+		if ( input.files[ 0 ] ) open( input.files[ 0 ] );
+		input.value = '';
+
+	} );
+
+	// Drag and drop anywhere on the page.
+	const overlay = document.getElementById( 'drop-overlay' );
+	let depth = 0;
+	document.addEventListener( 'dragenter', ( e ) => { e.preventDefault(); depth ++; overlay.hidden = false; } );
+	document.addEventListener( 'dragover', ( e ) => e.preventDefault() );
+	document.addEventListener( 'dragleave', () => { if ( -- depth <= 0 ) { depth = 0; overlay.hidden = true; } } );
+	document.addEventListener( 'drop', ( e ) => {
+
+		e.preventDefault();
+		depth = 0;
+		overlay.hidden = true;
+		const file = e.dataTransfer && e.dataTransfer.files[ 0 ];
+		if ( file ) open( file );
+
+	} );
 
 }
 
-function onWindowResize() {
+function open( file ) {
 
-	viewer.resize();
-
-}
-
-function render( now ) {
-
-	viewer.update( now );
-	requestAnimationFrame( render );
+	player.autoplay = true;
+	player.load( file );
+	player.focus();
 
 }

@@ -180,16 +180,22 @@ test( 'streams: playback starts before the download ends, with progress shown', 
 	test.setTimeout( 60_000 );
 
 	const errors = watchErrors( page );
-	// Record what the progress overlay showed, however briefly (it gives way to the first frame).
+	// Record what the progress overlay (in the player's shadow DOM) showed, however briefly (it
+	// gives way to the first frame).
 	await page.addInitScript( () => {
 
 		window.__progressSeen = [];
-		new MutationObserver( () => {
+		customElements.whenDefined( 'crb-player' ).then( () => {
 
-			const el = document.getElementById( 'progress' );
-			if ( el && ! el.hidden ) window.__progressSeen.push( document.getElementById( 'progress-label' ).textContent );
+			const root = document.querySelector( 'crb-player' ).shadowRoot;
+			new MutationObserver( () => {
 
-		} ).observe( document, { subtree: true, attributes: true, childList: true, characterData: true } );
+				const el = root.getElementById( 'progress' );
+				if ( el && ! el.hidden ) window.__progressSeen.push( root.getElementById( 'progress-label' ).textContent );
+
+			} ).observe( root, { subtree: true, attributes: true, childList: true, characterData: true } );
+
+		} );
 
 	} );
 	// The server sends this file at about 40 KiB/s, in 16 KiB pieces.

@@ -1,37 +1,77 @@
 /**
- * crb-loader.js: main-thread side of the decoder Worker.
+ * crb-loader.js: main-thread side of the decoder Worker; one loader streams one file.
  *
- *     const loader = new CrbLoader()
- *         .setOnProgress( ( loaded, total ) => … )
- *         .setOnHeader( ( header, staticData ) => … )   // first frames can follow at once
- *         .setOnFrames( ( framesReady ) => … )
- *         .setOnComplete( ( bytes ) => … )
- *         .setOnError( ( error ) => … );
+ *     const loader = new CrbLoader();
+ *     loader.addEventListener( 'header', ( e ) => … e.detail.header, e.detail.staticData );
+ *     loader.addEventListener( 'progress', … );   // bytesLoaded / bytesTotal changed
+ *     loader.addEventListener( 'frames', … );     // framesReady grew
+ *     loader.addEventListener( 'complete', … );   // the whole file arrived and checked
+ *     loader.addEventListener( 'error', ( e ) => … e.detail.error );
  *     loader.load( urlOrFileOrBlob );
- *     const frame = await loader.requestFrame( 12, { gpu: true, cpu: false, crb: false } );
- *     loader.recycle( frame );                           // hand its buffers back (transferred)
- *     loader.dispose();
+ *     const frame = await loader.requestFrame( 12, { gpu: true, cpu: false, crb: false, normals: false } );
+ *     loader.recycle( frame );                    // hand its buffers back (transferred)
+ *     loader.dispose();                           // terminates the worker
  *
- * A loader may start before anyone listens (the page starts the download before three.js has
+ * A loader may start before anyone listens (the player starts the download before three.js has
  * loaded): it keeps what arrived (`header`, `staticData`, `framesReady`, `complete`, `error`)
  * for a late listener to pick up.
  *
- * One loader opens one file; `dispose()` terminates its worker. Errors are `Error`s whose
- * message starts with the module that raised them (`crb-decoder: truncated file: …`).
+ * Every worker on the page instantiates the one WebAssembly.Module compiled here (once, by
+ * streaming compilation, while the worker starts and the file's first bytes arrive).
+ *
+ * Errors are `Error`s whose message starts with the module that raised them
+ * (`crb-decoder: truncated file: …`); `CrbLoader.errorType()` sorts them for people.
  */
-class CrbLoader {
+import { CrbAssets } from './crb-assets.js';
+
+let decoderModule = null;
+
+class CrbLoader extends EventTarget {
+
+	/** The decoder's compiled WebAssembly.Module, shared by every loader (compiled once). */
+	static decoderModule() {
+
+		if ( decoderModule === null ) {
+
+			const url = CrbAssets.wasmUrl;
+			decoderModule = WebAssembly.compileStreaming( fetch( url ) )
+				// A server that sends the .wasm without `application/wasm` defeats streaming only.
+				.catch( () => fetch( url ).then( ( r ) => {
+
+					if ( ! r.ok ) throw new Error( `crb-loader: ${url}: HTTP ${r.status}` );
+					return r.arrayBuffer();
+
+				} ).then( ( bytes ) => WebAssembly.compile( bytes ) ) );
+			decoderModule.catch( () => { decoderModule = null; } ); // let a later loader retry
+
+		}
+
+		return decoderModule;
+
+	}
+
+	/**
+	 * What kind of failure an error from a loader is: 'network' (HTTP, fetch), 'truncated',
+	 * 'format' (not a .crb), 'corrupt' (CRC or malformed data), or 'decoder' (anything else).
+	 */
+	static errorType( error ) {
+
+		const m = error instanceof Error ? error.message : String( error );
+		if ( /HTTP \d|Failed to fetch|NetworkError|network/i.test( m ) ) return 'network';
+		if ( /truncated/.test( m ) ) return 'truncated';
+		if ( /bad signature|not a \.crb/.test( m ) ) return 'format';
+		if ( /CRC|corrupt|malformed/i.test( m ) ) return 'corrupt';
+		return 'decoder';
+
+	}
 
 	constructor() {
 
+		super();
 		this._worker = null;
 		this._nextId = 1;
 		this._pending = new Map();
 		this._recycled = [];
-		this._onProgress = () => {};
-		this._onHeader = () => {};
-		this._onFrames = () => {};
-		this._onComplete = () => {};
-		this._onError = () => {};
 		this.header = null;
 		this.framesReady = 0;
 		this.complete = false;
@@ -44,12 +84,6 @@ class CrbLoader {
 
 	}
 
-	setOnProgress( fn ) { this._onProgress = fn; return this; }
-	setOnHeader( fn ) { this._onHeader = fn; return this; }
-	setOnFrames( fn ) { this._onFrames = fn; return this; }
-	setOnComplete( fn ) { this._onComplete = fn; return this; }
-	setOnError( fn ) { this._onError = fn; return this; }
-
 	/**
 	 * Starts streaming a file: a URL (string or URL) or a File/Blob (from a picker or a drop).
 	 * Chainable.
@@ -58,24 +92,32 @@ class CrbLoader {
 
 		if ( this._worker !== null ) throw new Error( 'crb-loader: load() called twice; make a new loader per file' );
 		this.source = source;
-		this._worker = new Worker( new URL( './decoder-worker.js', import.meta.url ), { type: 'module' } );
-		this._worker.onmessage = ( e ) => this._onMessage( e.data );
-		this._worker.onerror = ( e ) => {
+		const worker = new Worker( CrbAssets.workerUrl, { type: 'module' } );
+		this._worker = worker;
+		worker.onmessage = ( e ) => this._onMessage( e.data );
+		worker.onerror = ( e ) => {
 
 			e.preventDefault();
 			this._fail( new Error( 'crb-loader: worker failed: ' + ( e.message || 'could not start the decoder worker' ) ) );
 
 		};
 
-		if ( source instanceof Blob ) this._worker.postMessage( { type: 'open', blob: source } );
-		else this._worker.postMessage( { type: 'open', url: new URL( String( source ), location.href ).href } );
+		// The worker starts the download at once and instantiates the module when it comes.
+		if ( source instanceof Blob ) worker.postMessage( { type: 'open', blob: source } );
+		else worker.postMessage( { type: 'open', url: new URL( String( source ), location.href ).href } );
+		CrbLoader.decoderModule().then(
+			( module ) => worker.postMessage( { type: 'module', module } ),
+			( e ) => this._fail( new Error( 'crb-loader: could not load the decoder: ' + e.message ) ),
+		);
 		return this;
 
 	}
 
 	/**
 	 * Decodes frame `f` in the worker. `want.gpu`: RB transform + UN textures; `want.cpu`: all
-	 * positions; `want.crb`: live CRB per RB. Resolves with the worker's frame message.
+	 * positions; `want.crb`: live CRB per RB; `want.normals`: vertex normals (mesh files: the
+	 * UN-bearing faces' vertices on the GPU path, every vertex on the CPU path). Resolves with
+	 * the worker's frame message.
 	 */
 	requestFrame( f, want ) {
 
@@ -83,7 +125,7 @@ class CrbLoader {
 		const id = this._nextId ++;
 		const recycle = this._recycled;
 		this._recycled = [];
-		this._worker.postMessage( { type: 'frame', id, frame: f, gpu: !! want.gpu, cpu: !! want.cpu, crb: !! want.crb, recycle }, recycle );
+		this._worker.postMessage( { type: 'frame', id, frame: f, gpu: !! want.gpu, cpu: !! want.cpu, crb: !! want.crb, normals: !! want.normals, recycle }, recycle );
 		return new Promise( ( resolve, reject ) => this._pending.set( id, { resolve, reject } ) );
 
 	}
@@ -91,7 +133,7 @@ class CrbLoader {
 	/** Hands a frame's buffers back to the worker with the next request (no allocation churn). */
 	recycle( frame ) {
 
-		for ( const key of [ 'rbTex', 'unTex', 'positions', 'rbCrb' ] ) {
+		for ( const key of [ 'rbTex', 'unTex', 'positions', 'rbCrb', 'normals' ] ) {
 
 			const a = frame[ key ];
 			if ( a && a.buffer.byteLength > 0 && this._recycled.length < 16 ) this._recycled.push( a.buffer );
@@ -118,10 +160,17 @@ class CrbLoader {
 
 	}
 
+	_emit( type, detail ) {
+
+		this.dispatchEvent( new CustomEvent( type, { detail } ) );
+
+	}
+
 	_fail( error ) {
 
-		if ( this.error === null ) this.error = error;
-		this._onError( error );
+		if ( this.error !== null ) return; // the first error is the cause
+		this.error = error;
+		this._emit( 'error', { error } );
 
 	}
 
@@ -132,21 +181,21 @@ class CrbLoader {
 			case 'progress':
 				this.bytesLoaded = msg.loaded;
 				this.bytesTotal = msg.total;
-				this._onProgress( msg.loaded, msg.total );
+				this._emit( 'progress', { loaded: msg.loaded, total: msg.total } );
 				break;
 			case 'header':
 				this.header = msg.header;
 				this.timing = msg.timing;
 				this.staticData = msg.staticData;
-				this._onHeader( msg.header, msg.staticData );
+				this._emit( 'header', { header: msg.header, staticData: msg.staticData } );
 				break;
 			case 'frames':
 				this.framesReady = msg.framesReady;
-				this._onFrames( msg.framesReady );
+				this._emit( 'frames', { framesReady: msg.framesReady } );
 				break;
 			case 'complete':
 				this.complete = true;
-				this._onComplete( msg.bytes );
+				this._emit( 'complete', { bytes: msg.bytes } );
 				break;
 			case 'frame': {
 

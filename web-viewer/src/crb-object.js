@@ -15,26 +15,42 @@
  * Colours come from CrbPalette, computed on the CPU in both paths: per-RB RGBA8 texels for the
  * shader, per-node RGB8 for the fallback, so both show the same bytes.
  *
+ * Meshes are shaded smooth by default (`setShading( 'flat' )` for the faceted look): on the GPU
+ * path an RB vertex turns its reference normal with the RB's rotation and the vertices of
+ * UN-bearing faces take this frame's normal from a texture (CrbNormals, in the worker); on the
+ * CPU path the worker sends every vertex normal with the positions.
+ *
  * The texture layouts are CrbLayout's (shared with the worker that fills them).
  */
 import * as THREE from 'three';
 import { CrbLayout } from './crb-layout.js';
 import { CrbPalette } from './crb-palette.js';
 
-const { NO_RB, TEXELS_PER_RB, RB_PER_ROW, UN_PER_ROW, RB_COLOR_PER_ROW, MAX_EXACT_SLOT } = CrbLayout;
+const { NO_RB, TEXELS_PER_RB, RB_PER_ROW, UN_PER_ROW, NORMAL_PER_ROW, RB_COLOR_PER_ROW, MAX_EXACT_SLOT } = CrbLayout;
 
 const GLSL_DECLARATIONS = CrbLayout.glsl + /* glsl */`
 attribute float aSlot;
+attribute float aNormSlot;
 uniform highp sampler2D uRbTex;
+uniform highp sampler2D uNormTex;
 uniform highp sampler2D uUnTex;
 uniform highp sampler2D uRbColor;
 uniform int uPaletteMode;
 uniform vec3 uUnColor;
 `;
 
-// Slot decoding and colour: replaces <color_vertex>, which three runs before <begin_vertex>.
+// Slot decoding, the RB's [M | t] rows, and colour: replaces <color_vertex>, which three runs
+// before <beginnormal_vertex> and <begin_vertex>.
 const GLSL_COLOR = /* glsl */`
 int crbSlot = int( floor( aSlot + 0.5 ) );
+vec4 crbR0 = vec4( 0.0 ), crbR1 = vec4( 0.0 ), crbR2 = vec4( 0.0 );
+if ( crbSlot >= 0 ) {
+	int texel = crbSlot * CRB_TEXELS_PER_RB;
+	ivec2 at = ivec2( texel % CRB_RB_TEXELS_PER_ROW, texel / CRB_RB_TEXELS_PER_ROW );
+	crbR0 = texelFetch( uRbTex, at, 0 );
+	crbR1 = texelFetch( uRbTex, at + ivec2( 1, 0 ), 0 );
+	crbR2 = texelFetch( uRbTex, at + ivec2( 2, 0 ), 0 );
+}
 #include <color_vertex>
 if ( uPaletteMode == 1 ) {
 	vColor.rgb = crbSlot >= 0
@@ -49,16 +65,20 @@ const GLSL_SRGB_TO_LINEAR = /* glsl */`
 vColor.rgb = mix( pow( vColor.rgb * 0.9478672986 + 0.0521327014, vec3( 2.4 ) ), vColor.rgb * 0.0773993808, vec3( lessThanEqual( vColor.rgb, vec3( 0.04045 ) ) ) );
 `;
 
+// Smooth normals: this frame's normal for vertices of UN-bearing faces, else the reference
+// normal turned with the RB (M is a rotation: no inverse transpose needed).
+const GLSL_BEGIN_NORMAL = /* glsl */`
+vec3 objectNormal = normal;
+int crbNorm = int( floor( aNormSlot + 0.5 ) );
+if ( crbNorm >= 0 ) objectNormal = texelFetch( uNormTex, ivec2( crbNorm % CRB_NORMAL_PER_ROW, crbNorm / CRB_NORMAL_PER_ROW ), 0 ).xyz;
+else if ( crbSlot >= 0 ) objectNormal = vec3( dot( crbR0.xyz, normal ), dot( crbR1.xyz, normal ), dot( crbR2.xyz, normal ) );
+`;
+
 // Rigid reconstruction: x = M·ref + t for RB nodes, the stored position for UNs.
 const GLSL_BEGIN = /* glsl */`
 vec3 transformed;
 if ( crbSlot >= 0 ) {
-	int texel = crbSlot * CRB_TEXELS_PER_RB;
-	ivec2 at = ivec2( texel % CRB_RB_TEXELS_PER_ROW, texel / CRB_RB_TEXELS_PER_ROW );
-	vec4 r0 = texelFetch( uRbTex, at, 0 );
-	vec4 r1 = texelFetch( uRbTex, at + ivec2( 1, 0 ), 0 );
-	vec4 r2 = texelFetch( uRbTex, at + ivec2( 2, 0 ), 0 );
-	transformed = vec3( dot( r0.xyz, position ) + r0.w, dot( r1.xyz, position ) + r1.w, dot( r2.xyz, position ) + r2.w );
+	transformed = vec3( dot( crbR0.xyz, position ) + crbR0.w, dot( crbR1.xyz, position ) + crbR1.w, dot( crbR2.xyz, position ) + crbR2.w );
 } else {
 	int u = - crbSlot - 1;
 	transformed = texelFetch( uUnTex, ivec2( u % CRB_UN_PER_ROW, u / CRB_UN_PER_ROW ), 0 ).xyz;
@@ -79,7 +99,8 @@ class CrbObject {
 
 	/**
 	 * @param {object} header the decoder header
-	 * @param {object} staticData from the worker: positions, nodeRb, unNodes, slot, faces, colors
+	 * @param {object} staticData from the worker: positions, nodeRb, unNodes, slot, faces, colors,
+	 *   rbBounds, and for meshes normals, normSlot, normCount
 	 * @param {{gpu?: boolean, maxTextureSize?: number, vertexTextures?: boolean}} options
 	 */
 	constructor( header, staticData, options = {} ) {
@@ -90,15 +111,17 @@ class CrbObject {
 		const rbRows = CrbLayout.rbRows( header.rbCount );
 		const unRows = CrbLayout.unRows( header.unCount );
 		const colorRows = CrbLayout.colorRows( header.rbCount );
+		const normRows = CrbLayout.normRows( staticData.normCount ?? 0 );
 		const maxTex = options.maxTextureSize ?? 2048;
 		this.gpuReason = null;
 		if ( options.gpu === false ) this.gpuReason = 'asked for the CPU path';
 		else if ( options.vertexTextures === false ) this.gpuReason = 'no vertex texture units';
-		else if ( Math.max( rbRows, unRows, colorRows ) > maxTex ) this.gpuReason = 'too many RBs or UNs for one texture';
+		else if ( Math.max( rbRows, unRows, colorRows, normRows ) > maxTex ) this.gpuReason = 'too many RBs or UNs for one texture';
 		else if ( header.rbCount >= MAX_EXACT_SLOT || header.unCount >= MAX_EXACT_SLOT ) this.gpuReason = 'over 2^24 RBs or UNs';
 		/** Whether the GPU rigid path is in use. */
 		this.useGpu = this.gpuReason === null;
 		this.colorMode = 'original';
+		this.shading = 'smooth';
 		this._rbCrb = null;
 		this._frame = null; // the last applied frame message (its arrays are in use)
 
@@ -112,7 +135,17 @@ class CrbObject {
 		if ( ! this.useGpu ) color.setUsage( THREE.DynamicDrawUsage );
 		geometry.setAttribute( 'color', color );
 		if ( this.useGpu ) geometry.setAttribute( 'aSlot', new THREE.BufferAttribute( staticData.slot, 1 ) );
-		if ( this.isMesh ) geometry.setIndex( new THREE.BufferAttribute( staticData.faces, 1 ) );
+		if ( this.isMesh ) {
+
+			geometry.setIndex( new THREE.BufferAttribute( staticData.faces, 1 ) );
+			// GPU path: the reference normals, turned in the shader. CPU path: every frame's.
+			const normal = new THREE.BufferAttribute( new Float32Array( staticData.normals ), 3 );
+			if ( this.useGpu ) geometry.setAttribute( 'aNormSlot', new THREE.BufferAttribute( staticData.normSlot, 1 ) );
+			else normal.setUsage( THREE.DynamicDrawUsage );
+			geometry.setAttribute( 'normal', normal );
+
+		}
+
 		const lo = new THREE.Vector3().fromArray( header.bboxMin );
 		const hi = new THREE.Vector3().fromArray( header.bboxMax );
 		// The bounding box covers every frame, so one sphere holds for the whole animation.
@@ -124,6 +157,7 @@ class CrbObject {
 		this._uniforms = {
 			uRbTex: { value: floatTexture( new Float32Array( CrbLayout.rbTexFloats( header.rbCount ) ), RB_PER_ROW * TEXELS_PER_RB, rbRows ) },
 			uUnTex: { value: floatTexture( new Float32Array( CrbLayout.unTexFloats( header.unCount ) ), UN_PER_ROW, unRows ) },
+			uNormTex: { value: floatTexture( new Float32Array( CrbLayout.normTexFloats( staticData.normCount ?? 0 ) ), NORMAL_PER_ROW, normRows ) },
 			uRbColor: { value: new THREE.DataTexture( this._rbColorData, RB_COLOR_PER_ROW, colorRows, THREE.RGBAFormat, THREE.UnsignedByteType ) },
 			uPaletteMode: { value: 0 },
 			uUnColor: { value: new THREE.Color() },
@@ -138,10 +172,9 @@ class CrbObject {
 		this._geometries = [ geometry ];
 		if ( this.isMesh ) {
 
-			// flatShading: normals from screen-space derivatives of the deformed surface, so no
-			// per-frame normal work on either path.
-			const material = this._prepare( new THREE.MeshStandardMaterial( { vertexColors: true, flatShading: true, side: THREE.DoubleSide, roughness: 0.7, metalness: 0.0 } ) );
-			this.object.add( new THREE.Mesh( geometry, material ) );
+			// flatShading (the 'flat' option) takes normals from screen-space derivatives instead.
+			this._meshMaterial = this._prepare( new THREE.MeshStandardMaterial( { vertexColors: true, flatShading: false, side: THREE.DoubleSide, roughness: 0.7, metalness: 0.0 } ) );
+			this.object.add( new THREE.Mesh( geometry, this._meshMaterial ) );
 
 		}
 
@@ -177,7 +210,7 @@ class CrbObject {
 	/** What the worker must decode for the next frame on this path and colour mode. */
 	wants() {
 
-		return { gpu: this.useGpu, cpu: ! this.useGpu, crb: this.colorMode === 'crb' };
+		return { gpu: this.useGpu, cpu: ! this.useGpu, crb: this.colorMode === 'crb', normals: this.isMesh && this.shading === 'smooth' };
 
 	}
 
@@ -188,6 +221,22 @@ class CrbObject {
 		this.colorMode = mode;
 		if ( mode !== 'crb' ) this._rbCrb = null;
 		this._updateColors();
+		return this;
+
+	}
+
+	/** 'smooth' (per-frame vertex normals) or 'flat' (faceted) shading of meshes. Chainable. */
+	setShading( shading ) {
+
+		if ( shading !== 'smooth' && shading !== 'flat' ) throw new Error( 'crb-object: unknown shading ' + shading );
+		this.shading = shading;
+		if ( this._meshMaterial ) {
+
+			this._meshMaterial.flatShading = shading === 'flat';
+			this._meshMaterial.needsUpdate = true;
+
+		}
+
 		return this;
 
 	}
@@ -208,16 +257,32 @@ class CrbObject {
 	applyFrame( frame ) {
 
 		const previous = this._frame;
+		// Normals come only in smooth shading; without them the previous ones stay in use.
+		if ( previous && ! frame.normals ) {
+
+			frame.normals = previous.normals;
+			previous.normals = null;
+
+		}
+
 		if ( this.useGpu ) {
 
 			this._setTextureData( this._uniforms.uRbTex.value, frame.rbTex );
 			this._setTextureData( this._uniforms.uUnTex.value, frame.unTex );
+			this._setTextureData( this._uniforms.uNormTex.value, frame.normals );
 
 		} else {
 
 			const position = this.geometry.getAttribute( 'position' );
 			position.array = frame.positions;
 			position.needsUpdate = true;
+			if ( frame.normals ) {
+
+				const normal = this.geometry.getAttribute( 'normal' );
+				normal.array = frame.normals;
+				normal.needsUpdate = true;
+
+			}
 
 		}
 
@@ -271,12 +336,60 @@ class CrbObject {
 
 	}
 
+	/**
+	 * The bounding box of what this object shows now, into `box`. GPU path: each RB's reference
+	 * box turned with its transform (|M|·half-extent about the turned centre: a box that holds
+	 * the turned one) and the UN positions, O(RBs + UNs). CPU path: every node, O(nodes).
+	 */
+	currentBounds( box ) {
+
+		box.makeEmpty();
+		const v = new THREE.Vector3();
+		if ( ! this.useGpu ) {
+
+			const p = this.geometry.getAttribute( 'position' ).array;
+			for ( let i = 0; i < p.length; i += 3 ) box.expandByPoint( v.set( p[ i ], p[ i + 1 ], p[ i + 2 ] ) );
+			return box;
+
+		}
+
+		const rb = this._uniforms.uRbTex.value.image.data;
+		const b = this._static.rbBounds;
+		const c = [ 0, 0, 0 ], h = [ 0, 0, 0 ];
+		for ( let r = 0; r < this.header.rbCount; r ++ ) {
+
+			if ( b[ r * 6 ] > b[ r * 6 + 3 ] ) continue; // an RB without nodes
+			for ( let k = 0; k < 3; k ++ ) {
+
+				c[ k ] = ( b[ r * 6 + k ] + b[ r * 6 + 3 + k ] ) / 2;
+				h[ k ] = ( b[ r * 6 + 3 + k ] - b[ r * 6 + k ] ) / 2;
+
+			}
+
+			for ( let k = 0; k < 3; k ++ ) {
+
+				const m = ( r * TEXELS_PER_RB + k ) * 4;
+				const centre = rb[ m ] * c[ 0 ] + rb[ m + 1 ] * c[ 1 ] + rb[ m + 2 ] * c[ 2 ] + rb[ m + 3 ];
+				const half = Math.abs( rb[ m ] ) * h[ 0 ] + Math.abs( rb[ m + 1 ] ) * h[ 1 ] + Math.abs( rb[ m + 2 ] ) * h[ 2 ];
+				box.min.setComponent( k, Math.min( box.min.getComponent( k ), centre - half ) );
+				box.max.setComponent( k, Math.max( box.max.getComponent( k ), centre + half ) );
+
+			}
+
+		}
+
+		const un = this._uniforms.uUnTex.value.image.data;
+		for ( let u = 0; u < this.header.unCount; u ++ ) box.expandByPoint( v.set( un[ u * 4 ], un[ u * 4 + 1 ], un[ u * 4 + 2 ] ) );
+		return box;
+
+	}
+
 	/** Frees GPU resources. */
 	dispose() {
 
 		for ( const g of this._geometries ) g.dispose();
 		for ( const m of this.materials ) m.dispose();
-		for ( const u of [ 'uRbTex', 'uUnTex', 'uRbColor' ] ) this._uniforms[ u ].value.dispose();
+		for ( const u of [ 'uRbTex', 'uUnTex', 'uNormTex', 'uRbColor' ] ) this._uniforms[ u ].value.dispose();
 		this._frame = null;
 
 	}
@@ -300,6 +413,7 @@ class CrbObject {
 			shader.vertexShader = shader.vertexShader
 				.replace( '#include <common>', '#include <common>\n' + GLSL_DECLARATIONS )
 				.replace( '#include <color_vertex>', GLSL_COLOR + GLSL_SRGB_TO_LINEAR )
+				.replace( '#include <beginnormal_vertex>', GLSL_BEGIN_NORMAL )
 				.replace( '#include <begin_vertex>', GLSL_BEGIN );
 
 		};

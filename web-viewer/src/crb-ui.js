@@ -1,114 +1,95 @@
 /**
- * crb-ui.js: binds the page's controls (index.html) to a CrbViewer, and shows its state:
- * frame counter, timeline (with the streamed-in part shaded), progress, stats, messages.
- * Also the ways in: file picker and drag and drop.
+ * crb-ui.js: the controls of a `<crb-player>` (its shadow DOM, crb-player-template.js), bound to
+ * the element's API, and the display of its state: frame counter, timeline (with the
+ * streamed-in part shaded), progress, stats, messages. Also the keyboard (on the element:
+ * space plays/pauses, arrows step a frame, Home/End go to the first/last frame) and the
+ * double-click / double-tap that frames the content.
  *
- *     const ui = new CrbUi( document, viewer ).setOnOpen( ( file ) => viewer.load( file ) );
- *     viewer.setOnState( ( s ) => ui.update( s ) ).setOnError( ( e ) => ui.showError( e ) );
+ *     const ui = new CrbUi( shadowRoot, player );
+ *     ui.update( state );        // a CrbViewer.state()-shaped snapshot
+ *     ui.showError( error );
  *     ui.dispose();
  */
+import { CrbLoader } from './crb-loader.js';
+
 const fmtBytes = ( n ) => ( n >= 1 << 20 ? ( n / ( 1 << 20 ) ).toFixed( 2 ) + ' MiB' : n >= 1024 ? ( n / 1024 ).toFixed( 1 ) + ' KiB' : n + ' B' );
+
+/** Two taps this close in time (ms) and space (px) are a double tap. */
+const DOUBLE_TAP_MS = 300;
+const DOUBLE_TAP_PX = 30;
+/** A touch that moves further than this (px) is a drag, not a tap. */
+const TAP_SLOP_PX = 10;
+
+const ERROR_TEXT = {
+	truncated: 'This file is incomplete (truncated).',
+	format: 'This is not a .crb file.',
+	corrupt: 'This file is corrupt.',
+	network: 'Could not open this file.',
+	decoder: 'Could not open this file.',
+	unsupported: 'This browser cannot play .crb files.',
+	record: 'Could not record a video.',
+};
 
 class CrbUi {
 
-	constructor( doc, viewer ) {
+	/**
+	 * @param {ShadowRoot} root the player's shadow root (crb-player-template.js markup)
+	 * @param {HTMLElement} player the `<crb-player>`: play(), pause(), seek(), fit(), record(), attributes
+	 */
+	constructor( root, player ) {
 
-		this._doc = doc;
-		this._viewer = viewer;
-		this._onOpen = () => {};
+		this._root = root;
+		this._player = player;
 		this._scrubbing = false;
 		this._seeking = false;
 		this._listeners = [];
-		const $ = ( id ) => doc.getElementById( id );
+		this._lastTap = null;
+		this._framesReady = 0;
+		const $ = ( id ) => root.getElementById( id );
 		this.el = {
 			play: $( 'play-button' ), timeline: $( 'timeline' ), frameLabel: $( 'frame-label' ),
 			speed: $( 'speed' ), loop: $( 'loop' ), colorMode: $( 'color-mode' ),
-			open: $( 'open-button' ), fileInput: $( 'file-input' ), fileName: $( 'file-name' ),
-			statsButton: $( 'stats-button' ), stats: $( 'stats' ),
+			fit: $( 'fit-button' ), record: $( 'record-button' ),
+			statsButton: $( 'stats-button' ), stats: $( 'stats' ), view: $( 'view' ),
 			progress: $( 'progress' ), progressBar: $( 'progress-bar' ), progressLabel: $( 'progress-label' ),
-			message: $( 'message' ), drop: $( 'drop-overlay' ),
+			message: $( 'message' ),
 		};
 		const e = this.el;
-		this._on( e.play, 'click', () => viewer.setPlaying( ! viewer.playing ) );
+		this._on( e.play, 'click', () => ( player.playing ? player.pause() : player.play() ) );
 		this._on( e.timeline, 'pointerdown', () => { this._scrubbing = true; } );
 		this._on( e.timeline, 'touchstart', () => { this._scrubbing = true; }, { passive: true } );
-		this._on( doc, 'pointerup', () => { this._scrubbing = false; } );
-		this._on( doc, 'touchend', () => { this._scrubbing = false; } );
+		this._on( e.timeline, 'pointerup', () => { this._scrubbing = false; } );
+		this._on( e.timeline, 'touchend', () => { this._scrubbing = false; } );
 		this._on( e.timeline, 'change', () => { this._scrubbing = false; } );
 		this._on( e.timeline, 'input', () => {
 
-			// Read first: setPlaying() re-renders the controls, timeline included.
+			// Read first: pause() re-renders the controls, timeline included.
 			const f = Number( e.timeline.value );
 			this._seeking = true;
-			viewer.setPlaying( false ).seek( f );
+			player.pause();
+			player.seek( f );
 			this._seeking = false;
 
 		} );
-		this._on( e.speed, 'change', () => viewer.setSpeed( Number( e.speed.value ) ) );
-		this._on( e.loop, 'change', () => viewer.setLoop( e.loop.checked ) );
-		this._on( e.colorMode, 'change', () => viewer.setColorMode( e.colorMode.value ) );
-		this._on( e.open, 'click', () => e.fileInput.click() );
-		this._on( e.fileInput, 'change', () => {
-
-			const file = e.fileInput.files[ 0 ];
-			if ( file ) this._open( file );
-			e.fileInput.value = '';
-
-		} );
-		this._on( e.statsButton, 'click', () => {
-
-			e.stats.hidden = ! e.stats.hidden;
-			e.statsButton.setAttribute( 'aria-expanded', String( ! e.stats.hidden ) );
-
-		} );
-		// Keyboard: space plays/pauses, arrows step a frame (the timeline, when focused, takes its
-		// own arrow keys).
-		this._on( doc, 'keydown', ( ev ) => {
-
-			const tag = ev.target && ev.target.tagName;
-			if ( tag === 'INPUT' || tag === 'SELECT' || tag === 'BUTTON' && ev.key === ' ' ) return;
-			if ( ev.key === ' ' ) {
-
-				ev.preventDefault();
-				viewer.setPlaying( ! viewer.playing );
-
-			} else if ( ev.key === 'ArrowRight' || ev.key === 'ArrowLeft' ) {
-
-				ev.preventDefault();
-				const s = viewer.state();
-				viewer.setPlaying( false ).seek( Math.max( 0, s.targetFrame ) + ( ev.key === 'ArrowRight' ? 1 : - 1 ) );
-
-			}
-
-		} );
-		// Drag and drop anywhere on the page.
-		let depth = 0;
-		this._on( doc, 'dragenter', ( ev ) => { ev.preventDefault(); depth ++; e.drop.hidden = false; } );
-		this._on( doc, 'dragover', ( ev ) => { ev.preventDefault(); } );
-		this._on( doc, 'dragleave', () => { if ( -- depth <= 0 ) { depth = 0; e.drop.hidden = true; } } );
-		this._on( doc, 'drop', ( ev ) => {
-
-			ev.preventDefault();
-			depth = 0;
-			e.drop.hidden = true;
-			const file = ev.dataTransfer && ev.dataTransfer.files[ 0 ];
-			if ( file ) this._open( file );
-
-		} );
-		// Stats start open on screens with room for them.
-		e.stats.hidden = doc.defaultView.innerWidth < 700;
-		e.statsButton.setAttribute( 'aria-expanded', String( ! e.stats.hidden ) );
+		this._on( e.speed, 'change', () => { player.speed = Number( e.speed.value ); } );
+		this._on( e.loop, 'change', () => { player.loop = e.loop.checked; } );
+		this._on( e.colorMode, 'change', () => { player.color = e.colorMode.value; } );
+		this._on( e.fit, 'click', () => player.fit() );
+		this._on( e.record, 'click', () => this._record() );
+		this._on( e.statsButton, 'click', () => this._showStats( e.stats.hidden ) );
+		this._on( player, 'keydown', ( ev ) => this._onKey( ev ) );
+		this._on( e.view, 'dblclick', () => player.fit() );
+		this._on( e.view, 'pointerdown', ( ev ) => { this._down = { x: ev.clientX, y: ev.clientY, id: ev.pointerId }; } );
+		this._on( e.view, 'pointerup', ( ev ) => this._onTap( ev ) );
+		// Stats start open on players with room for them.
+		this._showStats( player.clientWidth >= 700 );
 
 	}
 
-	/** Called with a File when the user picks or drops one. Chainable. */
-	setOnOpen( fn ) { this._onOpen = fn; return this; }
-
-	/** Shows the viewer's state. */
+	/** Shows a state snapshot (CrbViewer.state() or the player's own before its view exists). */
 	update( s ) {
 
 		const e = this.el;
-		e.fileName.textContent = s.fileName || '';
 		e.play.textContent = s.playing ? '❚❚' : '▶';
 		e.play.setAttribute( 'aria-label', s.playing ? 'Pause' : 'Play' );
 		const last = Math.max( 0, s.frames - 1 );
@@ -119,6 +100,10 @@ class CrbUi {
 		e.frameLabel.textContent = s.frames ? `${Math.max( 0, s.frame ) + 1} / ${s.frames}` : '0 / 0';
 		e.frameLabel.dataset.frame = String( s.frame );
 		if ( e.colorMode.value !== s.colorMode ) e.colorMode.value = s.colorMode;
+		if ( e.loop.checked !== s.loop ) e.loop.checked = s.loop;
+		this._showSpeed( s.speed );
+		this._framesReady = s.framesReady;
+		e.record.disabled = ! s.complete || s.error !== null;
 
 		const loading = ! s.complete && s.error === null && s.frame < 0;
 		e.progress.hidden = ! loading;
@@ -133,7 +118,7 @@ class CrbUi {
 		}
 
 		const h = s.header;
-		const set = ( id, v ) => { this._doc.getElementById( id ).textContent = v; };
+		const set = ( id, v ) => { this._root.getElementById( id ).textContent = v; };
 		set( 'stat-nodes', h ? h.nodes.toLocaleString( 'en' ) : '–' );
 		set( 'stat-frames', h ? `${s.framesReady} / ${h.frames}` : '–' );
 		set( 'stat-rbs', h ? h.rbCount.toLocaleString( 'en' ) : '–' );
@@ -148,22 +133,17 @@ class CrbUi {
 
 	}
 
-	/** Shows a failure in the page (not only in the console). */
-	showError( error ) {
+	/** Shows a failure in the player (not only in the console). */
+	showError( error, type = CrbLoader.errorType( error ) ) {
 
 		const e = this.el;
 		const detail = error instanceof Error ? error.message : String( error );
-		const what = /truncated/.test( detail ) ? 'This file is incomplete (truncated).'
-			: /bad signature|not a \.crb/.test( detail ) ? 'This is not a .crb file.'
-				: /CRC|corrupt|malformed/i.test( detail ) ? 'This file is corrupt.'
-					: 'Could not open this file.';
-		const shown = this._viewer.framesReady > 0 ? ' The frames that arrived intact can still be played.' : '';
-		e.message.replaceChildren();
-		const strong = this._doc.createElement( 'strong' );
-		strong.textContent = what + shown;
-		const code = this._doc.createElement( 'code' );
+		const shown = this._framesReady > 0 ? ' The frames that arrived intact can still be played.' : '';
+		const strong = document.createElement( 'strong' );
+		strong.textContent = ERROR_TEXT[ type ] + shown;
+		const code = document.createElement( 'code' );
 		code.textContent = detail;
-		e.message.append( strong, code );
+		e.message.replaceChildren( strong, code );
 		e.message.hidden = false;
 		e.progress.hidden = true;
 
@@ -183,10 +163,100 @@ class CrbUi {
 
 	}
 
-	_open( file ) {
+	_showStats( open ) {
 
-		this.clearError();
-		this._onOpen( file );
+		this.el.stats.hidden = ! open;
+		this.el.statsButton.setAttribute( 'aria-expanded', String( open ) );
+
+	}
+
+	_showSpeed( speed ) {
+
+		const select = this.el.speed;
+		const value = String( speed );
+		if ( ! [ ...select.options ].some( ( o ) => o.value === value ) ) select.add( new Option( `${value}×`, value ) );
+		if ( select.value !== value ) select.value = value;
+
+	}
+
+	_onKey( ev ) {
+
+		// The focused control keeps its own keys (the timeline its arrows, a button its space).
+		const target = ev.composedPath()[ 0 ];
+		const tag = target && target.tagName;
+		if ( tag === 'INPUT' || tag === 'SELECT' || tag === 'BUTTON' && ( ev.key === ' ' || ev.key === 'Enter' ) ) return;
+		const player = this._player;
+		const step = { ArrowRight: 1, ArrowLeft: - 1 }[ ev.key ];
+		if ( ev.key === ' ' ) {
+
+			player.playing ? player.pause() : player.play();
+
+		} else if ( step !== undefined ) {
+
+			player.pause();
+			player.seek( Math.max( 0, player.targetFrame ) + step );
+
+		} else if ( ev.key === 'Home' || ev.key === 'End' ) {
+
+			player.pause();
+			player.seek( ev.key === 'Home' ? 0 : player.frames - 1 );
+
+		} else {
+
+			return;
+
+		}
+
+		ev.preventDefault();
+
+	}
+
+	/** A second tap of a finger on the view, soon after and near the first, frames the content. */
+	_onTap( ev ) {
+
+		const down = this._down;
+		this._down = null;
+		if ( ev.pointerType !== 'touch' || ! down || down.id !== ev.pointerId ) return;
+		if ( Math.hypot( ev.clientX - down.x, ev.clientY - down.y ) > TAP_SLOP_PX ) return;
+		const last = this._lastTap;
+		if ( last && ev.timeStamp - last.t < DOUBLE_TAP_MS && Math.hypot( ev.clientX - last.x, ev.clientY - last.y ) < DOUBLE_TAP_PX ) {
+
+			this._lastTap = null;
+			this._player.fit();
+
+		} else {
+
+			this._lastTap = { t: ev.timeStamp, x: ev.clientX, y: ev.clientY };
+
+		}
+
+	}
+
+	async _record() {
+
+		const button = this.el.record;
+		if ( button.getAttribute( 'aria-pressed' ) === 'true' ) return;
+		button.setAttribute( 'aria-pressed', 'true' );
+		button.textContent = 'Recording…';
+		try {
+
+			const blob = await this._player.record();
+			const a = document.createElement( 'a' );
+			a.href = URL.createObjectURL( blob );
+			a.download = ( this._player.stats.fileName || 'scene' ).replace( /\.crb$/i, '' ) + '.webm';
+			a.click();
+			setTimeout( () => URL.revokeObjectURL( a.href ), 10_000 );
+
+		} catch ( error ) {
+
+			this.showError( error, 'record' );
+
+		} finally {
+
+			button.setAttribute( 'aria-pressed', 'false' );
+			button.textContent = 'Record';
+
+		}
 
 	}
 

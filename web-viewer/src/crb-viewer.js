@@ -1,18 +1,24 @@
 /**
  * crb-viewer.js: renderer, camera, orbit controls and the playback clock for one `.crb` at a
- * time. Decoding happens in CrbLoader's worker; drawing in CrbObject.
+ * time. Decoding happens in CrbLoader's worker; drawing in CrbObject. `<crb-player>`
+ * (crb-player-element.js) is its user.
  *
  *     const viewer = new CrbViewer( container )
  *         .setOnState( ( state ) => ui.update( state ) )
- *         .setOnError( ( error ) => ui.showError( error ) );
- *     viewer.load( '/data/demo.crb' );          // or a File from a picker / drop
- *     viewer.setPlaying( true ).setSpeed( 2 ).setLoop( true ).setColorMode( 'crb' );
+ *         .setOnError( ( error ) => ui.showError( error ) )
+ *         .setOnFrame( ( f ) => … )              // frame f is on screen
+ *         .setOnEnd( ( looped ) => … );          // playback reached the last frame
+ *     viewer.load( '/data/demo.crb' );          // or a File, or a CrbLoader already started
+ *     viewer.setPlaying( true ).setSpeed( 2 ).setLoop( true ).setColorMode( 'crb' ).setShading( 'flat' );
  *     viewer.seek( 40 );
+ *     viewer.fit();                             // frame what the current frame shows
  *     viewer.update( now );                     // once per animation frame (renders)
- *     viewer.dispose();
+ *     viewer.dispose();                         // frees the WebGL context too
  *
  * Playback starts when the first frame block has arrived: the clock never runs past the
- * frames decoded so far (it waits while the rest streams in).
+ * frames decoded so far (it waits while the rest streams in). The camera frames the first
+ * frame's content when it arrives (not the whole animation's box: a walking figure fills the
+ * view), and with `setFollow( true )` keeps the content's centre where it is on screen.
  */
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
@@ -22,12 +28,16 @@ import { CrbObject } from './crb-object.js';
 
 /** Cap on devicePixelRatio: phones report 3+, which costs 2× the fill for little gain. */
 const MAX_PIXEL_RATIO = 2;
+/** The view direction the camera frames content from (slightly above and to the right). */
+const VIEW_DIRECTION = new THREE.Vector3( 0.35, 0.3, 1 ).normalize();
+const LOADER_EVENTS = [ 'progress', 'header', 'frames', 'complete', 'error' ];
 
 class CrbViewer {
 
 	/**
 	 * @param {HTMLElement} container the element the canvas fills
-	 * @param {{gpu?: boolean}} [options] gpu: false forces the CPU fallback path
+	 * @param {{gpu?: boolean, warmUp?: boolean}} [options] gpu: false forces the CPU fallback
+	 *   path; warmUp: false skips compiling the shaders before the file's header arrives
 	 */
 	constructor( container, options = {} ) {
 
@@ -35,9 +45,12 @@ class CrbViewer {
 		this._options = options;
 		this._onState = () => {};
 		this._onError = () => {};
-		this.renderer = new THREE.WebGLRenderer( { antialias: true, powerPreference: 'high-performance' } );
+		this._onFrame = () => {};
+		this._onEnd = () => {};
+		// Transparent: the background is the container's (a CSS custom property of the player).
+		this.renderer = new THREE.WebGLRenderer( { antialias: true, alpha: true, powerPreference: 'high-performance' } );
 		this.renderer.setPixelRatio( Math.min( window.devicePixelRatio || 1, MAX_PIXEL_RATIO ) );
-		this.renderer.setClearColor( 0x15181d );
+		this.renderer.setClearColor( 0x000000, 0 );
 		container.appendChild( this.renderer.domElement );
 		this.scene = new THREE.Scene();
 		this.camera = new THREE.PerspectiveCamera( 45, 1, 0.01, 1000 );
@@ -58,6 +71,12 @@ class CrbViewer {
 		this.speed = 1;
 		this.loop = true;
 		this.colorMode = 'original';
+		this.shading = 'smooth';
+		this.follow = false;
+		this._keepView = false;
+		this._bounds = new THREE.Box3();
+		this._followCentre = null;
+		this._loaderListeners = [];
 		this._lastNow = null;
 		this._fps = 0;
 		this._fpsFrames = 0;
@@ -69,6 +88,8 @@ class CrbViewer {
 
 	setOnState( fn ) { this._onState = fn; return this; }
 	setOnError( fn ) { this._onError = fn; return this; }
+	setOnFrame( fn ) { this._onFrame = fn; return this; }
+	setOnEnd( fn ) { this._onEnd = fn; return this; }
 
 	/**
 	 * Opens a file: a URL string, a File/Blob, or a CrbLoader already started on one (its
@@ -81,31 +102,35 @@ class CrbViewer {
 		const loader = source instanceof CrbLoader ? source : new CrbLoader();
 		const src = loader.source ?? source;
 		this.fileName = src instanceof Blob ? ( src.name || 'file' ) : String( src ).split( '?' )[ 0 ].split( '/' ).pop();
-		this.loader = loader
-			.setOnProgress( ( loaded, total ) => {
+		this.loader = loader;
+		const on = {
+			progress: ( { detail } ) => {
 
-				this.bytesLoaded = loaded;
-				this.bytesTotal = total;
+				this.bytesLoaded = detail.loaded;
+				this.bytesTotal = detail.total;
 				this._emit();
 
-			} )
-			.setOnHeader( ( header, staticData ) => this._onHeader( header, staticData ) )
-			.setOnFrames( ( ready ) => {
+			},
+			header: ( { detail } ) => this._onHeader( detail.header, detail.staticData ),
+			frames: ( { detail } ) => {
 
-				this.framesReady = ready;
+				this.framesReady = detail.framesReady;
 				// The first frame: ask at once rather than at the next animation frame.
 				if ( this.shownFrame < 0 ) this._wantFrame( this._targetFrame() );
 				this._emit();
 
-			} )
-			.setOnComplete( ( bytes ) => {
+			},
+			complete: ( { detail } ) => {
 
 				this.complete = true;
-				this.fileBytes = bytes;
+				this.fileBytes = detail.bytes;
 				this._emit();
 
-			} )
-			.setOnError( ( error ) => this._fail( error ) );
+			},
+			error: ( { detail } ) => this._fail( detail.error ),
+		};
+		for ( const type of LOADER_EVENTS ) loader.addEventListener( type, on[ type ] );
+		this._loaderListeners = LOADER_EVENTS.map( ( type ) => [ type, on[ type ] ] );
 		if ( loader === source ) {
 
 			// Catch up with what the loader received before we listened.
@@ -151,11 +176,7 @@ class CrbViewer {
 		if ( this.crbObject ) {
 
 			this.crbObject.setColorMode( mode );
-			// Refetch: 'crb' needs the frame's live CRBs. A request already on its way was
-			// made for the old mode; the generation tells its answer to ask again.
-			this._wantGeneration ++;
-			this._shownFrame = - 1;
-			this._wantFrame( this._targetFrame() );
+			this._refetch(); // 'crb' needs the frame's live CRBs
 
 		}
 
@@ -164,13 +185,119 @@ class CrbViewer {
 
 	}
 
-	/** Jumps to frame f (clamped to the frames decoded so far). Chainable. */
+	/**
+	 * Asks again for the frame on screen, as the object now wants more of it. A request
+	 * already on its way was made for the old wants; the generation tells its answer to ask again.
+	 */
+	_refetch() {
+
+		this._wantGeneration ++;
+		this._shownFrame = - 1;
+		if ( this.header && this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
+
+	}
+
+	/** 'smooth' or 'flat' shading of meshes. Chainable. */
+	setShading( shading ) {
+
+		this.shading = shading;
+		if ( this.crbObject ) {
+
+			this.crbObject.setShading( shading );
+			this._refetch(); // smooth needs the frame's normals
+
+		}
+
+		this._emit();
+		return this;
+
+	}
+
+	/** Whether the camera follows the content's centre as it moves. Chainable. */
+	setFollow( follow ) {
+
+		this.follow = !! follow;
+		this._followCentre = null;
+		return this;
+
+	}
+
+	/**
+	 * Frames the current frame's content: the camera looks at its centre from VIEW_DIRECTION
+	 * (or, once the user has turned the view, from where it looks now), at the distance its
+	 * bounding sphere fills the view. Chainable.
+	 */
+	fit( keepDirection = true ) {
+
+		if ( ! this.crbObject || this.shownFrame < 0 ) return this;
+		const box = this.crbObject.currentBounds( this._bounds );
+		if ( box.isEmpty() ) return this;
+		const sphere = box.getBoundingSphere( new THREE.Sphere() );
+		const radius = Math.max( sphere.radius, 1e-6 );
+		const fov = THREE.MathUtils.degToRad( this.camera.fov );
+		const fit = Math.min( fov, 2 * Math.atan( Math.tan( fov / 2 ) * this.camera.aspect ) );
+		const dist = radius / Math.sin( fit / 2 ) * 1.05;
+		const dir = keepDirection ? this.camera.position.clone().sub( this.controls.target ).normalize() : VIEW_DIRECTION.clone();
+		this.controls.target.copy( sphere.center );
+		this.camera.position.copy( sphere.center ).addScaledVector( dir, dist );
+		this._followCentre = null;
+		this._setClipPlanes( dist );
+		this.controls.update();
+		return this;
+
+	}
+
+	/**
+	 * Jumps to frame f, clamped to the frames decoded so far (before any: kept, and shown once
+	 * it has arrived). Chainable.
+	 */
 	seek( f ) {
 
-		if ( ! this.header ) return this;
-		this.time = Math.max( 0, Math.min( Math.floor( f ), Math.max( 0, this.framesReady - 1 ) ) );
-		this._wantFrame( this.time );
+		const last = this.framesReady > 0 ? this.framesReady - 1 : this.header ? this.header.frames - 1 : Infinity;
+		this.time = Math.max( 0, Math.min( Math.floor( f ), last ) );
+		if ( this.framesReady > 0 ) this._wantFrame( this.time );
 		this._emit();
+		return this;
+
+	}
+
+	/** Closes the file (its worker too). Chainable. */
+	unload() {
+
+		this._unload();
+		this._resetPlayback();
+		this._emit();
+		return this;
+
+	}
+
+	/** The camera: {position, target} arrays, for setView(). */
+	getView() {
+
+		return { position: this.camera.position.toArray(), target: this.controls.target.toArray() };
+
+	}
+
+	/** Puts the camera back where getView() saw it; the first frame then keeps it. Chainable. */
+	setView( view ) {
+
+		this.camera.position.fromArray( view.position );
+		this.controls.target.fromArray( view.target );
+		this._keepView = true;
+		this._setClipPlanes( this.camera.position.distanceTo( this.controls.target ) );
+		this.controls.update();
+		return this;
+
+	}
+
+	/**
+	 * Paints the background (a CSS colour) instead of leaving the canvas transparent over the
+	 * page; null to go back. For video capture. Chainable.
+	 */
+	setBackground( color ) {
+
+		if ( color === null ) this.renderer.setClearColor( 0x000000, 0 );
+		else this.renderer.setClearColor( new THREE.Color( color ), 1 );
 		return this;
 
 	}
@@ -199,11 +326,20 @@ class CrbViewer {
 			let t = this.time + dt * this.speed * this.header.frameRate;
 			if ( t >= frames ) {
 
-				if ( this.loop && this.framesReady === frames ) t %= frames;
-				else {
+				if ( this.loop && this.framesReady === frames ) {
+
+					t %= frames;
+					this._onEnd( true );
+
+				} else {
 
 					t = frames - 1;
-					if ( this.framesReady === frames ) this.playing = false;
+					if ( this.framesReady === frames ) {
+
+						this.playing = false;
+						this._onEnd( false );
+
+					}
 
 				}
 
@@ -215,6 +351,7 @@ class CrbViewer {
 		}
 
 		if ( this.header && this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
+		if ( this.follow ) this._followContent();
 		this.controls.update();
 		if ( this.shownFrame >= 0 && ! this._renderedShown && this.firstFrameMs === null ) performance.mark( 'crb-first-render-start' );
 		this.renderer.render( this.scene, this.camera );
@@ -229,6 +366,8 @@ class CrbViewer {
 
 			}
 
+			this._onFrame( this.shownFrame );
+
 		}
 
 		if ( now - this._lastEmit > 200 ) this._emit();
@@ -237,8 +376,8 @@ class CrbViewer {
 
 	resize() {
 
-		const w = this._container.clientWidth || window.innerWidth;
-		const h = this._container.clientHeight || window.innerHeight;
+		const w = this._container.clientWidth || 300;
+		const h = this._container.clientHeight || 150;
 		this.renderer.setSize( w, h );
 		this.camera.aspect = w / Math.max( 1, h );
 		this.camera.updateProjectionMatrix();
@@ -269,6 +408,8 @@ class CrbViewer {
 			speed: this.speed,
 			loop: this.loop,
 			colorMode: this.colorMode,
+			shading: this.shading,
+			follow: this.follow,
 			complete: this.complete,
 			bytesLoaded: this.bytesLoaded,
 			bytesTotal: this.bytesTotal,
@@ -285,13 +426,30 @@ class CrbViewer {
 
 	}
 
-	/** Frees the worker, GPU resources and the canvas. */
+	/**
+	 * Hands the loader (its worker and the decoded file) to the caller, who may give it to
+	 * another viewer: `dispose()` then leaves it running. Returns it (null without one).
+	 */
+	releaseLoader() {
+
+		const loader = this.loader;
+		if ( loader ) for ( const [ type, fn ] of this._loaderListeners ) loader.removeEventListener( type, fn );
+		this._loaderListeners = [];
+		this.loader = null;
+		return loader;
+
+	}
+
+	/** Frees the worker, GPU resources, the WebGL context and the canvas. */
 	dispose() {
 
 		this._unload();
 		this._dropStandIn();
 		this.controls.dispose();
 		this.renderer.dispose();
+		// Browsers cap live WebGL contexts (16 in Chromium); losing ours frees the slot now
+		// rather than at garbage collection.
+		this.renderer.forceContextLoss();
 		this.renderer.domElement.remove();
 
 	}
@@ -308,6 +466,8 @@ class CrbViewer {
 		const staticData = {
 			positions: new Float32Array( [ 0, 0, 0, 1, 0, 0, 0, 1, 0 ] ), nodeRb: new Uint32Array( [ 0, 0, CrbLayout.NO_RB ] ),
 			unNodes: new Uint32Array( [ 2 ] ), slot: new Float32Array( [ 0, 0, - 1 ] ), faces: new Uint32Array( [ 0, 1, 1 ] ), colors: null,
+			rbBounds: new Float32Array( [ 0, 0, 0, 1, 1, 0 ] ), normals: new Float32Array( [ 0, 0, 1, 0, 0, 1, 0, 0, 1 ] ),
+			normSlot: new Float32Array( [ 0, 0, 0 ] ), normCount: 3,
 		};
 		const caps = this.renderer.capabilities;
 		const standIn = new CrbObject( header, staticData, { gpu: this._options.gpu !== false, maxTextureSize: caps.maxTextureSize, vertexTextures: caps.maxVertexTextures > 0 } );
@@ -358,8 +518,8 @@ class CrbViewer {
 
 	_unload() {
 
-		if ( this.loader ) this.loader.dispose();
-		this.loader = null;
+		const loader = this.releaseLoader();
+		if ( loader ) loader.dispose();
 		if ( this.crbObject ) {
 
 			this.scene.remove( this.crbObject.object );
@@ -382,14 +542,13 @@ class CrbViewer {
 
 		performance.mark( 'crb-header' );
 		this.header = header;
-		if ( this.loader ) this.loader.staticData = null; // ours now
 		const caps = this.renderer.capabilities;
 		this.crbObject = new CrbObject( header, staticData, {
 			gpu: this._options.gpu !== false,
 			maxTextureSize: caps.maxTextureSize,
 			vertexTextures: caps.maxVertexTextures > 0,
 		} );
-		this.crbObject.setColorMode( this.colorMode );
+		this.crbObject.setColorMode( this.colorMode ).setShading( this.shading );
 		this.scene.add( this.crbObject.object );
 		this._frameCamera( header );
 		if ( this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
@@ -397,6 +556,7 @@ class CrbViewer {
 
 	}
 
+	/** Until the first frame is in: the whole animation's box (fit() then frames the frame). */
 	_frameCamera( header ) {
 
 		const lo = new THREE.Vector3().fromArray( header.bboxMin );
@@ -405,12 +565,38 @@ class CrbViewer {
 		const radius = Math.max( lo.distanceTo( hi ) / 2, 1e-6 );
 		const fov = THREE.MathUtils.degToRad( this.camera.fov );
 		const dist = radius / Math.sin( fov / 2 ) * 1.05;
-		this.camera.near = dist / 100;
-		this.camera.far = dist * 10;
-		this.camera.position.copy( center ).add( new THREE.Vector3( 0.35, 0.3, 1 ).normalize().multiplyScalar( dist ) );
-		this.camera.updateProjectionMatrix();
+		this.camera.position.copy( center ).addScaledVector( VIEW_DIRECTION, dist );
+		this._setClipPlanes( dist );
 		this.controls.target.copy( center );
 		this.controls.update();
+
+	}
+
+	/** Near and far planes for a camera `dist` from its target, with the whole animation in range. */
+	_setClipPlanes( dist ) {
+
+		const h = this.header;
+		const diag = h ? Math.hypot( h.bboxMax[ 0 ] - h.bboxMin[ 0 ], h.bboxMax[ 1 ] - h.bboxMin[ 1 ], h.bboxMax[ 2 ] - h.bboxMin[ 2 ] ) : dist;
+		this.camera.near = dist / 100;
+		this.camera.far = dist * 4 + diag * 2;
+		this.camera.updateProjectionMatrix();
+
+	}
+
+	/** Moves camera and target by how far the content's centre moved since the last frame. */
+	_followContent() {
+
+		if ( ! this.crbObject || this.shownFrame < 0 ) return;
+		const centre = this.crbObject.currentBounds( this._bounds ).getCenter( new THREE.Vector3() );
+		if ( this._followCentre !== null ) {
+
+			const delta = centre.clone().sub( this._followCentre );
+			this.camera.position.add( delta );
+			this.controls.target.add( delta );
+
+		}
+
+		this._followCentre = centre;
 
 	}
 
@@ -434,12 +620,14 @@ class CrbViewer {
 			if ( loader !== this.loader ) return; // an answer about the previous file
 			this._inFlight = null;
 			if ( ! this.crbObject ) return;
-			if ( this.shownFrame < 0 ) performance.mark( 'crb-first-frame-decoded' );
+			const first = this.shownFrame < 0;
+			if ( first ) performance.mark( 'crb-first-frame-decoded' );
 			const previous = this.crbObject.applyFrame( frame );
 			if ( previous ) this.loader.recycle( previous );
 			this._shownFrame = generation === this._wantGeneration ? frame.frame : - 1;
 			this.shownFrame = frame.frame;
 			this._renderedShown = false;
+			if ( first && ! this._keepView ) this.fit( false );
 			this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
 			if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
 			const next = this._queued ?? ( this._shownFrame < 0 ? this._targetFrame() : null );

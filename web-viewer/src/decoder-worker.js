@@ -3,20 +3,24 @@
  *
  * Messages in (from CrbLoader):
  *   {type: 'open', url} | {type: 'open', blob}   start streaming a file (one per worker)
- *   {type: 'frame', id, frame, gpu, cpu, crb, recycle: [ArrayBuffer…]}
+ *   {type: 'module', module}               the decoder's compiled WebAssembly.Module (shared by
+ *                                          every worker of the page; the download starts before)
+ *   {type: 'frame', id, frame, gpu, cpu, crb, normals, recycle: [ArrayBuffer…]}
  *       decode one frame: gpu → RB transform + UN position textures, cpu → all positions,
- *       crb → live CRB per RB. `recycle` hands back earlier buffers for reuse (transferred).
+ *       crb → live CRB per RB, normals → vertex normals (mesh files; CrbNormals).
+ *       `recycle` hands back earlier buffers for reuse (transferred).
  * Messages out:
  *   {type: 'progress', loaded, total}      bytes so far (total: null when unknown)
  *   {type: 'header', header, staticData}   once the tables before the first frame block are in
  *   {type: 'frames', framesReady}          more frames decodable
  *   {type: 'complete', bytes}              the whole file arrived and checked
- *   {type: 'frame', id, frame, rbTex, unTex, positions, rbCrb, liveCrb, decodeMs}
+ *   {type: 'frame', id, frame, rbTex, unTex, positions, rbCrb, normals, liveCrb, decodeMs}
  *   {type: 'error', message, id?}          message starts with the module name
  * Every ArrayBuffer sent is transferred, not copied.
  */
 import { CrbDecoder } from './crb-decoder.js';
 import { CrbLayout } from './crb-layout.js';
+import { CrbNormals } from './crb-normals.js';
 
 /** Bytes pushed into the decoder at a time. */
 const PUSH_SLICE_BYTES = 16 * 1024;
@@ -46,6 +50,8 @@ class DecoderWorker {
 		this._failed = null;
 		this._pool = new Map(); // byteLength → [ArrayBuffer]
 		this._unScratch = null;
+		this._normals = null;
+		this._module = new Promise( ( resolve ) => { this._gotModule = resolve; } );
 		scope.onmessage = ( e ) => this._onMessage( e.data );
 
 	}
@@ -61,6 +67,7 @@ class DecoderWorker {
 		try {
 
 			if ( msg.type === 'open' ) await this._open( msg );
+			else if ( msg.type === 'module' ) this._gotModule( msg.module );
 			else if ( msg.type === 'frame' ) this._frame( msg );
 
 		} catch ( e ) {
@@ -77,7 +84,10 @@ class DecoderWorker {
 		// Absolute times (ms since the epoch) of the load's steps, sent with the header.
 		const now = () => performance.timeOrigin + performance.now();
 		this._timing = { workerStart: performance.timeOrigin, open: now() };
-		await CrbDecoder.ready();
+		// The request goes out while the decoder module is still on its way.
+		const response = msg.blob ? null : fetch( msg.url );
+		response?.catch( () => {} ); // awaited below; not an unhandled rejection meanwhile
+		await CrbDecoder.ready( await this._module );
 		this._timing.wasmReady = now();
 		this._decoder = CrbDecoder.stream();
 		let stream, total = null;
@@ -88,11 +98,11 @@ class DecoderWorker {
 
 		} else {
 
-			const response = await fetch( msg.url );
-			if ( ! response.ok ) throw new Error( `decoder-worker: ${msg.url}: HTTP ${response.status} ${response.statusText}` );
-			const length = response.headers.get( 'content-length' );
+			const r = await response;
+			if ( ! r.ok ) throw new Error( `decoder-worker: ${msg.url}: HTTP ${r.status} ${r.statusText}` );
+			const length = r.headers.get( 'content-length' );
 			total = length === null ? null : Number( length );
-			stream = response.body;
+			stream = r.body;
 
 		}
 
@@ -165,6 +175,7 @@ class DecoderWorker {
 		const d = this._decoder;
 		const header = d.header;
 		const positions = d.referencePositions();
+		const reference = positions.slice(); // the worker's copy (per-frame normals)
 		const nodeRb = d.nodeRb();
 		const unNodes = d.unNodes();
 		// Per-node slot for the GPU path: the RB index (≥ 0), or −(UN index + 1).
@@ -173,15 +184,51 @@ class DecoderWorker {
 		for ( let u = 0; u < unNodes.length; u ++ ) slot[ unNodes[ u ] ] = - ( u + 1 );
 		const faces = d.faces();
 		const colors = d.colors();
-		const staticData = { positions, nodeRb, unNodes, slot, faces, colors };
-		const transfer = [ positions.buffer, nodeRb.buffer, unNodes.buffer, slot.buffer ];
-		if ( faces ) transfer.push( faces.buffer );
+		const rbBounds = this._rbBounds( header.rbCount, positions, nodeRb );
+		const staticData = { positions, nodeRb, unNodes, slot, faces, colors, rbBounds, normals: null, normSlot: null, normCount: 0 };
+		const transfer = [ positions.buffer, nodeRb.buffer, unNodes.buffer, slot.buffer, rbBounds.buffer ];
+		if ( faces ) {
+
+			this._normals = new CrbNormals( faces, reference, slot.slice() );
+			// Copies: the worker keeps its own for the per-frame work.
+			staticData.normals = this._normals.reference.slice();
+			staticData.normSlot = this._normals.normSlot.slice();
+			staticData.normCount = this._normals.vertices.length;
+			transfer.push( staticData.normals.buffer, staticData.normSlot.buffer );
+			staticData.faces = faces.slice();
+			transfer.push( staticData.faces.buffer );
+
+		}
+
 		if ( colors ) transfer.push( colors.buffer );
 		this._post( { type: 'header', header, staticData, timing: this._timing }, transfer );
 
 	}
 
-	_take( ctor, length, recycled ) {
+	/** Each RB's reference bounding box, 6 floats (min xyz, max xyz); empty RBs stay inverted. */
+	_rbBounds( rbCount, positions, nodeRb ) {
+
+		const b = new Float32Array( rbCount * 6 );
+		for ( let r = 0; r < rbCount; r ++ ) b.set( [ Infinity, Infinity, Infinity, - Infinity, - Infinity, - Infinity ], r * 6 );
+		for ( let i = 0; i < nodeRb.length; i ++ ) {
+
+			const r = nodeRb[ i ];
+			if ( r === CrbLayout.NO_RB ) continue;
+			for ( let k = 0; k < 3; k ++ ) {
+
+				const v = positions[ i * 3 + k ];
+				if ( v < b[ r * 6 + k ] ) b[ r * 6 + k ] = v;
+				if ( v > b[ r * 6 + 3 + k ] ) b[ r * 6 + 3 + k ] = v;
+
+			}
+
+		}
+
+		return b;
+
+	}
+
+	_take( ctor, length ) {
 
 		const bytes = length * ctor.BYTES_PER_ELEMENT;
 		const list = this._pool.get( bytes );
@@ -206,7 +253,8 @@ class DecoderWorker {
 		const h = d.header;
 		const f = msg.frame;
 		const t0 = performance.now();
-		const out = { type: 'frame', id: msg.id, frame: f, rbTex: null, unTex: null, positions: null, rbCrb: null, liveCrb: 0, decodeMs: 0 };
+		const out = { type: 'frame', id: msg.id, frame: f, rbTex: null, unTex: null, positions: null, rbCrb: null, normals: null, liveCrb: 0, decodeMs: 0 };
+		const normals = msg.normals && this._normals !== null;
 		const transfer = [];
 		if ( msg.gpu ) {
 
@@ -214,9 +262,9 @@ class DecoderWorker {
 			out.rbTex = this._take( Float32Array, CrbLayout.rbTexFloats( h.rbCount ) );
 			d.rbTransformsInto( f, out.rbTex );
 			out.unTex = this._take( Float32Array, CrbLayout.unTexFloats( h.unCount ) );
+			if ( this._unScratch === null ) this._unScratch = new Float32Array( h.unCount * 3 );
 			if ( h.unCount > 0 ) {
 
-				if ( this._unScratch === null ) this._unScratch = new Float32Array( h.unCount * 3 );
 				const un = d.unPositionsInto( f, this._unScratch );
 				const tex = out.unTex;
 				for ( let u = 0; u < h.unCount; u ++ ) {
@@ -230,6 +278,12 @@ class DecoderWorker {
 			}
 
 			transfer.push( out.rbTex.buffer, out.unTex.buffer );
+			if ( normals ) {
+
+				out.normals = this._normals.gpuFrame( out.rbTex, this._unScratch, this._take( Float32Array, this._normals.texFloats ) );
+				transfer.push( out.normals.buffer );
+
+			}
 
 		}
 
@@ -237,6 +291,12 @@ class DecoderWorker {
 
 			out.positions = d.frameInto( f, this._take( Float32Array, h.nodes * 3 ) );
 			transfer.push( out.positions.buffer );
+			if ( normals && ! msg.gpu ) {
+
+				out.normals = this._normals.cpuFrame( out.positions, this._take( Float32Array, h.nodes * 3 ) );
+				transfer.push( out.normals.buffer );
+
+			}
 
 		}
 

@@ -1,4 +1,3 @@
-// The viewer's main-thread modules, as one entry: bundled (with three.js) and minified into
-// viewer.bundle.js by web-viewer/build-js.mjs; main.js loads the bundle (or, with ?dev, this).
+// What <crb-player> loads once it is in view: the renderer side, with three.js. A chunk of its
+// own in the package (build-js.mjs), so the download starts before it has arrived.
 export { CrbViewer } from './crb-viewer.js';
-export { CrbUi } from './crb-ui.js';

@@ -1,0 +1,137 @@
+// Types of the `<crb-player>` package (crb-player.js, crb-player-element.js).
+
+/** `load`: the file's header is in (frames may still be streaming). */
+export interface CrbLoadDetail {
+	header: CrbHeader;
+}
+
+/** `progress`: bytes or decodable frames grew. Never goes backwards. */
+export interface CrbProgressDetail {
+	bytesLoaded: number;
+	/** null when the server sent no length. */
+	bytesTotal: number | null;
+	framesReady: number;
+	/** 0 until the header is in. */
+	frames: number;
+	complete: boolean;
+}
+
+/** `frame`: a new frame is on screen. */
+export interface CrbFrameDetail {
+	frame: number;
+}
+
+/** `error`: the file could not be (fully) opened; the frames before the damage stay playable. */
+export interface CrbErrorDetail {
+	type: 'network' | 'truncated' | 'format' | 'corrupt' | 'decoder';
+	/** The decoder's own message, prefixed with the module that raised it (`crb-decoder: …`). */
+	message: string;
+}
+
+export interface CrbHeader {
+	frames: number;
+	nodes: number;
+	eps: number;
+	frameRate: number;
+	units: string;
+	bboxMin: [number, number, number];
+	bboxMax: [number, number, number];
+	rbCount: number;
+	crbCount: number;
+	unCount: number;
+	profile: string;
+	hasFaces: boolean;
+	hasColors: boolean;
+	sections: [string, number][];
+}
+
+export interface CrbPlayerStats {
+	fileName: string;
+	frames: number;
+	framesReady: number;
+	/** The frame on screen, −1 before the first. */
+	frame: number;
+	targetFrame: number;
+	playing: boolean;
+	speed: number;
+	loop: boolean;
+	colorMode: CrbColorMode;
+	shading: 'smooth' | 'flat';
+	follow: boolean;
+	complete: boolean;
+	bytesLoaded: number;
+	bytesTotal: number | null;
+	fileBytes: number | null;
+	/** Raw float32 size over file size. */
+	compression: number | null;
+	liveCrb: number | null;
+	decodeMs: number | null;
+	fps: number;
+	/** 'gpu' (rigid bodies moved in the vertex shader) or 'cpu' (fallback); null before the header. */
+	path: 'gpu' | 'cpu' | null;
+	gpuReason: string | null;
+	error: string | null;
+	/** performance.now() at the first rendered frame. */
+	firstFrameMs: number | null;
+}
+
+export type CrbColorMode = 'original' | 'rb' | 'crb' | 'un';
+
+export declare class CrbPlayer extends HTMLElement {
+	/** Players that may hold a WebGL context at once; the one out of view longest gives its back. Default 8. */
+	static maxContexts: number;
+	/** URL of the `.crb`; changing it opens the new file. */
+	src: string;
+	/** Start playing once the first frames are in (read when a file opens). */
+	autoplay: boolean;
+	loop: boolean;
+	/** Show the control bar and the stats button. */
+	controls: boolean;
+	color: CrbColorMode;
+	/** 1 = the file's frame rate. */
+	speed: number;
+	/** Image shown until the first frame is drawn. */
+	poster: string;
+	/** Keep the content's centre where it is on screen as it moves. */
+	follow: boolean;
+	shading: 'smooth' | 'flat';
+	/** The frame on screen (−1 before the first); setting it seeks. */
+	currentFrame: number;
+	readonly targetFrame: number;
+	readonly frames: number;
+	/** Whether the clock runs (false while the player is out of view). */
+	readonly playing: boolean;
+	readonly stats: CrbPlayerStats;
+	play(): void;
+	pause(): void;
+	/** Resolves once frame `frame` is on screen. */
+	seek(frame: number): Promise<void>;
+	/** Frames the current frame's content (also: double-click or double-tap the view). */
+	fit(): void;
+	/** Opens a File/Blob (a picker, a drop) or a URL without changing `src`. */
+	load(source: string | URL | Blob): void;
+	/** Records one loop of the canvas as a WebM clip (MediaRecorder). */
+	record(): Promise<Blob>;
+	/** Frees the worker, WebGL context and buffers now (removing the element does it too). */
+	dispose(): void;
+	addEventListener<K extends keyof CrbPlayerEventMap>(type: K, listener: (this: CrbPlayer, ev: CrbPlayerEventMap[K]) => unknown, options?: boolean | AddEventListenerOptions): void;
+	addEventListener(type: string, listener: EventListenerOrEventListenerObject, options?: boolean | AddEventListenerOptions): void;
+}
+
+export interface CrbPlayerEventMap extends HTMLElementEventMap {
+	load: CustomEvent<CrbLoadDetail>;
+	progress: CustomEvent<CrbProgressDetail>;
+	frame: CustomEvent<CrbFrameDetail>;
+	ended: CustomEvent<CrbFrameDetail>;
+	error: CustomEvent<CrbErrorDetail>;
+}
+
+declare global {
+	interface HTMLElementTagNameMap {
+		'crb-player': CrbPlayer;
+	}
+	interface HTMLElementEventMap {
+		'frame': CustomEvent<CrbFrameDetail>;
+		'ended': CustomEvent<CrbFrameDetail>;
+	}
+}
