@@ -46,9 +46,10 @@ export function readNpy( file ) {
 
 /**
  * A point scene: `clusters` rigid boxes of `perEdge`² points per face, spinning and bobbing on
- * a grid, plus `particles` free particles on their own circles. Deterministic.
+ * a grid, plus `particles` free particles on their own circles; everything drifts along x at
+ * `drift` units per second (a walker: small content, a long way). Deterministic.
  */
-export function pointScene( { clusters, perEdge, frames, particles, seed } ) {
+export function pointScene( { clusters, perEdge, frames, particles, seed, drift = 0 } ) {
 
 	let state = seed >>> 0;
 	const rand = () => {
@@ -94,7 +95,7 @@ export function pointScene( { clusters, perEdge, frames, particles, seed } ) {
 
 				// Rotate about x, then about y.
 				const y1 = cx * y - sx * z, z1 = sx * y + cx * z;
-				data[ o ++ ] = cy * x + sy * z1 + b.home[ 0 ];
+				data[ o ++ ] = cy * x + sy * z1 + b.home[ 0 ] + drift * t;
 				data[ o ++ ] = y1 + bob;
 				data[ o ++ ] = - sy * x + cy * z1 + b.home[ 2 ];
 
@@ -106,7 +107,7 @@ export function pointScene( { clusters, perEdge, frames, particles, seed } ) {
 
 			const s = seeds[ k ];
 			const a = t * ( 1 + ( k % 3 ) ) + s[ 0 ] * 9;
-			data[ o ++ ] = s[ 0 ] * 3 + 0.3 * Math.cos( a );
+			data[ o ++ ] = s[ 0 ] * 3 + 0.3 * Math.cos( a ) + drift * t;
 			data[ o ++ ] = 1 + s[ 1 ] + 0.3 * Math.sin( a );
 			data[ o ++ ] = s[ 2 ] * 3;
 
@@ -149,14 +150,26 @@ export function sections( bytes ) {
 export async function ensureFixtures( { bench = false, dir = DEFAULT_DIR, reuse = true } = {} ) {
 
 	const names = [ 'demo', 'points' ];
-	const have = names.every( ( n ) => fs.existsSync( path.join( dir, `native-${n}`, 'frames.npy' ) ) ) && ( ! bench || fs.existsSync( path.join( dir, 'bench.crb' ) ) );
+	const have = names.every( ( n ) => fs.existsSync( path.join( dir, `native-${n}`, 'frames.npy' ) ) ) && fs.existsSync( path.join( dir, 'walker.crb' ) )
+		&& ( ! bench || fs.existsSync( path.join( dir, 'bench200k.crb' ) ) );
 	if ( ! ( reuse && have ) ) {
 
 		execFileSync( 'cargo', [ 'build', '--release', '--locked', '--quiet', '-p', 'crb-encoder', '--bin', 'crb' ], { cwd: ROOT, stdio: [ 'ignore', 'inherit', 'inherit' ] } );
 		fs.mkdirSync( dir, { recursive: true } );
 		crb( 'demo', '-o', path.join( dir, 'demo.crb' ), '--eps', '0.01' );
-		const scenes = { points: { clusters: 12, perEdge: 8, frames: 90, particles: 300, seed: 11 } };
-		if ( bench ) scenes.bench = { clusters: 200, perEdge: 10, frames: 120, particles: 2000, seed: 5 };
+		const scenes = {
+			points: { clusters: 12, perEdge: 8, frames: 90, particles: 300, seed: 11 },
+			// One box walking 9 units (about 20 of its sizes) in 3 s: the camera test's scene.
+			walker: { clusters: 1, perEdge: 8, frames: 90, particles: 0, seed: 3, drift: 3 },
+		};
+		if ( bench ) {
+
+			scenes.bench = { clusters: 200, perEdge: 10, frames: 120, particles: 2000, seed: 5 };
+			// 130 boxes of 1536 points + 320 particles: 200,000 nodes (the frame-rate benchmark).
+			scenes.bench200k = { clusters: 130, perEdge: 16, frames: 60, particles: 320, seed: 7 };
+
+		}
+
 		for ( const [ name, params ] of Object.entries( scenes ) ) {
 
 			const { data, shape } = pointScene( params );

@@ -87,7 +87,7 @@ export function firstMismatch( a, b ) {
 /** A screenshot of the 3D view alone (page overlays hidden), PNG. */
 export function viewShot( page ) {
 
-	return page.locator( '#view canvas' ).screenshot( { style: '#topbar, #stats, #controls, #progress { visibility: hidden !important; }' } );
+	return page.locator( '#view canvas' ).screenshot( { style: '#topbar, #stats, #stats-button, #controls, #options, #progress { visibility: hidden !important; }' } );
 
 }
 

@@ -111,6 +111,7 @@ test( 'colour modes change the picture; GPU and CPU paths give the same picture'
 		await waitState( page, ( s ) => s.complete && s.frame >= 0 );
 		await scrubTo( page, 60 );
 		await waitFrameShown( page, 60 );
+		await page.locator( '#options-button' ).click();
 		for ( const mode of [ 'original', 'rb', 'crb', 'un' ] ) {
 
 			await page.locator( '#color-mode' ).selectOption( mode );

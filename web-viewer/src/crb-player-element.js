@@ -338,6 +338,8 @@ class CrbPlayer extends HTMLElement {
 			this._hiddenSince = performance.now();
 			this._viewer?.setPlaying( false );
 			this._stopLoop();
+			// Over the budget (a player that came into view took a context meanwhile): give ours back.
+			if ( liveViews.size > CrbPlayer.maxContexts ) this._releaseView();
 
 		}
 
@@ -521,6 +523,7 @@ class CrbPlayer extends HTMLElement {
 	_showControls() {
 
 		for ( const el of this._el.controls ) el.hidden = ! this.controls;
+		if ( ! this.controls ) this.shadowRoot.getElementById( 'options' ).hidden = true;
 
 	}
 

@@ -5,7 +5,7 @@
  *     crb-player { --crb-background: #fff; --crb-accent: #c0392b; height: 480px; }
  *     crb-player::part(controls) { background: none; }
  *
- * Parts: view, poster, controls, stats, message, progress.
+ * Parts: view, poster, controls, options, stats, message, progress.
  */
 const css = /* css */`
 :host {
@@ -62,10 +62,12 @@ label.check input { width: 24px; height: 24px; margin: 0; }
 #message strong { display: block; margin-bottom: 6px; }
 #message code { word-break: break-word; }
 
-#controls { position: absolute; left: 0; right: 0; bottom: 0; display: grid; grid-template-columns: var(--crb-touch) 1fr auto auto; gap: 8px 10px; align-items: center; padding: 8px 12px; padding-bottom: max(8px, env(safe-area-inset-bottom)); background: var(--crb-panel); }
-#play-button { padding: 0; font-size: 18px; }
-#frame-label { font-variant-numeric: tabular-nums; color: var(--crb-muted); min-width: 6.5em; text-align: right; }
-#options { display: flex; gap: 10px; align-items: center; flex-wrap: wrap; }
+#controls { position: absolute; left: 0; right: 0; bottom: 0; display: grid; grid-template-columns: var(--crb-touch) 1fr auto auto auto auto; gap: 8px; align-items: center; padding: 8px 12px; padding-bottom: max(8px, env(safe-area-inset-bottom)); background: var(--crb-panel); }
+#play-button, #options-button { padding: 0; font-size: 18px; }
+#fit-button, #record-button { padding: 0 10px; }
+#frame-label { font-variant-numeric: tabular-nums; color: var(--crb-muted); min-width: 5.5em; text-align: right; }
+#options { position: absolute; right: 8px; bottom: calc(var(--crb-touch) + 24px); display: flex; flex-direction: column; align-items: stretch; gap: 4px; padding: 8px 12px; background: var(--crb-panel); border-radius: 10px; max-height: calc(100% - var(--crb-touch) - 32px); overflow-y: auto; }
+#options label:not(.check) { justify-content: space-between; gap: 12px; }
 #record-button[aria-pressed="true"] { background: var(--crb-error-border); }
 
 /* The timeline: a native range (keyboard, mouse and touch for free), sized for a thumb. */
@@ -75,13 +77,14 @@ label.check input { width: 24px; height: 24px; margin: 0; }
 #timeline::-moz-range-track { height: 8px; border-radius: 4px; background: linear-gradient(to right, #6c7a93 var(--buffered), var(--crb-button) var(--buffered)); }
 #timeline::-moz-range-thumb { width: 26px; height: 26px; border-radius: 50%; background: var(--crb-accent); border: 2px solid #fff; }
 
-/* Narrow players (phones, tablets in portrait): play + timeline + counter on one row, the options below. */
-@container crb (max-width: 960px) {
-	#controls { grid-template-columns: var(--crb-touch) 1fr auto; }
-	#options { grid-column: 1 / -1; justify-content: space-between; }
-	#frame-label { min-width: 5.5em; font-size: 13px; }
+/* Narrow players (phones): the timeline gets a row of its own, the buttons go below it. */
+@container crb (max-width: 600px) {
+	#controls { grid-template-columns: var(--crb-touch) 1fr auto auto auto; }
+	#timeline { grid-column: 1 / -1; grid-row: 1; }
+	#frame-label { text-align: left; font-size: 13px; }
 	#stats { left: 8px; right: 8px; }
 	#stats dl { grid-template-columns: auto auto auto auto; }
+	#options { bottom: calc(2 * var(--crb-touch) + 32px); max-height: calc(100% - 2 * var(--crb-touch) - 40px); }
 }
 #root { position: absolute; inset: 0; container: crb / inline-size; }
 `;
@@ -111,32 +114,35 @@ const html = /* html */`
 		<span id="progress-label">Loading…</span>
 	</div>
 	<div id="message" part="message" role="alert" hidden></div>
+	<div id="options" part="options" hidden>
+		<label>Speed
+			<select id="speed">
+				<option value="0.25">0.25×</option>
+				<option value="0.5">0.5×</option>
+				<option value="1" selected>1×</option>
+				<option value="2">2×</option>
+				<option value="4">4×</option>
+			</select>
+		</label>
+		<label>Colour
+			<select id="color-mode">
+				<option value="original">Original</option>
+				<option value="rb">By RB</option>
+				<option value="crb">By CRB</option>
+				<option value="un">UN vs rigid</option>
+			</select>
+		</label>
+		<label class="check"><input id="loop" type="checkbox"> Loop</label>
+		<label class="check"><input id="follow" type="checkbox"> Follow the motion</label>
+		<label class="check"><input id="flat" type="checkbox"> Faceted</label>
+	</div>
 	<footer id="controls" part="controls" data-control>
 		<button id="play-button" type="button" aria-label="Play">▶</button>
 		<input id="timeline" type="range" min="0" max="0" step="1" value="0" aria-label="Frame">
 		<span id="frame-label">0 / 0</span>
-		<div id="options">
-			<label>Speed
-				<select id="speed">
-					<option value="0.25">0.25×</option>
-					<option value="0.5">0.5×</option>
-					<option value="1" selected>1×</option>
-					<option value="2">2×</option>
-					<option value="4">4×</option>
-				</select>
-			</label>
-			<label class="check"><input id="loop" type="checkbox"> Loop</label>
-			<label>Colour
-				<select id="color-mode">
-					<option value="original">Original</option>
-					<option value="rb">By RB</option>
-					<option value="crb">By CRB</option>
-					<option value="un">UN vs rigid</option>
-				</select>
-			</label>
-			<button id="fit-button" type="button" title="Frame the content (or double-click the view)">Fit</button>
-			<button id="record-button" type="button" aria-pressed="false" title="Record one loop as a WebM video">Record</button>
-		</div>
+		<button id="fit-button" type="button" title="Frame the content (or double-click the view)">Fit</button>
+		<button id="record-button" type="button" aria-pressed="false" title="Record one loop as a WebM video">Rec</button>
+		<button id="options-button" type="button" aria-expanded="false" aria-controls="options" aria-label="Options" title="Options">⋯</button>
 	</footer>
 </div>
 `;

@@ -49,7 +49,8 @@ class CrbUi {
 		this.el = {
 			play: $( 'play-button' ), timeline: $( 'timeline' ), frameLabel: $( 'frame-label' ),
 			speed: $( 'speed' ), loop: $( 'loop' ), colorMode: $( 'color-mode' ),
-			fit: $( 'fit-button' ), record: $( 'record-button' ),
+			fit: $( 'fit-button' ), record: $( 'record-button' ), follow: $( 'follow' ), flat: $( 'flat' ),
+			optionsButton: $( 'options-button' ), options: $( 'options' ),
 			statsButton: $( 'stats-button' ), stats: $( 'stats' ), view: $( 'view' ),
 			progress: $( 'progress' ), progressBar: $( 'progress-bar' ), progressLabel: $( 'progress-label' ),
 			message: $( 'message' ),
@@ -74,6 +75,9 @@ class CrbUi {
 		this._on( e.speed, 'change', () => { player.speed = Number( e.speed.value ); } );
 		this._on( e.loop, 'change', () => { player.loop = e.loop.checked; } );
 		this._on( e.colorMode, 'change', () => { player.color = e.colorMode.value; } );
+		this._on( e.follow, 'change', () => { player.follow = e.follow.checked; } );
+		this._on( e.flat, 'change', () => { player.shading = e.flat.checked ? 'flat' : 'smooth'; } );
+		this._on( e.optionsButton, 'click', () => this._showOptions( e.options.hidden ) );
 		this._on( e.fit, 'click', () => player.fit() );
 		this._on( e.record, 'click', () => this._record() );
 		this._on( e.statsButton, 'click', () => this._showStats( e.stats.hidden ) );
@@ -101,6 +105,8 @@ class CrbUi {
 		e.frameLabel.dataset.frame = String( s.frame );
 		if ( e.colorMode.value !== s.colorMode ) e.colorMode.value = s.colorMode;
 		if ( e.loop.checked !== s.loop ) e.loop.checked = s.loop;
+		if ( e.follow.checked !== s.follow ) e.follow.checked = s.follow;
+		if ( e.flat.checked !== ( s.shading === 'flat' ) ) e.flat.checked = s.shading === 'flat';
 		this._showSpeed( s.speed );
 		this._framesReady = s.framesReady;
 		e.record.disabled = ! s.complete || s.error !== null;
@@ -170,6 +176,13 @@ class CrbUi {
 
 	}
 
+	_showOptions( open ) {
+
+		this.el.options.hidden = ! open;
+		this.el.optionsButton.setAttribute( 'aria-expanded', String( open ) );
+
+	}
+
 	_showSpeed( speed ) {
 
 		const select = this.el.speed;
@@ -200,6 +213,10 @@ class CrbUi {
 
 			player.pause();
 			player.seek( ev.key === 'Home' ? 0 : player.frames - 1 );
+
+		} else if ( ev.key === 'Escape' && ! this.el.options.hidden ) {
+
+			this._showOptions( false );
 
 		} else {
 
@@ -237,7 +254,7 @@ class CrbUi {
 		const button = this.el.record;
 		if ( button.getAttribute( 'aria-pressed' ) === 'true' ) return;
 		button.setAttribute( 'aria-pressed', 'true' );
-		button.textContent = 'Recording…';
+		button.textContent = '■';
 		try {
 
 			const blob = await this._player.record();
@@ -254,7 +271,7 @@ class CrbUi {
 		} finally {
 
 			button.setAttribute( 'aria-pressed', 'false' );
-			button.textContent = 'Record';
+			button.textContent = 'Rec';
 
 		}
 

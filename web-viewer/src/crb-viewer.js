@@ -161,6 +161,7 @@ class CrbViewer {
 	setPlaying( playing ) {
 
 		this.playing = !! playing;
+		this._endPending = false;
 		if ( this.playing && this.header && this.loadError === null && ! this.loop && this.time >= this.header.frames - 1 ) this.time = 0;
 		this._emit();
 		return this;
@@ -337,7 +338,7 @@ class CrbViewer {
 					if ( this.framesReady === frames ) {
 
 						this.playing = false;
-						this._onEnd( false );
+						this._endPending = true; // told once the last frame is on screen
 
 					}
 
@@ -367,6 +368,13 @@ class CrbViewer {
 			}
 
 			this._onFrame( this.shownFrame );
+
+		}
+
+		if ( this._endPending && this._renderedShown && this.shownFrame === this.header.frames - 1 ) {
+
+			this._endPending = false;
+			this._onEnd( false );
 
 		}
 
@@ -502,6 +510,7 @@ class CrbViewer {
 		this._renderedShown = false;
 		this._inFlight = null;
 		this._queued = null;
+		this._endPending = false;
 		this._requestsFailed = false;
 		this._wantGeneration = 0;
 		this.complete = false;
