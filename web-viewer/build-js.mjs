@@ -2,7 +2,8 @@
 // Builds the `<crb-player>` package into web-viewer/dist/ (a build output, git-ignored):
 //   crb-player.js        the ES-module entry: defines the element (small: element, UI, loader)
 //   crb-view.js          what the element import()s once it is in view: the renderer, three.js
-//   chunk-*.js           modules both share (esbuild code splitting)
+//   (no shared chunk: the entry and the renderer side import no module in common, so the
+//   renderer arrives in one request, preloadable by name)
 //   decoder-worker.js    the decoder Worker with the wasm-bindgen glue, one file
 //   crb_decoder_bg.wasm  the decoder (web-viewer/pkg, from build-wasm.sh; not rebuilt here)
 //   crb-player.d.ts, package.json (`exports`, types first), README.md

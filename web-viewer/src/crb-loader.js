@@ -7,7 +7,7 @@
  *     loader.addEventListener( 'frames', … );     // framesReady grew
  *     loader.addEventListener( 'complete', … );   // the whole file arrived and checked
  *     loader.addEventListener( 'error', ( e ) => … e.detail.error );
- *     loader.load( urlOrFileOrBlob );
+ *     loader.load( urlOrFileOrBlob, { prefetch: { gpu: true, normals: true } } );  // frame 0 comes unasked
  *     const frame = await loader.requestFrame( 12, { gpu: true, cpu: false, crb: false, normals: false } );
  *     loader.recycle( frame );                    // hand its buffers back (transferred)
  *     loader.dispose();                           // terminates the worker
@@ -25,6 +25,8 @@
 import { CrbAssets } from './crb-assets.js';
 
 let decoderModule = null;
+/** The id of the worker's unasked first frame (requests count from 1). */
+const PREFETCH_ID = 0;
 
 class CrbLoader extends EventTarget {
 
@@ -72,6 +74,8 @@ class CrbLoader extends EventTarget {
 		this._nextId = 1;
 		this._pending = new Map();
 		this._recycled = [];
+		this._prefetchWant = null;
+		this._prefetched = null;
 		this.header = null;
 		this.framesReady = 0;
 		this.complete = false;
@@ -86,12 +90,15 @@ class CrbLoader extends EventTarget {
 
 	/**
 	 * Starts streaming a file: a URL (string or URL) or a File/Blob (from a picker or a drop).
-	 * Chainable.
+	 * `prefetch` (the wants of requestFrame): the worker decodes frame 0 so as soon as it can and
+	 * sends it unasked, for takePrefetched(); the first frame then costs no round trip through a
+	 * main thread that is busy starting up. Chainable.
 	 */
-	load( source ) {
+	load( source, { prefetch = null } = {} ) {
 
 		if ( this._worker !== null ) throw new Error( 'crb-loader: load() called twice; make a new loader per file' );
 		this.source = source;
+		this._prefetchWant = prefetch;
 		const worker = new Worker( CrbAssets.workerUrl, { type: 'module' } );
 		this._worker = worker;
 		worker.onmessage = ( e ) => this._onMessage( e.data );
@@ -103,8 +110,8 @@ class CrbLoader extends EventTarget {
 		};
 
 		// The worker starts the download at once and instantiates the module when it comes.
-		if ( source instanceof Blob ) worker.postMessage( { type: 'open', blob: source } );
-		else worker.postMessage( { type: 'open', url: new URL( String( source ), location.href ).href } );
+		if ( source instanceof Blob ) worker.postMessage( { type: 'open', blob: source, prefetch } );
+		else worker.postMessage( { type: 'open', url: new URL( String( source ), location.href ).href, prefetch } );
 		CrbLoader.decoderModule().then(
 			( module ) => worker.postMessage( { type: 'module', module } ),
 			( e ) => this._fail( new Error( 'crb-loader: could not load the decoder: ' + e.message ) ),
@@ -127,6 +134,21 @@ class CrbLoader extends EventTarget {
 		this._recycled = [];
 		this._worker.postMessage( { type: 'frame', id, frame: f, gpu: !! want.gpu, cpu: !! want.cpu, crb: !! want.crb, normals: !! want.normals, recycle }, recycle );
 		return new Promise( ( resolve, reject ) => this._pending.set( id, { resolve, reject } ) );
+
+	}
+
+	/**
+	 * The prefetched frame message when it is frame `f` decoded for these `want`s (once; else
+	 * null, and a prefetched frame that can no longer be used is dropped).
+	 */
+	takePrefetched( f, want ) {
+
+		const frame = this._prefetched;
+		if ( ! frame ) return null;
+		this._prefetched = null;
+		const w = this._prefetchWant;
+		const same = f === frame.frame && [ 'gpu', 'cpu', 'crb', 'normals' ].every( ( k ) => !! w[ k ] === !! want[ k ] );
+		return same ? frame : null;
 
 	}
 
@@ -156,6 +178,7 @@ class CrbLoader extends EventTarget {
 		for ( const { reject } of this._pending.values() ) reject( new Error( 'crb-loader: disposed' ) );
 		this._pending.clear();
 		this._recycled = [];
+		this._prefetched = null;
 		this.staticData = null;
 
 	}
@@ -198,6 +221,13 @@ class CrbLoader extends EventTarget {
 				this._emit( 'complete', { bytes: msg.bytes } );
 				break;
 			case 'frame': {
+
+				if ( msg.id === PREFETCH_ID ) {
+
+					this._prefetched = msg; // the 'frames' message right after makes a viewer take it
+					break;
+
+				}
 
 				const p = this._pending.get( msg.id );
 				this._pending.delete( msg.id );

@@ -173,7 +173,7 @@ class CrbObject {
 		if ( this.isMesh ) {
 
 			// flatShading (the 'flat' option) takes normals from screen-space derivatives instead.
-			this._meshMaterial = this._prepare( new THREE.MeshStandardMaterial( { vertexColors: true, flatShading: false, side: THREE.DoubleSide, roughness: 0.7, metalness: 0.0 } ) );
+			this._meshMaterial = this._prepare( new THREE.MeshLambertMaterial( { vertexColors: true, flatShading: false, side: THREE.DoubleSide } ) );
 			this.object.add( new THREE.Mesh( geometry, this._meshMaterial ) );
 
 		}
@@ -210,7 +210,7 @@ class CrbObject {
 	/** What the worker must decode for the next frame on this path and colour mode. */
 	wants() {
 
-		return { gpu: this.useGpu, cpu: ! this.useGpu, crb: this.colorMode === 'crb', normals: this.isMesh && this.shading === 'smooth' };
+		return { gpu: this.useGpu, cpu: ! this.useGpu, crb: this.colorMode === 'crb', normals: this.shading === 'smooth' }; // (the worker sends none for a point scene)
 
 	}
 

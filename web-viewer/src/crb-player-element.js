@@ -305,9 +305,12 @@ class CrbPlayer extends HTMLElement {
 		this._wantPlay = this.autoplay;
 		this._ui?.clearError();
 		this._source = source;
+		performance.mark( 'crb-load-start' );
 		this._loader = new CrbLoader();
 		for ( const [ type, fn ] of Object.entries( this._loaderListeners ) ) this._loader.addEventListener( type, fn );
-		this._loader.load( source );
+		// The first frame as the view will want it (CrbObject.wants, assuming the GPU path).
+		const gpu = this.getAttribute( 'path' ) !== 'cpu';
+		this._loader.load( source, { prefetch: { gpu, cpu: ! gpu, crb: this.color === 'crb', normals: this.shading === 'smooth' } } );
 		this._showPoster();
 		if ( this._viewer ) this._attachViewer();
 		else if ( this._inView ) this._ensureView();
@@ -364,6 +367,7 @@ class CrbPlayer extends HTMLElement {
 		}
 
 		if ( this._viewer || ! this._inView || ! this.isConnected ) return;
+		performance.mark( 'crb-view-module-loaded' );
 		if ( liveViews.size >= CrbPlayer.maxContexts ) {
 
 			const idle = [ ...liveViews ].filter( ( p ) => ! p._inView ).sort( ( a, b ) => a._hiddenSince - b._hiddenSince );
@@ -377,6 +381,7 @@ class CrbPlayer extends HTMLElement {
 			.setOnFrame( ( frame ) => this._onFrame( frame ) )
 			.setOnEnd( ( looped ) => this._onEnd( looped ) );
 		liveViews.add( this );
+		performance.mark( 'crb-renderer-ready' );
 		this._viewer.setLoop( this.loop ).setSpeed( this.speed ).setColorMode( this.color ).setShading( this.shading ).setFollow( this.follow );
 		if ( this._loader ) this._attachViewer();
 		this._startLoop();

@@ -12,6 +12,8 @@
  */
 import { CrbLoader } from './crb-loader.js';
 
+/** 12,345 (no Intl: its first use costs more than the rest of the page's start-up). */
+const fmtCount = ( n ) => String( n ).replace( /\B(?=(\d{3})+(?!\d))/g, ',' );
 const fmtBytes = ( n ) => ( n >= 1 << 20 ? ( n / ( 1 << 20 ) ).toFixed( 2 ) + ' MiB' : n >= 1024 ? ( n / 1024 ).toFixed( 1 ) + ' KiB' : n + ' B' );
 
 /** Two taps this close in time (ms) and space (px) are a double tap. */
@@ -45,6 +47,8 @@ class CrbUi {
 		this._listeners = [];
 		this._lastTap = null;
 		this._framesReady = 0;
+		this._stats = {};
+		this._next = undefined;
 		const $ = ( id ) => root.getElementById( id );
 		this.el = {
 			play: $( 'play-button' ), timeline: $( 'timeline' ), frameLabel: $( 'frame-label' ),
@@ -90,9 +94,22 @@ class CrbUi {
 
 	}
 
-	/** Shows a state snapshot (CrbViewer.state() or the player's own before its view exists). */
+	/**
+	 * Shows a state snapshot (CrbViewer.state() or the player's own before its view exists), at
+	 * the next animation frame: a stream sends many in a row, and only the last is drawn.
+	 */
 	update( s ) {
 
+		if ( this._next === undefined ) requestAnimationFrame( () => this._draw() );
+		this._next = s;
+
+	}
+
+	_draw() {
+
+		const s = this._next;
+		this._next = undefined;
+		if ( this._listeners.length === 0 ) return; // disposed meanwhile
 		const e = this.el;
 		e.play.textContent = s.playing ? '❚❚' : '▶';
 		e.play.setAttribute( 'aria-label', s.playing ? 'Pause' : 'Play' );
@@ -124,12 +141,17 @@ class CrbUi {
 		}
 
 		const h = s.header;
-		const set = ( id, v ) => { this._root.getElementById( id ).textContent = v; };
-		set( 'stat-nodes', h ? h.nodes.toLocaleString( 'en' ) : '–' );
+		const set = ( id, v ) => {
+
+			const el = this._stats[ id ] ??= this._root.getElementById( id );
+			if ( el.textContent !== v ) el.textContent = v;
+
+		};
+		set( 'stat-nodes', h ? fmtCount( h.nodes ) : '–' );
 		set( 'stat-frames', h ? `${s.framesReady} / ${h.frames}` : '–' );
-		set( 'stat-rbs', h ? h.rbCount.toLocaleString( 'en' ) : '–' );
+		set( 'stat-rbs', h ? fmtCount( h.rbCount ) : '–' );
 		set( 'stat-crbs', h ? ( s.liveCrb === null ? `– (${h.crbCount} total)` : `${s.liveCrb} (${h.crbCount} total)` ) : '–' );
-		set( 'stat-uns', h ? h.unCount.toLocaleString( 'en' ) : '–' );
+		set( 'stat-uns', h ? fmtCount( h.unCount ) : '–' );
 		set( 'stat-size', s.fileBytes ? fmtBytes( s.fileBytes ) : '–' );
 		set( 'stat-ratio', s.compression ? s.compression.toFixed( 1 ) + '×' : '–' );
 		set( 'stat-eps', h ? `${Number( h.eps.toPrecision( 3 ) )} ${h.units}` : '–' );

@@ -8,7 +8,7 @@
  *         .setOnError( ( error ) => ui.showError( error ) )
  *         .setOnFrame( ( f ) => … )              // frame f is on screen
  *         .setOnEnd( ( looped ) => … );          // playback reached the last frame
- *     viewer.load( '/data/demo.crb' );          // or a File, or a CrbLoader already started
+ *     viewer.load( new CrbLoader().load( '/data/demo.crb' ) );   // it catches up with what arrived
  *     viewer.setPlaying( true ).setSpeed( 2 ).setLoop( true ).setColorMode( 'crb' ).setShading( 'flat' );
  *     viewer.seek( 40 );
  *     viewer.fit();                             // frame what the current frame shows
@@ -23,7 +23,6 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { CrbLayout } from './crb-layout.js';
-import { CrbLoader } from './crb-loader.js';
 import { CrbObject } from './crb-object.js';
 
 /** Cap on devicePixelRatio: phones report 3+, which costs 2× the fill for little gain. */
@@ -82,7 +81,10 @@ class CrbViewer {
 		this._fpsFrames = 0;
 		this._fpsSince = null;
 		this.resize();
-		if ( options.warmUp !== false ) this._warmUp();
+		// Only where compiling is truly parallel (KHR_parallel_shader_compile): elsewhere (e.g.
+		// SwiftShader) it blocks the main thread just as the header and first frame come in,
+		// measured later, not sooner, to the first frame.
+		if ( options.warmUp !== false && this.renderer.extensions.has( 'KHR_parallel_shader_compile' ) ) this._warmUp();
 
 	}
 
@@ -92,15 +94,16 @@ class CrbViewer {
 	setOnEnd( fn ) { this._onEnd = fn; return this; }
 
 	/**
-	 * Opens a file: a URL string, a File/Blob, or a CrbLoader already started on one (its
-	 * progress so far is picked up). Replaces the current file. Chainable.
+	 * Shows the file a CrbLoader is streaming (started already; what it received so far is
+	 * picked up). Replaces the current file; the loader is the viewer's to dispose from now on
+	 * (see releaseLoader). The viewer does not import the loader: `<crb-player>` owns loading, so
+	 * the package's renderer chunk and its entry share no module. Chainable.
 	 */
-	load( source ) {
+	load( loader ) {
 
 		this._unload();
 		this._resetPlayback();
-		const loader = source instanceof CrbLoader ? source : new CrbLoader();
-		const src = loader.source ?? source;
+		const src = loader.source;
 		this.fileName = src instanceof Blob ? ( src.name || 'file' ) : String( src ).split( '?' )[ 0 ].split( '/' ).pop();
 		this.loader = loader;
 		const on = {
@@ -131,28 +134,19 @@ class CrbViewer {
 		};
 		for ( const type of LOADER_EVENTS ) loader.addEventListener( type, on[ type ] );
 		this._loaderListeners = LOADER_EVENTS.map( ( type ) => [ type, on[ type ] ] );
-		if ( loader === source ) {
+		// Catch up with what the loader received before we listened.
+		this.bytesLoaded = loader.bytesLoaded;
+		this.bytesTotal = loader.bytesTotal;
+		if ( loader.header ) this._onHeader( loader.header, loader.staticData );
+		this.framesReady = loader.framesReady;
+		if ( loader.complete ) {
 
-			// Catch up with what the loader received before we listened.
-			this.bytesLoaded = loader.bytesLoaded;
-			this.bytesTotal = loader.bytesTotal;
-			if ( loader.header ) this._onHeader( loader.header, loader.staticData );
-			this.framesReady = loader.framesReady;
-			if ( loader.complete ) {
-
-				this.complete = true;
-				this.fileBytes = loader.bytesLoaded;
-
-			}
-
-			if ( loader.error ) this._fail( loader.error );
-
-		} else {
-
-			loader.load( source );
+			this.complete = true;
+			this.fileBytes = loader.bytesLoaded;
 
 		}
 
+		if ( loader.error ) this._fail( loader.error );
 		this._emit();
 		return this;
 
@@ -621,27 +615,18 @@ class CrbViewer {
 		}
 
 		if ( f === this._shownFrame ) return;
-		this._inFlight = f;
 		const loader = this.loader;
 		const generation = this._wantGeneration;
-		loader.requestFrame( f, this.crbObject.wants() ).then( ( frame ) => {
+		const wants = this.crbObject.wants();
+		// The worker decodes the first frame unasked (CrbLoader.load's `prefetch`): no round trip.
+		const prefetched = loader.takePrefetched( f, wants );
+		if ( prefetched ) return this._onFrameMessage( prefetched, generation );
+		this._inFlight = f;
+		loader.requestFrame( f, wants ).then( ( frame ) => {
 
 			if ( loader !== this.loader ) return; // an answer about the previous file
 			this._inFlight = null;
-			if ( ! this.crbObject ) return;
-			const first = this.shownFrame < 0;
-			if ( first ) performance.mark( 'crb-first-frame-decoded' );
-			const previous = this.crbObject.applyFrame( frame );
-			if ( previous ) this.loader.recycle( previous );
-			this._shownFrame = generation === this._wantGeneration ? frame.frame : - 1;
-			this.shownFrame = frame.frame;
-			this._renderedShown = false;
-			if ( first && ! this._keepView ) this.fit( false );
-			this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
-			if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
-			const next = this._queued ?? ( this._shownFrame < 0 ? this._targetFrame() : null );
-			this._queued = null;
-			if ( next !== null && next !== this._shownFrame ) this._wantFrame( next );
+			this._onFrameMessage( frame, generation );
 
 		}, ( error ) => {
 
@@ -651,6 +636,26 @@ class CrbViewer {
 			this._fail( error );
 
 		} );
+
+	}
+
+	/** Shows a frame message from the worker, then asks for the next frame if one is waiting. */
+	_onFrameMessage( frame, generation ) {
+
+		if ( ! this.crbObject ) return;
+		const first = this.shownFrame < 0;
+		if ( first ) performance.mark( 'crb-first-frame-decoded' );
+		const previous = this.crbObject.applyFrame( frame );
+		if ( previous ) this.loader.recycle( previous );
+		this._shownFrame = generation === this._wantGeneration ? frame.frame : - 1;
+		this.shownFrame = frame.frame;
+		this._renderedShown = false;
+		if ( first && ! this._keepView ) this.fit( false );
+		this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
+		if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
+		const next = this._queued ?? ( this._shownFrame < 0 ? this._targetFrame() : null );
+		this._queued = null;
+		if ( next !== null && next !== this._shownFrame ) this._wantFrame( next );
 
 	}
 

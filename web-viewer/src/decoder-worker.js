@@ -2,7 +2,10 @@
  * decoder-worker.js: the module Worker that downloads and decodes a `.crb` off the main thread.
  *
  * Messages in (from CrbLoader):
- *   {type: 'open', url} | {type: 'open', blob}   start streaming a file (one per worker)
+ *   {type: 'open', url, prefetch} | {type: 'open', blob, prefetch}   start streaming a file (one
+ *                                          per worker); prefetch: the wants of a 'frame' request
+ *                                          for frame 0, decoded as soon as it can be and sent
+ *                                          unasked (id 0), or null
  *   {type: 'module', module}               the decoder's compiled WebAssembly.Module (shared by
  *                                          every worker of the page; the download starts before)
  *   {type: 'frame', id, frame, gpu, cpu, crb, normals, recycle: [ArrayBuffer…]}
@@ -84,6 +87,7 @@ class DecoderWorker {
 		// Absolute times (ms since the epoch) of the load's steps, sent with the header.
 		const now = () => performance.timeOrigin + performance.now();
 		this._timing = { workerStart: performance.timeOrigin, open: now() };
+		this._prefetch = msg.prefetch;
 		// The request goes out while the decoder module is still on its way.
 		const response = msg.blob ? null : fetch( msg.url );
 		response?.catch( () => {} ); // awaited below; not an unhandled rejection meanwhile
@@ -164,6 +168,9 @@ class DecoderWorker {
 		if ( ready !== this._framesReady ) {
 
 			this._framesReady = ready;
+			// Before 'frames', so that whoever it wakes finds frame 0 there.
+			if ( this._prefetch ) this._frame( { ...this._prefetch, id: 0, frame: 0 } );
+			this._prefetch = null;
 			this._post( { type: 'frames', framesReady: ready } );
 
 		}
