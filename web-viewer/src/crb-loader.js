@@ -109,14 +109,60 @@ class CrbLoader extends EventTarget {
 
 		};
 
-		// The worker starts the download at once and instantiates the module when it comes.
-		if ( source instanceof Blob ) worker.postMessage( { type: 'open', blob: source, prefetch } );
-		else worker.postMessage( { type: 'open', url: new URL( String( source ), location.href ).href, prefetch } );
+		if ( source instanceof Blob ) {
+
+			worker.postMessage( { type: 'open', blob: source, prefetch } );
+
+		} else {
+
+			// The download starts here, now, not once the worker has started (a few hundred ms
+			// on a busy phone); the worker gets the response body as a transferred stream.
+			const url = new URL( String( source ), location.href ).href;
+			worker.postMessage( { type: 'open', url, prefetch } );
+			this._fetchFor( worker, url );
+
+		}
+
 		CrbLoader.decoderModule().then(
 			( module ) => worker.postMessage( { type: 'module', module } ),
 			( e ) => this._fail( new Error( 'crb-loader: could not load the decoder: ' + e.message ) ),
 		);
 		return this;
+
+	}
+
+	/** Fetches `url` and hands the body to the worker ('body' message). */
+	_fetchFor( worker, url ) {
+
+		const send = ( msg, transfer ) => {
+
+			if ( this._worker === worker ) worker.postMessage( { type: 'body', ...msg }, transfer );
+
+		};
+
+		fetch( url ).then( ( r ) => {
+
+			if ( ! r.ok ) {
+
+				r.body?.cancel();
+				return send( { error: `crb-loader: ${url}: HTTP ${r.status} ${r.statusText}` } );
+
+			}
+
+			const length = r.headers.get( 'content-length' );
+			try {
+
+				send( { stream: r.body, total: length === null ? null : Number( length ) }, [ r.body ] );
+
+			} catch {
+
+				// No transferable streams (Safari): the worker downloads the file itself.
+				r.body.cancel();
+				send( { refetch: true } );
+
+			}
+
+		}, ( e ) => send( { error: `crb-loader: ${url}: ${e.message}` } ) );
 
 	}
 

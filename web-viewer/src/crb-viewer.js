@@ -73,6 +73,7 @@ class CrbViewer {
 		this.shading = 'smooth';
 		this.follow = false;
 		this._keepView = false;
+		this._dirty = true;
 		this._bounds = new THREE.Box3();
 		this._followCentre = null;
 		this._loaderListeners = [];
@@ -171,6 +172,7 @@ class CrbViewer {
 		if ( this.crbObject ) {
 
 			this.crbObject.setColorMode( mode );
+			this._dirty = true;
 			this._refetch(); // 'crb' needs the frame's live CRBs
 
 		}
@@ -199,6 +201,7 @@ class CrbViewer {
 		if ( this.crbObject ) {
 
 			this.crbObject.setShading( shading );
+			this._dirty = true;
 			this._refetch(); // smooth needs the frame's normals
 
 		}
@@ -238,6 +241,7 @@ class CrbViewer {
 		this._followCentre = null;
 		this._setClipPlanes( dist );
 		this.controls.update();
+		this._dirty = true;
 		return this;
 
 	}
@@ -281,6 +285,7 @@ class CrbViewer {
 		this._keepView = true;
 		this._setClipPlanes( this.camera.position.distanceTo( this.controls.target ) );
 		this.controls.update();
+		this._dirty = true;
 		return this;
 
 	}
@@ -293,6 +298,7 @@ class CrbViewer {
 
 		if ( color === null ) this.renderer.setClearColor( 0x000000, 0 );
 		else this.renderer.setClearColor( new THREE.Color( color ), 1 );
+		this._dirty = true;
 		return this;
 
 	}
@@ -309,12 +315,14 @@ class CrbViewer {
 
 	}
 
-	/** Call once per animation frame: advances the clock, fetches frames, renders. */
+	/**
+	 * Call once per animation frame: advances the clock, fetches frames, and renders when the
+	 * picture changed (a new frame, the camera, a setting): a paused player draws nothing.
+	 */
 	update( now ) {
 
 		const dt = this._lastNow === null ? 0 : Math.min( 0.25, ( now - this._lastNow ) / 1000 );
 		this._lastNow = now;
-		this._countFps( now );
 		if ( this.header && this.framesReady > 0 && this.playing ) {
 
 			const frames = this.header.frames;
@@ -347,7 +355,10 @@ class CrbViewer {
 
 		if ( this.header && this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
 		if ( this.follow ) this._followContent();
-		this.controls.update();
+		if ( this.controls.update() ) this._dirty = true;
+		this._countFps( now, this._dirty );
+		if ( ! this._dirty ) return this._emitSoon( now );
+		this._dirty = false;
 		if ( this.shownFrame >= 0 && ! this._renderedShown && this.firstFrameMs === null ) performance.mark( 'crb-first-render-start' );
 		this.renderer.render( this.scene, this.camera );
 		if ( this.shownFrame >= 0 && ! this._renderedShown ) {
@@ -372,6 +383,21 @@ class CrbViewer {
 
 		}
 
+		this._emitSoon( now );
+
+	}
+
+	/** Redraws at the next update() (for changes update() cannot see). Chainable. */
+	invalidate() {
+
+		this._dirty = true;
+		return this;
+
+	}
+
+	/** The state every 200 ms (fps, decode times), besides the emits on each change. */
+	_emitSoon( now ) {
+
 		if ( now - this._lastEmit > 200 ) this._emit();
 
 	}
@@ -383,6 +409,7 @@ class CrbViewer {
 		this.renderer.setSize( w, h );
 		this.camera.aspect = w / Math.max( 1, h );
 		this.camera.updateProjectionMatrix();
+		this._dirty = true;
 		return this;
 
 	}
@@ -596,6 +623,7 @@ class CrbViewer {
 			const delta = centre.clone().sub( this._followCentre );
 			this.camera.position.add( delta );
 			this.controls.target.add( delta );
+			if ( delta.lengthSq() > 0 ) this._dirty = true;
 
 		}
 
@@ -650,6 +678,7 @@ class CrbViewer {
 		this._shownFrame = generation === this._wantGeneration ? frame.frame : - 1;
 		this.shownFrame = frame.frame;
 		this._renderedShown = false;
+		this._dirty = true;
 		if ( first && ! this._keepView ) this.fit( false );
 		this.decodeMs = this.decodeMs === null ? frame.decodeMs : this.decodeMs * 0.9 + frame.decodeMs * 0.1;
 		if ( frame.rbCrb ) this.liveCrb = frame.liveCrb;
@@ -669,10 +698,11 @@ class CrbViewer {
 
 	}
 
-	_countFps( now ) {
+	/** Frames drawn per second, over half-second windows (0 while nothing changes). */
+	_countFps( now, drawn ) {
 
 		if ( this._fpsSince === null ) this._fpsSince = now;
-		this._fpsFrames ++;
+		if ( drawn ) this._fpsFrames ++;
 		if ( now - this._fpsSince >= 500 ) {
 
 			this._fps = this._fpsFrames * 1000 / ( now - this._fpsSince );

@@ -6,8 +6,11 @@
  *                                          per worker); prefetch: the wants of a 'frame' request
  *                                          for frame 0, decoded as soon as it can be and sent
  *                                          unasked (id 0), or null
+ *   {type: 'body', stream, total} | {type: 'body', error} | {type: 'body', refetch: true}
+ *                                          the URL's response body, fetched by CrbLoader and
+ *                                          transferred (or why not; refetch: fetch it here)
  *   {type: 'module', module}               the decoder's compiled WebAssembly.Module (shared by
- *                                          every worker of the page; the download starts before)
+ *                                          every worker of the page)
  *   {type: 'frame', id, frame, gpu, cpu, crb, normals, recycle: [ArrayBuffer…]}
  *       decode one frame: gpu → RB transform + UN position textures, cpu → all positions,
  *       crb → live CRB per RB, normals → vertex normals (mesh files; CrbNormals).
@@ -55,6 +58,7 @@ class DecoderWorker {
 		this._unScratch = null;
 		this._normals = null;
 		this._module = new Promise( ( resolve ) => { this._gotModule = resolve; } );
+		this._body = new Promise( ( resolve ) => { this._gotBody = resolve; } );
 		scope.onmessage = ( e ) => this._onMessage( e.data );
 
 	}
@@ -71,6 +75,7 @@ class DecoderWorker {
 
 			if ( msg.type === 'open' ) await this._open( msg );
 			else if ( msg.type === 'module' ) this._gotModule( msg.module );
+			else if ( msg.type === 'body' ) this._gotBody( msg );
 			else if ( msg.type === 'frame' ) this._frame( msg );
 
 		} catch ( e ) {
@@ -88,9 +93,6 @@ class DecoderWorker {
 		const now = () => performance.timeOrigin + performance.now();
 		this._timing = { workerStart: performance.timeOrigin, open: now() };
 		this._prefetch = msg.prefetch;
-		// The request goes out while the decoder module is still on its way.
-		const response = msg.blob ? null : fetch( msg.url );
-		response?.catch( () => {} ); // awaited below; not an unhandled rejection meanwhile
 		await CrbDecoder.ready( await this._module );
 		this._timing.wasmReady = now();
 		this._decoder = CrbDecoder.stream();
@@ -102,11 +104,21 @@ class DecoderWorker {
 
 		} else {
 
-			const r = await response;
-			if ( ! r.ok ) throw new Error( `decoder-worker: ${msg.url}: HTTP ${r.status} ${r.statusText}` );
-			const length = r.headers.get( 'content-length' );
-			total = length === null ? null : Number( length );
-			stream = r.body;
+			const body = await this._body;
+			if ( body.error ) throw new Error( body.error );
+			if ( body.refetch ) {
+
+				const r = await fetch( msg.url );
+				if ( ! r.ok ) throw new Error( `decoder-worker: ${msg.url}: HTTP ${r.status} ${r.statusText}` );
+				const length = r.headers.get( 'content-length' );
+				total = length === null ? null : Number( length );
+				stream = r.body;
+
+			} else {
+
+				( { stream, total } = body );
+
+			}
 
 		}
 
