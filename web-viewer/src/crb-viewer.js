@@ -82,10 +82,10 @@ class CrbViewer {
 		this._fpsFrames = 0;
 		this._fpsSince = null;
 		this.resize();
-		// Only where compiling is truly parallel (KHR_parallel_shader_compile): elsewhere (e.g.
-		// SwiftShader) it blocks the main thread just as the header and first frame come in,
-		// measured later, not sooner, to the first frame.
-		if ( options.warmUp !== false && this.renderer.extensions.has( 'KHR_parallel_shader_compile' ) ) this._warmUp();
+		// Without KHR_parallel_shader_compile (SwiftShader, some phones) this blocks the main
+		// thread, but while the worker starts and parses: measured 550 vs 720 ms to the first
+		// frame of the demo (median of 9 each, headless Chromium, loaded 2-core machine).
+		if ( options.warmUp !== false ) this._warmUp();
 
 	}
 
