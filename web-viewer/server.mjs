@@ -1,7 +1,7 @@
 #!/usr/bin/env node
 // A tiny static server for the viewer (no framework): `node web-viewer/server.mjs [--port N]
 // [--host H] [--data DIR]`. Serves
-//   /               web-viewer/ (index.html, main.js, src/, pkg/)
+//   /               web-viewer/ (index.html, embed.html, main.js, src/, pkg/, dist/)
 //   /vendor/three/  node_modules/three/ (the import map points here)
 //   /data/          DIR (default web-viewer/data): the .crb files
 // A data request may add ?throttle=N to arrive at about N KiB per 100 ms, in 16 KiB pieces, so

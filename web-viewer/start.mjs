@@ -1,5 +1,5 @@
 #!/usr/bin/env node
-// `npm start`: builds the WebAssembly decoder, the viewer bundle and the crb CLI, encodes the demo scene into
+// `npm start`: builds the WebAssembly decoder, the <crb-player> package (web-viewer/dist) and the crb CLI, encodes the demo scene into
 // web-viewer/data/demo.crb, serves the viewer on localhost and prints its URL.
 // Options: --port N (default $PORT or 8080; the next free port if taken), --host H,
 // --skip-build (serve what is there).

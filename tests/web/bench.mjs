@@ -3,21 +3,69 @@
 //   1. WASM decode: node-frames per second reconstructing every frame with frameInto, single
 //      threaded (web-viewer/bench.html), on a file given by --file (default: the bench fixture).
 //   2. Time from navigation to the first rendered frame of the demo scene served on localhost
-//      (median of --runs fresh page loads; performance.now() at the first render that showed
-//      a decoded frame, which is measured from navigation start).
+//      (median of --runs fresh page loads, default 9; performance.now() at the first render
+//      that showed a decoded frame, which is measured from navigation start), with the median
+//      of each step of the load (performance marks of the page and the worker).
+//   3. Frames per second on the viewer page (1280×720, devicePixelRatio 1), for the demo and a
+//      200,000-node scene: while playing (draws per second, and distinct file frames shown per
+//      second: at most the file's 30), and while the camera turns (a draw every animation frame).
+//   4. The package's size: web-viewer/dist's .js and .wasm, gzipped (-9).
 // Usage: node tests/web/bench.mjs [--data DIR] [--file NAME.crb] [--runs N]
-// Needs the fixtures (tests/web/fixtures.mjs makes them) and a built web-viewer/pkg.
+// Needs the fixtures (tests/web/fixtures.mjs makes them), web-viewer/pkg and web-viewer/dist.
+import fs from 'node:fs';
 import path from 'node:path';
+import zlib from 'node:zlib';
 import { chromium } from 'playwright-core';
 import { launchOptions } from './chromium.mjs';
 import { startServer } from '../../web-viewer/server.mjs';
-import { ensureFixtures } from './fixtures.mjs';
+import { ROOT, ensureFixtures } from './fixtures.mjs';
 
 const args = process.argv.slice( 2 );
 const opt = ( name, def ) => ( args.includes( name ) ? args[ args.indexOf( name ) + 1 ] : def );
 const dataDir = await ensureFixtures( { bench: true, dir: opt( '--data', undefined ) } );
 const file = opt( '--file', 'bench.crb' );
-const runs = Number( opt( '--runs', 5 ) );
+const runs = Number( opt( '--runs', 9 ) );
+const median = ( values ) => [ ...values ].sort( ( a, b ) => a - b )[ values.length >> 1 ];
+
+/** Draws per second and distinct frames per second over `ms`, playing; then turning the camera. */
+async function frameRates( browser, url, file, ms = 4000 ) {
+
+	const context = await browser.newContext( { viewport: { width: 1280, height: 720 } } );
+	const p = await context.newPage();
+	await p.goto( `${url}?file=data/${file}` );
+	await p.waitForFunction( () => window.__crbViewer && window.__crbViewer.state().complete && window.__crbViewer.shownFrame >= 0, null, { timeout: 120000 } );
+	const rates = await p.evaluate( async ( ms ) => {
+
+		const v = window.__crbViewer;
+		const player = document.getElementById( 'player' );
+		const render = v.renderer.render.bind( v.renderer );
+		let draws = 0, frames = 0;
+		v.renderer.render = ( ...a ) => { draws ++; return render( ...a ); };
+		player.addEventListener( 'frame', () => frames ++ );
+		const measure = async () => {
+
+			draws = frames = 0;
+			const t0 = performance.now();
+			await new Promise( ( r ) => setTimeout( r, ms ) );
+			const s = ( performance.now() - t0 ) / 1000;
+			return { drawsPerSecond: draws / s, framesPerSecond: frames / s };
+
+		};
+
+		player.play();
+		await new Promise( ( r ) => setTimeout( r, 500 ) );
+		const playing = await measure();
+		player.pause();
+		v.controls.autoRotate = true;
+		v.controls.autoRotateSpeed = 10;
+		const orbiting = await measure();
+		return { playing, orbitingDrawsPerSecond: orbiting.drawsPerSecond, nodes: v.header.nodes, path: v.state().path };
+
+	}, ms );
+	await context.close();
+	return rates;
+
+}
 
 const { server, url } = await startServer( { port: 0, dataDir } );
 const browser = await chromium.launch( launchOptions );
@@ -31,26 +79,57 @@ try {
 	await page.close();
 
 	const firstFrame = [];
+	const steps = [];
 	for ( let i = 0; i < runs; i ++ ) {
 
 		const context = await browser.newContext( { viewport: { width: 1280, height: 720 } } );
 		const p = await context.newPage();
 		await p.goto( `${url}?file=data/demo.crb` );
 		await p.waitForFunction( () => window.__crbViewer && window.__crbViewer.firstFrameMs !== null, null, { timeout: 30000 } );
-		firstFrame.push( await p.evaluate( () => window.__crbViewer.firstFrameMs ) );
+		const r = await p.evaluate( () => {
+
+			const v = window.__crbViewer;
+			const at = Object.fromEntries( performance.getEntriesByType( 'mark' ).map( ( m ) => [ m.name.replace( /^crb-/, '' ), m.startTime ] ) );
+			// The worker's steps, in ms since the epoch, onto the page's clock.
+			for ( const [ k, t ] of Object.entries( v.loader.timing ) ) at[ 'worker ' + k ] = t - performance.timeOrigin;
+			at[ 'DOMContentLoaded' ] = performance.getEntriesByType( 'navigation' )[ 0 ].domContentLoadedEventStart;
+			return { first: v.firstFrameMs, at };
+
+		} );
+		firstFrame.push( r.first );
+		steps.push( r.at );
 		await context.close();
 
 	}
 
-	firstFrame.sort( ( a, b ) => a - b );
-	const median = firstFrame[ Math.floor( firstFrame.length / 2 ) ];
+	const stepMedians = Object.keys( steps[ 0 ] ).map( ( k ) => [ k, median( steps.map( ( s ) => s[ k ] ).filter( ( t ) => t !== undefined ) ) ] ).sort( ( a, b ) => a[ 1 ] - b[ 1 ] );
+	const demoRates = await frameRates( browser, url, 'demo.crb' );
+	const bigRates = await frameRates( browser, url, 'bench200k.crb' );
+	const pkgDir = path.join( ROOT, 'web-viewer', 'dist' );
+	const files = fs.readdirSync( pkgDir ).filter( ( f ) => /\.(js|wasm)$/.test( f ) ).sort().map( ( f ) => {
+
+		const bytes = fs.readFileSync( path.join( pkgDir, f ) );
+		return { file: f, bytes: bytes.length, gzip: zlib.gzipSync( bytes, { level: 9 } ).length };
+
+	} );
+	const pkg = { files, bytes: files.reduce( ( n, f ) => n + f.bytes, 0 ), gzip: files.reduce( ( n, f ) => n + f.gzip, 0 ) };
+	const ffMedian = median( firstFrame );
 	console.log( `WASM decode (${r.file}: ${r.nodes} nodes × ${r.frames} frames, ${r.rbCount} RBs, ${r.unCount} UNs, ${r.bytes} bytes)` );
 	console.log( `  frameInto, all frames:      ${( r.nodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s (${r.msPerFrame.toFixed( 3 )} ms/frame, target ≥ 150 M)` );
 	console.log( `  parse (whole file):         ${r.parseMs.toFixed( 1 )} ms (${r.parseMBps.toFixed( 1 )} MB/s)` );
 	console.log( `  parse + every frame once:   ${( r.allFramesIncludingParseNodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s` );
 	console.log( `  GPU-path data per frame:    ${r.gpuPathMsPerFrame.toFixed( 4 )} ms (RB transforms + UN positions)` );
-	console.log( `First rendered frame, demo scene on localhost: median ${median.toFixed( 0 )} ms over ${runs} loads (${firstFrame.map( ( v ) => v.toFixed( 0 ) ).join( ', ' )}; target < 1000 ms)` );
-	console.log( JSON.stringify( { wasmDecode: r, firstFrameMs: { median, runs: firstFrame } } ) );
+	console.log( `First rendered frame, demo scene on localhost: median ${ffMedian.toFixed( 0 )} ms over ${runs} loads (${[ ...firstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )}; target < 500 ms)` );
+	console.log( '  median time of each step (ms from navigation):' );
+	for ( const [ k, t ] of stepMedians ) console.log( `    ${k.padEnd( 26 )} ${t.toFixed( 0 )}` );
+	for ( const [ name, fr ] of [ [ 'demo', demoRates ], [ '200k-node scene', bigRates ] ] ) {
+
+		console.log( `Frames per second, ${name} (${fr.nodes} nodes, ${fr.path} path, 1280×720): playing ${fr.playing.drawsPerSecond.toFixed( 1 )} draws/s (${fr.playing.framesPerSecond.toFixed( 1 )} file frames/s), camera turning ${fr.orbitingDrawsPerSecond.toFixed( 1 )} draws/s` );
+
+	}
+
+	console.log( `Package (web-viewer/dist): ${pkg.bytes} bytes of .js and .wasm, ${pkg.gzip} gzipped (${files.map( ( f ) => `${f.file} ${f.gzip}` ).join( ', ' )})` );
+	console.log( JSON.stringify( { wasmDecode: r, firstFrameMs: { median: ffMedian, runs: firstFrame, steps: Object.fromEntries( stepMedians ) }, frameRates: { demo: demoRates, scene200k: bigRates }, package: pkg } ) );
 
 } finally {
 

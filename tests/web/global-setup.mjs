@@ -1,4 +1,4 @@
-// Before the web tests: build the WebAssembly decoder and the viewer bundle (idempotent, quick
+// Before the web tests: build the WebAssembly decoder and the player package (idempotent, quick
 // when up to date) and
 // encode the test files with the workspace's crb CLI (always afresh, so the tests see the
 // current encoder).
