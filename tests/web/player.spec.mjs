@@ -404,3 +404,99 @@ test( 'record: the button downloads one loop of the canvas as a WebM clip', asyn
 	errors.check();
 
 } );
+
+test( 'properties set before the element is defined are kept (the upgrade replays them)', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await page.goto( '/blank.html' );
+	await page.evaluate( async () => {
+
+		const p = document.createElement( 'crb-player' );
+		p.id = 'p';
+		p.src = '/data/points.crb';
+		p.loop = true;
+		p.color = 'un';
+		document.body.append( p );
+		await import( '/dist/crb-player.js' );
+
+	} );
+	await page.waitForFunction( () => document.querySelector( '#p' ).currentFrame >= 0 );
+	expect( await player( page )( '[ p.getAttribute( "src" ), p.loop, p.viewer.loop, p.viewer.colorMode ]' ) ).toEqual( [ '/data/points.crb', true, true, 'un' ] );
+	errors.check();
+
+} );
+
+test( 'smooth normals: the GPU path\'s per-frame normals (UN-bearing faces) equal a full recomputation; turned RB normals too', async ( { page } ) => {
+
+	await page.goto( '/blank.html' );
+	const r = await page.evaluate( async () => {
+
+		const { CrbDecoder } = await import( '/src/crb-decoder.js' );
+		const { CrbNormals } = await import( '/src/crb-normals.js' );
+		await CrbDecoder.ready();
+		const dec = CrbDecoder.fromBytes( new Uint8Array( await ( await fetch( '/data/demo.crb' ) ).arrayBuffer() ) );
+		const h = dec.header, faces = dec.faces(), nodeRb = dec.nodeRb(), unNodes = dec.unNodes();
+		const slot = new Float32Array( h.nodes );
+		for ( let i = 0; i < h.nodes; i ++ ) slot[ i ] = nodeRb[ i ] === 0xffffffff ? - 1 : nodeRb[ i ];
+		for ( let u = 0; u < unNodes.length; u ++ ) slot[ unNodes[ u ] ] = - ( u + 1 );
+		const n = new CrbNormals( faces, dec.referencePositions(), slot );
+		// Vertices all of whose faces lie in one RB: their turned reference normal is exact.
+		const oneRb = new Int32Array( h.nodes ).fill( - 2 );
+		for ( let f = 0; f < faces.length; f += 3 ) {
+
+			const rbs = [ 0, 1, 2 ].map( ( k ) => slot[ faces[ f + k ] ] );
+			const same = rbs[ 0 ] >= 0 && rbs.every( ( s ) => s === rbs[ 0 ] );
+			for ( let k = 0; k < 3; k ++ ) {
+
+				const v = faces[ f + k ];
+				oneRb[ v ] = same && ( oneRb[ v ] === - 2 || oneRb[ v ] === rbs[ 0 ] ) ? rbs[ 0 ] : - 1;
+
+			}
+
+		}
+
+		const rb = new Float32Array( h.rbCount * 12 ), un = new Float32Array( h.unCount * 3 );
+		const pos = new Float32Array( h.nodes * 3 ), all = new Float32Array( h.nodes * 3 );
+		const tex = new Float32Array( n.texFloats );
+		let slotted = 0, turned = 0, worst = 0;
+		for ( const f of [ 0, 37, h.frames - 1 ] ) {
+
+			dec.rbTransformsInto( f, rb );
+			dec.unPositionsInto( f, un );
+			n.gpuFrame( rb, un, tex );
+			n.cpuFrame( dec.frameInto( f, pos ), all );
+			for ( let k = 0; k < n.vertices.length; k ++ ) {
+
+				const v = n.vertices[ k ];
+				worst = Math.max( worst, ...[ 0, 1, 2 ].map( ( c ) => Math.abs( tex[ k * 4 + c ] - all[ v * 3 + c ] ) ) );
+				slotted ++;
+
+			}
+
+			for ( let v = 0; v < h.nodes; v ++ ) {
+
+				const s = oneRb[ v ];
+				if ( s < 0 || n.normSlot[ v ] >= 0 ) continue;
+				const m = s * 12, ref = n.reference;
+				for ( let c = 0; c < 3; c ++ ) {
+
+					const t = rb[ m + c * 4 ] * ref[ v * 3 ] + rb[ m + c * 4 + 1 ] * ref[ v * 3 + 1 ] + rb[ m + c * 4 + 2 ] * ref[ v * 3 + 2 ];
+					worst = Math.max( worst, Math.abs( t - all[ v * 3 + c ] ) );
+
+				}
+
+				turned ++;
+
+			}
+
+		}
+
+		dec.dispose();
+		return { slotted, turned, worst };
+
+	} );
+	expect( r.slotted, 'vertices with per-frame normals' ).toBeGreaterThan( 100 );
+	expect( r.turned, 'rigid vertices checked' ).toBeGreaterThan( 100 );
+	expect( r.worst ).toBeLessThan( 2e-3 );
+
+} );
