@@ -10,7 +10,7 @@
 //      200,000-node scene: while playing (draws per second, and distinct file frames shown per
 //      second: at most the file's 30), and while the camera turns (a draw every animation frame).
 //   4. The package's size: web-viewer/dist's .js and .wasm, gzipped (-9).
-// Usage: node tests/web/bench.mjs [--data DIR] [--file NAME.crb] [--runs N]
+// Usage: node tests/web/bench.mjs [--data DIR] [--file NAME.crb] [--runs N] [--baseline DIR]
 // Needs the fixtures (tests/web/fixtures.mjs makes them), web-viewer/pkg and web-viewer/dist.
 import fs from 'node:fs';
 import path from 'node:path';
@@ -78,30 +78,46 @@ try {
 	if ( r.error ) throw new Error( r.error );
 	await page.close();
 
-	const firstFrame = [];
-	const steps = [];
-	for ( let i = 0; i < runs; i ++ ) {
+	// With --baseline DIR (a checkout of an earlier commit, its web-viewer built), its viewer is
+	// served too and the loads alternate between the two: on a shared machine only figures
+	// taken side by side compare.
+	const baseline = opt( '--baseline', null );
+	const base = baseline ? await ( await import( path.resolve( baseline, 'web-viewer', 'server.mjs' ) ) ).startServer( { port: 0, dataDir } ) : null;
+	const firstLoad = async ( at ) => {
 
 		const context = await browser.newContext( { viewport: { width: 1280, height: 720 } } );
 		const p = await context.newPage();
-		await p.goto( `${url}?file=data/demo.crb` );
+		await p.goto( `${at}?file=data/demo.crb` );
 		await p.waitForFunction( () => window.__crbViewer && window.__crbViewer.firstFrameMs !== null, null, { timeout: 30000 } );
 		const r = await p.evaluate( () => {
 
 			const v = window.__crbViewer;
 			const at = Object.fromEntries( performance.getEntriesByType( 'mark' ).map( ( m ) => [ m.name.replace( /^crb-/, '' ), m.startTime ] ) );
 			// The worker's steps, in ms since the epoch, onto the page's clock.
-			for ( const [ k, t ] of Object.entries( v.loader.timing ) ) at[ 'worker ' + k ] = t - performance.timeOrigin;
+			for ( const [ k, t ] of Object.entries( v.loader.timing ?? {} ) ) at[ 'worker ' + k ] = t - performance.timeOrigin;
 			at[ 'DOMContentLoaded' ] = performance.getEntriesByType( 'navigation' )[ 0 ].domContentLoadedEventStart;
 			return { first: v.firstFrameMs, at };
 
 		} );
+		await context.close();
+		return r;
+
+	};
+
+	const firstFrame = [];
+	const baseFirstFrame = [];
+	const steps = [];
+	for ( let i = 0; i < runs; i ++ ) {
+
+		if ( base && i % 2 ) baseFirstFrame.push( ( await firstLoad( base.url ) ).first );
+		const r = await firstLoad( url );
 		firstFrame.push( r.first );
 		steps.push( r.at );
-		await context.close();
+		if ( base && ! ( i % 2 ) ) baseFirstFrame.push( ( await firstLoad( base.url ) ).first );
 
 	}
 
+	base?.server.close();
 	const stepMedians = Object.keys( steps[ 0 ] ).map( ( k ) => [ k, median( steps.map( ( s ) => s[ k ] ).filter( ( t ) => t !== undefined ) ) ] ).sort( ( a, b ) => a[ 1 ] - b[ 1 ] );
 	const demoRates = await frameRates( browser, url, 'demo.crb' );
 	const bigRates = await frameRates( browser, url, 'bench200k.crb' );
@@ -120,6 +136,7 @@ try {
 	console.log( `  parse + every frame once:   ${( r.allFramesIncludingParseNodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s` );
 	console.log( `  GPU-path data per frame:    ${r.gpuPathMsPerFrame.toFixed( 4 )} ms (RB transforms + UN positions)` );
 	console.log( `First rendered frame, demo scene on localhost: median ${ffMedian.toFixed( 0 )} ms over ${runs} loads (${[ ...firstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )}; target < 500 ms)` );
+	if ( base ) console.log( `  baseline (${baseline}), loads alternating with those: median ${median( baseFirstFrame ).toFixed( 0 )} ms (${[ ...baseFirstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )})` );
 	console.log( '  median time of each step (ms from navigation):' );
 	for ( const [ k, t ] of stepMedians ) console.log( `    ${k.padEnd( 26 )} ${t.toFixed( 0 )}` );
 	for ( const [ name, fr ] of [ [ 'demo', demoRates ], [ '200k-node scene', bigRates ] ] ) {
@@ -129,7 +146,7 @@ try {
 	}
 
 	console.log( `Package (web-viewer/dist): ${pkg.bytes} bytes of .js and .wasm, ${pkg.gzip} gzipped (${files.map( ( f ) => `${f.file} ${f.gzip}` ).join( ', ' )})` );
-	console.log( JSON.stringify( { wasmDecode: r, firstFrameMs: { median: ffMedian, runs: firstFrame, steps: Object.fromEntries( stepMedians ) }, frameRates: { demo: demoRates, scene200k: bigRates }, package: pkg } ) );
+	console.log( JSON.stringify( { wasmDecode: r, firstFrameMs: { median: ffMedian, runs: firstFrame, steps: Object.fromEntries( stepMedians ), baseline: base ? { dir: baseline, median: median( baseFirstFrame ), runs: baseFirstFrame } : null }, frameRates: { demo: demoRates, scene200k: bigRates }, package: pkg } ) );
 
 } finally {
 
