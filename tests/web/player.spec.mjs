@@ -500,3 +500,28 @@ test( 'smooth normals: the GPU path\'s per-frame normals (UN-bearing faces) equa
 	expect( r.worst ).toBeLessThan( 2e-3 );
 
 } );
+
+test( 'without WebGL: an error event of type "unsupported", and the message in the element', async ( { page } ) => {
+
+	const pageErrors = [];
+	page.on( 'pageerror', ( e ) => pageErrors.push( e.message ) );
+	await page.addInitScript( () => {
+
+		const getContext = HTMLCanvasElement.prototype.getContext;
+		HTMLCanvasElement.prototype.getContext = function ( type, ...rest ) {
+
+			return /webgl/.test( type ) ? null : getContext.call( this, type, ...rest );
+
+		};
+
+	} );
+	await packagePage( page );
+	await page.evaluate( () => window.add( { src: '/data/demo.crb' } ) );
+	await page.waitForFunction( () => window.events.some( ( e ) => e.type === 'error' ) );
+	const error = await page.evaluate( () => window.events.find( ( e ) => e.type === 'error' ).detail );
+	expect( error.type ).toBe( 'unsupported' );
+	expect( error.message ).toMatch( /^crb-player: WebGL is not available/ );
+	await expect( page.locator( '#p >> #message' ) ).toHaveText( /cannot play/ );
+	expect( pageErrors ).toEqual( [] );
+
+} );

@@ -53,12 +53,14 @@ class CrbLoader extends EventTarget {
 	}
 
 	/**
-	 * What kind of failure an error from a loader is: 'network' (HTTP, fetch), 'truncated',
-	 * 'format' (not a .crb), 'corrupt' (CRC or malformed data), or 'decoder' (anything else).
+	 * What kind of failure an error from a loader or player is: 'unsupported' (no WebGL or no
+	 * WebAssembly SIMD here), 'network' (HTTP, fetch), 'truncated', 'format' (not a .crb),
+	 * 'corrupt' (CRC or malformed data), or 'decoder' (anything else).
 	 */
 	static errorType( error ) {
 
 		const m = error instanceof Error ? error.message : String( error );
+		if ( /WebGL|WebAssembly SIMD/.test( m ) ) return 'unsupported';
 		if ( /HTTP \d|Failed to fetch|NetworkError|network/i.test( m ) ) return 'network';
 		if ( /truncated/.test( m ) ) return 'truncated';
 		if ( /bad signature|not a \.crb/.test( m ) ) return 'format';
@@ -142,9 +144,9 @@ class CrbLoader extends EventTarget {
 
 		fetch( url ).then( ( r ) => {
 
-			if ( ! r.ok ) {
+			if ( this._worker !== worker || ! r.ok ) {
 
-				r.body?.cancel();
+				r.body?.cancel(); // disposed meanwhile, or nothing to decode
 				return send( { error: `crb-loader: ${url}: HTTP ${r.status} ${r.statusText}` } );
 
 			}

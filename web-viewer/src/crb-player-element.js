@@ -244,9 +244,7 @@ class CrbPlayer extends HTMLElement {
 
 		clearTimeout( this._disposeTimer );
 		if ( ! this.hasAttribute( 'tabindex' ) ) this.tabIndex = 0; // keyboard control
-		if ( ! this._ui ) this._ui = new CrbUi( this.shadowRoot, this );
-		this._intersection.observe( this );
-		this._resize.observe( this );
+		this._observe();
 		this._showControls();
 		if ( ! this._loader && this.src ) this._open( this.src );
 		this._updateUi();
@@ -295,8 +293,17 @@ class CrbPlayer extends HTMLElement {
 
 	// ---- internals ----
 
+	_observe() {
+
+		if ( ! this._ui ) this._ui = new CrbUi( this.shadowRoot, this );
+		this._intersection.observe( this );
+		this._resize.observe( this );
+
+	}
+
 	_open( source ) {
 
+		if ( this.isConnected ) this._observe(); // again, after a dispose()
 		this._closeLoader();
 		this._error = null;
 		this._progress = { bytesLoaded: 0, framesReady: 0 };
@@ -360,6 +367,11 @@ class CrbPlayer extends HTMLElement {
 
 			( { CrbViewer } = await this._creatingView );
 
+		} catch ( e ) {
+
+			viewModule = null; // a later player may try again
+			return this._fail( new Error( 'crb-player: could not load the renderer: ' + e.message ) );
+
 		} finally {
 
 			this._creatingView = null;
@@ -375,7 +387,18 @@ class CrbPlayer extends HTMLElement {
 
 		}
 
-		this._viewer = new CrbViewer( this._el.view, { gpu: this.getAttribute( 'path' ) !== 'cpu' } )
+		let viewer;
+		try {
+
+			viewer = new CrbViewer( this._el.view, { gpu: this.getAttribute( 'path' ) !== 'cpu' } );
+
+		} catch ( e ) {
+
+			return this._fail( new Error( 'crb-player: WebGL is not available: ' + e.message ) );
+
+		}
+
+		this._viewer = viewer
 			.setOnState( ( state ) => this._onState( state ) )
 			.setOnError( ( error ) => this._fail( error ) )
 			.setOnFrame( ( frame ) => this._onFrame( frame ) )

@@ -23,7 +23,7 @@ export interface CrbFrameDetail {
 
 /** `error`: the file could not be (fully) opened; the frames before the damage stay playable. */
 export interface CrbErrorDetail {
-	type: 'network' | 'truncated' | 'format' | 'corrupt' | 'decoder';
+	type: 'unsupported' | 'network' | 'truncated' | 'format' | 'corrupt' | 'decoder';
 	/** The decoder's own message, prefixed with the module that raised it (`crb-decoder: …`). */
 	message: string;
 }

@@ -265,6 +265,7 @@ class CrbViewer {
 
 		this._unload();
 		this._resetPlayback();
+		this._dirty = true; // clear the picture
 		this._emit();
 		return this;
 
