@@ -119,6 +119,23 @@ test( 'a player added and removed by script: plays, survives a move, and leaves 
 	expect( page.workers().length ).toBe( workers + 1 );
 	expect( await page.evaluate( () => window.__liveContexts() ) ).toBe( contexts + 1 );
 
+	// The canvas follows the element's size (ResizeObserver); the theme comes from CSS custom
+	// properties set on the element (the canvas is transparent over --crb-background).
+	await p( 'p.style.width = "320px", p.style.height = "200px", p.style.setProperty( "--crb-background", "rgb(200, 30, 40)" )' );
+	await expect.poll( () => p( '[ p.viewer.renderer.domElement.width, p.viewer.renderer.domElement.height ]' ) ).toEqual( [ 320, 200 ] );
+	expect( await p( 'getComputedStyle( p ).backgroundColor' ) ).toBe( 'rgb(200, 30, 40)' );
+	const box = await page.locator( '#p' ).boundingBox();
+	const corner = await page.screenshot( { clip: { x: box.x + 2, y: box.y + 2, width: 4, height: 4 } } );
+	const red = await page.evaluate( async ( b64 ) => {
+
+		const bmp = await createImageBitmap( new Blob( [ Uint8Array.from( atob( b64 ), ( c ) => c.charCodeAt( 0 ) ) ] ) );
+		const ctx = new OffscreenCanvas( bmp.width, bmp.height ).getContext( '2d' );
+		ctx.drawImage( bmp, 0, 0 );
+		return [ ...ctx.getImageData( 0, 0, 1, 1 ).data.slice( 0, 3 ) ];
+
+	}, corner.toString( 'base64' ) );
+	expect( red, 'the background shows through the canvas' ).toEqual( [ 200, 30, 40 ] );
+
 	// Moving the element in the DOM keeps its viewer and worker (no reload).
 	await page.evaluate( () => {
 
