@@ -67,6 +67,13 @@ async function frameRates( browser, url, file, ms = 4000 ) {
 
 }
 
+if ( ! fs.existsSync( path.join( ROOT, 'web-viewer', 'dist', 'crb-player.js' ) ) ) {
+
+	console.error( 'bench: web-viewer/dist is missing: npm run build first' );
+	process.exit( 2 );
+
+}
+
 const { server, url } = await startServer( { port: 0, dataDir } );
 const browser = await chromium.launch( launchOptions );
 try {
