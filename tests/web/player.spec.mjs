@@ -72,9 +72,10 @@ const player = ( page, sel = '#p' ) => ( expression ) => page.evaluate( ( [ s, e
 
 const shot = ( page, sel = '#p' ) => page.locator( `${sel} >> #view canvas` ).screenshot();
 
-test( 'two players on a page: the one in view plays, the one below the fold waits; scrolled to, they swap; one decoder module', async ( { page } ) => {
+test( 'two players on a page (one below the fold) and a third added and removed by script: in view they play, out of view they pause; one decoder module; no worker or context left', async ( { page } ) => {
 
 	const errors = watchErrors( page );
+	await countContexts( page );
 	const wasm = [];
 	page.on( 'request', ( r ) => { if ( r.url().endsWith( '.wasm' ) ) wasm.push( r.url() ); } );
 	await page.goto( '/embed.html' );
@@ -101,6 +102,26 @@ test( 'two players on a page: the one in view plays, the one below the fold wait
 	// Back up: the first resumes (it was playing when it left the view).
 	await page.locator( '#first' ).scrollIntoViewIfNeeded();
 	await page.waitForFunction( () => document.querySelector( '#first' ).playing );
+
+	// A third, added by script at the top and removed again: its worker and context go with it.
+	expect( page.workers() ).toHaveLength( 2 );
+	const contexts = await page.evaluate( () => window.__liveContexts() );
+	await page.evaluate( () => {
+
+		const p = document.createElement( 'crb-player' );
+		p.id = 'third';
+		p.src = 'data/points.crb';
+		p.autoplay = true;
+		document.body.prepend( p );
+
+	} );
+	await page.locator( '#third' ).scrollIntoViewIfNeeded(); // scroll anchoring kept #first in view
+	await page.waitForFunction( () => document.querySelector( '#third' ).playing && document.querySelector( '#third' ).currentFrame >= 0 );
+	expect( page.workers() ).toHaveLength( 3 );
+	expect( await page.evaluate( () => window.__liveContexts() ) ).toBe( contexts + 1 );
+	await page.evaluate( () => document.querySelector( '#third' ).remove() );
+	await expect.poll( () => page.workers().length ).toBe( 2 );
+	await expect.poll( () => page.evaluate( () => window.__liveContexts() ) ).toBe( contexts );
 	expect( wasm, 'the .wasm is fetched once for the page' ).toHaveLength( 1 );
 	errors.check();
 
