@@ -15,6 +15,7 @@ function init() {
 
 	if ( params.get( 'path' ) === 'cpu' ) player.setAttribute( 'path', 'cpu' );
 	player.autoplay = params.get( 'autoplay' ) !== '0';
+	player.toggleAttribute( 'show-stats', innerWidth >= 700 ); // on screens with room for them
 	player.src = params.get( 'file' ) || 'data/demo.crb';
 	player.addEventListener( 'load', () => { fileName.textContent = player.stats.fileName; } );
 	player.focus();

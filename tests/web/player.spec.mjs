@@ -246,7 +246,7 @@ test( 'a damaged src fires error with the decoder\'s message and shows it in the
 
 } );
 
-test( 'attribute changes apply live: color, speed, loop, controls, shading, follow, path, poster, src', async ( { page } ) => {
+test( 'attribute changes apply live: color, speed, loop, controls, show-stats, shading, follow, path, poster, src', async ( { page } ) => {
 
 	test.setTimeout( 90_000 );
 	const errors = watchErrors( page );
@@ -279,6 +279,12 @@ test( 'attribute changes apply live: color, speed, loop, controls, shading, foll
 	await expect( page.locator( '#p >> #stats-button' ) ).toBeHidden();
 	await p( 'p.controls = true' );
 	await expect( page.locator( '#p >> #controls' ) ).toBeVisible();
+	await expect( page.locator( '#p >> #stats' ) ).toBeHidden();
+	await p( 'p.setAttribute( "show-stats", "" )' );
+	await expect( page.locator( '#p >> #stats' ) ).toBeVisible();
+	await expect( page.locator( '#p >> #stat-nodes' ) ).toHaveText( '4,440' );
+	await p( 'p.removeAttribute( "show-stats" )' );
+	await expect( page.locator( '#p >> #stats' ) ).toBeHidden();
 
 	// Shading: the deforming sheet (a small part of the view) looks different faceted; the
 	// same frame drawn twice the same way does not change at all. Controls off for this.

@@ -4,6 +4,9 @@
  *
  *     <crb-player src="scene.crb" autoplay loop controls color="rb" speed="1" poster="scene.jpg"></crb-player>
  *
+ * Further attributes: follow, shading="flat", path="cpu" (the CPU fallback), show-stats (the
+ * stats panel starts open).
+ *
  *     player.addEventListener( 'load', ( e ) => e.detail.header );     // header known
  *     player.addEventListener( 'progress', ( e ) => e.detail );        // {bytesLoaded, bytesTotal, framesReady, frames}
  *     player.addEventListener( 'frame', ( e ) => e.detail.frame );     // a new frame is on screen
@@ -44,7 +47,7 @@ class CrbPlayer extends HTMLElement {
 
 	static get observedAttributes() {
 
-		return [ 'src', 'loop', 'controls', 'color', 'speed', 'poster', 'follow', 'shading', 'path' ];
+		return [ 'src', 'loop', 'controls', 'color', 'speed', 'poster', 'follow', 'shading', 'path', 'show-stats' ];
 
 	}
 
@@ -273,6 +276,7 @@ class CrbPlayer extends HTMLElement {
 			case 'follow': viewer?.setFollow( this.follow ); break;
 			case 'shading': viewer?.setShading( this.shading ); break;
 			case 'controls': this._showControls(); break;
+			case 'show-stats': this._ui?.showStats( value !== null ); break;
 			case 'poster': this._showPoster(); break;
 			case 'path':
 				// The path is fixed per object: build the view again on the same decoded file.

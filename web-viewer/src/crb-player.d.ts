@@ -95,6 +95,7 @@ export declare class CrbPlayer extends HTMLElement {
 	/** Keep the content's centre where it is on screen as it moves. */
 	follow: boolean;
 	shading: 'smooth' | 'flat';
+	// Attribute only: `show-stats` (the stats panel starts open), `path="cpu"` (the CPU fallback).
 	/** The frame on screen (−1 before the first); setting it seeks. */
 	currentFrame: number;
 	readonly targetFrame: number;

@@ -84,13 +84,12 @@ class CrbUi {
 		this._on( e.optionsButton, 'click', () => this._showOptions( e.options.hidden ) );
 		this._on( e.fit, 'click', () => player.fit() );
 		this._on( e.record, 'click', () => this._record() );
-		this._on( e.statsButton, 'click', () => this._showStats( e.stats.hidden ) );
+		this._on( e.statsButton, 'click', () => this.showStats( e.stats.hidden ) );
 		this._on( player, 'keydown', ( ev ) => this._onKey( ev ) );
 		this._on( e.view, 'dblclick', () => player.fit() );
 		this._on( e.view, 'pointerdown', ( ev ) => { this._down = { x: ev.clientX, y: ev.clientY, id: ev.pointerId }; } );
 		this._on( e.view, 'pointerup', ( ev ) => this._onTap( ev ) );
-		// Stats start open on players with room for them.
-		this._showStats( player.clientWidth >= 700 );
+		this.showStats( player.hasAttribute( 'show-stats' ) );
 
 	}
 
@@ -191,7 +190,8 @@ class CrbUi {
 
 	}
 
-	_showStats( open ) {
+	/** Opens or closes the stats panel (the button, or the player's `show-stats` attribute). */
+	showStats( open ) {
 
 		this.el.stats.hidden = ! open;
 		this.el.statsButton.setAttribute( 'aria-expanded', String( open ) );
