@@ -569,3 +569,36 @@ test( 'without WebGL: an error event of type "unsupported", and the message in t
 	expect( pageErrors ).toEqual( [] );
 
 } );
+
+test( 'where a response body cannot be transferred (Safari), the worker downloads the file itself', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await page.addInitScript( () => {
+
+		const post = Worker.prototype.postMessage;
+		window.__refused = 0;
+		Worker.prototype.postMessage = function ( msg, transfer ) {
+
+			if ( Array.isArray( transfer ) && transfer.some( ( t ) => t instanceof ReadableStream ) ) {
+
+				window.__refused ++;
+				throw new DOMException( 'ReadableStream could not be cloned.', 'DataCloneError' );
+
+			}
+
+			return post.call( this, msg, transfer );
+
+		};
+
+	} );
+	const fetches = [];
+	page.on( 'request', ( r ) => { if ( r.url().includes( '/data/demo.crb' ) ) fetches.push( r.url() ); } );
+	await packagePage( page );
+	await page.evaluate( () => window.add( { src: '/data/demo.crb', autoplay: '' } ) );
+	await page.waitForFunction( () => document.querySelector( '#p' ).playing && document.querySelector( '#p' ).stats.complete );
+	expect( await page.evaluate( () => window.__refused ) ).toBe( 1 );
+	expect( fetches, 'the page\'s request, then the worker\'s' ).toHaveLength( 2 );
+	expect( await player( page )( 'p.stats.framesReady' ) ).toBe( nativeFrames( DEFAULT_DIR, 'demo' ).frames );
+	errors.check();
+
+} );
