@@ -323,7 +323,8 @@ test( 'past maxContexts, the player out of view longest gives its WebGL context 
 	await page.goto( '/embed.html' );
 	await page.evaluate( () => { customElements.get( 'crb-player' ).maxContexts = 1; } );
 	const first = player( page, '#first' ), second = player( page, '#second' );
-	await page.waitForFunction( () => document.querySelector( '#first' ).currentFrame >= 0 );
+	// (Complete first: a seek is clamped to the frames decoded so far.)
+	await page.waitForFunction( () => document.querySelector( '#first' ).currentFrame >= 0 && document.querySelector( '#first' ).stats.complete );
 	await first( 'p.pause(), p.seek( 30 )' );
 	const view = await first( 'p.viewer.getView()' );
 	await page.locator( '#second' ).scrollIntoViewIfNeeded();
