@@ -398,3 +398,27 @@ fn epsilon_too_small_names_the_file_and_prints_short_numbers() {
     let longest_number = err.split(|c: char| !c.is_ascii_digit()).map(str::len).max().unwrap();
     assert!(longest_number < 8, "{err}");
 }
+
+/// `--backend auto` on a scene large enough for it to look for a GPU, with no
+/// `XDG_RUNTIME_DIR`: Mesa's probe used to print "error: XDG_RUNTIME_DIR is invalid…" twice
+/// on the standard error of a successful encode.
+#[test]
+fn auto_backend_probe_prints_no_mesa_noise_without_xdg_runtime_dir() {
+    let dir = temp_dir("xdg");
+    // A 16 × 8 × 8 grid of points sliding along x: 1024 nodes × 1024 frames = 2^20 node-frames,
+    // the smallest scene `auto` considers a GPU for.
+    let (frames, nodes) = (1024usize, 1024usize);
+    let data = (0..frames).flat_map(|f| (0..nodes).flat_map(move |n| [(n % 16) as f32 * 0.1 + f as f32 * 0.001, (n / 16 % 8) as f32 * 0.1, (n / 128) as f32 * 0.1]));
+    let path = dir.join("slide.npy");
+    std::fs::write(&path, npy_bytes("<f4", &[frames, nodes, 3], data.flat_map(f32::to_le_bytes))).unwrap();
+    let out = crb()
+        .args(["encode", path.to_str().unwrap(), "-o", dir.join("slide.crb").to_str().unwrap(), "--eps", "0.01", "--backend", "auto"])
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.starts_with("1024 nodes × 1024 frames: 1 RBs"), "the summary line: {stdout}");
+}
