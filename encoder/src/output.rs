@@ -8,18 +8,21 @@
 //! - `.pc2`: a point cache (start frame 0, one frame per sample);
 //! - `.mdd`: a big-endian point cache, frame `f` timed at `f / 30` seconds;
 //! - a directory (an existing one, or a path without an extension) holding
-//!   `frame_00000.ply`, ... in binary little-endian PLY with colours and faces when present.
+//!   `frame_00000.ply`, ... in binary little-endian PLY with colours and faces when present;
+//! - `.pvd`: a ParaView collection `out.pvd` listing the frames of the directory `out/`,
+//!   `frame_00000.vtp`, ... (XML PolyData: points, triangles or else one vertex per node, and
+//!   the colours as uint8 point data `colors`), timestep `f` for frame `f`.
 //!
 //! Nothing appears at the output paths before [`FrameSink::finish`] succeeds: every file is
 //! written through [`crate::atomic_file`] and renamed into place complete (the sidecars first,
-//! then the positions), a directory is filled under a temporary name and renamed. An existing
+//! then the positions; a `.pvd` after its frame directory), a directory is filled under a temporary name and renamed. An existing
 //! output keeps its old contents until then, whatever stops the writer.
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use crate::atomic_file::{AtomicDir, AtomicFile};
-use crate::input::{mdd, npy, pc2};
+use crate::input::{mdd, npy, pc2, pvd};
 
 /// A destination for decoded frames.
 pub trait FrameSink {
@@ -40,7 +43,7 @@ pub trait FrameSink {
 #[non_exhaustive]
 pub enum OutputError {
     /// The path names no format crb writes.
-    #[error("{}: unknown output format (expected .npy, .pc2, .mdd or a directory for .ply frames)", .0.display())]
+    #[error("{}: unknown output format (expected .npy, .pc2, .mdd, .pvd or a directory for .ply frames)", .0.display())]
     UnknownFormat(PathBuf),
     /// The scene does not fit the format (the payload says why).
     #[error("{}: {reason}", path.display())]
@@ -85,7 +88,7 @@ pub fn create_sink(
 
 /// [`create_sink`], but unless `replace_unnamed`, refuses ([`OutputError::WouldReplace`]) to
 /// replace what the caller did not name: a `faces.npy` or `colors.npy` sidecar that exists with other contents,
-/// or a non-empty frame directory. `path` itself, a file, is always replaced.
+/// or a non-empty frame directory (a `.pvd`'s included). `path` itself, a file, is always replaced.
 pub fn create_sink_with(
     path: &Path,
     frames: usize,
@@ -105,12 +108,13 @@ pub fn create_sink_with(
             let header = mdd::header(nodes, frames).ok_or_else(|| too_large_for_i32(path, ".mdd", frames, nodes))?;
             Ok(Box::new(RawSink::create(path, &header, frames, nodes, f32::to_be_bytes)?))
         }
+        Some("pvd") => Ok(Box::new(PvdSink::create(path, frames, nodes, faces, colors, replace_unnamed)?)),
         _ if is_frame_dir(path) => {
             let non_empty = std::fs::read_dir(path).is_ok_and(|mut d| d.next().is_some());
             if non_empty && !replace_unnamed {
                 return Err(OutputError::WouldReplace { path: path.to_path_buf(), named: path.to_path_buf() });
             }
-            Ok(Box::new(PlyDirSink::create(path, frames, nodes, faces, colors)?))
+            Ok(Box::new(FrameDirSink::create(path, frames, nodes, PlyFrames::new(nodes, faces, colors))?))
         }
         _ => Err(OutputError::UnknownFormat(path.to_path_buf())),
     }
@@ -291,30 +295,68 @@ fn prepared(path: &Path, bytes: &[u8]) -> Result<AtomicFile, OutputError> {
     Ok(file)
 }
 
-/// A directory of binary little-endian `.ply` frames; header and faces are encoded once.
-struct PlyDirSink {
+/// The file format of a directory of frames: encodes one frame's file.
+trait FrameEncoder {
+    /// The frame files' extension, without the dot.
+    const EXTENSION: &'static str;
+
+    /// Appends the file of a frame with these `positions` to `out`.
+    fn encode(&self, positions: &[f32], out: &mut Vec<u8>);
+}
+
+/// The name of frame `f`'s file in a frame directory.
+fn frame_name(f: usize, extension: &str) -> String {
+    format!("frame_{f:05}.{extension}")
+}
+
+/// A directory of frame files `frame_00000.EXT`, ..., filled under a temporary name and
+/// renamed into place complete on `finish`.
+struct FrameDirSink<E> {
     dir: AtomicDir,
     count: FrameCount,
-    colors: Option<Vec<[u8; 3]>>,
-    header: Vec<u8>,
-    /// The face element's bytes, the same in every frame.
-    faces: Vec<u8>,
+    encoder: E,
     /// Reused encoding buffer: one file.
     buf: Vec<u8>,
 }
 
-impl PlyDirSink {
-    fn create(
-        path: &Path,
-        frames: usize,
-        nodes: usize,
-        faces: Option<&[[u32; 3]]>,
-        colors: Option<&[[u8; 3]]>,
-    ) -> Result<PlyDirSink, OutputError> {
+impl<E: FrameEncoder> FrameDirSink<E> {
+    fn create(path: &Path, frames: usize, nodes: usize, encoder: E) -> Result<FrameDirSink<E>, OutputError> {
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent).map_err(io_error(parent))?;
         }
         let dir = AtomicDir::create(path).map_err(io_error(path))?;
+        Ok(FrameDirSink { dir, count: FrameCount { nodes, written: 0, expected: frames }, encoder, buf: Vec::new() })
+    }
+}
+
+impl<E: FrameEncoder> FrameSink for FrameDirSink<E> {
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
+        self.count.next(positions)?;
+        self.buf.clear();
+        self.encoder.encode(positions, &mut self.buf);
+        // Inside the temporary directory: plain writes, made durable by the directory commit.
+        let path = self.dir.dir().join(frame_name(self.count.written - 1, E::EXTENSION));
+        let mut file = std::fs::File::create(&path).map_err(|e| with_path(&path, e))?;
+        file.write_all(&self.buf).and_then(|()| file.sync_all()).map_err(|e| with_path(&path, e))
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<()> {
+        self.count.finish()?;
+        let path = self.dir.path().to_path_buf();
+        self.dir.commit().map_err(|e| with_path(&path, e))
+    }
+}
+
+/// Binary little-endian `.ply` frames; header and faces are encoded once.
+struct PlyFrames {
+    colors: Option<Vec<[u8; 3]>>,
+    header: Vec<u8>,
+    /// The face element's bytes, the same in every frame.
+    faces: Vec<u8>,
+}
+
+impl PlyFrames {
+    fn new(nodes: usize, faces: Option<&[[u32; 3]]>, colors: Option<&[[u8; 3]]>) -> PlyFrames {
         let mut header = format!("ply\nformat binary_little_endian 1.0\ncomment written by crb\nelement vertex {nodes}\n");
         header += "property float x\nproperty float y\nproperty float z\n";
         if colors.is_some() {
@@ -330,42 +372,139 @@ impl PlyDirSink {
             }
         }
         header += "end_header\n";
-        Ok(PlyDirSink {
-            dir,
-            count: FrameCount { nodes, written: 0, expected: frames },
-            colors: colors.map(<[_]>::to_vec),
-            header: header.into_bytes(),
-            faces: face_bytes,
-            buf: Vec::new(),
-        })
+        PlyFrames { colors: colors.map(<[_]>::to_vec), header: header.into_bytes(), faces: face_bytes }
     }
 }
 
-impl FrameSink for PlyDirSink {
-    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
-        self.count.next(positions)?;
-        self.buf.clear();
-        self.buf.extend_from_slice(&self.header);
+impl FrameEncoder for PlyFrames {
+    const EXTENSION: &'static str = "ply";
+
+    fn encode(&self, positions: &[f32], out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.header);
         match &self.colors {
             Some(colors) => {
                 for (p, c) in positions.chunks_exact(3).zip(colors) {
-                    extend_f32_le(&mut self.buf, p);
-                    self.buf.extend_from_slice(c);
+                    extend_f32_le(out, p);
+                    out.extend_from_slice(c);
                 }
             }
-            None => extend_f32_le(&mut self.buf, positions),
+            None => extend_f32_le(out, positions),
         }
-        self.buf.extend_from_slice(&self.faces);
-        // Inside the temporary directory: plain writes, made durable by the directory commit.
-        let path = self.dir.dir().join(format!("frame_{:05}.ply", self.count.written - 1));
-        let mut file = std::fs::File::create(&path).map_err(|e| with_path(&path, e))?;
-        file.write_all(&self.buf).and_then(|()| file.sync_all()).map_err(|e| with_path(&path, e))
+        out.extend_from_slice(&self.faces);
+    }
+}
+
+/// XML PolyData (`.vtp`) frames, arrays inline as base64 with UInt64 size headers; everything
+/// after the points (cells, colours) is encoded once.
+struct VtpFrames {
+    /// Up to and including the points array's opening tag.
+    head: String,
+    /// From the points array's closing tag to the end of the file.
+    tail: String,
+}
+
+/// A `<DataArray>` element holding `bytes` of `ty` values, base64 with its size header.
+fn vtp_array(ty: &str, name: &str, components: usize, bytes: &[u8]) -> String {
+    format!(
+        "        <DataArray type=\"{ty}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"binary\">{}</DataArray>\n",
+        base64_with_size(bytes)
+    )
+}
+
+/// VTK's inline binary encoding: the byte count (UInt64, little-endian) and the bytes, base64.
+fn base64_with_size(bytes: &[u8]) -> String {
+    use base64::Engine as _;
+    let mut data = (bytes.len() as u64).to_le_bytes().to_vec();
+    data.extend_from_slice(bytes);
+    base64::engine::general_purpose::STANDARD.encode(data)
+}
+
+impl VtpFrames {
+    fn new(nodes: usize, faces: Option<&[[u32; 3]]>, colors: Option<&[[u8; 3]]>) -> VtpFrames {
+        let int64 = |values: &mut dyn Iterator<Item = u64>| values.flat_map(u64::to_le_bytes).collect::<Vec<u8>>();
+        // Triangles when there are faces, else one vertex cell per node (ParaView draws those).
+        let (element, cells, connectivity, offsets) = match faces {
+            Some(faces) => (
+                "Polys",
+                faces.len(),
+                int64(&mut faces.iter().flatten().map(|&v| u64::from(v))),
+                int64(&mut (1..=faces.len() as u64).map(|i| 3 * i)),
+            ),
+            None => ("Verts", nodes, int64(&mut (0..nodes as u64)), int64(&mut (1..=nodes as u64))),
+        };
+        let count_attr = if faces.is_some() { "NumberOfPolys" } else { "NumberOfVerts" };
+        let mut head = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <PolyData>\n");
+        head += &format!("    <Piece NumberOfPoints=\"{nodes}\" {count_attr}=\"{cells}\">\n");
+        if let Some(colors) = colors {
+            head += "      <PointData Scalars=\"colors\">\n";
+            head += &vtp_array("UInt8", "colors", 3, colors.as_flattened());
+            head += "      </PointData>\n";
+        }
+        head += "      <Points>\n        <DataArray type=\"Float32\" Name=\"Points\" NumberOfComponents=\"3\" format=\"binary\">";
+        let mut tail = String::from("</DataArray>\n      </Points>\n");
+        tail += &format!("      <{element}>\n");
+        tail += &vtp_array("Int64", "connectivity", 1, &connectivity);
+        tail += &vtp_array("Int64", "offsets", 1, &offsets);
+        tail += &format!("      </{element}>\n    </Piece>\n  </PolyData>\n</VTKFile>\n");
+        VtpFrames { head, tail }
+    }
+}
+
+impl FrameEncoder for VtpFrames {
+    const EXTENSION: &'static str = "vtp";
+
+    fn encode(&self, positions: &[f32], out: &mut Vec<u8>) {
+        let mut points = Vec::with_capacity(positions.len() * 4);
+        extend_f32_le(&mut points, positions);
+        out.extend_from_slice(self.head.as_bytes());
+        out.extend_from_slice(base64_with_size(&points).as_bytes());
+        out.extend_from_slice(self.tail.as_bytes());
+    }
+}
+
+/// A `.pvd` collection and the directory of `.vtp` frames it lists (`out.pvd` and `out/`):
+/// the directory is moved into place first, then the `.pvd`.
+struct PvdSink {
+    frames: FrameDirSink<VtpFrames>,
+    index: AtomicFile,
+}
+
+impl PvdSink {
+    fn create(
+        path: &Path,
+        frames: usize,
+        nodes: usize,
+        faces: Option<&[[u32; 3]]>,
+        colors: Option<&[[u8; 3]]>,
+        replace_unnamed: bool,
+    ) -> Result<PvdSink, OutputError> {
+        let dir = pvd_frame_dir(path);
+        let non_empty = std::fs::read_dir(&dir).is_ok_and(|mut d| d.next().is_some());
+        if non_empty && !replace_unnamed {
+            return Err(OutputError::WouldReplace { path: dir, named: path.to_path_buf() });
+        }
+        let dir_name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let text = pvd::collection((0..frames).map(|f| format!("{dir_name}/{}", frame_name(f, VtpFrames::EXTENSION))));
+        let frames = FrameDirSink::create(&dir, frames, nodes, VtpFrames::new(nodes, faces, colors))?;
+        let index = prepared(path, text.as_bytes())?;
+        Ok(PvdSink { frames, index })
+    }
+}
+
+/// Where a `.pvd`'s frames go: the directory named after it, without the extension.
+fn pvd_frame_dir(path: &Path) -> PathBuf {
+    path.with_extension("")
+}
+
+impl FrameSink for PvdSink {
+    fn write_frame(&mut self, positions: &[f32]) -> io::Result<()> {
+        self.frames.write_frame(positions)
     }
 
     fn finish(self: Box<Self>) -> io::Result<()> {
-        self.count.finish()?;
-        let path = self.dir.path().to_path_buf();
-        self.dir.commit().map_err(|e| with_path(&path, e))
+        Box::new(self.frames).finish()?;
+        let path = self.index.path().to_path_buf();
+        self.index.commit().map_err(|e| with_path(&path, e))
     }
 }
 

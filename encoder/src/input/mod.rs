@@ -6,7 +6,9 @@
 //! - `.pc2`: Blender / 3ds Max point caches, faces and colours from an optional `.obj` topology;
 //!   `.mdd` (LightWave / Blender) point caches likewise;
 //! - a directory or a glob pattern of per-frame `.ply` or `.obj` files, in natural order
-//!   (`frame2` before `frame10`), faces and colours taken from the first frame.
+//!   (`frame2` before `frame10`), faces and colours taken from the first frame;
+//! - VTK frames likewise: a directory or glob of legacy `.vtk` or XML `.vtu` / `.vtp` files, one
+//!   such file, or a `.pvd` collection listing them by timestep (see [`vtk`] and [`pvd`]).
 //!
 //! Every reader is safe for untrusted input: bad files give an [`InputError`] naming the file
 //! (and the frame and node where that applies), never a panic, and no buffer is sized from a
@@ -20,6 +22,8 @@ pub(crate) mod npy;
 mod obj;
 pub(crate) mod pc2;
 mod ply;
+pub(crate) mod pvd;
+mod vtk;
 
 use std::cmp::Ordering;
 use std::fs::File;
@@ -146,7 +150,7 @@ pub enum InputErrorKind {
     },
     /// The path names no format crb reads.
     #[error(
-        "unknown input format (expected .npy, .pc2, .mdd, a directory or a glob of .ply or .obj frames)"
+        "unknown input format (expected .npy, .pc2, .mdd, .pvd, a directory or a glob of .ply, .obj, .vtk, .vtu or .vtp frames)"
     )]
     UnknownFormat,
 }
@@ -187,6 +191,10 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
         let files = frame_files(path)?;
         load_frames(&files, &mut scene)?;
         files
+    } else if extension(path).as_deref() == Some("pvd") {
+        let files = pvd::read(path)?;
+        load_frames(&files, &mut scene)?;
+        files
     } else {
         match extension(path).as_deref() {
             Some("npy") => {
@@ -199,7 +207,7 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
             }
             Some("pc2") => pc2::read(path, &mut scene)?,
             Some("mdd") => mdd::read(path, &mut scene)?,
-            Some("ply" | "obj") => load_frames(&[path.to_path_buf()], &mut scene)?,
+            Some("ply" | "obj" | "vtk" | "vtu" | "vtp") => load_frames(&[path.to_path_buf()], &mut scene)?,
             _ => return Err(InputError::new(path, InputErrorKind::UnknownFormat)),
         }
         vec![path.to_path_buf()]
@@ -257,6 +265,7 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
         let frame = match extension(file).as_deref() {
             Some("ply") => ply::read(file)?,
             Some("obj") => obj::read(file)?,
+            Some("vtk" | "vtu" | "vtp") => vtk::read(file, f == 0)?,
             _ => return Err(InputError::new(file, InputErrorKind::UnknownFormat)),
         };
         let nodes = frame.positions.len() / 3;
@@ -280,15 +289,15 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
     Ok(())
 }
 
-/// The frame files of a directory (its `.ply` or `.obj` files) or of a glob pattern (every
-/// match, which must all be `.ply` or `.obj`), in natural order.
+/// The frame files of a directory (its `.ply`, `.obj` or VTK files) or of a glob pattern
+/// (every match, which must all be of one of these), in natural order.
 fn frame_files(path: &Path) -> Result<Vec<PathBuf>> {
     let io_error = |e: io::Error| InputError::new(path, InputErrorKind::Io(e));
     let mut files = Vec::new();
     if path.is_dir() {
         for entry in std::fs::read_dir(path).map_err(io_error)? {
             let file = entry.map_err(io_error)?.path();
-            if file.is_file() && matches!(extension(&file).as_deref(), Some("ply" | "obj")) {
+            if file.is_file() && matches!(extension(&file).as_deref(), Some("ply" | "obj" | "vtk" | "vtu" | "vtp")) {
                 files.push(file);
             }
         }
@@ -313,7 +322,7 @@ fn frame_files(path: &Path) -> Result<Vec<PathBuf>> {
     let first = extension(&files[0]);
     if let Some(other) = files.iter().find(|f| extension(f) != first) {
         let kind = InputErrorKind::Unsupported(format!(
-            "frames must all be .ply or all be .obj, but {} differs from {}",
+            "frames must all be .ply or all be .obj (or all one VTK format), but {} differs from {}",
             other.display(),
             files[0].display()
         ));
