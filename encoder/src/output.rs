@@ -588,6 +588,39 @@ mod tests {
     }
 
     #[test]
+    fn pvd_round_trips_through_scene_and_back() {
+        let (dir, s) = (temp_dir("out-pvd"), scene());
+        write(&s, &dir.join("a.pvd"));
+        assert!(dir.join("a/frame_00002.vtp").is_file());
+        let back = load(&dir.join("a.pvd"), &InputOptions::default()).unwrap();
+        assert_eq!((back.frames, back.nodes, &back.positions), (s.frames, s.nodes, &s.positions));
+        assert_eq!((&back.faces, &back.colors), (&s.faces, &s.colors));
+        write(&back, &dir.join("b.pvd"));
+        let again = load(&dir.join("b.pvd"), &InputOptions::default()).unwrap();
+        let fields = |s: &Scene| (s.frames, s.nodes, s.positions.clone(), s.faces.clone(), s.colors.clone());
+        assert_eq!(fields(&again), fields(&back));
+        // Without faces the frames hold one vertex per node, and read back as points only.
+        let mut plain = s.clone();
+        (plain.faces, plain.colors) = (None, None);
+        write(&plain, &dir.join("plain.pvd"));
+        let back = load(&dir.join("plain.pvd"), &InputOptions::default()).unwrap();
+        assert_eq!((&back.positions, back.faces, back.colors), (&s.positions, None, None));
+        // A non-empty frame directory is not replaced unless asked.
+        let err = create_sink_with(&dir.join("a.pvd"), 1, 4, None, None, false).err().unwrap();
+        assert!(matches!(err, OutputError::WouldReplace { .. }), "{err}");
+    }
+
+    #[test]
+    fn unfinished_pvd_leaves_nothing() {
+        let dir = temp_dir("out-pvd-unfinished");
+        let mut sink = create_sink(&dir.join("a.pvd"), 2, 4, None, None).unwrap();
+        sink.write_frame(&[0.0; 12]).unwrap();
+        assert!(sink.finish().is_err());
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert!(left.is_empty(), "{left:?}");
+    }
+
+    #[test]
     fn wrong_frame_length_and_count_are_refused() {
         let dir = temp_dir("out-count");
         let mut sink = create_sink(&dir.join("a.npy"), 2, 4, None, None).unwrap();

@@ -122,3 +122,71 @@ pub(crate) fn collection(files: impl IntoIterator<Item = String>) -> String {
 pub(crate) fn escape(text: &str) -> String {
     quick_xml::escape::escape(text).into_owned()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{assert_err, temp_dir};
+    use super::super::{load, InputOptions};
+
+    fn vtk(x0: f32, points: usize) -> String {
+        let coords: String = (0..points).map(|i| format!("{} 0 0\n", x0 + i as f32)).collect();
+        format!("# vtk DataFile Version 3.0\nf\nASCII\nDATASET POLYDATA\nPOINTS {points} float\n{coords}")
+    }
+
+    fn pvd(sets: &[(&str, &str)]) -> String {
+        let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n");
+        for (t, f) in sets {
+            s += &format!("<DataSet timestep=\"{t}\" group=\"\" part=\"0\" file=\"{f}\"/>\n");
+        }
+        s + "</Collection>\n</VTKFile>\n"
+    }
+
+    #[test]
+    fn collection_loads_in_timestep_order_relative_to_itself() {
+        let dir = temp_dir("pvd-order");
+        std::fs::create_dir_all(dir.join("data")).unwrap();
+        for f in 0..3 {
+            std::fs::write(dir.join(format!("data/s{f}.vtk")), vtk(f as f32, 2)).unwrap();
+        }
+        let path = dir.join("sim.pvd");
+        std::fs::write(&path, pvd(&[("0.2", "data/s2.vtk"), ("0", "data/s0.vtk"), ("0.1", "data/s1.vtk")])).unwrap();
+        // Loaded from another working directory would resolve the same: the paths are joined.
+        let scene = load(&path, &InputOptions::default()).unwrap();
+        assert_eq!((scene.frames, scene.nodes), (3, 2));
+        assert_eq!([scene.position(0, 0)[0], scene.position(1, 0)[0], scene.position(2, 0)[0]], [0.0, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn missing_frame_mismatched_frame_and_shared_timestep_are_named() {
+        let dir = temp_dir("pvd-bad");
+        std::fs::write(dir.join("a.vtk"), vtk(0.0, 2)).unwrap();
+        std::fs::write(dir.join("b.vtk"), vtk(0.0, 3)).unwrap();
+        let path = dir.join("sim.pvd");
+        std::fs::write(&path, pvd(&[("0", "a.vtk"), ("1", "../gone/c.vtk")])).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["gone/c.vtk", "cannot read"]);
+        std::fs::write(&path, pvd(&[("0", "a.vtk"), ("1", "b.vtk")])).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["b.vtk", "frame 1 has 3 nodes"]);
+        std::fs::write(&path, pvd(&[("0", "a.vtk"), ("0", "b.vtk")])).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["sim.pvd", "more than one file"]);
+        std::fs::write(&path, pvd(&[("x", "a.vtk")])).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["sim.pvd", "not a finite number"]);
+        std::fs::write(&path, pvd(&[])).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["sim.pvd", "no frames"]);
+        std::fs::write(&path, pvd(&[("0", "a.vtk")]).replace("Collection\"", "PolyData\"")).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["sim.pvd", "not a Collection"]);
+    }
+
+    #[test]
+    fn every_prefix_of_a_collection_fails() {
+        let dir = temp_dir("pvd-prefix");
+        std::fs::write(dir.join("a.vtk"), vtk(0.0, 2)).unwrap();
+        let path = dir.join("sim.pvd");
+        let full = pvd(&[("0", "a.vtk"), ("1", "a.vtk")]).into_bytes();
+        for len in 0..full.len() {
+            std::fs::write(&path, &full[..len]).unwrap();
+            if load(&path, &InputOptions::default()).is_ok() {
+                assert!(full[len..].iter().all(u8::is_ascii_whitespace), "prefix of {len} bytes loaded");
+            }
+        }
+    }
+}

@@ -9,9 +9,13 @@
 //! `rgb`, `color(s)` or `colour(s)` (any case) of 3 components, uint8 or floats in [0, 1];
 //! anything else leaves the frame without colours.
 //!
-//! `vtkio` trusts its input in places (slices and `unwrap`s on header values), so its parse runs
-//! under [`std::panic::catch_unwind`] and a panic becomes a [`InputErrorKind::Malformed`] error;
-//! every count and index it returns is checked here before use, never trusted.
+//! `vtkio` trusts its input in places (slices and `unwrap`s on header values of compressed and
+//! binary arrays), so its parse runs under [`std::panic::catch_unwind`] and a panic becomes an
+//! [`InputErrorKind::Malformed`] error (without a panic message on stderr); every count and
+//! index it returns is checked here before use, never trusted. It drops point data whose size
+//! does not match the points, so such a colour array gives no colours rather than an error.
+//! Not guarded: a compressed array whose block header declares a huge uncompressed size makes
+//! vtkio allocate that size up front.
 
 use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -50,18 +54,9 @@ pub(super) fn read(path: &Path, mesh: bool) -> Result<Frame> {
     let bytes = super::read_all(path)?;
     let fail = |kind| InputError::new(path, kind);
     let legacy = super::extension(path).as_deref() == Some("vtk");
-    let parsed = catch_unwind(AssertUnwindSafe(|| {
-        if legacy {
-            Vtk::parse_legacy_be(&bytes[..])
-        } else {
-            Vtk::parse_xml(&bytes[..])
-        }
-    }));
-    let vtk = match parsed {
-        Ok(Ok(vtk)) => vtk,
-        Ok(Err(e)) => return Err(fail(InputErrorKind::Malformed(format!("not a valid VTK file: {}", one_line(&e.to_string()))))),
-        Err(_) => return Err(fail(InputErrorKind::Malformed("not a valid VTK file (the VTK parser gave up on it)".into()))),
-    };
+    let vtk = quietly(|| if legacy { parse_legacy(&bytes) } else { parse_xml(&bytes) })
+        .unwrap_or_else(|| Err(InputErrorKind::Malformed("not a valid VTK file (the VTK parser gave up on it)".into())))
+        .map_err(fail)?;
     let pieces = pieces(&vtk.data).map_err(fail)?;
     let mut frame = Frame { positions: Vec::new(), faces: None, colors: None, narrowing_error: 0.0 };
     let mut faces = Vec::new();
@@ -91,6 +86,51 @@ pub(super) fn read(path: &Path, mesh: bool) -> Result<Frame> {
         frame.colors = Some(colors);
     }
     Ok(frame)
+}
+
+/// A legacy file: the parse must reach the end of the file (vtkio stops quietly at the first
+/// section it cannot read, so a truncated file would otherwise load without its last sections).
+fn parse_legacy(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
+    let at = |rest: &[u8]| bytes.len() - rest.len();
+    match vtkio::parser::parse_be(bytes) {
+        Ok((rest, vtk)) => match rest.iter().position(|b| !b.is_ascii_whitespace()) {
+            None => Ok(vtk),
+            Some(i) => Err(InputErrorKind::Malformed(format!("not a valid legacy VTK file: cannot read the section at byte {}", at(rest) + i))),
+        },
+        Err(nom::Err::Incomplete(_)) => Err(InputErrorKind::Truncated("the legacy VTK file ends inside a section".into())),
+        Err(nom::Err::Error(e) | nom::Err::Failure(e)) => {
+            Err(InputErrorKind::Malformed(format!("not a valid legacy VTK file: cannot read byte {}", at(e.input))))
+        }
+    }
+}
+
+/// An XML file (`.vtu`, `.vtp`).
+fn parse_xml(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
+    Vtk::parse_xml(bytes).map_err(|e| InputErrorKind::Malformed(format!("not a valid VTK file: {}", one_line(&e.to_string()))))
+}
+
+thread_local! {
+    /// Set while [`quietly`] runs `vtkio` on this thread: its panics are expected, and caught.
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, turning a panic into `None` without the panic message a panic prints: a hook,
+/// installed once, stays silent for panics on threads inside `quietly` and hands every other
+/// panic to the hook that was there before.
+fn quietly<T>(f: impl FnOnce() -> T) -> Option<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(std::cell::Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+    let was = QUIET.with(|q| q.replace(true));
+    let result = catch_unwind(AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(was));
+    result.ok()
 }
 
 /// The first line of a message (vtkio's can span several).
@@ -310,4 +350,184 @@ fn piece_colors(point_data: &[Attribute], nodes: usize) -> std::result::Result<O
         return Ok(colors);
     }
     Ok(None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{assert_err, temp_dir};
+    use super::super::{load, InputOptions};
+    use super::*;
+
+    /// An ascii `.vtu` of two tetrahedra sharing a face, one quad and one triangle, with uint8
+    /// colours; the x of point 0 is `x0`.
+    fn vtu(x0: f32) -> String {
+        format!(
+            r#"<?xml version="1.0"?>
+<VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">
+  <UnstructuredGrid>
+    <Piece NumberOfPoints="5" NumberOfCells="4">
+      <PointData>
+        <DataArray type="UInt8" Name="Colors" NumberOfComponents="3" format="ascii">1 2 3 4 5 6 7 8 9 10 11 12 13 14 15</DataArray>
+      </PointData>
+      <Points>
+        <DataArray type="Float64" NumberOfComponents="3" format="ascii">{x0} 0 0 1 0 0 0 1 0 0 0 1 1 1 1</DataArray>
+      </Points>
+      <Cells>
+        <DataArray type="Int32" Name="connectivity" format="ascii">0 1 2 3 1 2 3 4 0 1 4 2 0 1 2</DataArray>
+        <DataArray type="Int32" Name="offsets" format="ascii">4 8 12 15</DataArray>
+        <DataArray type="UInt8" Name="types" format="ascii">10 10 9 5</DataArray>
+      </Cells>
+    </Piece>
+  </UnstructuredGrid>
+</VTKFile>
+"#
+        )
+    }
+
+    /// A legacy ascii `.vtk` PolyData: 4 points, one quad polygon, float colours.
+    fn legacy(x0: f32) -> String {
+        format!(
+            "# vtk DataFile Version 3.0\nframe\nASCII\nDATASET POLYDATA\nPOINTS 4 float\n{x0} 0 0 1 0 0 1 1 0 0 1 0\nPOLYGONS 1 5\n4 0 1 2 3\nPOINT_DATA 4\nCOLOR_SCALARS rgb 3\n1 0 0 0 1 0 0 0 1 1 1 1\n"
+        )
+    }
+
+    #[test]
+    fn vtu_tets_give_their_boundary_and_quads_two_triangles() {
+        let dir = temp_dir("vtk-vtu");
+        let path = dir.join("f.vtu");
+        std::fs::write(&path, vtu(0.5)).unwrap();
+        let scene = load(&path, &InputOptions::default()).unwrap();
+        assert_eq!((scene.frames, scene.nodes), (1, 5));
+        assert_eq!(scene.position(0, 0), [0.5, 0.0, 0.0]);
+        let faces = scene.faces.unwrap();
+        // 2 quad triangles + 1 triangle + 8 tet faces less the shared one counted twice.
+        assert_eq!(faces.len(), 2 + 1 + 6);
+        assert_eq!(&faces[..3], &[[0, 1, 4], [0, 4, 2], [0, 1, 2]]);
+        assert!(!faces.iter().any(|f| { let mut k = *f; k.sort_unstable(); k == [1, 2, 3] }), "shared face kept");
+        assert_eq!(scene.colors.unwrap()[4], [13, 14, 15]);
+    }
+
+    #[test]
+    fn legacy_polydata_with_float_colours_loads() {
+        let dir = temp_dir("vtk-legacy");
+        let path = dir.join("f.vtk");
+        std::fs::write(&path, legacy(0.0)).unwrap();
+        let scene = load(&path, &InputOptions::default()).unwrap();
+        assert_eq!((scene.frames, scene.nodes), (1, 4));
+        assert_eq!(scene.faces, Some(vec![[0, 1, 2], [0, 2, 3]]));
+        assert_eq!(scene.colors, Some(vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]]));
+    }
+
+    #[test]
+    fn directory_of_vtu_frames_loads_in_natural_order() {
+        let dir = temp_dir("vtk-dir");
+        for f in [10, 2, 1] {
+            std::fs::write(dir.join(format!("out_{f}.vtu")), vtu(f as f32)).unwrap();
+        }
+        let scene = load(&dir, &InputOptions::default()).unwrap();
+        assert_eq!(scene.frames, 3);
+        assert_eq!([scene.position(0, 0)[0], scene.position(1, 0)[0], scene.position(2, 0)[0]], [1.0, 2.0, 10.0]);
+        let scene = load(&dir.join("out_*.vtu"), &InputOptions::default()).unwrap();
+        assert_eq!(scene.frames, 3);
+    }
+
+    #[test]
+    fn frame_with_other_point_count_names_file_and_frame() {
+        let dir = temp_dir("vtk-count");
+        std::fs::write(dir.join("a1.vtk"), legacy(0.0)).unwrap();
+        let five = "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 5 float\n0 0 0 1 0 0 1 1 0 0 1 0 2 2 2\n";
+        std::fs::write(dir.join("a2.vtk"), five).unwrap();
+        assert_err(load(&dir, &InputOptions::default()), &["a2.vtk", "frame 1 has 5 nodes", "frame 0 has 4"]);
+    }
+
+    #[test]
+    fn every_prefix_of_a_vtu_and_a_legacy_file_fails_without_panicking() {
+        let dir = temp_dir("vtk-prefix");
+        for (name, text) in [("p.vtu", vtu(0.0)), ("p.vtk", legacy(0.0))] {
+            let path = dir.join(name);
+            let full = text.into_bytes();
+            for len in 0..full.len() {
+                std::fs::write(&path, &full[..len]).unwrap();
+                if let Ok(scene) = load(&path, &InputOptions::default()) {
+                    // A legacy file's sections are optional, so a cut just before one (or in
+                    // the trailing newline) leaves a valid file, with all of its points.
+                    let rest = String::from_utf8_lossy(&full[len..]);
+                    let at_section = ["POLYGONS", "POINT_DATA", "COLOR_SCALARS"].iter().any(|k| rest.trim_start().starts_with(k));
+                    assert!(rest.trim().is_empty() || name == "p.vtk" && at_section, "{name}: prefix of {len} bytes loaded");
+                    assert_eq!(scene.nodes, if name == "p.vtk" { 4 } else { 5 });
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lying_counts_and_indices_are_errors_naming_the_file() {
+        let dir = temp_dir("vtk-lies");
+        let path = dir.join("f.vtu");
+        let cases = [
+            (vtu(0.0).replace("NumberOfPoints=\"5\"", "NumberOfPoints=\"500000000000\""), "f.vtu"),
+            (vtu(0.0).replace("4 8 12 15", "4 8 12 99"), "f.vtu"),
+            (vtu(0.0).replace("4 8 12 15", "4 8 12 14"), "f.vtu"),
+            (vtu(0.0).replace("4 8 12 15", "8 4 12 15"), "f.vtu"),
+            (vtu(0.0).replace("0 1 2 3 1 2", "0 1 2 9 1 2"), "refers to point 9"),
+            (vtu(0.0).replace("10 10 9 5", "10 10 9"), "f.vtu"),
+            (vtu(0.0).replace("10 10 9 5", "10 10 5 5"), "f.vtu"),
+            (vtu(0.0).replace("1 1 1 1</DataArray>", "1 1 1</DataArray>"), "f.vtu"),
+            (vtu(0.0).replace("1 1 1 1</DataArray>", "1 1 nan 1</DataArray>"), "non-finite"),
+        ];
+        for (text, part) in cases {
+            std::fs::write(&path, &text).unwrap();
+            assert_err(load(&path, &InputOptions::default()), &["f.vtu", part]);
+        }
+        let path = dir.join("f.vtk");
+        for text in [
+            legacy(0.0).replace("POINTS 4", "POINTS 40000000000"),
+            legacy(0.0).replace("POLYGONS 1 5", "POLYGONS 1 9"),
+            legacy(0.0).replace("POLYGONS 1 5", "POLYGONS 2 5"),
+            legacy(0.0).replace("\n4 0 1 2 3", "\n4 0 1 2 7"),
+            legacy(0.0).replace("POINT_DATA 4", "POINT_DATA 9"),
+            legacy(0.0).replace("DATASET POLYDATA", "DATASET STRUCTURED_POINTS"),
+        ] {
+            std::fs::write(&path, &text).unwrap();
+            assert_err(load(&path, &InputOptions::default()), &["f.vtk"]);
+        }
+    }
+
+    #[test]
+    fn colour_array_of_the_wrong_length_is_dropped_by_vtkio() {
+        let dir = temp_dir("vtk-colour-length");
+        let path = dir.join("f.vtu");
+        std::fs::write(&path, vtu(0.0).replace("13 14 15", "13 14")).unwrap();
+        let scene = load(&path, &InputOptions::default()).unwrap();
+        assert_eq!((scene.nodes, scene.colors), (5, None));
+    }
+
+    #[test]
+    fn damaged_binary_and_compressed_files_fail_without_panicking() {
+        let dir = temp_dir("vtk-damaged");
+        let path = dir.join("f.vtp");
+        // A zlib-compressed inline array whose block header claims absurd sizes, and base64
+        // that does not decode.
+        let head = "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\" compressor=\"vtkZLibDataCompressor\">\n<PolyData><Piece NumberOfPoints=\"1\"><Points><DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"binary\">";
+        let tail = "</DataArray></Points></Piece></PolyData></VTKFile>\n";
+        for body in ["AAAAAA==", "AQAAAP///38AAAAAAQAAAA==", "/////w==", "!!!!", "", "AAAAAAAAAAAAAAAAAAAAAA=="] {
+            std::fs::write(&path, format!("{head}{body}{tail}")).unwrap();
+            assert_err(load(&path, &InputOptions::default()), &["f.vtp"]);
+        }
+        let path = dir.join("f.vtk");
+        let mut binary = b"# vtk DataFile Version 3.0\nx\nBINARY\nDATASET POLYDATA\nPOINTS 2 float\n".to_vec();
+        binary.extend([0u8; 20]);
+        std::fs::write(&path, &binary).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["f.vtk"]);
+    }
+
+    #[test]
+    fn tet_boundary_drops_shared_faces() {
+        let mut out = Vec::new();
+        tet_boundary(&[[0, 1, 2, 3], [1, 2, 3, 4]], &mut out);
+        assert_eq!(out.len(), 6);
+        out.clear();
+        tet_boundary(&[[0, 1, 2, 3]], &mut out);
+        assert_eq!(out, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]);
+    }
 }
