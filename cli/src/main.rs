@@ -83,7 +83,7 @@ enum BackendArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Encode a scene (.npy, .pc2, a directory or glob of .ply/.obj frames) into a .crb file.
+    /// Encode a scene (.npy, .pc2, .mdd, .pvd, a directory or glob of .ply/.obj/.vtk/.vtu/.vtp frames) into a .crb file.
     Encode {
         /// Input scene.
         input: PathBuf,
@@ -105,13 +105,14 @@ enum Command {
         #[command(flatten)]
         args: EncodeArgs,
     },
-    /// Decode a .crb file to .npy, .pc2 or a directory of .ply frames.
+    /// Decode a .crb file to .npy, .pc2, .mdd, .pvd (with a folder of .vtp frames) or a directory of .ply frames.
     Decode {
         /// Input .crb file.
         input: PathBuf,
         /// Output path; its extension picks the format. `x.npy` also gets `faces.npy` and
         /// `colors.npy` beside it when the file has faces and colours; a directory gets
-        /// `frame_00000.ply`, ... Every file is replaced atomically.
+        /// `frame_00000.ply`, ...; `x.pvd` gets the folder `x/` of `frame_00000.vtp`, ...
+        /// Every file is replaced atomically.
         #[arg(short, long)]
         output: PathBuf,
         /// Replace an existing faces.npy or colors.npy (with other contents) beside a .npy

@@ -398,3 +398,23 @@ fn epsilon_too_small_names_the_file_and_prints_short_numbers() {
     let longest_number = err.split(|c: char| !c.is_ascii_digit()).map(str::len).max().unwrap();
     assert!(longest_number < 8, "{err}");
 }
+
+#[test]
+fn decode_to_pvd_and_encode_it_again_round_trips() {
+    let dir = temp_dir("pvd");
+    let (first, pvd, second) = (dir.join("a.crb"), dir.join("out.pvd"), dir.join("b.crb"));
+    run_ok(crb().args(["demo", "--eps", "0.01", "--quiet", "-o"]).arg(&first));
+    run_ok(crb().arg("decode").arg(&first).arg("-o").arg(&pvd));
+    assert_eq!(visible(&dir), ["a.crb", "out", "out.pvd"]);
+    assert!(dir.join("out/frame_00000.vtp").is_file());
+    run_ok(crb().args(["encode", "--eps", "0.01", "--quiet"]).arg(&pvd).arg("-o").arg(&second));
+    let (a, b) = (std::fs::read(&first).unwrap(), std::fs::read(&second).unwrap());
+    let (a, b) = (CrbFile::parse(&a).unwrap(), CrbFile::parse(&b).unwrap());
+    assert_eq!((a.header().frames, a.header().nodes), (b.header().frames, b.header().nodes));
+    assert_eq!((a.faces(), a.colors()), (b.faces(), b.colors()));
+    // A second decode into the same place refuses to replace the frame folder without --force.
+    let (code, stderr) = run_err(crb().arg("decode").arg(&first).arg("-o").arg(&pvd));
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("--force"), "{stderr}");
+    run_ok(crb().arg("decode").arg(&first).arg("-o").arg(&pvd).arg("--force"));
+}

@@ -174,7 +174,7 @@ fn pieces(data: &DataSet) -> std::result::Result<Vec<PieceRef<'_>>, InputErrorKi
 
 /// Appends a piece's points (xyz triples of any numeric type) to `frame`.
 fn append_points(points: &IOBuffer, frame: &mut Frame) -> std::result::Result<(), InputErrorKind> {
-    if points.len() % 3 != 0 {
+    if !points.len().is_multiple_of(3) {
         return Err(InputErrorKind::Malformed(format!("{} point coordinates, not a multiple of 3", points.len())));
     }
     let error = &mut frame.narrowing_error;
