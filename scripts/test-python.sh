@@ -10,15 +10,16 @@ step() { printf '\n== %s\n' "$*"; }
 MATURIN=1.16.0
 NUMPY=2.4.6
 PYTEST=9.2.0
+USD_CORE=26.11
 
 venv=target/python-venv
 if [[ ! -x "$venv/bin/python" ]]; then
     step "creating $venv"
     python3 -m venv "$venv"
 fi
-step "installing maturin $MATURIN, numpy $NUMPY, pytest $PYTEST"
+step "installing maturin $MATURIN, numpy $NUMPY, pytest $PYTEST, usd-core $USD_CORE"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "maturin==$MATURIN" "numpy==$NUMPY" "pytest==$PYTEST"
+    "maturin==$MATURIN" "numpy==$NUMPY" "pytest==$PYTEST" "usd-core==$USD_CORE"
 
 step "building the wheel (maturin, release, CPU-only encoder)"
 # The root target/ holds the shared crates already built by the Rust tests.

@@ -18,6 +18,7 @@ Example::
 
 from crb._crb import STAGES, CrbFile, EncodeReport, __version__, decode, encode, encode_report, open
 from crb._errors import CrbError, EpsilonTooSmallError, FormatError, InputError, InternalError
+from crb._usd import UsdScene, from_usd
 
 __all__ = [
     "STAGES",
@@ -28,9 +29,11 @@ __all__ = [
     "FormatError",
     "InputError",
     "InternalError",
+    "UsdScene",
     "__version__",
     "decode",
     "encode",
     "encode_report",
+    "from_usd",
     "open",
 ]
