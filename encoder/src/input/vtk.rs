@@ -14,8 +14,9 @@
 //! [`InputErrorKind::Malformed`] error (without a panic message on stderr); every count and
 //! index it returns is checked here before use, never trusted. It drops point data whose size
 //! does not match the points, so such a colour array gives no colours rather than an error.
-//! Not guarded: a compressed array whose block header declares a huge uncompressed size makes
-//! vtkio allocate that size up front.
+//! vtkio allocates a compressed array's declared uncompressed size before it inflates it, so
+//! those headers are read here first and a size beyond zlib's largest expansion of the whole
+//! file is refused (an allocation failure would abort the process, past any `catch_unwind`).
 
 use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -104,9 +105,109 @@ fn parse_legacy(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
     }
 }
 
-/// An XML file (`.vtu`, `.vtp`).
+/// An XML file (`.vtu`, `.vtp`), its compressed arrays' headers checked first.
 fn parse_xml(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
+    check_compressed_sizes(bytes)?;
     Vtk::parse_xml(bytes).map_err(|e| InputErrorKind::Malformed(format!("not a valid VTK file: {}", one_line(&e.to_string()))))
+}
+
+/// deflate's largest expansion, bytes out per byte in: no zlib block inflates further.
+const ZLIB_MAX_RATIO: u64 = 1032;
+
+/// Refuses a compressed array whose block header (`[nb][nu][np]`, VTK's compressed layout)
+/// declares more uncompressed bytes than zlib could inflate the whole file to: vtkio allocates
+/// the declared size before decompressing, and an allocation that fails aborts the process.
+/// Headers it cannot find are left to vtkio, which then fails on them.
+fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKind> {
+    use base64::Engine as _;
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_reader(bytes);
+    let attr = |e: &quick_xml::events::BytesStart<'_>, name: &str| {
+        e.try_get_attribute(name).ok().flatten().map(|a| String::from_utf8_lossy(&a.value).into_owned())
+    };
+    let (mut header_bytes, mut big_endian) = (4usize, false);
+    // Each compressed array's header, base64 (inline) or where it starts in the appended data.
+    let mut inline: Vec<(String, Vec<u8>)> = Vec::new();
+    let mut appended: Vec<(String, u64)> = Vec::new();
+    let mut appended_data: Option<(usize, bool)> = None;
+    let mut pending: Option<String> = None;
+    loop {
+        let event = match reader.read_event() {
+            Ok(Event::Eof) | Err(_) => break,
+            Ok(e) => e,
+        };
+        match &event {
+            Event::Start(e) | Event::Empty(e) => match e.local_name().as_ref() {
+                b"VTKFile" => {
+                    if attr(e, "compressor").is_none() {
+                        return Ok(());
+                    }
+                    header_bytes = if attr(e, "header_type").as_deref() == Some("UInt64") { 8 } else { 4 };
+                    big_endian = attr(e, "byte_order").as_deref() == Some("BigEndian");
+                }
+                b"DataArray" => {
+                    let name = attr(e, "Name").unwrap_or_default();
+                    match attr(e, "format").as_deref() {
+                        Some("binary") => pending = Some(name),
+                        Some("appended") => appended.extend(attr(e, "offset").and_then(|o| o.trim().parse().ok()).map(|o| (name, o))),
+                        _ => {}
+                    }
+                }
+                b"AppendedData" => {
+                    let raw = attr(e, "encoding").as_deref() != Some("base64");
+                    let after = reader.buffer_position() as usize;
+                    // The data starts after an underscore.
+                    appended_data = bytes.get(after..).and_then(|b| b.iter().position(|&c| c == b'_')).map(|u| (after + u + 1, raw));
+                    break;
+                }
+                _ => {}
+            },
+            Event::Text(t) => {
+                if let Some(name) = pending.take() {
+                    let text: Vec<u8> = t.iter().copied().filter(|c| !c.is_ascii_whitespace()).collect();
+                    inline.push((name, text));
+                }
+            }
+            _ => pending = None,
+        }
+    }
+    let b64_len = 4 * header_bytes; // 3 header numbers, 12 or 24 bytes: 16 or 32 characters
+    let from_b64 = |text: &[u8]| text.get(..b64_len).and_then(|t| base64::engine::general_purpose::STANDARD.decode(t).ok());
+    let mut headers: Vec<(String, Vec<u8>)> = inline.into_iter().filter_map(|(name, text)| from_b64(&text).map(|h| (name, h))).collect();
+    if let Some((start, raw)) = appended_data {
+        for (name, offset) in appended {
+            let at = usize::try_from(offset).ok().and_then(|o| o.checked_add(start));
+            let header = at.and_then(|at| bytes.get(at..)).and_then(|b| if raw { b.get(..3 * header_bytes).map(<[u8]>::to_vec) } else { from_b64(b) });
+            headers.extend(header.map(|h| (name, h)));
+        }
+    }
+    let limit = ZLIB_MAX_RATIO.saturating_mul(bytes.len() as u64);
+    for (name, header) in headers {
+        let num = |i: usize| {
+            let b = &header[i * header_bytes..(i + 1) * header_bytes];
+            let mut v = [0u8; 8];
+            if big_endian {
+                v[8 - header_bytes..].copy_from_slice(b);
+                u64::from_be_bytes(v)
+            } else {
+                v[..header_bytes].copy_from_slice(b);
+                u64::from_le_bytes(v)
+            }
+        };
+        if header.len() < 3 * header_bytes {
+            continue;
+        }
+        let (blocks, block, last) = (num(0), num(1), num(2));
+        // nu × (nb − 1) + np bytes, as vtkio sizes its buffer.
+        let declared = block.checked_mul(blocks.saturating_sub(1)).and_then(|n| n.checked_add(last));
+        if blocks > bytes.len() as u64 || declared.is_none_or(|n| n > limit) {
+            return Err(InputErrorKind::Malformed(format!(
+                "compressed array {name:?} declares {blocks} blocks of {block} bytes, more than zlib can inflate this {}-byte file to",
+                bytes.len()
+            )));
+        }
+    }
+    Ok(())
 }
 
 thread_local! {
@@ -503,6 +604,28 @@ mod tests {
     }
 
     #[test]
+    fn zlib_compressed_inline_points_load() {
+        use base64::Engine as _;
+        use std::io::Write as _;
+        let dir = temp_dir("vtk-zlib");
+        let path = dir.join("f.vtp");
+        let raw: Vec<u8> = [1f32, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+        z.write_all(&raw).unwrap();
+        let z = z.finish().unwrap();
+        let header: Vec<u8> = [1u32, 36, 36, z.len() as u32].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
+        let text = format!(
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\" compressor=\"vtkZLibDataCompressor\">\n<PolyData><Piece NumberOfPoints=\"3\"><Points><DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"binary\">{}{}</DataArray></Points></Piece></PolyData></VTKFile>\n",
+            b64(&header),
+            b64(&z)
+        );
+        std::fs::write(&path, text).unwrap();
+        let scene = load(&path, &InputOptions::default()).unwrap();
+        assert_eq!((scene.nodes, scene.position(0, 2)), (3, [7.0, 8.0, 9.0]));
+    }
+
+    #[test]
     fn damaged_binary_and_compressed_files_fail_without_panicking() {
         let dir = temp_dir("vtk-damaged");
         let path = dir.join("f.vtp");
@@ -510,6 +633,12 @@ mod tests {
         // that does not decode.
         let head = "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\" compressor=\"vtkZLibDataCompressor\">\n<PolyData><Piece NumberOfPoints=\"1\"><Points><DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"binary\">";
         let tail = "</DataArray></Points></Piece></PolyData></VTKFile>\n";
+        // 2 blocks of 2^45 bytes, which vtkio would allocate up front.
+        let huge: Vec<u8> = [2u64, 1 << 45, 0, 1, 1].iter().flat_map(|v| v.to_le_bytes()).collect();
+        use base64::Engine as _;
+        let huge = base64::engine::general_purpose::STANDARD.encode(huge) + "eHg=";
+        std::fs::write(&path, format!("{}{huge}{tail}", head.replace("UInt32", "UInt64"))).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["f.vtp", "more than zlib can inflate"]);
         for body in ["AAAAAA==", "AQAAAP///38AAAAAAQAAAA==", "/////w==", "!!!!", "", "AAAAAAAAAAAAAAAAAAAAAA=="] {
             std::fs::write(&path, format!("{head}{body}{tail}")).unwrap();
             assert_err(load(&path, &InputOptions::default()), &["f.vtp"]);
