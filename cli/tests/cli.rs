@@ -421,4 +421,23 @@ fn auto_backend_probe_prints_no_mesa_noise_without_xdg_runtime_dir() {
     assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.starts_with("1024 nodes × 1024 frames: 1 RBs"), "the summary line: {stdout}");
+
+#[test]
+fn decode_to_pvd_and_encode_it_again_round_trips() {
+    let dir = temp_dir("pvd");
+    let (first, pvd, second) = (dir.join("a.crb"), dir.join("out.pvd"), dir.join("b.crb"));
+    run_ok(crb().args(["demo", "--eps", "0.01", "--quiet", "-o"]).arg(&first));
+    run_ok(crb().arg("decode").arg(&first).arg("-o").arg(&pvd));
+    assert_eq!(visible(&dir), ["a.crb", "out", "out.pvd"]);
+    assert!(dir.join("out/frame_00000.vtp").is_file());
+    run_ok(crb().args(["encode", "--eps", "0.01", "--quiet"]).arg(&pvd).arg("-o").arg(&second));
+    let (a, b) = (std::fs::read(&first).unwrap(), std::fs::read(&second).unwrap());
+    let (a, b) = (CrbFile::parse(&a).unwrap(), CrbFile::parse(&b).unwrap());
+    assert_eq!((a.header().frames, a.header().nodes), (b.header().frames, b.header().nodes));
+    assert_eq!((a.faces(), a.colors()), (b.faces(), b.colors()));
+    // A second decode into the same place refuses to replace the frame folder without --force.
+    let (code, stderr) = run_err(crb().arg("decode").arg(&first).arg("-o").arg(&pvd));
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("--force"), "{stderr}");
+    run_ok(crb().arg("decode").arg(&first).arg("-o").arg(&pvd).arg("--force"));
 }
