@@ -421,6 +421,7 @@ fn auto_backend_probe_prints_no_mesa_noise_without_xdg_runtime_dir() {
     assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.starts_with("1024 nodes × 1024 frames: 1 RBs"), "the summary line: {stdout}");
+}
 
 #[test]
 fn decode_to_pvd_and_encode_it_again_round_trips() {

@@ -139,9 +139,9 @@ impl Search<'_> {
             if of[j] != NONE || dist(self.tr(i)[0], self.tr(j)[0]) <= self.eps || !self.rigid_pair(i, j) {
                 continue;
             }
-            for k in i + 1..self.nodes {
+            for (k, &owner) in of.iter().enumerate().take(self.nodes).skip(i + 1) {
                 self.tick(i)?;
-                if k == j || of[k] != NONE || !self.rigid_pair(i, k) || !self.rigid_pair(j, k) {
+                if k == j || owner != NONE || !self.rigid_pair(i, k) || !self.rigid_pair(j, k) {
                     continue;
                 }
                 if self.off_line(i, j, k) <= self.eps {
