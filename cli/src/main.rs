@@ -15,7 +15,7 @@ use anyhow::{anyhow, Context as _};
 use clap::{Parser, Subcommand, ValueEnum};
 use crb_decoder::CrbFile;
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::{atomic_file, encode, output, procedural, verify, BackendChoice, EncodeError, EncodeOptions, EncodeReport, Profile, Scene};
+use crb_encoder::{atomic_file, encode, gltf_export, output, procedural, verify, BackendChoice, EncodeError, EncodeOptions, EncodeReport, Profile, Scene};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -138,6 +138,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Export a .crb file to glTF 2.0 (.glb, or .gltf with a .bin beside it): one skinned mesh,
+    /// a joint per rigid body and per unassigned node, sampled at every frame.
+    Export {
+        /// Input .crb file.
+        input: PathBuf,
+        /// Output .glb or .gltf (replaced atomically).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// For .gltf: put the buffer inside the JSON (base64) instead of a .bin beside it.
+        #[arg(long)]
+        embed: bool,
+        /// Print the export report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Generate the procedural demo scene (rigid boxes, a waving sheet, particles), encode it,
     /// and print the summary and `inspect`.
     Demo {
@@ -225,6 +240,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Decode { input, output, force } => run_decode(&input, &output, force),
         Command::Inspect { input, json } => run_inspect(&input, json),
         Command::Verify { input, original, json } => run_verify(&input, &original, json),
+        Command::Export { input, output, embed, json } => run_export(&input, &output, embed, json),
         Command::Demo { output, scene_output, args } => {
             let scene = procedural::demo_scene();
             if let Some(path) = scene_output {
@@ -351,6 +367,29 @@ fn summary(r: &EncodeReport, eps: f64, seconds: f64) -> String {
         "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}\n",
         r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, eps, seconds, r.backend
     )
+}
+
+fn run_export(input: &Path, out_path: &Path, embed: bool, json: bool) -> Result<(), Failure> {
+    refuse_overwriting_inputs(out_path, &[input])?;
+    let file = read_crb(input)?;
+    let storage = if embed { gltf_export::BinStorage::Embedded } else { gltf_export::BinStorage::Sidecar };
+    let (report, written) = gltf_export::write(&file, out_path, storage).map_err(|e| match e {
+        gltf_export::GltfExportError::Io { .. } | gltf_export::GltfExportError::UnknownExtension(_) => anyhow!(e),
+        e => anyhow!(e).context(input.display().to_string()),
+    })?;
+    if json {
+        return emit_json(&report);
+    }
+    let paths: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+    emit(&format!(
+        "{}: {} joints ({} rigid bodies, {} unassigned nodes), {} bytes of buffer, decomposition error ≤ {:.3e}\n",
+        paths.join(" + "),
+        report.joints,
+        report.rb_joints,
+        report.un_joints,
+        report.bin_bytes,
+        report.max_decomposition_error
+    ))
 }
 
 fn run_decode(input: &Path, out_path: &Path, force: bool) -> Result<(), Failure> {

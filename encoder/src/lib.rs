@@ -30,6 +30,7 @@ pub mod crb_generation;
 pub mod error;
 pub mod error_eval;
 pub mod file_writer;
+pub mod gltf_export;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod input;
