@@ -495,3 +495,151 @@ pub fn write(file: &CrbFile, path: &Path, bin: BinStorage) -> Result<(ExportRepo
     written.insert(0, path.to_path_buf());
     Ok((exported.report, written))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{encode, procedural, EncodeOptions, Scene};
+
+    fn encoded(scene: &Scene, eps: f64) -> CrbFile {
+        let out = encode(scene, &EncodeOptions { eps, ..Default::default() }).unwrap();
+        CrbFile::parse(&out.bytes).unwrap()
+    }
+
+    /// Skinned positions of every vertex at every key, evaluated here from the glTF as read
+    /// back by the `gltf` crate: joint world matrix (skeleton root × the joint's animated TRS)
+    /// × inverse bind matrix, weighted.
+    fn evaluate_skin(glb: &[u8]) -> Vec<Vec<[f64; 3]>> {
+        let g = gltf::Gltf::from_slice(glb).unwrap();
+        let blob = g.blob.clone().unwrap();
+        let get = |_: gltf::Buffer<'_>| Some(blob.as_slice());
+        let node = g.nodes().find(|n| n.skin().is_some()).unwrap();
+        let skin = node.skin().unwrap();
+        assert!(skin.reader(get).read_inverse_bind_matrices().is_none(), "identity bind matrices");
+        let skeleton = skin.skeleton().unwrap();
+        assert_eq!(skeleton.transform().matrix(), glam::Mat4::IDENTITY.to_cols_array_2d());
+        let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+        let prim = node.mesh().unwrap().primitives().next().unwrap();
+        let r = prim.reader(get);
+        let positions: Vec<[f32; 3]> = r.read_positions().unwrap().collect();
+        let vj: Vec<[u16; 4]> = r.read_joints(0).unwrap().into_u16().collect();
+        let vw: Vec<[f32; 4]> = r.read_weights(0).unwrap().into_f32().collect();
+        // Per node: its rotation and translation keys.
+        let mut rot: Vec<Option<Vec<[f32; 4]>>> = vec![None; g.nodes().count()];
+        let mut tra: Vec<Option<Vec<[f32; 3]>>> = vec![None; g.nodes().count()];
+        let mut keys = 0;
+        let anim = g.animations().next().unwrap();
+        for ch in anim.channels() {
+            assert_eq!(ch.sampler().interpolation(), gltf::animation::Interpolation::Linear);
+            let cr = ch.reader(get);
+            keys = cr.read_inputs().unwrap().count();
+            let n = ch.target().node().index();
+            match cr.read_outputs().unwrap() {
+                gltf::animation::util::ReadOutputs::Rotations(q) => rot[n] = Some(q.into_f32().collect()),
+                gltf::animation::util::ReadOutputs::Translations(t) => tra[n] = Some(t.collect()),
+                _ => panic!("only rotations and translations are animated"),
+            }
+        }
+        (0..keys)
+            .map(|f| {
+                let mats: Vec<glam::DMat4> = joints
+                    .iter()
+                    .map(|&n| {
+                        let q = rot[n].as_ref().map_or([0.0, 0.0, 0.0, 1.0], |k| k[f]).map(f64::from);
+                        let t = tra[n].as_ref().map_or([0.0; 3], |k| k[f]).map(f64::from);
+                        glam::DMat4::from_rotation_translation(glam::DQuat::from_array(q), glam::DVec3::from_array(t))
+                    })
+                    .collect();
+                positions
+                    .iter()
+                    .zip(vj.iter().zip(&vw))
+                    .map(|(p, (j, w))| {
+                        let p = glam::DVec3::from_array(p.map(f64::from));
+                        let mut out = glam::DVec3::ZERO;
+                        for k in 0..4 {
+                            out += f64::from(w[k]) * mats[j[k] as usize].transform_point3(p);
+                        }
+                        out.to_array()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exported_skin_evaluated_on_the_cpu_matches_frame_into() {
+        let scene = procedural::demo_scene();
+        let file = encoded(&scene, 0.01);
+        assert!(file.header().rb_count > 0 && !file.un_nodes().is_empty(), "the demo has RBs and UNs");
+        let export = export(&file).unwrap();
+        assert!(export.report.max_decomposition_error < 1e-5, "{:?}", export.report);
+        let skinned = evaluate_skin(&export.to_glb());
+        assert_eq!(skinned.len(), file.header().frames as usize);
+        let mut frame = vec![0f32; file.header().nodes as usize * 3];
+        let mut worst = 0f64;
+        for (f, got) in skinned.iter().enumerate() {
+            file.frame_into(f as u32, &mut frame).unwrap();
+            for (g, w) in got.iter().zip(frame.chunks_exact(3)) {
+                let d = (0..3).map(|k| (g[k] - f64::from(w[k])).powi(2)).sum::<f64>().sqrt();
+                worst = worst.max(d);
+            }
+        }
+        // Float rounding only (coordinates are a few units): far below ε = 0.01.
+        assert!(worst < 1e-5, "skinned positions differ from frame_into by up to {worst}");
+    }
+
+    #[test]
+    fn quaternion_of_recovers_rotations_in_every_branch() {
+        for (axis, angle) in [([1.0, 0.0, 0.0], 0.3), ([0.0, 1.0, 0.0], 3.1), ([0.0, 0.0, 1.0], 3.0), ([1.0, 1.0, 0.0], 3.14159), ([0.3, -0.5, 0.8], 2.0)] {
+            let q = glam::DQuat::from_axis_angle(glam::DVec3::from_array(axis).normalize(), angle);
+            let m = glam::DMat3::from_quat(q).transpose().to_cols_array(); // row-major
+            let got = glam::DQuat::from_array(quaternion_of(&m));
+            assert!(got.dot(q).abs() > 1.0 - 1e-12, "{axis:?} {angle}: {got:?} for {q:?}");
+        }
+    }
+
+    #[test]
+    fn a_points_only_scene_is_refused() {
+        let bytes = include_bytes!("../../format-spec/vectors/two_boxes.crb");
+        let file = CrbFile::parse(bytes).unwrap();
+        let e = export(&file).err().unwrap();
+        assert!(matches!(e, GltfExportError::NoFaces), "{e}");
+    }
+
+    #[test]
+    fn too_many_unassigned_nodes_are_refused_with_the_limit() {
+        // Free particles on their own paths, with one triangle so that faces exist.
+        let (frames, nodes) = (3, MAX_UN_JOINTS + 200);
+        let mut positions = Vec::with_capacity(frames * nodes * 3);
+        for f in 0..frames {
+            for i in 0..nodes {
+                let a = i as f32 * 0.618 + f as f32 * (1.0 + (i % 7) as f32);
+                positions.extend_from_slice(&[(i % 64) as f32 * 0.5 + a.cos(), (i / 64) as f32 * 0.5 + a.sin(), (i as f32 * 0.37).sin() * f as f32]);
+            }
+        }
+        let scene = Scene { frames, nodes, positions, faces: Some(vec![[0, 1, 2]]), frame_rate: 30.0, ..Scene::default() };
+        let file = encoded(&scene, 1e-3);
+        assert!(file.un_nodes().len() > MAX_UN_JOINTS, "{} UNs", file.un_nodes().len());
+        let e = export(&file).err().unwrap();
+        assert!(matches!(e, GltfExportError::TooManyUnJoints { .. }), "{e}");
+        assert!(e.to_string().contains("at most 4096"), "{e}");
+    }
+
+    #[test]
+    fn write_makes_glb_gltf_with_bin_and_embedded_gltf() {
+        let file = encoded(&procedural::demo_scene(), 0.02);
+        let dir = tempfile::tempdir().unwrap();
+        let (_, w) = write(&file, &dir.path().join("a.glb"), BinStorage::Sidecar).unwrap();
+        assert_eq!(w.len(), 1);
+        assert_eq!(&std::fs::read(&w[0]).unwrap()[..4], b"glTF");
+        let (_, w) = write(&file, &dir.path().join("b.gltf"), BinStorage::Sidecar).unwrap();
+        assert_eq!(w, vec![dir.path().join("b.gltf"), dir.path().join("b.bin")]);
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&w[0]).unwrap()).unwrap();
+        assert_eq!(json["buffers"][0]["uri"], "b.bin");
+        let (_, w) = write(&file, &dir.path().join("c.gltf"), BinStorage::Embedded).unwrap();
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&w[0]).unwrap()).unwrap();
+        assert!(json["buffers"][0]["uri"].as_str().unwrap().starts_with("data:application/octet-stream;base64,"));
+        assert!(matches!(write(&file, &dir.path().join("d.obj"), BinStorage::Sidecar), Err(GltfExportError::UnknownExtension(_))));
+        assert!(!dir.path().join("d.obj").exists());
+    }
+}
