@@ -83,7 +83,7 @@ enum BackendArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Encode a scene (.npy, .pc2, a directory or glob of .ply/.obj frames) into a .crb file.
+    /// Encode a scene (.npy, .pc2, .mdd, .glb/.gltf, a directory or glob of .ply/.obj frames) into a .crb file.
     Encode {
         /// Input scene.
         input: PathBuf,
@@ -99,8 +99,8 @@ enum Command {
         /// Mesh (.obj) giving faces and colours to a .pc2 cache.
         #[arg(long)]
         topology: Option<PathBuf>,
-        /// Playback rate, frames per second.
-        #[arg(long)]
+        /// Playback rate, frames per second (for .glb/.gltf input: the sampling rate too).
+        #[arg(long, visible_alias = "fps")]
         frame_rate: Option<f32>,
         #[command(flatten)]
         args: EncodeArgs,

@@ -5,6 +5,8 @@
 //!   from the same directory;
 //! - `.pc2`: Blender / 3ds Max point caches, faces and colours from an optional `.obj` topology;
 //!   `.mdd` (LightWave / Blender) point caches likewise;
+//! - `.glb` / `.gltf`: the animated meshes of a glTF 2.0 scene, sampled at the frame rate
+//!   (skinning and morph targets evaluated in world space, [`gltf`](self::gltf) module);
 //! - a directory or a glob pattern of per-frame `.ply` or `.obj` files, in natural order
 //!   (`frame2` before `frame10`), faces and colours taken from the first frame.
 //!
@@ -15,6 +17,7 @@
 //! The checks every format shares live here, written once: node counts equal across frames,
 //! finite coordinates, face indices in range, one colour per node.
 
+mod gltf;
 pub(crate) mod mdd;
 pub(crate) mod npy;
 mod obj;
@@ -146,7 +149,7 @@ pub enum InputErrorKind {
     },
     /// The path names no format crb reads.
     #[error(
-        "unknown input format (expected .npy, .pc2, .mdd, a directory or a glob of .ply or .obj frames)"
+        "unknown input format (expected .npy, .pc2, .mdd, .glb, .gltf, a directory or a glob of .ply or .obj frames)"
     )]
     UnknownFormat,
 }
@@ -199,6 +202,7 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
             }
             Some("pc2") => pc2::read(path, &mut scene)?,
             Some("mdd") => mdd::read(path, &mut scene)?,
+            Some("glb" | "gltf") => gltf::read(path, &mut scene)?,
             Some("ply" | "obj") => load_frames(&[path.to_path_buf()], &mut scene)?,
             _ => return Err(InputError::new(path, InputErrorKind::UnknownFormat)),
         }

@@ -1,0 +1,600 @@
+//! glTF 2.0 input (`.glb`, `.gltf`): the meshes of the scene, animated, in world space.
+//!
+//! Every animation of the file plays at once from time 0 (each holding its last key after it
+//! ends), sampled at the scene's frame rate over the longest one: frame `f` is at `f / fps`
+//! seconds. At each frame the node hierarchy is evaluated (TRS or matrix, with animated
+//! translation, rotation, scale and morph weights; STEP, LINEAR and CUBICSPLINE), then every
+//! mesh instance of the default scene: morph targets (POSITION deltas), then skinning
+//! (`JOINTS_0` / `WEIGHTS_0` with the skin's inverse bind matrices) or the node's world matrix.
+//! Each vertex is a node; primitives of one mesh that share their vertex attributes share
+//! nodes. Faces come from TRIANGLES / TRIANGLE_STRIP / TRIANGLE_FAN primitives, colours from
+//! `COLOR_0` (linear in glTF, stored as sRGB bytes).
+//!
+//! Safe for untrusted input: buffers are resolved here (the GLB chunk, base64 `data:` URIs, or
+//! relative files beside a `.gltf`, never an absolute path or one leaving its directory), and
+//! every accessor is checked against its buffer before it is read; problems are one-line
+//! [`InputError`]s naming the file.
+
+use std::collections::HashMap;
+use std::path::{Component, Path};
+
+use glam::{DMat4, DQuat, DVec3};
+use gltf::animation::util::ReadOutputs;
+use gltf::animation::{Interpolation, Property};
+
+use super::{InputError, InputErrorKind, Result};
+use crate::scene::Scene;
+
+/// Most node-frames read (positions held in memory, 12 bytes each): 2^28 is 3 GiB.
+const MAX_NODE_FRAMES: u64 = 1 << 28;
+/// Most frames an animation may be sampled into.
+const MAX_FRAMES: u64 = 1 << 20;
+/// Deepest node hierarchy followed (a cycle would be infinitely deep).
+const MAX_DEPTH: usize = 256;
+
+fn malformed(path: &Path, msg: impl Into<String>) -> InputError {
+    InputError::new(path, InputErrorKind::Malformed(msg.into()))
+}
+
+fn unsupported(path: &Path, msg: impl Into<String>) -> InputError {
+    InputError::new(path, InputErrorKind::Unsupported(msg.into()))
+}
+
+/// The data of every buffer, resolved.
+fn load_buffers(path: &Path, doc: &gltf::Document, blob: Option<Vec<u8>>) -> Result<Vec<Vec<u8>>> {
+    let mut blob = blob;
+    let mut out = Vec::new();
+    for b in doc.buffers() {
+        let data = match b.source() {
+            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| malformed(path, format!("buffer {} is the GLB binary chunk, which is missing", b.index())))?,
+            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+                use base64::Engine as _;
+                let (_, data) = uri.split_once(";base64,").ok_or_else(|| unsupported(path, format!("buffer {}: only base64 data: URIs are read", b.index())))?;
+                base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| malformed(path, format!("buffer {}: bad base64: {e}", b.index())))?
+            }
+            gltf::buffer::Source::Uri(uri) => {
+                let rel = Path::new(uri);
+                if uri.contains(':') || !rel.components().all(|c| matches!(c, Component::Normal(_) | Component::CurDir)) {
+                    return Err(unsupported(path, format!("buffer {}: uri {uri:?} is not a relative path inside the file's directory", b.index())));
+                }
+                let file = path.parent().unwrap_or(Path::new(".")).join(rel);
+                std::fs::read(&file).map_err(|e| InputError::new(&file, InputErrorKind::Io(e)))?
+            }
+        };
+        if (data.len() as u64) < b.length() as u64 {
+            return Err(InputError::new(path, InputErrorKind::Truncated(format!("buffer {} holds {} bytes, {} declared", b.index(), data.len(), b.length()))));
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+/// Checks that every accessor lies inside its buffer, so the `gltf` crate's readers (which
+/// slice without checking) cannot panic.
+fn check_accessors(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<()> {
+    for view in doc.views() {
+        let end = view.offset().checked_add(view.length());
+        if end.is_none_or_gt(buffers[view.buffer().index()].len()) {
+            return Err(malformed(path, format!("buffer view {} runs past the end of buffer {}", view.index(), view.buffer().index())));
+        }
+    }
+    for a in doc.accessors() {
+        if a.sparse().is_some() {
+            return Err(unsupported(path, format!("accessor {} is sparse", a.index())));
+        }
+        let Some(view) = a.view() else {
+            return Err(unsupported(path, format!("accessor {} has no buffer view", a.index())));
+        };
+        let size = a.size();
+        let stride = view.stride().unwrap_or(size);
+        if stride < size {
+            return Err(malformed(path, format!("accessor {}: stride {stride} is below the element size {size}", a.index())));
+        }
+        // The last element ends at offset + stride × (count − 1) + size, which must fit the view.
+        let end = if a.count() == 0 {
+            Some(0)
+        } else {
+            (a.count() - 1).checked_mul(stride).and_then(|v| v.checked_add(size)).and_then(|v| v.checked_add(a.offset()))
+        };
+        if end.is_none_or_gt(view.length()) {
+            return Err(malformed(path, format!("accessor {} ({} elements) runs past the end of buffer view {}", a.index(), a.count(), view.index())));
+        }
+    }
+    Ok(())
+}
+
+trait NoneOrGt {
+    fn is_none_or_gt(self, limit: usize) -> bool;
+}
+
+impl NoneOrGt for Option<usize> {
+    fn is_none_or_gt(self, limit: usize) -> bool {
+        self.map_or(true, |v| v > limit)
+    }
+}
+
+/// One sampled animation channel.
+struct Channel {
+    node: usize,
+    property: Property,
+    interpolation: Interpolation,
+    times: Vec<f32>,
+    /// Flattened outputs: `width` floats per element (per key, or 3 per key for CUBICSPLINE).
+    values: Vec<f32>,
+    width: usize,
+}
+
+impl Channel {
+    /// The value at time `t`, `width` floats.
+    fn sample(&self, t: f64) -> Vec<f64> {
+        let w = self.width;
+        let keys = self.times.len();
+        let cubic = self.interpolation == Interpolation::CubicSpline;
+        let value = |k: usize| -> Vec<f64> {
+            let at = if cubic { (k * 3 + 1) * w } else { k * w };
+            self.values[at..at + w].iter().map(|&v| f64::from(v)).collect()
+        };
+        let t0 = f64::from(self.times[0]);
+        if keys == 1 || t <= t0 {
+            return value(0);
+        }
+        if t >= f64::from(self.times[keys - 1]) {
+            return value(keys - 1);
+        }
+        // The last key at or before t.
+        let k = self.times.partition_point(|&x| f64::from(x) <= t).saturating_sub(1).min(keys - 2);
+        let (ta, tb) = (f64::from(self.times[k]), f64::from(self.times[k + 1]));
+        let dt = tb - ta;
+        let s = if dt > 0.0 { ((t - ta) / dt).clamp(0.0, 1.0) } else { 0.0 };
+        let (a, b) = (value(k), value(k + 1));
+        match self.interpolation {
+            Interpolation::Step => a,
+            Interpolation::Linear if self.property == Property::Rotation => {
+                let qa = DQuat::from_xyzw(a[0], a[1], a[2], a[3]).normalize();
+                let qb = DQuat::from_xyzw(b[0], b[1], b[2], b[3]).normalize();
+                qa.slerp(qb, s).to_array().to_vec()
+            }
+            Interpolation::Linear => a.iter().zip(&b).map(|(x, y)| x + (y - x) * s).collect(),
+            Interpolation::CubicSpline => {
+                let out_a: Vec<f64> = self.values[(k * 3 + 2) * w..(k * 3 + 3) * w].iter().map(|&v| f64::from(v)).collect();
+                let in_b: Vec<f64> = self.values[((k + 1) * 3) * w..((k + 1) * 3 + 1) * w].iter().map(|&v| f64::from(v)).collect();
+                let (s2, s3) = (s * s, s * s * s);
+                let v: Vec<f64> = (0..w)
+                    .map(|i| (2.0 * s3 - 3.0 * s2 + 1.0) * a[i] + (s3 - 2.0 * s2 + s) * dt * out_a[i] + (-2.0 * s3 + 3.0 * s2) * b[i] + (s3 - s2) * dt * in_b[i])
+                    .collect();
+                if self.property == Property::Rotation {
+                    let q = DQuat::from_xyzw(v[0], v[1], v[2], v[3]).normalize();
+                    q.to_array().to_vec()
+                } else {
+                    v
+                }
+            }
+        }
+    }
+}
+
+/// One mesh instance's vertex set: the node it hangs from, and what its vertices are made of.
+struct Part {
+    node: usize,
+    base: Vec<[f32; 3]>,
+    /// Per morph target, a POSITION delta per vertex (zero for a target without one).
+    targets: Vec<Vec<[f32; 3]>>,
+    /// Default morph weights (the node's, else the mesh's).
+    default_weights: Vec<f32>,
+    /// Skin index, joints and weights per vertex, when skinned.
+    skin: Option<(usize, Vec<[u16; 4]>, Vec<[f32; 4]>)>,
+    first_node: usize,
+}
+
+/// Reads a `.glb` or `.gltf` at `path` into `scene`, sampled at `scene.frame_rate`.
+pub(crate) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
+    let bytes = std::fs::read(path).map_err(|e| InputError::new(path, InputErrorKind::Io(e)))?;
+    if bytes.is_empty() {
+        return Err(InputError::new(path, InputErrorKind::Empty));
+    }
+    // The checks above make the readers safe; this only turns a missed case into an error.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_inner(path, &bytes, scene))) {
+        Ok(r) => r,
+        Err(_) => Err(malformed(path, "glTF data the reader could not follow")),
+    }
+}
+
+fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| malformed(path, format!("not a valid glTF 2.0 file: {e}")))?;
+    let doc = gltf.document;
+    let buffers = load_buffers(path, &doc, gltf.blob)?;
+    check_accessors(path, &doc, &buffers)?;
+    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
+    let fps = f64::from(scene.frame_rate);
+    if !(fps > 0.0 && fps.is_finite()) {
+        return Err(unsupported(path, format!("frame rate {fps} is not positive")));
+    }
+
+    // The scene's node tree: parents, in an order where each parent comes first.
+    let gscene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or_else(|| malformed(path, "the file has no scene"))?;
+    let node_count = doc.nodes().count();
+    let mut order = Vec::new();
+    let mut parent = vec![usize::MAX; node_count];
+    let mut seen = vec![false; node_count];
+    let mut stack: Vec<(gltf::Node<'_>, usize, usize)> = gscene.nodes().map(|n| (n, usize::MAX, 0)).collect();
+    stack.reverse();
+    while let Some((n, p, depth)) = stack.pop() {
+        if seen[n.index()] || depth > MAX_DEPTH {
+            return Err(malformed(path, format!("node {} is reached twice or too deep in the scene tree (a cycle?)", n.index())));
+        }
+        seen[n.index()] = true;
+        parent[n.index()] = p;
+        order.push(n.index());
+        for c in n.children() {
+            stack.push((c, n.index(), depth + 1));
+        }
+    }
+    let nodes: Vec<gltf::Node<'_>> = doc.nodes().collect();
+
+    // Animation channels and the longest duration.
+    let mut channels = Vec::new();
+    let mut duration = 0f64;
+    for anim in doc.animations() {
+        for ch in anim.channels() {
+            let r = ch.reader(get);
+            let times: Vec<f32> = r.read_inputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler input is unreadable", anim.index())))?.collect();
+            if times.is_empty() || times.iter().any(|t| !t.is_finite() || *t < 0.0) || times.windows(2).any(|w| w[1] < w[0]) {
+                return Err(malformed(path, format!("animation {}: sampler times must be finite, non-negative and increasing", anim.index())));
+            }
+            let (values, width): (Vec<f32>, usize) = match r.read_outputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler output is unreadable", anim.index())))? {
+                ReadOutputs::Translations(t) => (t.flatten().collect(), 3),
+                ReadOutputs::Scales(s) => (s.flatten().collect(), 3),
+                ReadOutputs::Rotations(q) => (q.into_f32().flatten().collect(), 4),
+                ReadOutputs::MorphTargetWeights(w) => {
+                    let v: Vec<f32> = w.into_f32().collect();
+                    let per = if ch.sampler().interpolation() == Interpolation::CubicSpline { 3 } else { 1 };
+                    let width = v.len() / (times.len() * per).max(1);
+                    (v, width)
+                }
+            };
+            let per = if ch.sampler().interpolation() == Interpolation::CubicSpline { 3 } else { 1 };
+            if width == 0 || values.len() != times.len() * per * width || values.iter().any(|v| !v.is_finite()) {
+                return Err(malformed(path, format!("animation {}: a sampler has {} output values for {} keys, or non-finite ones", anim.index(), values.len(), times.len())));
+            }
+            duration = duration.max(f64::from(*times.last().expect("non-empty")));
+            channels.push(Channel { node: ch.target().node().index(), property: ch.target().property(), interpolation: ch.sampler().interpolation(), times, values, width });
+        }
+    }
+    // Keys at f / fps written as float32 land within a rounding error of a whole frame.
+    let frames = (duration * fps + 1e-3).floor() as u64 + 1;
+    if frames > MAX_FRAMES {
+        return Err(unsupported(path, format!("{duration} s of animation at {fps} fps is {frames} frames, over the limit of {MAX_FRAMES}")));
+    }
+
+    // Mesh instances: one part per node with a mesh and per distinct vertex-attribute set.
+    let mut parts: Vec<Part> = Vec::new();
+    let mut faces: Vec<[u32; 3]> = Vec::new();
+    let mut colors: Vec<Option<[u8; 3]>> = Vec::new();
+    let mut any_color = false;
+    let mut total = 0usize;
+    for &ni in &order {
+        let node = &nodes[ni];
+        let Some(mesh) = node.mesh() else { continue };
+        let mut shared: HashMap<String, usize> = HashMap::new();
+        for prim in mesh.primitives() {
+            let attrs: Vec<String> = prim.attributes().map(|(s, a)| format!("{}={}", s.to_string(), a.index())).collect();
+            let targets_key: Vec<Option<usize>> = prim.morph_targets().map(|t| t.positions().map(|a| a.index())).collect();
+            let key = format!("{attrs:?}{targets_key:?}");
+            let r = prim.reader(get);
+            let part_index = match shared.get(&key) {
+                Some(&p) => p,
+                None => {
+                    let base: Vec<[f32; 3]> = r.read_positions().ok_or_else(|| unsupported(path, format!("mesh {} primitive {}: no POSITION", mesh.index(), prim.index())))?.collect();
+                    let n = base.len();
+                    let mut targets = Vec::new();
+                    for (k, t) in r.read_morph_targets().enumerate() {
+                        let d: Vec<[f32; 3]> = t.0.map(|i| i.collect()).unwrap_or_else(|| vec![[0.0; 3]; n]);
+                        if d.len() != n {
+                            return Err(malformed(path, format!("mesh {} morph target {k}: {} deltas for {n} vertices", mesh.index(), d.len())));
+                        }
+                        targets.push(d);
+                    }
+                    let mut default_weights = node.weights().or(mesh.weights()).map(<[f32]>::to_vec).unwrap_or_default();
+                    default_weights.resize(targets.len(), 0.0);
+                    let skin = match (node.skin(), r.read_joints(0), r.read_weights(0)) {
+                        (Some(skin), Some(j), Some(w)) => {
+                            let j: Vec<[u16; 4]> = j.into_u16().collect();
+                            let w: Vec<[f32; 4]> = w.into_f32().collect();
+                            let joints = skin.joints().count();
+                            if j.len() != n || w.len() != n || j.iter().flatten().any(|&x| x as usize >= joints) {
+                                return Err(malformed(path, format!("mesh {}: JOINTS_0 / WEIGHTS_0 do not match the vertices or the skin's {joints} joints", mesh.index())));
+                            }
+                            Some((skin.index(), j, w))
+                        }
+                        _ => None,
+                    };
+                    let cols: Option<Vec<[f32; 4]>> = r.read_colors(0).map(|c| c.into_rgba_f32().collect());
+                    match cols {
+                        Some(c) if c.len() == n => {
+                            any_color = true;
+                            colors.extend(c.iter().map(|c| Some([c[0], c[1], c[2]].map(linear_to_srgb))));
+                        }
+                        _ => colors.extend(std::iter::repeat(None).take(n)),
+                    }
+                    parts.push(Part { node: ni, base, targets, default_weights, skin, first_node: total });
+                    total += n;
+                    shared.insert(key, parts.len() - 1);
+                    parts.len() - 1
+                }
+            };
+            let part = &parts[part_index];
+            let n = part.base.len() as u32;
+            let indices: Vec<u32> = match r.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..n).collect(),
+            };
+            if let Some(&bad) = indices.iter().find(|&&i| i >= n) {
+                return Err(malformed(path, format!("mesh {} primitive {}: index {bad} is past its {n} vertices", mesh.index(), prim.index())));
+            }
+            let base = part.first_node as u32;
+            let tris: Vec<[u32; 3]> = match prim.mode() {
+                gltf::mesh::Mode::Triangles => indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+                gltf::mesh::Mode::TriangleStrip => indices.windows(3).enumerate().map(|(k, t)| if k % 2 == 0 { [t[0], t[1], t[2]] } else { [t[1], t[0], t[2]] }).collect(),
+                gltf::mesh::Mode::TriangleFan => indices.windows(2).skip(1).map(|t| [indices[0], t[0], t[1]]).collect(),
+                _ => Vec::new(),
+            };
+            faces.extend(tris.into_iter().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).map(|t| t.map(|i| i + base)));
+        }
+    }
+    if total == 0 {
+        return Err(InputError::new(path, InputErrorKind::NoNodes));
+    }
+    if frames.saturating_mul(total as u64) > MAX_NODE_FRAMES {
+        return Err(unsupported(path, format!("{total} vertices × {frames} frames is over the limit of {MAX_NODE_FRAMES} node-frames")));
+    }
+    let ibms: Vec<Vec<DMat4>> = doc
+        .skins()
+        .map(|s| {
+            let joints = s.joints().count();
+            match s.reader(get).read_inverse_bind_matrices() {
+                Some(m) => {
+                    let m: Vec<DMat4> = m.map(|c| DMat4::from_cols_array_2d(&c.map(|col| col.map(f64::from)))).collect();
+                    if m.len() < joints {
+                        return Err(malformed(path, format!("skin {}: {} inverse bind matrices for {joints} joints", s.index(), m.len())));
+                    }
+                    Ok(m)
+                }
+                None => Ok(vec![DMat4::IDENTITY; joints]),
+            }
+        })
+        .collect::<Result<_>>()?;
+    let skin_joints: Vec<Vec<usize>> = doc.skins().map(|s| s.joints().map(|j| j.index()).collect()).collect();
+
+    // Sample every frame.
+    let rest: Vec<(DVec3, DQuat, DVec3, Option<DMat4>)> = nodes
+        .iter()
+        .map(|n| match n.transform() {
+            gltf::scene::Transform::Matrix { matrix } => (DVec3::ZERO, DQuat::IDENTITY, DVec3::ONE, Some(DMat4::from_cols_array_2d(&matrix.map(|c| c.map(f64::from))))),
+            gltf::scene::Transform::Decomposed { translation, rotation, scale } => (
+                DVec3::from_array(translation.map(f64::from)),
+                DQuat::from_array(rotation.map(f64::from)).normalize(),
+                DVec3::from_array(scale.map(f64::from)),
+                None,
+            ),
+        })
+        .collect();
+    let mut positions = Vec::with_capacity(frames as usize * total * 3);
+    let mut world = vec![DMat4::IDENTITY; node_count];
+    for f in 0..frames {
+        let t = f as f64 / fps;
+        let mut trs = rest.clone();
+        let mut weights: HashMap<usize, Vec<f64>> = HashMap::new();
+        for ch in &channels {
+            let v = ch.sample(t);
+            let e = &mut trs[ch.node];
+            match ch.property {
+                Property::Translation => e.0 = DVec3::new(v[0], v[1], v[2]),
+                Property::Rotation => e.1 = DQuat::from_xyzw(v[0], v[1], v[2], v[3]).normalize(),
+                Property::Scale => e.2 = DVec3::new(v[0], v[1], v[2]),
+                Property::MorphTargetWeights => {
+                    weights.insert(ch.node, v);
+                }
+            }
+        }
+        for &ni in &order {
+            let (tr, rot, sc, m) = trs[ni];
+            let local = m.unwrap_or_else(|| DMat4::from_scale_rotation_translation(sc, rot, tr));
+            world[ni] = if parent[ni] == usize::MAX { local } else { world[parent[ni]] * local };
+        }
+        for part in &parts {
+            let w: Vec<f64> = match weights.get(&part.node) {
+                Some(w) => (0..part.targets.len()).map(|k| w.get(k).copied().unwrap_or(0.0)).collect(),
+                None => part.default_weights.iter().map(|&x| f64::from(x)).collect(),
+            };
+            let joint_mats: Option<Vec<DMat4>> =
+                part.skin.as_ref().map(|(s, _, _)| skin_joints[*s].iter().zip(&ibms[*s]).map(|(&j, ibm)| if seen[j] { world[j] * *ibm } else { *ibm }).collect());
+            for (v, b) in part.base.iter().enumerate() {
+                let mut p = DVec3::from_array(b.map(f64::from));
+                for (k, d) in part.targets.iter().enumerate() {
+                    if w[k] != 0.0 {
+                        p += w[k] * DVec3::from_array(d[v].map(f64::from));
+                    }
+                }
+                let out = match (&part.skin, &joint_mats) {
+                    (Some((_, j, wt)), Some(m)) => {
+                        let mut acc = DVec3::ZERO;
+                        let mut sum = 0.0;
+                        for k in 0..4 {
+                            let wk = f64::from(wt[v][k]);
+                            if wk != 0.0 {
+                                acc += wk * m[j[v][k] as usize].transform_point3(p);
+                                sum += wk;
+                            }
+                        }
+                        if sum > 0.0 {
+                            acc / sum
+                        } else {
+                            world[part.node].transform_point3(p)
+                        }
+                    }
+                    _ => world[part.node].transform_point3(p),
+                };
+                positions.extend_from_slice(&[out.x as f32, out.y as f32, out.z as f32]);
+            }
+        }
+    }
+    scene.frames = frames as usize;
+    scene.nodes = total;
+    scene.positions = positions;
+    scene.faces = Some(faces);
+    scene.colors = any_color.then(|| colors.into_iter().map(|c| c.unwrap_or([255, 255, 255])).collect());
+    Ok(())
+}
+
+/// Linear [0, 1] → sRGB byte.
+fn linear_to_srgb(c: f32) -> u8 {
+    let c = f64::from(c).clamp(0.0, 1.0);
+    let s = if c <= 0.0031308 { c * 12.92 } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+    (s * 255.0).round() as u8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{load, InputOptions};
+    use crate::{encode, gltf_export, procedural, EncodeOptions, Scene};
+    use crb_decoder::CrbFile;
+    use std::path::PathBuf;
+
+    fn opts() -> InputOptions {
+        InputOptions { frame_rate: Some(30.0), ..Default::default() }
+    }
+
+    fn encode_file(scene: &Scene, eps: f64) -> CrbFile {
+        CrbFile::parse(&encode(scene, &EncodeOptions { eps, ..Default::default() }).unwrap().bytes).unwrap()
+    }
+
+    fn max_distance(a: &[f32], b: &[f32]) -> f64 {
+        a.chunks_exact(3).zip(b.chunks_exact(3)).map(|(p, q)| (0..3).map(|k| f64::from(p[k] - q[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max)
+    }
+
+    fn write(dir: &tempfile::TempDir, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    }
+
+    #[test]
+    fn round_trip_glb_crb_glb_stays_within_eps() {
+        let eps = 0.01;
+        let file1 = encode_file(&procedural::demo_scene(), eps);
+        let dir = tempfile::tempdir().unwrap();
+        let g1 = write(&dir, "one.glb", &gltf_export::export(&file1).unwrap().to_glb());
+        let s1 = load(&g1, &opts()).unwrap();
+        let h = file1.header();
+        assert_eq!((s1.frames, s1.nodes), (h.frames as usize, h.nodes as usize));
+        assert_eq!(s1.faces.as_deref(), file1.faces());
+        assert_eq!(s1.colors.as_deref(), file1.colors(), "sRGB bytes survive the linear COLOR_0");
+        // The importer's skinning reproduces the decoder's frames up to float rounding (and
+        // the tiny interpolation between float32 key times and f / 30 in binary64).
+        let mut frame = vec![0f32; s1.nodes * 3];
+        for f in 0..s1.frames {
+            file1.frame_into(f as u32, &mut frame).unwrap();
+            let d = max_distance(s1.frame(f), &frame);
+            assert!(d < 1e-4, "frame {f}: import differs from frame_into by {d}");
+        }
+        // glb → crb → glb: the second import is within ε of the first.
+        let file2 = encode_file(&s1, eps);
+        let g2 = write(&dir, "two.glb", &gltf_export::export(&file2).unwrap().to_glb());
+        let s2 = load(&g2, &opts()).unwrap();
+        assert_eq!((s2.frames, s2.nodes), (s1.frames, s1.nodes));
+        let worst = (0..s1.frames).map(|f| max_distance(s1.frame(f), s2.frame(f))).fold(0.0, f64::max);
+        assert!(worst <= eps + 1e-4, "round trip moved a node by {worst} > ε {eps}");
+        // The .gltf + .bin form reads the same.
+        let gl = dir.path().join("three.gltf");
+        gltf_export::write(&file1, &gl, gltf_export::BinStorage::Sidecar).unwrap();
+        assert_eq!(load(&gl, &opts()).unwrap().positions, s1.positions);
+    }
+
+    /// A triangle under an animated parent, with a morph target whose weight is animated.
+    const MORPH_GLTF: &str = r#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],
+      "nodes":[{"children":[1],"translation":[0,0,0]},{"mesh":0,"scale":[2,2,2]}],
+      "meshes":[{"primitives":[{"attributes":{"POSITION":0},"targets":[{"POSITION":1}]}],"weights":[0]}],
+      "animations":[{"channels":[{"sampler":0,"target":{"node":0,"path":"translation"}},{"sampler":1,"target":{"node":1,"path":"weights"}}],
+        "samplers":[{"input":2,"output":3},{"input":2,"output":4}]}],
+      "accessors":[
+        {"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
+        {"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"},
+        {"bufferView":2,"componentType":5126,"count":2,"type":"SCALAR","min":[0],"max":[1]},
+        {"bufferView":3,"componentType":5126,"count":2,"type":"VEC3"},
+        {"bufferView":4,"componentType":5126,"count":2,"type":"SCALAR"}],
+      "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":36},
+        {"buffer":0,"byteOffset":72,"byteLength":8},{"buffer":0,"byteOffset":80,"byteLength":24},{"buffer":0,"byteOffset":104,"byteLength":8}],
+      "buffers":[{"byteLength":112,"uri":"m.bin"}]}"#;
+
+    fn morph_bin() -> Vec<u8> {
+        let v: [f32; 28] = [0., 0., 0., 1., 0., 0., 0., 1., 0., /* deltas */ 0., 0., 1., 0., 0., 1., 0., 0., 1., /* times */ 0., 1., /* translations */ 0., 0., 0., 3., 0., 0., /* weights */ 0., 1.];
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    #[test]
+    fn morph_weights_and_parent_animation_are_evaluated_in_world_space() {
+        let dir = tempfile::tempdir().unwrap();
+        write(&dir, "m.bin", &morph_bin());
+        let s = load(&write(&dir, "m.gltf", MORPH_GLTF.as_bytes()), &opts()).unwrap();
+        assert_eq!((s.frames, s.nodes), (31, 3));
+        assert_eq!(s.faces, Some(vec![[0, 1, 2]]));
+        // Frame 15 (t = 0.5): parent at x = 1.5, weight 0.5 → z = 0.5, scaled by 2.
+        let p = s.position(15, 1);
+        assert!((p[0] - 3.5).abs() < 1e-5 && p[1].abs() < 1e-6 && (p[2] - 1.0).abs() < 1e-5, "{p:?}");
+        let p = s.position(30, 2);
+        assert!((p[0] - 3.0).abs() < 1e-5 && (p[1] - 2.0).abs() < 1e-5 && (p[2] - 2.0).abs() < 1e-5, "{p:?}");
+    }
+
+    fn assert_refused(path: &std::path::Path, words: &str) {
+        let e = load(path, &opts()).err().unwrap_or_else(|| panic!("{} was accepted", path.display()));
+        let msg = e.to_string();
+        assert!(msg.contains(&path.file_name().unwrap().to_string_lossy().to_string()) && msg.contains(words), "{msg}");
+        assert!(!msg.contains('\n'), "one line: {msg}");
+    }
+
+    #[test]
+    fn test_buffer_view_past_the_end_of_its_buffer_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        write(&dir, "m.bin", &morph_bin()[..100]);
+        assert_refused(&write(&dir, "short.gltf", MORPH_GLTF.as_bytes()), "buffer 0 holds 100 bytes");
+        write(&dir, "m.bin", &morph_bin());
+        let bad = MORPH_GLTF.replace(r#""byteOffset":104,"byteLength":8"#, r#""byteOffset":108,"byteLength":8"#);
+        assert_refused(&write(&dir, "view.gltf", bad.as_bytes()), "runs past the end");
+    }
+
+    #[test]
+    fn test_uri_outside_the_directory_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        for uri in ["../m.bin", "/etc/passwd", "file:///etc/passwd"] {
+            let bad = MORPH_GLTF.replace("m.bin", uri);
+            assert_refused(&write(&dir, "uri.gltf", bad.as_bytes()), "not a relative path");
+        }
+    }
+
+    #[test]
+    fn test_node_cycle_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        write(&dir, "m.bin", &morph_bin());
+        let bad = MORPH_GLTF.replace(r#"{"mesh":0,"scale":[2,2,2]}"#, r#"{"mesh":0,"scale":[2,2,2],"children":[0]}"#);
+        assert_refused(&write(&dir, "cycle.gltf", bad.as_bytes()), "m");
+    }
+
+    #[test]
+    fn test_every_prefix_and_garbage_of_a_glb_is_an_error_not_a_panic() {
+        let positions: Vec<f32> = (0..6).flat_map(|f| [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.3 * f as f32, 0.5, 0.2].map(|v| v + f as f32 * 0.1)).collect();
+        let scene = Scene { frames: 6, nodes: 4, positions, faces: Some(vec![[0, 1, 2], [1, 3, 2]]), frame_rate: 30.0, ..Scene::default() };
+        let glb = gltf_export::export(&encode_file(&scene, 0.01)).unwrap().to_glb();
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(load(&write(&dir, "ok.glb", &glb), &opts()).unwrap().nodes, 4);
+        for cut in (0..glb.len()).step_by(7) {
+            assert_refused(&write(&dir, "cut.glb", &glb[..cut]), "cut.glb");
+        }
+        let mut flipped = glb.clone();
+        for k in (20..flipped.len()).step_by(53) {
+            flipped[k] ^= 0xa5;
+            let _ = load(&write(&dir, "flip.glb", &flipped), &opts()); // any answer but a panic
+            flipped[k] ^= 0xa5;
+        }
+        assert_refused(&write(&dir, "junk.gltf", b"{not json"), "not a valid glTF");
+    }
+}
