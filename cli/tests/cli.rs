@@ -398,3 +398,48 @@ fn epsilon_too_small_names_the_file_and_prints_short_numbers() {
     let longest_number = err.split(|c: char| !c.is_ascii_digit()).map(str::len).max().unwrap();
     assert!(longest_number < 8, "{err}");
 }
+
+#[test]
+fn export_glb_and_encode_it_back_within_eps() {
+    let dir = temp_dir("gltf");
+    let crb_path = dir.join("demo.crb");
+    run_ok(crb().args(["demo", "-q", "--backend", "cpu", "--eps", "0.01", "-o"]).arg(&crb_path));
+    let glb = dir.join("demo.glb");
+    let out = run_ok(crb().arg("export").arg(&crb_path).arg("-o").arg(&glb));
+    assert!(out.contains("joints") && out.contains("unassigned nodes"), "{out}");
+    assert_eq!(&std::fs::read(&glb).unwrap()[..4], b"glTF");
+    run_ok(crb().arg("export").arg(&crb_path).arg("-o").arg(dir.join("demo.gltf")));
+    assert!(dir.join("demo.bin").is_file());
+    // And back: the glb's animation sampled at 30 fps, encoded, verified against the original.
+    let again = dir.join("again.crb");
+    run_ok(crb().arg("encode").arg(&glb).args(["--fps", "30", "-q", "--backend", "cpu", "--eps", "0.01", "-o"]).arg(&again));
+    let first = CrbFile::parse(&std::fs::read(&crb_path).unwrap()).unwrap();
+    let second = CrbFile::parse(&std::fs::read(&again).unwrap()).unwrap();
+    assert_eq!((second.header().frames, second.header().nodes), (first.header().frames, first.header().nodes));
+    let (mut a, mut b) = (vec![0f32; first.header().nodes as usize * 3], vec![0f32; first.header().nodes as usize * 3]);
+    for f in 0..first.header().frames {
+        first.frame_into(f, &mut a).unwrap();
+        second.frame_into(f, &mut b).unwrap();
+        for (p, q) in a.chunks_exact(3).zip(b.chunks_exact(3)) {
+            let d = (0..3).map(|k| f64::from(p[k] - q[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(d <= 0.01 + 1e-4, "frame {f}: {d}");
+        }
+    }
+}
+
+#[test]
+fn export_refusals_and_bad_gltf_are_one_line_exit_2() {
+    let dir = temp_dir("gltf-bad");
+    let points = Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/two_boxes.crb");
+    let out = dir.join("x.glb");
+    let (code, err) = run_err(crb().arg("export").arg(&points).arg("-o").arg(&out));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("two_boxes.crb") && err.contains("no faces") && err.trim().lines().count() == 1, "{err}");
+    assert!(!out.exists());
+    let junk = dir.join("junk.glb");
+    std::fs::write(&junk, b"glTF\x02\x00\x00\x00garbage").unwrap();
+    let (code, err) = run_err(crb().arg("encode").arg(&junk).args(["--eps", "0.01", "-o"]).arg(dir.join("y.crb")));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("junk.glb") && err.trim().lines().count() == 1, "{err}");
+    assert!(!dir.join("y.crb").exists());
+}
