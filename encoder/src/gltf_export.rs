@@ -131,7 +131,7 @@ pub struct Export {
 /// Checks the limits of the module docs before anything is built.
 pub fn check_limits(file: &CrbFile) -> Result<(), GltfExportError> {
     let h = file.header();
-    if file.faces().map_or(true, |f| f.is_empty()) {
+    if matches!(file.faces(), None | Some([])) {
         return Err(GltfExportError::NoFaces);
     }
     let rbs = h.rb_count as usize;
@@ -185,9 +185,7 @@ struct Bin<'r> {
 
 impl Bin<'_> {
     fn view(&mut self, bytes: &[u8], target: Option<buffer::Target>) -> Index<buffer::View> {
-        while self.data.len() % 4 != 0 {
-            self.data.push(0);
-        }
+        self.data.resize(self.data.len().next_multiple_of(4), 0);
         let offset = self.data.len();
         self.data.extend_from_slice(bytes);
         self.root.push(buffer::View {
@@ -590,7 +588,7 @@ mod tests {
 
     #[test]
     fn quaternion_of_recovers_rotations_in_every_branch() {
-        for (axis, angle) in [([1.0, 0.0, 0.0], 0.3), ([0.0, 1.0, 0.0], 3.1), ([0.0, 0.0, 1.0], 3.0), ([1.0, 1.0, 0.0], 3.14159), ([0.3, -0.5, 0.8], 2.0)] {
+        for (axis, angle) in [([1.0, 0.0, 0.0], 0.3), ([0.0, 1.0, 0.0], 3.1), ([0.0, 0.0, 1.0], 3.0), ([1.0, 1.0, 0.0], std::f64::consts::PI), ([0.3, -0.5, 0.8], 2.0)] {
             let q = glam::DQuat::from_axis_angle(glam::DVec3::from_array(axis).normalize(), angle);
             let m = glam::DMat3::from_quat(q).transpose().to_cols_array(); // row-major
             let got = glam::DQuat::from_array(quaternion_of(&m));

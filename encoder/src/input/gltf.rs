@@ -74,7 +74,7 @@ fn load_buffers(path: &Path, doc: &gltf::Document, blob: Option<Vec<u8>>) -> Res
 fn check_accessors(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<()> {
     for view in doc.views() {
         let end = view.offset().checked_add(view.length());
-        if end.is_none_or_gt(buffers[view.buffer().index()].len()) {
+        if past(end, buffers[view.buffer().index()].len()) {
             return Err(malformed(path, format!("buffer view {} runs past the end of buffer {}", view.index(), view.buffer().index())));
         }
     }
@@ -96,22 +96,20 @@ fn check_accessors(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Re
         } else {
             (a.count() - 1).checked_mul(stride).and_then(|v| v.checked_add(size)).and_then(|v| v.checked_add(a.offset()))
         };
-        if end.is_none_or_gt(view.length()) {
+        if past(end, view.length()) {
             return Err(malformed(path, format!("accessor {} ({} elements) runs past the end of buffer view {}", a.index(), a.count(), view.index())));
         }
     }
     Ok(())
 }
 
-trait NoneOrGt {
-    fn is_none_or_gt(self, limit: usize) -> bool;
+/// Whether an end offset computed with checked arithmetic is missing (overflow) or past `limit`.
+fn past(end: Option<usize>, limit: usize) -> bool {
+    !matches!(end, Some(e) if e <= limit)
 }
 
-impl NoneOrGt for Option<usize> {
-    fn is_none_or_gt(self, limit: usize) -> bool {
-        self.map_or(true, |v| v > limit)
-    }
-}
+/// A node's local transform: translation, rotation, scale, or a matrix that replaces them.
+type Trs = (DVec3, DQuat, DVec3, Option<DMat4>);
 
 /// One sampled animation channel.
 struct Channel {
@@ -173,6 +171,9 @@ impl Channel {
     }
 }
 
+/// A skinned vertex set: skin index, then `JOINTS_0` and `WEIGHTS_0` per vertex.
+type Skinning = (usize, Vec<[u16; 4]>, Vec<[f32; 4]>);
+
 /// One mesh instance's vertex set: the node it hangs from, and what its vertices are made of.
 struct Part {
     node: usize,
@@ -182,7 +183,7 @@ struct Part {
     /// Default morph weights (the node's, else the mesh's).
     default_weights: Vec<f32>,
     /// Skin index, joints and weights per vertex, when skinned.
-    skin: Option<(usize, Vec<[u16; 4]>, Vec<[f32; 4]>)>,
+    skin: Option<Skinning>,
     first_node: usize,
 }
 
@@ -314,7 +315,7 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
                             any_color = true;
                             colors.extend(c.iter().map(|c| Some([c[0], c[1], c[2]].map(linear_to_srgb))));
                         }
-                        _ => colors.extend(std::iter::repeat(None).take(n)),
+                        _ => colors.resize(colors.len() + n, None),
                     }
                     parts.push(Part { node: ni, base, targets, default_weights, skin, first_node: total });
                     total += n;
@@ -366,7 +367,7 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
     let skin_joints: Vec<Vec<usize>> = doc.skins().map(|s| s.joints().map(|j| j.index()).collect()).collect();
 
     // Sample every frame.
-    let rest: Vec<(DVec3, DQuat, DVec3, Option<DMat4>)> = nodes
+    let rest: Vec<Trs> = nodes
         .iter()
         .map(|n| match n.transform() {
             gltf::scene::Transform::Matrix { matrix } => (DVec3::ZERO, DQuat::IDENTITY, DVec3::ONE, Some(DMat4::from_cols_array_2d(&matrix.map(|c| c.map(f64::from))))),
