@@ -110,14 +110,21 @@ pub fn create_sink_with(
         }
         Some("pvd") => Ok(Box::new(PvdSink::create(path, frames, nodes, faces, colors, replace_unnamed)?)),
         _ if is_frame_dir(path) => {
-            let non_empty = std::fs::read_dir(path).is_ok_and(|mut d| d.next().is_some());
-            if non_empty && !replace_unnamed {
-                return Err(OutputError::WouldReplace { path: path.to_path_buf(), named: path.to_path_buf() });
-            }
+            refuse_full_dir(path, path, replace_unnamed)?;
             Ok(Box::new(FrameDirSink::create(path, frames, nodes, PlyFrames::new(nodes, faces, colors))?))
         }
         _ => Err(OutputError::UnknownFormat(path.to_path_buf())),
     }
+}
+
+/// Unless `replace_unnamed`, refuses a frame directory `dir` that already holds files (for the
+/// output `named`).
+fn refuse_full_dir(dir: &Path, named: &Path, replace_unnamed: bool) -> Result<(), OutputError> {
+    let non_empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some());
+    if non_empty && !replace_unnamed {
+        return Err(OutputError::WouldReplace { path: dir.to_path_buf(), named: named.to_path_buf() });
+    }
+    Ok(())
 }
 
 /// Whether [`create_sink`] writes a directory of `.ply` frames at `path`: it is a directory,
@@ -479,10 +486,7 @@ impl PvdSink {
         replace_unnamed: bool,
     ) -> Result<PvdSink, OutputError> {
         let dir = pvd_frame_dir(path);
-        let non_empty = std::fs::read_dir(&dir).is_ok_and(|mut d| d.next().is_some());
-        if non_empty && !replace_unnamed {
-            return Err(OutputError::WouldReplace { path: dir, named: path.to_path_buf() });
-        }
+        refuse_full_dir(&dir, path, replace_unnamed)?;
         let dir_name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let text = pvd::collection((0..frames).map(|f| format!("{dir_name}/{}", frame_name(f, VtpFrames::EXTENSION))));
         let frames = FrameDirSink::create(&dir, frames, nodes, VtpFrames::new(nodes, faces, colors))?;

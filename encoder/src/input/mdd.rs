@@ -8,7 +8,7 @@
 use std::io::{BufReader, Read};
 use std::path::Path;
 
-use super::{InputError, InputErrorKind, Result, DEFAULT_FRAME_RATE};
+use super::{read_f32s, InputError, InputErrorKind, Result, DEFAULT_FRAME_RATE};
 use crate::scene::Scene;
 
 /// Frame count and point count.
@@ -17,8 +17,6 @@ const COUNTS_BYTES: usize = 8;
 const TIME_BYTES: u64 = 4;
 /// One xyz triple of f32.
 const POINT_BYTES: u64 = 12;
-/// Bytes converted per read, so a big cache is never held twice in memory.
-const CHUNK_BYTES: usize = 1 << 20;
 
 /// The header of a cache of `frames` frames of `points` points: the counts, then frame `f` at
 /// `f / DEFAULT_FRAME_RATE` seconds (a sink is not told the scene's rate; Blender's importer
@@ -69,21 +67,6 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
     scene.positions = read_f32s(&mut reader, data_len as usize, f32::from_be_bytes).map_err(|e| fail(e.into()))?;
     (scene.frames, scene.nodes) = (frames as usize, points as usize);
     Ok(())
-}
-
-/// Reads `len` bytes (a multiple of 4, at most what the file holds) from `reader` as f32 in the
-/// byte order of `from_bytes`, a chunk at a time, into a vector allocated once.
-fn read_f32s(reader: &mut impl Read, len: usize, from_bytes: fn([u8; 4]) -> f32) -> std::io::Result<Vec<f32>> {
-    let mut values = Vec::with_capacity(len / 4);
-    let mut buf = vec![0u8; CHUNK_BYTES.min(len)];
-    let mut left = len;
-    while left > 0 {
-        let chunk = &mut buf[..left.min(CHUNK_BYTES)];
-        reader.read_exact(chunk)?;
-        values.extend(chunk.chunks_exact(4).map(|b| from_bytes([b[0], b[1], b[2], b[3]])));
-        left -= chunk.len();
-    }
-    Ok(values)
 }
 
 #[cfg(test)]

@@ -432,6 +432,24 @@ fn fan(corners: &[u32], out: &mut Vec<[u32; 3]>) {
     }
 }
 
+/// Bytes converted per read, so a big point cache is never held twice in memory.
+const CHUNK_BYTES: usize = 1 << 20;
+
+/// Reads `len` bytes (a multiple of 4, at most what the file holds) from `reader` as f32 in the
+/// byte order of `from_bytes`, a chunk at a time, into a vector allocated once.
+pub(super) fn read_f32s(reader: &mut impl io::Read, len: usize, from_bytes: fn([u8; 4]) -> f32) -> io::Result<Vec<f32>> {
+    let mut values = Vec::with_capacity(len / 4);
+    let mut buf = vec![0u8; CHUNK_BYTES.min(len)];
+    let mut left = len;
+    while left > 0 {
+        let chunk = &mut buf[..left.min(CHUNK_BYTES)];
+        reader.read_exact(chunk)?;
+        values.extend(chunk.chunks_exact(4).map(|b| from_bytes([b[0], b[1], b[2], b[3]])));
+        left -= chunk.len();
+    }
+    Ok(values)
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

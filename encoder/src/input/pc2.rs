@@ -18,8 +18,6 @@ pub(crate) const VERSION: i32 = 1;
 pub(crate) const HEADER_BYTES: usize = 32;
 /// One xyz triple of f32.
 const POINT_BYTES: u64 = 12;
-/// Bytes converted per read, so a big cache is never held twice in memory.
-const CHUNK_BYTES: usize = 1 << 20;
 
 /// The header of a cache of `samples` frames of `points` points, starting at frame 0 with one
 /// frame per sample. `None` when a count does not fit the format's i32.
@@ -70,16 +68,7 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
         return Err(fail(InputErrorKind::TrailingBytes((available - data_len) as u64)));
     }
     // Checked against the file size above, so this allocates no more than the file holds.
-    let mut positions = Vec::with_capacity((data_len / 4) as usize);
-    let mut buf = vec![0u8; CHUNK_BYTES.min(data_len as usize)];
-    let mut left = data_len as usize;
-    while left > 0 {
-        let chunk = &mut buf[..left.min(CHUNK_BYTES)];
-        reader.read_exact(chunk).map_err(|e| fail(e.into()))?;
-        positions
-            .extend(chunk.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
-        left -= chunk.len();
-    }
+    let positions = super::read_f32s(&mut reader, data_len as usize, f32::from_le_bytes).map_err(|e| fail(e.into()))?;
     (scene.frames, scene.nodes) = (samples as usize, points as usize);
     scene.positions = positions;
     Ok(())
