@@ -154,6 +154,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the encoder service: the HTTP API under /v1, the web page at /, and (unless
+    /// --workers 0) the workers, on a job queue in --data-dir (or a shared PostgreSQL).
+    Serve(crb_service::ServeArgs),
+    /// Run workers for a scaled-out service: take jobs from a shared PostgreSQL queue, encode,
+    /// and store the results where the fronts (`crb serve --queue ... --workers 0`) read them.
+    Worker(crb_service::WorkerArgs),
+    /// One encode of the service, in a process of its own (started by workers).
+    #[command(hide = true)]
+    JobEncode {
+        /// The job, as JSON.
+        job: String,
+    },
     /// Generate the procedural demo scene (rigid boxes, a waving sheet, particles), encode it,
     /// and print the summary and `inspect`.
     Demo {
@@ -242,6 +254,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Inspect { input, json } => run_inspect(&input, json),
         Command::Verify { input, original, json } => run_verify(&input, &original, json),
         Command::Export { input, output, embed, json } => run_export(&input, &output, embed, json),
+        Command::Serve(args) => Ok(runtime()?.block_on(crb_service::serve(args))?),
+        Command::Worker(args) => Ok(runtime()?.block_on(crb_service::work(args))?),
+        Command::JobEncode { job } => {
+            let job: crb_service::encode_process::EncodeJob = serde_json::from_str(&job).context("job-encode: unreadable job")?;
+            std::process::exit(i32::from(crb_service::encode_process::run(&job)))
+        }
         Command::Demo { output, scene_output, args } => {
             let scene = procedural::demo_scene();
             if let Some(path) = scene_output {
@@ -251,6 +269,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             run_inspect(&output, false)
         }
     }
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the async runtime")
 }
 
 /// Whether `a` and `b` name one file (the same inode on Unix, so `./x`, `x` and a hard link
@@ -319,11 +341,13 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
         bar
     });
     let on_stage = bar.clone().map(|bar| {
-        Arc::new(move |stage: &str| {
-            if !bar.message().is_empty() {
+        Arc::new(move |stage: &str, done: f64| {
+            let name = stage.replace('_', " ");
+            let message = if done > 0.0 { format!("{name} {:.0}%", 100.0 * done) } else { name };
+            if done == 0.0 && !bar.message().is_empty() {
                 bar.inc(1);
             }
-            bar.set_message(stage.replace('_', " "));
+            bar.set_message(message);
         }) as crb_encoder::pipeline::StageCallback
     });
     let opts = EncodeOptions {

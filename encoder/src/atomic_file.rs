@@ -52,6 +52,14 @@ impl Write for AtomicFile {
     }
 }
 
+/// Moves the complete file `written`, a temporary in `path`'s directory, to `path` as
+/// [`AtomicFile::commit`] does: data synced, renamed, directory synced.
+pub fn persist(written: tempfile::TempPath, path: &Path) -> io::Result<()> {
+    File::open(&written)?.sync_all()?;
+    written.persist(path).map_err(|e| e.error)?;
+    sync_dir(parent(path))
+}
+
 /// Writes `bytes` to `path` atomically (see the [module docs](self)).
 pub fn write(path: &Path, bytes: &[u8]) -> io::Result<()> {
     let mut file = AtomicFile::create(path)?;

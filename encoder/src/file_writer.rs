@@ -55,7 +55,8 @@ fn put_f32s(out: &mut Vec<u8>, values: &[f32]) {
 }
 
 /// Serialises the file: signature, HEAD, the static tables, the FRAM blocks, END_.
-pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
+/// `on_block` is called as each FRAM block is coded (from several threads).
+pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> Vec<u8> {
     let ctx = parts.ctx;
     let deflate = ctx.profile == Profile::Default;
     let mut out = Vec::new();
@@ -88,7 +89,14 @@ pub fn write_file(parts: &FileParts<'_>) -> Vec<u8> {
     // Blocks are independent (fresh models, predictions from complete tracks): code them in
     // parallel, then append them in order.
     let blocks: Vec<u32> = (0..(ctx.frames as u32).div_ceil(parts.block_frames)).collect();
-    let coded: Vec<Vec<u8>> = blocks.par_iter().map(|&b| frame_block(parts, &tables, &tracks, b)).collect();
+    let coded: Vec<Vec<u8>> = blocks
+        .par_iter()
+        .map(|&b| {
+            let block = frame_block(parts, &tables, &tracks, b);
+            on_block();
+            block
+        })
+        .collect();
     for block in coded {
         write_section(&mut out, tag::FRAM, &block);
     }

@@ -1,5 +1,6 @@
 //! The whole encoder: input scene → stages → verified file bytes.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use crb_decoder::format::{Predictor, MAX_UNITS_BYTES};
@@ -17,15 +18,17 @@ use crate::srb_combination::DEFAULT_GRID;
 use crate::crb_generation::CrbTree;
 use crate::srb_construction::Body;
 use crate::un_prediction::CodedUn;
-use crate::verify::{measure, ErrorStats};
+use crate::verify::{measure_reporting, ErrorStats};
 use crate::{crb_generation, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
 pub const DEFAULT_BLOCK_FRAMES: u32 = 16;
 
-/// Called with the name of each stage as it starts (for progress displays).
-pub type StageCallback = std::sync::Arc<dyn Fn(&str) + Send + Sync>;
+/// Called with the name of a stage and the fraction of it done: 0 as it starts, then, for the
+/// stages that run long (entropy coding, verification), after each further percent. May be
+/// called from several threads at once, so fractions of one stage can arrive out of order.
+pub type StageCallback = std::sync::Arc<dyn Fn(&str, f64) + Send + Sync>;
 
 /// How to encode.
 #[derive(Clone)]
@@ -42,7 +45,7 @@ pub struct EncodeOptions {
     pub block_frames: u32,
     /// Name of the scene unit written to the header.
     pub units: String,
-    /// Called with the name of each stage as it starts.
+    /// Called as each stage starts and as long stages progress.
     pub on_stage: Option<StageCallback>,
     /// CPU, GPU or auto (see [`crate::backend::select`]).
     pub backend: BackendChoice,
@@ -192,9 +195,13 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0, track: Vec::new() }).collect(),
     };
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
-    let bytes = write_file(&FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps });
+    let blocks = (scene.frames as u32).div_ceil(opts.block_frames.max(1)) as usize;
+    let coded = clock.steps(blocks);
+    let parts = FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
+    let bytes = write_file(&parts, &|| coded.step());
     clock.next();
-    let errors = verify(&bytes, scene, opts.eps)?;
+    let verified = clock.steps(scene.frames);
+    let errors = verify(&bytes, scene, opts.eps, &|| verified.step())?;
     clock.next();
     let report = EncodeReport {
         nodes: scene.nodes,
@@ -225,7 +232,7 @@ struct StageClock<'a> {
 impl<'a> StageClock<'a> {
     fn start(on_stage: Option<&'a StageCallback>) -> StageClock<'a> {
         if let Some(cb) = on_stage {
-            cb(STAGES[0]);
+            cb(STAGES[0], 0.0);
         }
         StageClock { on_stage, started: Instant::now(), times: Vec::with_capacity(STAGES.len()) }
     }
@@ -235,7 +242,31 @@ impl<'a> StageClock<'a> {
         self.times.push((STAGES[self.times.len()], self.started.elapsed().as_secs_f64()));
         self.started = Instant::now();
         if let (Some(cb), Some(next)) = (self.on_stage, STAGES.get(self.times.len())) {
-            cb(next);
+            cb(next, 0.0);
+        }
+    }
+
+    /// Counts `total` steps of the current stage, for its progress reports.
+    fn steps(&self, total: usize) -> StageSteps<'a> {
+        StageSteps { on_stage: self.on_stage, stage: STAGES[self.times.len()], total: total.max(1), done: AtomicUsize::new(0) }
+    }
+}
+
+/// The steps of a stage that runs in parallel: tells `on_stage` each time another percent of
+/// them is done (a hundred calls at most, whatever the step count).
+struct StageSteps<'a> {
+    on_stage: Option<&'a StageCallback>,
+    stage: &'static str,
+    total: usize,
+    done: AtomicUsize,
+}
+
+impl StageSteps<'_> {
+    fn step(&self) {
+        let Some(cb) = self.on_stage else { return };
+        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        if done * 100 / self.total != (done - 1) * 100 / self.total {
+            cb(self.stage, done as f64 / self.total as f64);
         }
     }
 }
@@ -296,9 +327,9 @@ fn composite_bodies(ctx: &Context, backend: &dyn Backend, rbs: Vec<Body>, mut un
 
 /// Decodes `bytes` with the decoder crate and measures every node-frame against `scene`: the
 /// encoder's own check, so a file over ε is never returned.
-fn verify(bytes: &[u8], scene: &Scene, eps: f64) -> crate::error::Result<ErrorStats> {
+fn verify(bytes: &[u8], scene: &Scene, eps: f64, on_frame: &(dyn Fn() + Sync)) -> crate::error::Result<ErrorStats> {
     let file = CrbFile::parse(bytes).map_err(|e| EncodeError::Verification(format!("the encoder wrote a file its decoder rejects: {e}")))?;
-    let errors = measure(&file, scene)?;
+    let errors = measure_reporting(&file, scene, on_frame)?;
     // `measure` counts a non-finite position as an infinite error.
     if errors.max_error > eps {
         return Err(EncodeError::Verification(format!(

@@ -40,6 +40,11 @@ struct FrameStats {
 /// is needed. A NaN or infinite distance counts as an infinite error (a plain `d > max` would
 /// let NaN through).
 pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError> {
+    measure_reporting(file, scene, &|| {})
+}
+
+/// [`measure`], calling `on_frame` as each frame is measured (from several threads).
+pub fn measure_reporting(file: &CrbFile, scene: &Scene, on_frame: &(dyn Fn() + Sync)) -> Result<ErrorStats, EncodeError> {
     let h = file.header();
     if h.frames as usize != scene.frames || h.nodes as usize != scene.nodes {
         return Err(EncodeError::InvalidScene(format!(
@@ -74,6 +79,7 @@ pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError>
                 if s.non_finite > 0 {
                     s.max = f64::INFINITY;
                 }
+                on_frame();
                 s
             },
         )

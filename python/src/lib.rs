@@ -199,15 +199,17 @@ impl Progress {
         self.failure.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The encoder's stage callback: percent is the share of [`STAGES`] done before `stage`.
+    /// The encoder's stage callback: percent is the share of [`STAGES`] done, each stage
+    /// counting as one share. Only stage starts are reported, so the percent never goes back
+    /// (reports within a stage can arrive out of order from the encoder's threads).
     fn stage_callback(self: &Arc<Progress>) -> StageCallback {
         let progress = Arc::clone(self);
-        Arc::new(move |stage: &str| {
-            if progress.abandoned.load(Ordering::Acquire) {
+        Arc::new(move |stage: &str, done: f64| {
+            if done > 0.0 || progress.abandoned.load(Ordering::Acquire) {
                 return;
             }
-            let done = STAGES.iter().position(|s| *s == stage).unwrap_or(STAGES.len());
-            Python::attach(|py| progress.report(py, stage, 100.0 * done as f64 / STAGES.len() as f64));
+            let before = STAGES.iter().position(|s| *s == stage).unwrap_or(STAGES.len());
+            Python::attach(|py| progress.report(py, stage, 100.0 * before as f64 / STAGES.len() as f64));
         })
     }
 }

@@ -177,6 +177,17 @@ struct Frame {
     narrowing_error: f64,
 }
 
+/// Frames and nodes of the `.npy` or `.pc2` scene at `path`, read from its header alone (and
+/// checked against the file's size): what a server checks of an upload before queueing it.
+/// Other formats need their frames parsed and answer `UnknownFormat`.
+pub fn shape(path: &Path) -> Result<(usize, usize)> {
+    match extension(path).as_deref() {
+        Some("npy") => npy::positions_shape(path),
+        Some("pc2") => pc2::shape(path),
+        _ => Err(InputError::new(path, InputErrorKind::UnknownFormat)),
+    }
+}
+
 /// Reads the scene at `path`, detecting its format from the path (see the [module docs](self)).
 ///
 /// Returns a scene with at least one frame and one node, finite coordinates, face indices below

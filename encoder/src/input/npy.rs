@@ -45,13 +45,7 @@ struct Array {
 
 /// Reads float32 or float64 `[frames, nodes, 3]` positions into `scene`, narrowing float64.
 pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
-    let mut array = open(path)?;
-    let [frames, nodes, 3] = array.shape[..] else {
-        return Err(unsupported(
-            path,
-            format!("shape {:?}, expected [frames, nodes, 3]", array.shape),
-        ));
-    };
+    let (mut array, frames, nodes) = open_positions(path)?;
     let mut positions = Vec::with_capacity(array.elements);
     let mut error = 0.0f64;
     match (array.dtype.kind, array.dtype.size) {
@@ -65,18 +59,31 @@ pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
             })?;
             scene.positions_f64 = Some(given);
         }
-        _ => {
-            return Err(unsupported(
-                path,
-                format!("dtype {} for positions, expected float32 or float64", array.descr),
-            ))
-        }
+        _ => unreachable!("open_positions checked the dtype"),
     }
     // Both fit usize: their product with 3 is `elements`.
     (scene.frames, scene.nodes) = (frames as usize, nodes as usize);
     scene.positions = positions;
     scene.narrowing_error = error;
     Ok(())
+}
+
+/// Frames and nodes of the positions at `path`, from its header alone (checked against the
+/// file size, so the data is all there).
+pub(super) fn positions_shape(path: &Path) -> Result<(usize, usize)> {
+    open_positions(path).map(|(_, frames, nodes)| (frames as usize, nodes as usize))
+}
+
+/// Opens a float32 or float64 `[frames, nodes, 3]` array.
+fn open_positions(path: &Path) -> Result<(Array, u64, u64)> {
+    let array = open(path)?;
+    let [frames, nodes, 3] = array.shape[..] else {
+        return Err(unsupported(path, format!("shape {:?}, expected [frames, nodes, 3]", array.shape)));
+    };
+    if !matches!((array.dtype.kind, array.dtype.size), (b'f', 4 | 8)) {
+        return Err(unsupported(path, format!("dtype {} for positions, expected float32 or float64", array.descr)));
+    }
+    Ok((array, frames, nodes))
 }
 
 /// Reads int32 or int64 `[F, 3]` triangles (unsigned also taken); indices must fit u32.

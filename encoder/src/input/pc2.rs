@@ -36,6 +36,24 @@ pub(crate) fn header(points: usize, samples: usize) -> Option<[u8; HEADER_BYTES]
 /// Reads the cache at `path` into `scene` (positions, frames, nodes). The start frame and
 /// sample rate are not kept: a scene's frames are numbered from 0 at a fixed rate.
 pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
+    let (mut reader, points, samples) = open_cache(path)?;
+    let fail = |kind| InputError::new(path, kind);
+    let data_len = (points * samples * POINT_BYTES) as usize;
+    // Checked against the file size by `open_cache`, so this allocates no more than the file holds.
+    let positions = super::read_f32s(&mut reader, data_len, f32::from_le_bytes).map_err(|e| fail(e.into()))?;
+    (scene.frames, scene.nodes) = (samples as usize, points as usize);
+    scene.positions = positions;
+    Ok(())
+}
+
+/// Samples (frames) and points (nodes) of the cache at `path`, from its header alone (checked
+/// against the file size, so the data is all there).
+pub(super) fn shape(path: &Path) -> Result<(usize, usize)> {
+    open_cache(path).map(|(_, points, samples)| (samples as usize, points as usize))
+}
+
+/// Opens the cache: a reader at its data, its points and samples, checked to fill the file.
+fn open_cache(path: &Path) -> Result<(BufReader<std::fs::File>, u64, u64)> {
     let (file, file_len) = super::open(path)?;
     let fail = |kind| InputError::new(path, kind);
     let mut reader = BufReader::new(file);
@@ -67,11 +85,7 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
     if data_len < available {
         return Err(fail(InputErrorKind::TrailingBytes((available - data_len) as u64)));
     }
-    // Checked against the file size above, so this allocates no more than the file holds.
-    let positions = super::read_f32s(&mut reader, data_len as usize, f32::from_le_bytes).map_err(|e| fail(e.into()))?;
-    (scene.frames, scene.nodes) = (samples as usize, points as usize);
-    scene.positions = positions;
-    Ok(())
+    Ok((reader, points, samples))
 }
 
 #[cfg(test)]

@@ -1,0 +1,537 @@
+//! The HTTP API under `/v1` (and `/metrics`), with its OpenAPI document generated from the
+//! handlers' annotations.
+
+use std::path::{Path as FsPath, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::body::Body;
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Path, Query, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::middleware::Next;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use futures_util::stream::{self, Stream, StreamExt};
+use serde::{Deserialize, Serialize};
+use tokio::io::AsyncWriteExt;
+use tokio::sync::Notify;
+use utoipa::{IntoParams, OpenApi, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use crate::encode_process::is_frame_file;
+use crate::job::{BackendName, JobId, JobParams, JobState, JobView, ProfileName, SceneFormat};
+use crate::metrics;
+use crate::queue::Queue;
+use crate::range::{self, Ranged};
+use crate::store::{upload_key, Store};
+
+/// What the handlers share.
+pub struct App {
+    /// The job queue.
+    pub queue: Queue,
+    /// Uploads and results.
+    pub store: Store,
+    /// Limits and options.
+    pub limits: Limits,
+    /// Wakes this process's workers when a job is added.
+    pub wake: Arc<Notify>,
+    /// Bytes received in uploads by this process.
+    pub bytes_in: AtomicU64,
+    /// Result bytes sent by this process.
+    pub bytes_served: AtomicU64,
+}
+
+/// The limits `crb serve` enforces.
+#[derive(Clone, Debug)]
+pub struct Limits {
+    /// Largest upload, bytes.
+    pub max_upload: u64,
+    /// Largest frames × nodes of a scene.
+    pub max_node_frames: Option<u64>,
+    /// Queued jobs at most; more answers 503.
+    pub max_queued: u64,
+    /// Takes of a job before it fails.
+    pub max_attempts: u32,
+    /// The bearer token every route but health and metrics needs, when set.
+    pub token: Option<String>,
+    /// Local scratch space for uploads on their way to an object store.
+    pub spool: PathBuf,
+}
+
+/// An error answer: `{"error": "..."}` with its status.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    message: String,
+    retry_after: Option<u64>,
+}
+
+/// The body of every error answer.
+#[derive(Serialize, ToSchema)]
+pub struct ErrorBody {
+    /// What went wrong, in one line.
+    pub error: String,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
+        ApiError { status, message: message.into(), retry_after: None }
+    }
+
+    fn not_found(id: &str) -> ApiError {
+        ApiError::new(StatusCode::NOT_FOUND, format!("no job {id:?}"))
+    }
+
+    fn unavailable(e: anyhow::Error) -> ApiError {
+        eprintln!("crb serve: {e:#}");
+        ApiError { status: StatusCode::SERVICE_UNAVAILABLE, message: format!("the job store is unavailable: {e:#}"), retry_after: Some(5) }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let mut response = (self.status, Json(ErrorBody { error: self.message })).into_response();
+        if let Some(secs) = self.retry_after {
+            response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(secs));
+        }
+        if self.status == StatusCode::UNAUTHORIZED {
+            response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        response
+    }
+}
+
+type ApiResult<T> = Result<T, ApiError>;
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "crb encoder service", description = "Encodes time-varying 3D scenes (node trajectories) into .crb files with a hard bound on the position error, as queued jobs."),
+    components(schemas(ErrorBody, JobView, JobState)),
+    modifiers(&BearerAuth),
+    tags((name = "jobs", description = "Encode jobs"), (name = "service", description = "Health and metrics"))
+)]
+struct ApiDoc;
+
+/// Declares the bearer token (`crb serve --token`).
+struct BearerAuth;
+
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityRequirement, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme("bearer", SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)));
+        // Either: without --token nothing is needed.
+        openapi.security = Some(vec![SecurityRequirement::default(), SecurityRequirement::new("bearer", Vec::<String>::new())]);
+    }
+}
+
+/// The API's routes and their OpenAPI document.
+pub fn router(app: Arc<App>) -> (axum::Router, utoipa::openapi::OpenApi) {
+    let (router, openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(create_job, list_jobs))
+        .routes(routes!(get_job, delete_job))
+        .routes(routes!(job_events))
+        .routes(routes!(job_result))
+        .routes(routes!(health))
+        .routes(routes!(metrics_text))
+        .split_for_parts();
+    let document = serde_json::to_string_pretty(&openapi).expect("the OpenAPI document serialises");
+    let router = router
+        .route("/v1/openapi.json", axum::routing::get(move || async move { ([(header::CONTENT_TYPE, "application/json")], document) }))
+        .layer(axum::middleware::from_fn_with_state(Arc::clone(&app), require_token))
+        .with_state(app);
+    (router, openapi)
+}
+
+/// With `--token`, every route but health, metrics and the hosted page needs it.
+async fn require_token(State(app): State<Arc<App>>, request: Request, next: Next) -> Response {
+    let Some(token) = &app.limits.token else { return next.run(request).await };
+    let path = request.uri().path();
+    let open = path == "/v1/health" || path == "/metrics" || !(path.starts_with("/v1/") || path == "/v1");
+    if open {
+        return next.run(request).await;
+    }
+    let given = request.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+    match given {
+        Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => next.run(request).await,
+        Some(_) => ApiError::new(StatusCode::UNAUTHORIZED, "wrong bearer token").into_response(),
+        None => ApiError::new(StatusCode::UNAUTHORIZED, "this server needs `Authorization: Bearer <token>`").into_response(),
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The query of `POST /v1/jobs`.
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct CreateQuery {
+    /// How the body is stored.
+    format: SceneFormat,
+    /// Largest distance of any decoded node from the input at any frame, in scene units.
+    eps: Option<f64>,
+    /// The error bound as a fraction of the bounding-box diagonal (instead of `eps`).
+    eps_rel: Option<f64>,
+    /// Encoder profile (default `default`).
+    profile: Option<ProfileName>,
+    /// Frames per streamed block (default 16).
+    #[param(minimum = 1)]
+    block_frames: Option<u32>,
+    /// Hardware for the heavy stages (default `auto`).
+    backend: Option<BackendName>,
+}
+
+impl CreateQuery {
+    fn params(self) -> ApiResult<JobParams> {
+        let bad = |m: &str| Err(ApiError::new(StatusCode::BAD_REQUEST, m));
+        match (self.eps, self.eps_rel) {
+            (None, None) => return bad("give the error bound: eps (scene units) or eps_rel (fraction of the bounding-box diagonal)"),
+            (Some(_), Some(_)) => return bad("give eps or eps_rel, not both"),
+            (Some(e), None) | (None, Some(e)) if !(e.is_finite() && e > 0.0) => return bad("the error bound must be a positive number"),
+            _ => {}
+        }
+        if self.block_frames == Some(0) {
+            return bad("block_frames must be at least 1");
+        }
+        Ok(JobParams {
+            format: self.format,
+            eps: self.eps,
+            eps_rel: self.eps_rel,
+            profile: self.profile.unwrap_or_default(),
+            block_frames: self.block_frames,
+            backend: self.backend.unwrap_or_default(),
+        })
+    }
+}
+
+/// Submit a scene to encode.
+///
+/// The body is the scene: a `.npy` `[frames, nodes, 3]` float32/float64, a `.pc2` point cache,
+/// or a zip of per-frame `.ply`/`.obj` files (taken in name order). It is streamed to storage,
+/// never held in memory; the job is on disk before the answer.
+#[utoipa::path(post, path = "/v1/jobs", tag = "jobs", params(CreateQuery),
+    request_body(content = Vec<u8>, content_type = "application/octet-stream", description = "The scene file"),
+    responses(
+        (status = 202, description = "Queued", body = JobView, headers(("Location" = String, description = "The job's URL"))),
+        (status = 400, description = "Bad query", body = ErrorBody),
+        (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 413, description = "Larger than --max-upload", body = ErrorBody),
+        (status = 422, description = "Not a scene of the format, or over --max-node-frames", body = ErrorBody),
+        (status = 503, description = "Queue full (see Retry-After) or store unavailable", body = ErrorBody),
+    ))]
+async fn create_job(State(app): State<Arc<App>>, query: Result<Query<CreateQuery>, QueryRejection>, headers: HeaderMap, body: Body) -> ApiResult<Response> {
+    let Query(query) = query.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e.body_text()))?;
+    let params = query.params()?;
+    let limits = &app.limits;
+    let declared = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
+    if let Some(n) = declared.filter(|&n| n > limits.max_upload) {
+        return Err(too_large(n, limits.max_upload));
+    }
+    let queued = app.queue.counts().await.map_err(ApiError::unavailable)?[0];
+    if queued >= limits.max_queued {
+        return Err(ApiError { status: StatusCode::SERVICE_UNAVAILABLE, message: format!("the queue is full ({queued} jobs waiting); try again later"), retry_after: Some(30) });
+    }
+    let id = JobId::new();
+    let key = upload_key(&id);
+    let suffix = format!(".{}", params.format.extension());
+    let staged = app.store.staging(&key, &limits.spool, &suffix).map_err(|e| ApiError::unavailable(e.into()))?;
+    let size = receive(body, &staged, limits.max_upload).await?;
+    app.bytes_in.fetch_add(size, Ordering::Relaxed);
+    let path = staged.to_path_buf();
+    let (format, max) = (params.format, limits.max_node_frames);
+    tokio::task::spawn_blocking(move || check_scene(&path, format, size, max)).await.map_err(|e| ApiError::unavailable(e.into()))??;
+    app.store.commit(staged, &key).await.map_err(ApiError::unavailable)?;
+    if let Err(e) = app.queue.insert(&id, &params, size, limits.max_attempts).await {
+        let _ = app.store.delete(&key).await;
+        return Err(ApiError::unavailable(e));
+    }
+    app.wake.notify_one();
+    let job = app.queue.get(&id).await.map_err(ApiError::unavailable)?.ok_or_else(|| ApiError::not_found(id.as_str()))?;
+    let location = HeaderValue::from_str(&format!("/v1/jobs/{id}")).expect("ids are ASCII");
+    Ok((StatusCode::ACCEPTED, [(header::LOCATION, location)], Json(JobView::from(&job))).into_response())
+}
+
+fn too_large(size: u64, max: u64) -> ApiError {
+    ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, format!("the upload is {size} bytes or more; this server takes at most {max} (--max-upload)"))
+}
+
+/// Streams the request body into `path`, synced; at most `max` bytes.
+async fn receive(body: Body, path: &FsPath, max: u64) -> ApiResult<u64> {
+    let io = |e: std::io::Error| ApiError::unavailable(anyhow::Error::from(e).context("cannot store the upload"));
+    let mut file = tokio::fs::File::create(path).await.map_err(io)?;
+    let mut stream = body.into_data_stream();
+    let mut size = 0u64;
+    while let Some(chunk) = stream.next().await {
+        let chunk = chunk.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("the upload was cut off: {e}")))?;
+        size += chunk.len() as u64;
+        if size > max {
+            return Err(too_large(size, max));
+        }
+        file.write_all(&chunk).await.map_err(io)?;
+    }
+    file.sync_all().await.map_err(io)?;
+    Ok(size)
+}
+
+/// What can be checked of an upload before it is queued: its header (`.npy`, `.pc2`) or its
+/// directory (zip), and the scene's size.
+fn check_scene(path: &FsPath, format: SceneFormat, size: u64, max_node_frames: Option<u64>) -> ApiResult<()> {
+    let reject = |m: String| Err(ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m));
+    if size == 0 {
+        return reject("the upload is empty".into());
+    }
+    match format {
+        SceneFormat::Npy | SceneFormat::Pc2 => {
+            let (frames, nodes) = match crb_encoder::input::shape(path) {
+                Ok(shape) => shape,
+                // The message names the server's temporary file: keep what follows it.
+                Err(e) => return reject(format!("the uploaded .{}: {}", format.extension(), e.kind())),
+            };
+            let node_frames = frames as u64 * nodes as u64;
+            if node_frames == 0 {
+                return reject(format!("the scene has {frames} frames of {nodes} nodes"));
+            }
+            if let Some(max) = max_node_frames.filter(|&m| node_frames > m) {
+                return reject(format!("the scene has {frames} frames of {nodes} nodes ({node_frames} node-frames), more than this server's --max-node-frames {max}"));
+            }
+        }
+        SceneFormat::Zip => {
+            let file = std::fs::File::open(path).map_err(|e| ApiError::unavailable(e.into()))?;
+            let archive = match zip::ZipArchive::new(file) {
+                Ok(a) => a,
+                Err(e) => return reject(format!("the upload is not a readable zip: {e}")),
+            };
+            if !archive.file_names().flatten().any(|n| FsPath::new(n.as_ref()).file_name().is_some_and(|f| is_frame_file(&f.to_string_lossy()))) {
+                return reject("the zip holds no .ply or .obj frames".into());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn parse_id(id: &str) -> ApiResult<JobId> {
+    JobId::parse(id).ok_or_else(|| ApiError::not_found(id))
+}
+
+async fn find(app: &App, id: &str) -> ApiResult<crate::job::JobRecord> {
+    let job_id = parse_id(id)?;
+    app.queue.get(&job_id).await.map_err(ApiError::unavailable)?.ok_or_else(|| ApiError::not_found(id))
+}
+
+/// A job: its state, progress while running, report when done, error when failed.
+#[utoipa::path(get, path = "/v1/jobs/{id}", tag = "jobs",
+    params(("id" = String, Path, description = "The job's id (32 hex digits)")),
+    responses(
+        (status = 200, description = "The job", body = JobView),
+        (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 404, description = "No such job", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    ))]
+async fn get_job(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResult<Json<JobView>> {
+    Ok(Json(JobView::from(&find(&app, &id).await?)))
+}
+
+/// Cancels a queued or running job and removes its files.
+#[utoipa::path(delete, path = "/v1/jobs/{id}", tag = "jobs",
+    params(("id" = String, Path, description = "The job's id (32 hex digits)")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 404, description = "No such job", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    ))]
+async fn delete_job(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResult<StatusCode> {
+    let job_id = parse_id(&id)?;
+    let job = app.queue.delete(&job_id).await.map_err(ApiError::unavailable)?.ok_or_else(|| ApiError::not_found(&id))?;
+    // The row is gone first: a running worker finds its lease gone at its next renewal, kills
+    // its encode, and removes any result it stores after this.
+    let keys = std::iter::once(upload_key(&job.id)).chain(job.result_key);
+    for key in keys {
+        app.store.delete(&key).await.map_err(ApiError::unavailable)?;
+    }
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// The query of `GET /v1/jobs`.
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ListQuery {
+    /// Jobs per page, 1 to 1000 (default 50).
+    #[param(minimum = 1, maximum = 1000)]
+    limit: Option<u32>,
+    /// Jobs to skip (default 0).
+    offset: Option<u64>,
+}
+
+/// One page of jobs.
+#[derive(Serialize, ToSchema)]
+pub struct JobPage {
+    /// Newest first.
+    pub jobs: Vec<JobView>,
+    /// Jobs in all.
+    pub total: u64,
+    /// The page size.
+    pub limit: u32,
+    /// Jobs skipped.
+    pub offset: u64,
+}
+
+/// The jobs, newest first, a page at a time.
+#[utoipa::path(get, path = "/v1/jobs", tag = "jobs", params(ListQuery),
+    responses(
+        (status = 200, description = "A page of jobs", body = JobPage),
+        (status = 400, description = "Bad query", body = ErrorBody),
+        (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    ))]
+async fn list_jobs(State(app): State<Arc<App>>, query: Result<Query<ListQuery>, QueryRejection>) -> ApiResult<Json<JobPage>> {
+    let Query(q) = query.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, e.body_text()))?;
+    let limit = q.limit.unwrap_or(50);
+    if !(1..=1000).contains(&limit) {
+        return Err(ApiError::new(StatusCode::BAD_REQUEST, "limit must be 1 to 1000"));
+    }
+    let offset = q.offset.unwrap_or(0);
+    let (jobs, total) = app.queue.list(limit, offset).await.map_err(ApiError::unavailable)?;
+    Ok(Json(JobPage { jobs: jobs.iter().map(JobView::from).collect(), total, limit, offset }))
+}
+
+/// How often the event stream looks at the job.
+const EVENT_POLL: Duration = Duration::from_millis(200);
+
+/// Live progress as Server-Sent Events.
+///
+/// Each `job` event carries the job (as `GET /v1/jobs/{id}`), sent at once and whenever its
+/// state, stage or percent changes; the stream ends after a done or failed job, or after a
+/// `deleted` event.
+#[utoipa::path(get, path = "/v1/jobs/{id}/events", tag = "jobs",
+    params(("id" = String, Path, description = "The job's id (32 hex digits)")),
+    responses(
+        (status = 200, description = "The event stream", content_type = "text/event-stream", body = String),
+        (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 404, description = "No such job", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    ))]
+async fn job_events(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResult<Sse<impl Stream<Item = Result<Event, std::convert::Infallible>>>> {
+    let first = find(&app, &id).await?;
+    let job_id = first.id.clone();
+    // State: the last view sent, and whether the stream is over.
+    let events = stream::unfold((app, job_id, None::<JobView>, false), |(app, id, last, over)| async move {
+        if over {
+            return None;
+        }
+        loop {
+            let event = match app.queue.get(&id).await {
+                Ok(Some(job)) => {
+                    let view = JobView::from(&job);
+                    if last.as_ref() == Some(&view) {
+                        tokio::time::sleep(EVENT_POLL).await;
+                        continue;
+                    }
+                    let done = view.state.is_terminal();
+                    let event = Event::default().event("job").json_data(&view).expect("jobs serialise");
+                    return Some((Ok(event), (app, id, Some(view), done)));
+                }
+                Ok(None) => Event::default().event("deleted").data(format!("{{\"id\":\"{id}\"}}")),
+                Err(e) => Event::default().event("error").data(serde_json::json!({ "error": format!("{e:#}") }).to_string()),
+            };
+            return Some((Ok(event), (app, id, last, true)));
+        }
+    });
+    Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+}
+
+/// The `.crb` file of a done job; Range requests are answered 206.
+#[utoipa::path(get, path = "/v1/jobs/{id}/result", tag = "jobs",
+    params(("id" = String, Path, description = "The job's id (32 hex digits)"),
+        ("Range" = Option<String>, Header, description = "One byte range, e.g. bytes=0-1023"),
+        ("If-None-Match" = Option<String>, Header, description = "An ETag from an earlier answer")),
+    responses(
+        (status = 200, description = "The file", content_type = "application/octet-stream", body = Vec<u8>),
+        (status = 206, description = "The requested range", content_type = "application/octet-stream", body = Vec<u8>),
+        (status = 304, description = "Unchanged (If-None-Match)"),
+        (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 404, description = "No such job, or not done", body = ErrorBody),
+        (status = 416, description = "Range outside the file", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    ))]
+async fn job_result(State(app): State<Arc<App>>, Path(id): Path<String>, headers: HeaderMap) -> ApiResult<Response> {
+    let job = find(&app, &id).await?;
+    let (Some(key), Some(size), JobState::Done) = (job.result_key.clone(), job.result_bytes, job.state) else {
+        return Err(ApiError::new(StatusCode::NOT_FOUND, format!("job {id} is {}: it has no result yet", job.state.name())));
+    };
+    let etag = format!("\"{}\"", key.trim_start_matches("results/").trim_end_matches(".crb"));
+    let header_text = |name| headers.get(name).and_then(|v: &HeaderValue| v.to_str().ok());
+    let mut response = Response::builder()
+        .header(header::ETAG, &etag)
+        .header(header::ACCEPT_RANGES, "bytes")
+        .header(header::CACHE_CONTROL, if app.limits.token.is_some() { "private, max-age=86400" } else { "public, max-age=86400" });
+    if header_text(header::IF_NONE_MATCH).is_some_and(|v| range::etag_matches(v, &etag)) {
+        return Ok(response.status(StatusCode::NOT_MODIFIED).body(Body::empty()).expect("valid response"));
+    }
+    // A Range for another version of the file (If-Range) gets the whole file.
+    let wanted = header_text(header::RANGE).filter(|_| header_text(header::IF_RANGE).is_none_or(|v| v == etag));
+    let (status, span) = match wanted.map(|r| range::parse(r, size)) {
+        None | Some(Ranged::Whole) => (StatusCode::OK, 0..size),
+        Some(Ranged::Part(span)) => {
+            response = response.header(header::CONTENT_RANGE, format!("bytes {}-{}/{size}", span.start, span.end - 1));
+            (StatusCode::PARTIAL_CONTENT, span)
+        }
+        Some(Ranged::Unsatisfiable) => {
+            let mut e = ApiError::new(StatusCode::RANGE_NOT_SATISFIABLE, format!("the range {:?} is outside the file's {size} bytes", wanted.unwrap_or("")))
+                .into_response();
+            e.headers_mut().insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes */{size}")).expect("ASCII"));
+            return Ok(e);
+        }
+    };
+    let length = span.end - span.start;
+    let body = app.store.read(&key, span).await.map_err(ApiError::unavailable)?;
+    app.bytes_served.fetch_add(length, Ordering::Relaxed);
+    Ok(response
+        .status(status)
+        .header(header::CONTENT_TYPE, "application/octet-stream")
+        .header(header::CONTENT_LENGTH, length)
+        .header(header::CONTENT_DISPOSITION, format!("inline; filename=\"{id}.crb\""))
+        .body(Body::from_stream(body))
+        .expect("valid response"))
+}
+
+/// Health.
+#[derive(Serialize, ToSchema)]
+pub struct Health {
+    /// `ok`, or `unavailable` when the job store does not answer.
+    pub status: String,
+    /// `sqlite` or `postgres`.
+    pub queue: String,
+    /// crb's version.
+    pub version: String,
+}
+
+/// Whether the service and its job store answer.
+#[utoipa::path(get, path = "/v1/health", tag = "service",
+    responses((status = 200, description = "Healthy", body = Health), (status = 503, description = "The job store does not answer", body = Health)))]
+async fn health(State(app): State<Arc<App>>) -> (StatusCode, Json<Health>) {
+    let ok = app.queue.ping().await;
+    let health = Health { status: if ok { "ok" } else { "unavailable" }.into(), queue: app.queue.dialect().name().into(), version: env!("CARGO_PKG_VERSION").into() };
+    (if ok { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE }, Json(health))
+}
+
+/// Prometheus metrics: jobs by state, queue depth, encode seconds, bytes in and out.
+#[utoipa::path(get, path = "/metrics", tag = "service",
+    responses((status = 200, description = "Prometheus text format", content_type = "text/plain", body = String), (status = 503, description = "Store unavailable", body = ErrorBody)))]
+async fn metrics_text(State(app): State<Arc<App>>) -> ApiResult<Response> {
+    let counts = app.queue.counts().await.map_err(ApiError::unavailable)?;
+    let (seconds, result_bytes) = app.queue.finished_encodes().await.map_err(ApiError::unavailable)?;
+    let text = metrics::render(&metrics::Snapshot {
+        counts,
+        encode_seconds: seconds,
+        result_bytes,
+        upload_bytes: app.bytes_in.load(Ordering::Relaxed),
+        served_bytes: app.bytes_served.load(Ordering::Relaxed),
+    });
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response())
+}
