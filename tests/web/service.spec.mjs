@@ -1,8 +1,9 @@
 // The page `crb serve` hosts at /, end to end against the real server binary (CRB_BIN, default
 // target/release/crb) on a free port with a data directory of its own: upload a scene through
 // the page, watch the upload and the encode's progress, play the result, open the shareable
-// link in a fresh browser context; a bad upload shows the server's 422 message; a server with
-// --token asks for the token and then works (polling instead of Server-Sent Events).
+// link in a fresh browser context; a bad upload shows the server's 422 message, one over
+// --max-upload its 413; a server with --token asks for the token and then works (polling
+// instead of Server-Sent Events).
 // CRB_VIEWER_DIR (the web-viewer/ folder) makes the server serve the page and the player from a
 // working copy (--viewer-dir) instead of the copy built into the binary.
 import { test, expect } from '@playwright/test';
@@ -113,6 +114,15 @@ async function waitFrames( page, n, timeout = 60_000 ) {
 
 }
 
+/** Waits for the job on the page to end; it must be done (else: the error the page shows). */
+async function expectDone( page ) {
+
+	await expect( page.locator( '#job-state' ) ).toHaveAttribute( 'data-state', /^(done|failed)$/, { timeout: 120_000 } );
+	const error = await page.locator( '#job-error' ).evaluate( ( el ) => el.hidden ? '' : el.textContent );
+	expect( await page.locator( '#job-state' ).textContent(), error ).toBe( 'done' );
+
+}
+
 let tmp = null;
 let sceneFile = null;
 let server = null;
@@ -160,7 +170,7 @@ test( 'upload a scene: upload progress, encode stages from the event stream, rep
 	await expect( page.locator( '#upload-status' ) ).toBeVisible();
 	await expect( page.locator( '#upload-label' ) ).toHaveText( /uploaded \(100%\)/ );
 	expect( await page.locator( '#upload-progress' ).evaluate( ( el ) => el.value ) ).toBe( 100 );
-	await expect( page.locator( '#job-state' ) ).toHaveText( 'done', { timeout: 120_000 } );
+	await expectDone( page );
 	const post = requests.find( ( r ) => r.startsWith( 'POST /v1/jobs' ) );
 	expect( post, requests.join( '\n' ) ).toBeTruthy();
 	expect( requests.some( ( r ) => /^GET \/v1\/jobs\/[0-9a-f]{32}\/events$/.test( r ) ), requests.join( '\n' ) ).toBe( true );
@@ -248,6 +258,27 @@ test( 'a bad upload (a text file named .npy) shows the server\'s 422 message', a
 
 } );
 
+test( 'an upload over --max-upload shows the server\'s 413 message', async ( { page } ) => {
+
+	const small = await startServer( [ '--max-upload', '100000' ] );
+	try {
+
+		await page.goto( small.url + '/' );
+		await page.setInputFiles( '#file-input', sceneFile );
+		await page.getByRole( 'button', { name: 'Encode' } ).click();
+		const alert = page.locator( '#form-error' );
+		await expect( alert ).toBeVisible();
+		await expect( alert ).toContainText( '--max-upload' );
+		await expect( page.locator( '#job' ) ).toBeHidden();
+
+	} finally {
+
+		await small.stop();
+
+	}
+
+} );
+
 test( 'a server with --token: the page asks for the token, then uploads, follows and plays with it', async ( { page } ) => {
 
 	test.setTimeout( 180_000 );
@@ -283,7 +314,7 @@ test( 'a server with --token: the page asks for the token, then uploads, follows
 
 		await page.setInputFiles( '#file-input', sceneFile );
 		await page.getByRole( 'button', { name: 'Encode' } ).click();
-		await expect( page.locator( '#job-state' ) ).toHaveText( 'done', { timeout: 120_000 } );
+		await expectDone( page );
 		const seen = await page.evaluate( () => window.__seen );
 		expect( seen.some( ( s ) => s.id === 'job-stage' && s.source === 'poll' ), JSON.stringify( seen, null, 1 ) ).toBe( true );
 		// The player gets a blob: URL of the result, fetched with the token.
