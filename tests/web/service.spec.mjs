@@ -1,7 +1,8 @@
 // The page `crb serve` hosts at /, end to end against the real server binary (CRB_BIN, default
 // target/release/crb) on a free port with a data directory of its own: upload a scene through
 // the page, watch the upload and the encode's progress, play the result, open the shareable
-// link in a fresh browser context; a bad upload shows the server's 422 message, one over
+// link in a fresh browser context; a failed job shows the server's error; a bad upload shows
+// the server's 422 message, one over
 // --max-upload its 413; a server with --token asks for the token and then works (polling
 // instead of Server-Sent Events).
 // CRB_VIEWER_DIR (the web-viewer/ folder) makes the server serve the page and the player from a
@@ -207,7 +208,10 @@ test( 'upload a scene: upload progress, encode stages from the event stream, rep
 	expect( id, link ).toBeTruthy();
 	expect( link ).toBe( `${server.url}/?job=${id}` );
 	expect( page.url() ).toBe( link );
-	await expect( page.getByRole( 'button', { name: 'Copy' } ) ).toBeVisible();
+	await page.context().grantPermissions( [ 'clipboard-read', 'clipboard-write' ], { origin: server.url } );
+	await page.getByRole( 'button', { name: 'Copy' } ).click();
+	await expect( page.locator( '#copy-status' ) ).toHaveText( 'Copied.' );
+	expect( await page.evaluate( () => navigator.clipboard.readText() ) ).toBe( link );
 	// Listed among the recent jobs.
 	await expect( page.locator( `#recent-list a[href="/?job=${id}"]` ) ).toContainText( 'done' );
 	errors.check();
@@ -237,7 +241,7 @@ test( 'upload a scene: upload progress, encode stages from the event stream, rep
 
 } );
 
-test( 'a bad upload (a text file named .npy) shows the server\'s 422 message', async ( { page } ) => {
+test( 'a bad upload (a text file named .npy, dropped on the page) shows the server\'s 422 message', async ( { page } ) => {
 
 	const bad = path.join( tmp, 'notes.npy' );
 	fs.writeFileSync( bad, 'this is a text file, not a .npy\n'.repeat( 10 ) );
@@ -247,14 +251,51 @@ test( 'a bad upload (a text file named .npy) shows the server\'s 422 message', a
 	const { error } = await direct.json();
 	expect( error ).toBeTruthy();
 
+	// Dropped on the page this time (the first test picks its file).
 	await page.goto( server.url + '/' );
-	await page.setInputFiles( '#file-input', bad );
+	const dataTransfer = await page.evaluateHandle( ( text ) => {
+
+		const dt = new DataTransfer();
+		dt.items.add( new File( [ text ], 'notes.npy' ) );
+		return dt;
+
+	}, fs.readFileSync( bad, 'latin1' ) );
+	await page.locator( '#drop-zone' ).dispatchEvent( 'dragenter', { dataTransfer } );
+	await expect( page.locator( '#drop-overlay' ) ).toBeVisible();
+	await page.locator( '#drop-zone' ).dispatchEvent( 'drop', { dataTransfer } );
+	await expect( page.locator( '#drop-overlay' ) ).toBeHidden();
+	await expect( page.locator( '#file-name' ) ).toContainText( 'notes.npy' );
 	await page.getByRole( 'button', { name: 'Encode' } ).click();
 	const alert = page.locator( '#form-error' );
 	await expect( alert ).toBeVisible();
 	await expect( alert ).toHaveText( error );
 	await expect( page.locator( '#job' ) ).toBeHidden();
 	expect( new URL( page.url() ).search ).toBe( '' );
+
+} );
+
+test( 'a scene the encoder rejects (a NaN): the job fails and the page shows the server\'s error, live and through the link', async ( { page } ) => {
+
+	const nan = path.join( tmp, 'nan.npy' );
+	const data = new Float32Array( 4 * 10 * 3 ).map( ( _, i ) => i * 0.01 );
+	data[ 50 ] = NaN; // frame 1, node 6, y
+	writeNpy( nan, data, [ 4, 10, 3 ] );
+	await page.goto( server.url + '/' );
+	await page.setInputFiles( '#file-input', nan );
+	await page.getByRole( 'button', { name: 'Encode' } ).click();
+	await expect( page.locator( '#job-state' ) ).toHaveText( 'failed', { timeout: 60_000 } );
+	const error = page.locator( '#job-error' );
+	await expect( error ).toBeVisible();
+	await expect( error ).toContainText( 'NaN' );
+	const message = await error.textContent();
+	const id = new URL( page.url() ).searchParams.get( 'job' );
+	const job = await ( await fetch( `${server.url}/v1/jobs/${id}` ) ).json();
+	expect( message ).toBe( job.error );
+	await expect( page.locator( 'crb-player' ) ).toHaveCount( 0 );
+
+	await page.goto( `${server.url}/?job=${id}` );
+	await expect( page.locator( '#job-state' ) ).toHaveText( 'failed' );
+	await expect( page.locator( '#job-error' ) ).toHaveText( job.error );
 
 } );
 
