@@ -22,12 +22,12 @@ use utoipa::{IntoParams, OpenApi, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use crate::encode_process::is_frame_file;
 use crate::job::{BackendName, JobId, JobParams, JobState, JobView, ProfileName, SceneFormat};
 use crate::metrics;
 use crate::queue::Queue;
 use crate::range::{self, Ranged};
 use crate::store::{upload_key, Store};
+use crate::upload_check;
 
 /// What the handlers share.
 pub struct App {
@@ -244,7 +244,11 @@ async fn create_job(State(app): State<Arc<App>>, query: Result<Query<CreateQuery
     app.bytes_in.fetch_add(size, Ordering::Relaxed);
     let path = staged.to_path_buf();
     let (format, max) = (params.format, limits.max_node_frames);
-    tokio::task::spawn_blocking(move || check_scene(&path, format, size, max)).await.map_err(|e| ApiError::unavailable(e.into()))??;
+    let checked = tokio::task::spawn_blocking(move || upload_check::check(&path, format, size, max)).await.map_err(|e| ApiError::unavailable(e.into()))?;
+    checked.map_err(|e| match e {
+        upload_check::Rejection::Scene(m) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m),
+        upload_check::Rejection::Io(e) => ApiError::unavailable(e.into()),
+    })?;
     app.store.commit(staged, &key).await.map_err(ApiError::unavailable)?;
     if let Err(e) = app.queue.insert(&id, &params, size, limits.max_attempts).await {
         let _ = app.store.delete(&key).await;
@@ -276,42 +280,6 @@ async fn receive(body: Body, path: &FsPath, max: u64) -> ApiResult<u64> {
     }
     file.sync_all().await.map_err(io)?;
     Ok(size)
-}
-
-/// What can be checked of an upload before it is queued: its header (`.npy`, `.pc2`) or its
-/// directory (zip), and the scene's size.
-fn check_scene(path: &FsPath, format: SceneFormat, size: u64, max_node_frames: Option<u64>) -> ApiResult<()> {
-    let reject = |m: String| Err(ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m));
-    if size == 0 {
-        return reject("the upload is empty".into());
-    }
-    match format {
-        SceneFormat::Npy | SceneFormat::Pc2 => {
-            let (frames, nodes) = match crb_encoder::input::shape(path) {
-                Ok(shape) => shape,
-                // The message names the server's temporary file: keep what follows it.
-                Err(e) => return reject(format!("the uploaded .{}: {}", format.extension(), e.kind())),
-            };
-            let node_frames = frames as u64 * nodes as u64;
-            if node_frames == 0 {
-                return reject(format!("the scene has {frames} frames of {nodes} nodes"));
-            }
-            if let Some(max) = max_node_frames.filter(|&m| node_frames > m) {
-                return reject(format!("the scene has {frames} frames of {nodes} nodes ({node_frames} node-frames), more than this server's --max-node-frames {max}"));
-            }
-        }
-        SceneFormat::Zip => {
-            let file = std::fs::File::open(path).map_err(|e| ApiError::unavailable(e.into()))?;
-            let archive = match zip::ZipArchive::new(file) {
-                Ok(a) => a,
-                Err(e) => return reject(format!("the upload is not a readable zip: {e}")),
-            };
-            if !archive.file_names().flatten().any(|n| FsPath::new(n.as_ref()).file_name().is_some_and(|f| is_frame_file(&f.to_string_lossy()))) {
-                return reject("the zip holds no .ply or .obj frames".into());
-            }
-        }
-    }
-    Ok(())
 }
 
 fn parse_id(id: &str) -> ApiResult<JobId> {

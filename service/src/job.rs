@@ -220,7 +220,7 @@ pub struct JobView {
     pub block_frames: Option<u32>,
     /// Requested hardware.
     pub backend: BackendName,
-    /// While running: reading, the encoder's stages (srb_construction … verification), writing.
+    /// While running: starting, reading, the encoder's stages (srb_construction … verification), writing.
     pub stage: Option<String>,
     /// While running: percent of the whole encode done.
     pub percent: Option<f64>,

@@ -14,6 +14,7 @@ pub mod queue;
 pub mod range;
 pub mod server;
 pub mod store;
+pub mod upload_check;
 pub mod viewer;
 pub mod worker;
 

@@ -199,8 +199,11 @@ impl Queue {
             Dialect::Sqlite => "",
             Dialect::Postgres => "FOR UPDATE SKIP LOCKED",
         };
+        // A job added while this take ran may be younger than `now`: never start before it.
+        let now = now_ms();
         let row = sqlx::query(AssertSqlSafe(format!(
-            "UPDATE jobs SET state = 'running', attempts = attempts + 1, worker = $1, lease_until = $2, started_at = $3, stage = 'queued', percent = 0
+            "UPDATE jobs SET state = 'running', attempts = attempts + 1, worker = $1, lease_until = $2,
+                started_at = CASE WHEN created_at > $3 THEN created_at ELSE $3 END, stage = 'starting', percent = 0
              WHERE state = 'queued' AND id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY created_at, id LIMIT 1 {lock})
              RETURNING {COLUMNS}"
         )))

@@ -142,7 +142,7 @@ impl Workers {
         let _parent_alive = child.stdin.take();
         let stdout = child.stdout.take().expect("piped");
         let mut stderr = child.stderr.take().expect("piped");
-        let (progress_tx, progress) = watch::channel(("queued".to_string(), 0.0f64));
+        let (progress_tx, progress) = watch::channel(("starting".to_string(), 0.0f64));
         let lines = tokio::spawn(async move {
             let mut lines = BufReader::new(stdout).lines();
             let mut report = None;
@@ -178,7 +178,7 @@ impl Workers {
         // least every fifth of its length.
         let mut tick = tokio::time::interval(PROGRESS_EVERY.min(s.lease / 5));
         let mut renewed = tokio::time::Instant::now();
-        let mut written = ("queued".to_string(), 0.0);
+        let mut written = ("starting".to_string(), 0.0);
         let status = loop {
             tokio::select! {
                 status = child.wait() => break status?,

@@ -25,7 +25,7 @@ const FORMATS = { npy: 'npy', pc2: 'pc2', zip: 'zip' };
 const EPS_DEFAULTS = { eps_rel: '0.001', eps: '0.01' };
 /** The encoder's stages (Job.stage), as the page names them. */
 const STAGES = {
-	queued: 'Starting the encoder', // running, before the encoder's first report
+	starting: 'Starting the encoder', // running, before the encoder's first report
 	reading: 'Reading the scene',
 	srb_construction: 'Finding rigid pieces (SRB construction)',
 	srb_combination: 'Merging rigid pieces (SRB combination)',
