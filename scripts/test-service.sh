@@ -54,5 +54,9 @@ CRB_BIN="$(realpath "$CRB_BIN")"
 export CRB_BIN
 "$CRB_BIN" serve --help >/dev/null
 
+# Keep the work tree clean: no __pycache__ beside the tests, hypothesis' files under target/.
+export PYTHONDONTWRITEBYTECODE=1
+export HYPOTHESIS_STORAGE_DIRECTORY="$PWD/target/service-hypothesis"
+
 step "pytest (tests/service against $CRB_BIN)"
 "$venv/bin/python" -m pytest -W error -q tests/service "$@"

@@ -467,8 +467,24 @@ def raw_request(port: int, head: str, body: bytes, timeout: float = 20) -> bytes
 
 def _complete(data: bytes) -> bool:
     head, _, rest = data.partition(b"\r\n\r\n")
+    if re.search(rb"(?im)^transfer-encoding:\s*chunked", head):
+        return rest.endswith(b"0\r\n\r\n")
     m = re.search(rb"(?im)^content-length:\s*(\d+)", head)
-    return m is None or len(rest) >= int(m.group(1))
+    return m is not None and len(rest) >= int(m.group(1))
+
+
+def _body(answer: bytes) -> bytes:
+    head, _, rest = answer.partition(b"\r\n\r\n")
+    if not re.search(rb"(?im)^transfer-encoding:\s*chunked", head):
+        return rest
+    out = b""
+    while rest:
+        size, _, rest = rest.partition(b"\r\n")
+        n = int(size.split(b";")[0], 16)
+        if n == 0:
+            break
+        out, rest = out + rest[:n], rest[n + 2 :]
+    return out
 
 
 def test_over_max_upload_is_413_before_the_body_is_read(start_server):
@@ -482,9 +498,9 @@ def test_over_max_upload_is_413_before_the_body_is_read(start_server):
     answer = raw_request(s.port, head, b"\x93NUMPY" + b"\0" * 100)
     status_line = answer.split(b"\r\n", 1)[0]
     assert re.match(rb"HTTP/1\.[01] 413\b", status_line), answer[:500]
-    head_part, _, body = answer.partition(b"\r\n\r\n")
+    head_part = answer.partition(b"\r\n\r\n")[0]
     assert re.search(rb"(?im)^access-control-allow-origin:\s*\*", head_part), head_part
-    assert json.loads(body)["error"], body
+    assert json.loads(_body(answer))["error"], answer
     assert total(s) == 0
 
 
