@@ -112,11 +112,12 @@ class Proc:
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
         if not self._ready.wait(30):
-            self.kill_group()
+            self.stop()
             raise AssertionError(f"{what} did not print its ready line in 30 s: {self.stderr()}")
         if self.match is None:
+            self.stop()
             raise AssertionError(
-                f"{what} exited ({self.proc.poll()}) before its ready line: {self.stderr()}"
+                f"{what} exited ({self.proc.returncode}) before its ready line: {self.stderr()}"
             )
 
     def _read(self):
@@ -180,7 +181,8 @@ class Server(Proc):
         return self.data_dir / "blobs"
 
     def stop(self):
-        self.client.close()
+        if hasattr(self, "client"):
+            self.client.close()
         super().stop()
 
     def kill9(self):
@@ -302,6 +304,22 @@ def ply_bytes(frame: np.ndarray, ascii_: bool = False) -> bytes:
         f"{float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in f32.astype(np.float64)
     )
     return header + rows.encode()
+
+
+def obj_bytes(frame: np.ndarray) -> bytes:
+    rows = "".join(
+        f"v {float(x)!r} {float(y)!r} {float(z)!r}\n"
+        for x, y, z in np.asarray(frame, dtype=np.float32).astype(np.float64)
+    )
+    return ("# crb service test\n" + rows).encode()
+
+
+def obj_zip_bytes(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for i in reversed(range(len(arr))):
+            z.writestr(f"frames/f{i:03d}.obj", obj_bytes(arr[i]))
+    return buf.getvalue()
 
 
 def ply_zip_bytes(arr: np.ndarray, ascii_: bool = False, prefix: str = "frame_") -> bytes:

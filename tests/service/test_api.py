@@ -26,6 +26,7 @@ from conftest import (
     blob_files,
     descendants,
     npy_bytes,
+    obj_zip_bytes,
     pc2_bytes,
     pid_alive,
     ply_bytes,
@@ -62,7 +63,7 @@ def check_job(job: dict, **expect) -> dict:
     """Asserts the Job JSON's shape and types (contract), then the given field values."""
     assert JOB_KEYS <= job.keys(), f"missing keys {JOB_KEYS - job.keys()} in {job}"
     assert HEX32.match(job["id"]), job["id"]
-    assert job["state"] in ("queued", "running", "done", "failed"), job
+    assert job["state"] in ("queued", "running", "done", "failed"), f"state {job['state']!r}"
     assert job["format"] in ("npy", "pc2", "zip"), job
     assert job["eps"] is None or is_num(job["eps"]), job
     assert job["eps_rel"] is None or is_num(job["eps_rel"]), job
@@ -70,7 +71,7 @@ def check_job(job: dict, **expect) -> dict:
     assert job["profile"] in ("default", "paper"), job
     assert job["block_frames"] is None or isinstance(job["block_frames"], int), job
     assert job["backend"] in ("cpu", "gpu", "auto"), job
-    assert job["stage"] is None or job["stage"] in STAGES, job
+    assert job["stage"] is None or job["stage"] in STAGES, f"stage {job['stage']!r} in {job}"
     assert job["percent"] is None or (is_num(job["percent"]) and 0 <= job["percent"] <= 100), job
     assert isinstance(job["attempts"], int) and isinstance(job["max_attempts"], int), job
     assert 0 <= job["attempts"] <= job["max_attempts"], job
@@ -266,6 +267,15 @@ def test_post_zip_of_ply_frames(start_server, tiny, tmp_path, ascii_):
     done = check_job(s.wait(job["id"]), state="done")
     assert (done["report"]["frames"], done["report"]["nodes"]) == arr.shape[:2], done
     # frames were zipped in reverse order: the server must sort them by name
+    assert_verifies(s.result(job["id"]), path, 0.01, tmp_path)
+
+
+def test_post_zip_of_obj_frames(start_server, tiny, tmp_path):
+    path, _, arr = tiny
+    s = start_server("--workers", "1")
+    job = check_job(s.submit(obj_zip_bytes(arr), "zip", eps=0.01), format="zip")
+    done = check_job(s.wait(job["id"]), state="done")
+    assert (done["report"]["frames"], done["report"]["nodes"]) == arr.shape[:2], done
     assert_verifies(s.result(job["id"]), path, 0.01, tmp_path)
 
 
@@ -613,6 +623,10 @@ def test_scene_rejected_by_the_encoder_fails_with_its_message(start_server, tiny
     failed = check_job(s.wait(job), state="failed", attempts=1)
     assert failed["error"], failed
     check_error(s.client.get(f"/v1/jobs/{job}/result"), 404)
+    # the event stream of a failed job ends with it
+    events = read_events(s, job)
+    assert events and events[-1]["event"] == "job", events
+    check_job(json.loads(events[-1]["data"]), state="failed", error=failed["error"])
     # not retried: still failed, still one attempt
     check_job(s.job(job), state="failed", attempts=1)
 

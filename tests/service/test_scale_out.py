@@ -30,6 +30,7 @@ def test_worker_killed_mid_job(pg_url, start_server, start_worker, slow_scene,
     w2 = start_worker(*queue, "--lease-secs", "3", "--workers", "1")
     for w in (w1, w2):
         assert w.match.group(1) == "1", w.lines
+        assert "postgres" in w.match.group(2), w.lines
 
     ids = [front.submit(body, "npy", eps=eps)["id"] for eps in EPSES]
     # worker 1 is mid-job once it has an encode child
@@ -99,3 +100,36 @@ def test_front_and_worker_share_the_queue(pg_url, start_server, start_worker, ti
     assert done["state"] == "done" and done["attempts"] == 1, done
     assert_verifies(b.result(job), path, 0.01, tmp_path)
     assert a.result(job) == b.result(job)
+
+
+def test_worker_job_memory_and_max_attempts(pg_url, start_server, start_worker, slow_scene,
+                                            tiny, tmp_path_factory, tmp_path):
+    """`crb worker`'s own --job-memory and --max-attempts apply to the jobs it runs (the front
+    is given the same --max-attempts, so either may record it)."""
+    store = tmp_path_factory.mktemp("store")
+    queue = ["--queue", pg_url, "--store", str(store)]
+    front = start_server(*queue, "--workers", "0", "--max-attempts", "2", *ROOMY)
+    start_worker(*queue, "--lease-secs", "3", "--job-memory", str(256 * 2**20),
+                 "--max-attempts", "2")
+    path, body, _ = tiny
+    small = front.submit(body, "npy", eps=0.01)["id"]
+    assert front.wait(small)["state"] == "done"
+    assert_verifies(front.result(small), path, 0.01, tmp_path)
+    job = front.submit(slow_scene[1], "npy", eps=0.01)["id"]
+    failed = front.wait(job, timeout=240)
+    assert failed["state"] == "failed", failed
+    assert failed["attempts"] == 2 and failed["max_attempts"] == 2, failed
+    assert "after 2 attempts" in failed["error"], failed
+
+
+def test_worker_job_timeout(pg_url, start_server, start_worker, slow_scene, tmp_path_factory):
+    store = tmp_path_factory.mktemp("store")
+    queue = ["--queue", pg_url, "--store", str(store)]
+    front = start_server(*queue, "--workers", "0", *ROOMY)
+    w = start_worker(*queue, "--lease-secs", "3", "--job-timeout", "1")
+    job = front.submit(slow_scene[1], "npy", eps=SLOW_EPS)["id"]
+    failed = front.wait(job, timeout=120)
+    assert failed["state"] == "failed", failed
+    assert failed["attempts"] == 1, failed
+    assert "--job-timeout" in failed["error"], failed
+    wait_until(lambda: not descendants(w.pid), 30, "the timed-out encode to be ended")
