@@ -985,12 +985,15 @@ def test_token(start_server, tiny, tmp_path):
         assert r.status_code == want, (method, url, r.status_code, r.text[:200])
     assert_verifies(s.result(job, headers=good), path, 0.01, tmp_path)
 
-    # open routes
-    for url in ("/v1/health", "/metrics", "/"):
+    # open routes (the hosted page itself is test_hosted_page_built_in's and test_viewer_dir's)
+    for url in ("/v1/health", "/metrics"):
         assert s.client.get(url).status_code == 200, url
+    assert s.client.get("/").status_code != 401
     r = s.client.options(
         "/v1/jobs",
         headers={"Origin": "http://example.test", "Access-Control-Request-Method": "GET",
                  "Access-Control-Request-Headers": "authorization"},
     )
-    assert r.status_code == 204, r.status_code
+    # no token needed for a preflight (its exact status is test_cors_preflight's)
+    assert r.status_code != 401 and r.status_code < 300, r.status_code
+    assert r.headers.get("access-control-allow-origin") == "*", r.headers
