@@ -89,6 +89,9 @@ def pid_alive(pid: int) -> bool:
     return state[state.rfind(")") + 2 :].split()[0] != "Z"
 
 
+ALL_PROCS: list["Proc"] = []
+
+
 class Proc:
     """A `crb serve` or `crb worker` process whose stderr is collected by a thread."""
 
@@ -108,6 +111,7 @@ class Proc:
         )
         self.pid = self.proc.pid
         self.pgid = self.proc.pid
+        ALL_PROCS.append(self)
         self._ready_re = ready_re
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
@@ -241,6 +245,13 @@ def wait_until(pred, timeout=30.0, what="condition", interval=0.05):
             return v
         time.sleep(interval)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_process_outlives_the_session():
+    yield
+    for p in ALL_PROCS:
+        p.kill_group()
 
 
 @pytest.fixture

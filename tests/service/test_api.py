@@ -175,8 +175,10 @@ def read_events(s: Server, job_id: str, on_first=None, timeout: float = 120) -> 
 def front(tmp_path_factory):
     """A server that accepts jobs and runs none: for the 400s, 404s and 422s."""
     s = Server(tmp_path_factory.mktemp("front"), ["--workers", "0"])
-    yield s
-    s.stop()
+    try:
+        yield s
+    finally:
+        s.stop()
 
 
 @pytest.fixture(scope="module")
@@ -191,13 +193,15 @@ def medium(tmp_path_factory):
 def done_job(tmp_path_factory, medium):
     """A server with one finished job; yields (server, job, result bytes)."""
     s = Server(tmp_path_factory.mktemp("done"), ["--workers", "1"])
-    job = s.submit(medium[1], "npy", eps=0.005)
-    job = s.wait(job["id"])
-    assert job["state"] == "done", job
-    r = s.client.get(f"/v1/jobs/{job['id']}/result")
-    assert r.status_code == 200, r.text
-    yield s, job, r.content
-    s.stop()
+    try:
+        job = s.submit(medium[1], "npy", eps=0.005)
+        job = s.wait(job["id"])
+        assert job["state"] == "done", job
+        r = s.client.get(f"/v1/jobs/{job['id']}/result")
+        assert r.status_code == 200, r.text
+        yield s, job, r.content
+    finally:
+        s.stop()
 
 
 def total(s: Server) -> int:

@@ -40,8 +40,10 @@ def st_server(tmp_path_factory):
         tmp_path_factory.mktemp("schemathesis"),
         ["--workers", "0", "--max-upload", "65536", "--max-queued", "10000"],
     )
-    yield s
-    s.stop()
+    try:
+        yield s
+    finally:
+        s.stop()
 
 
 @pytest.fixture(scope="module")
