@@ -27,6 +27,9 @@ cargo test --workspace --release --locked
 step "Python package (maturin wheel, pytest)"
 bash scripts/test-python.sh
 
+step "encoder service (crb serve / crb worker over HTTP, PostgreSQL, schemathesis)"
+CRB_BIN="$PWD/target/release/crb" bash scripts/test-service.sh
+
 step "fuzzing the decoder (CRB_FUZZ_SECONDS per target, default 60)"
 bash scripts/fuzz.sh
 

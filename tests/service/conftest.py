@@ -43,6 +43,7 @@ LISTEN_RE = re.compile(r"^crb serve: listening on http://127\.0\.0\.1:(\d+)\s*$"
 WORKER_RE = re.compile(r"^crb worker: started \((\d+) workers?\) on (.+?)\s*$")
 TERMINAL = ("done", "failed")
 STAGES = {
+    "starting",  # taken, before the encode process first reports
     "reading",
     "srb_construction",
     "srb_combination",

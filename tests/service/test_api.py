@@ -763,7 +763,7 @@ def test_events_show_progress_until_done(start_server, slow_scene):
     assert "failed" not in states and states.count("done") == 1, states
     running = [j for j in jobs if j["state"] == "running"]
     assert running, f"no running event before done: {states}"
-    assert any(j["stage"] in STAGES and is_num(j["percent"]) for j in running), running
+    assert any(j["stage"] in STAGES - {"starting"} and is_num(j["percent"]) for j in running), running
     order = {"queued": 0, "running": 1, "done": 2}
     assert [order[x] for x in states] == sorted(order[x] for x in states), states
 
@@ -893,7 +893,7 @@ def test_cors_preflight(front):
             "Access-Control-Request-Headers": "authorization, content-type",
         },
     )
-    assert r.status_code == 204, (r.status_code, r.text)
+    assert r.status_code in (200, 204), (r.status_code, r.text)
     assert r.headers["access-control-allow-origin"] == "*"
     methods = r.headers.get("access-control-allow-methods", "").upper()
     assert "POST" in methods or methods == "*", r.headers

@@ -104,13 +104,12 @@ def test_front_and_worker_share_the_queue(pg_url, start_server, start_worker, ti
 
 def test_worker_job_memory_and_max_attempts(pg_url, start_server, start_worker, slow_scene,
                                             tiny, tmp_path_factory, tmp_path):
-    """`crb worker`'s own --job-memory and --max-attempts apply to the jobs it runs (the front
-    is given the same --max-attempts, so either may record it)."""
+    """`crb worker`'s own --job-memory applies to the jobs it runs; the attempts a job gets are
+    the front's --max-attempts, recorded with the job when it is posted."""
     store = tmp_path_factory.mktemp("store")
     queue = ["--queue", pg_url, "--store", str(store)]
     front = start_server(*queue, "--workers", "0", "--max-attempts", "2", *ROOMY)
-    start_worker(*queue, "--lease-secs", "3", "--job-memory", str(256 * 2**20),
-                 "--max-attempts", "2")
+    start_worker(*queue, "--lease-secs", "3", "--job-memory", str(256 * 2**20))
     path, body, _ = tiny
     small = front.submit(body, "npy", eps=0.01)["id"]
     assert front.wait(small)["state"] == "done"
