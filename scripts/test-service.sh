@@ -18,16 +18,18 @@ PYTEST_TIMEOUT=2.4.0
 HTTPX=0.29.0
 SCHEMATHESIS=4.32.5
 HYPOTHESIS=6.173.3
+# An S3-compatible server on loopback for the s3:// store's test.
+MOTO=5.2.7
 
 venv=target/service-venv
 if [[ ! -x "$venv/bin/python" ]]; then
     step "creating $venv"
     python3 -m venv "$venv"
 fi
-step "installing numpy $NUMPY, pytest $PYTEST, httpx $HTTPX, schemathesis $SCHEMATHESIS"
+step "installing numpy $NUMPY, pytest $PYTEST, httpx $HTTPX, schemathesis $SCHEMATHESIS, moto $MOTO"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
     "numpy==$NUMPY" "pytest==$PYTEST" "pytest-timeout==$PYTEST_TIMEOUT" "httpx==$HTTPX" \
-    "schemathesis==$SCHEMATHESIS" "hypothesis==$HYPOTHESIS"
+    "schemathesis==$SCHEMATHESIS" "hypothesis==$HYPOTHESIS" "moto[server]==$MOTO"
 
 # PostgreSQL's server binaries (initdb, pg_ctl, postgres): Debian's package, no system
 # service is started; the tests run their own cluster in a temporary directory.

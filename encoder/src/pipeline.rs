@@ -26,7 +26,8 @@ use crate::{crb_generation, srb_combination, srb_construction, un_compression1, 
 pub const DEFAULT_BLOCK_FRAMES: u32 = 16;
 
 /// Called with the name of a stage and the fraction of it done: 0 as it starts, then, for the
-/// stages that run long (entropy coding, verification), after each further percent. May be
+/// stages that run long (SRB construction, entropy coding, verification), after each further
+/// percent. May be
 /// called from several threads at once, so fractions of one stage can arrive out of order.
 pub type StageCallback = std::sync::Arc<dyn Fn(&str, f64) + Send + Sync>;
 
@@ -246,6 +247,13 @@ impl<'a> StageClock<'a> {
         }
     }
 
+    /// Tells `on_stage` the current stage is `done` (0..1) through.
+    fn report(&self, done: f64) {
+        if let Some(cb) = self.on_stage {
+            cb(STAGES[self.times.len()], done);
+        }
+    }
+
     /// Counts `total` steps of the current stage, for its progress reports.
     fn steps(&self, total: usize) -> StageSteps<'a> {
         StageSteps { on_stage: self.on_stage, stage: STAGES[self.times.len()], total: total.max(1), done: AtomicUsize::new(0) }
@@ -282,7 +290,7 @@ struct RigidBodies {
 /// SRB construction, SRB combination and UN compression 1 (three stages of the clock).
 fn rigid_bodies(ctx: &Context, backend: &dyn Backend, opts: &EncodeOptions, clock: &mut StageClock) -> crate::error::Result<RigidBodies> {
     let leaves = build_leaves(&ctx.reference, opts.leaf_size);
-    let built = srb_construction::build_srbs(ctx, backend, &leaves)?;
+    let built = srb_construction::build_srbs(ctx, backend, &leaves, &|done| clock.report(done))?;
     let srbs = built.srbs.len();
     clock.next();
     let radius = search_radius(ctx, &leaves);

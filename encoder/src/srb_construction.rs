@@ -40,9 +40,10 @@ pub struct SrbOutput {
 }
 
 /// Builds the SRBs of all leaves.
-pub fn build_srbs(ctx: &Context, backend: &dyn Backend, leaves: &[Vec<u32>]) -> Result<SrbOutput, EncodeError> {
+/// `on_progress` hears the fraction of leaves finished, each time another percent is.
+pub fn build_srbs(ctx: &Context, backend: &dyn Backend, leaves: &[Vec<u32>], on_progress: &dyn Fn(f64)) -> Result<SrbOutput, EncodeError> {
     let mut growths: Vec<Growth> = leaves.iter().map(|leaf| Growth::new(leaf.clone(), SEED_ATTEMPTS, usize::MAX, true)).collect();
-    grow_all(ctx, backend, &mut growths)?;
+    grow_all(ctx, backend, &mut growths, on_progress)?;
     let mut out = SrbOutput { srbs: Vec::new(), unassigned: Vec::new() };
     for g in growths {
         out.srbs.extend(g.bodies);
@@ -55,7 +56,7 @@ pub fn build_srbs(ctx: &Context, backend: &dyn Backend, leaves: &[Vec<u32>]) -> 
 /// `seed_attempts` of them as the seed, if any seed works (UN compression 1's RBD).
 pub fn grow_body(ctx: &Context, backend: &dyn Backend, pool: &[u32], seed_attempts: usize) -> Result<Option<Body>, EncodeError> {
     let mut growth = [Growth::new(pool.to_vec(), seed_attempts, 1, false)];
-    grow_all(ctx, backend, &mut growth)?;
+    grow_all(ctx, backend, &mut growth, &|_| {})?;
     let [g] = growth;
     Ok(g.bodies.into_iter().next())
 }
@@ -195,8 +196,14 @@ impl Growth {
 }
 
 /// Advances all `growths` to the end, one round of batched questions at a time.
-fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth]) -> Result<(), EncodeError> {
+fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth], on_progress: &dyn Fn(f64)) -> Result<(), EncodeError> {
+    let mut shown = 0;
     loop {
+        let done = growths.iter().filter(|g| matches!(g.step, Step::Done)).count();
+        if done * 100 / growths.len().max(1) > shown {
+            shown = done * 100 / growths.len();
+            on_progress(done as f64 / growths.len() as f64);
+        }
         let mut answers: Vec<(usize, Answer)> = Vec::new();
         {
             // One batch per kind of question.

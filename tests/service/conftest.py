@@ -171,10 +171,10 @@ class Proc:
 
 
 class Server(Proc):
-    def __init__(self, data_dir: Path, flags: list[str]):
+    def __init__(self, data_dir: Path, flags: list[str], env=None):
         self.data_dir = Path(data_dir)
         args = [CRB_BIN, "serve", "--addr", "127.0.0.1:0", "--data-dir", str(data_dir), *flags]
-        super().__init__(args, LISTEN_RE, "crb serve")
+        super().__init__(args, LISTEN_RE, "crb serve", env=env)
         assert self.match is not None
         self.port = int(self.match.group(1))
         self.url = f"http://127.0.0.1:{self.port}"
@@ -257,12 +257,12 @@ def _no_process_outlives_the_session():
 
 @pytest.fixture
 def start_server(tmp_path_factory):
-    """start_server(*flags, data_dir=None) -> Server; all are stopped at teardown."""
+    """start_server(*flags, data_dir=None, env=None) -> Server; all are stopped at teardown."""
     started: list[Server] = []
 
-    def start(*flags: str, data_dir: Path | None = None) -> Server:
+    def start(*flags: str, data_dir: Path | None = None, env=None) -> Server:
         d = data_dir or tmp_path_factory.mktemp("data")
-        s = Server(Path(d), [str(f) for f in flags])
+        s = Server(Path(d), [str(f) for f in flags], env=env)
         started.append(s)
         return s
 
