@@ -150,6 +150,10 @@ enum Command {
         /// For .gltf: put the buffer inside the JSON (base64) instead of a .bin beside it.
         #[arg(long)]
         embed: bool,
+        /// Compress the buffer with EXT_meshopt_compression (lossless; about a third of the
+        /// size; loaders need meshoptimizer's decoder, e.g. three.js's MeshoptDecoder).
+        #[arg(long)]
+        meshopt: bool,
         /// Print the export report as JSON.
         #[arg(long)]
         json: bool,
@@ -253,7 +257,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Decode { input, output, force } => run_decode(&input, &output, force),
         Command::Inspect { input, json } => run_inspect(&input, json),
         Command::Verify { input, original, json } => run_verify(&input, &original, json),
-        Command::Export { input, output, embed, json } => run_export(&input, &output, embed, json),
+        Command::Export { input, output, embed, meshopt, json } => run_export(&input, &output, embed, meshopt, json),
         Command::Serve(args) => Ok(runtime()?.block_on(crb_service::serve(args))?),
         Command::Worker(args) => Ok(runtime()?.block_on(crb_service::work(args))?),
         Command::JobEncode { job } => {
@@ -394,11 +398,11 @@ fn summary(r: &EncodeReport, eps: f64, seconds: f64) -> String {
     )
 }
 
-fn run_export(input: &Path, out_path: &Path, embed: bool, json: bool) -> Result<(), Failure> {
+fn run_export(input: &Path, out_path: &Path, embed: bool, meshopt: bool, json: bool) -> Result<(), Failure> {
     refuse_overwriting_inputs(out_path, &[input])?;
     let file = read_crb(input)?;
     let storage = if embed { gltf_export::BinStorage::Embedded } else { gltf_export::BinStorage::Sidecar };
-    let (report, written) = gltf_export::write(&file, out_path, storage).map_err(|e| match e {
+    let (report, written) = gltf_export::write(&file, out_path, storage, meshopt).map_err(|e| match e {
         gltf_export::GltfExportError::Io { .. } | gltf_export::GltfExportError::UnknownExtension(_) => anyhow!(e),
         e => anyhow!(e).context(input.display().to_string()),
     })?;

@@ -122,8 +122,8 @@ pub struct ExportReport {
 
 /// An exported scene: the glTF JSON and its binary buffer, not yet packed.
 pub struct Export {
-    root: json::Root,
-    bin: Vec<u8>,
+    pub(crate) root: json::Root,
+    pub(crate) bin: Vec<u8>,
     /// What was made.
     pub report: ExportReport,
 }
@@ -430,6 +430,12 @@ pub fn export(file: &CrbFile) -> Result<Export, GltfExportError> {
 }
 
 impl Export {
+    /// Re-encodes the buffer with `EXT_meshopt_compression` (see [`crate::gltf_meshopt`]).
+    pub fn compress_meshopt(&mut self) {
+        self.bin = crate::gltf_meshopt::compress(&mut self.root, &self.bin);
+        self.report.bin_bytes = self.bin.len();
+    }
+
     /// The `.glb`: JSON and binary chunks in one file.
     pub fn to_glb(&self) -> Vec<u8> {
         let json = serde_json::to_vec(&self.root).expect("a glTF root serialises");
@@ -468,13 +474,17 @@ impl Export {
 /// Exports `file` to `path` (`.glb`, or `.gltf` with `bin` storage), every file replaced
 /// atomically (a sidecar `.bin` first, so the `.gltf` never names a missing one). Returns
 /// what was made and the paths written.
-pub fn write(file: &CrbFile, path: &Path, bin: BinStorage) -> Result<(ExportReport, Vec<std::path::PathBuf>), GltfExportError> {
+/// With `meshopt`, the buffer is [`Export::compress_meshopt`]ped.
+pub fn write(file: &CrbFile, path: &Path, bin: BinStorage, meshopt: bool) -> Result<(ExportReport, Vec<std::path::PathBuf>), GltfExportError> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let ext = match ext.as_deref() {
         Some(e @ ("glb" | "gltf")) => e.to_string(),
         _ => return Err(GltfExportError::UnknownExtension(path.display().to_string())),
     };
-    let exported = export(file)?;
+    let mut exported = export(file)?;
+    if meshopt {
+        exported.compress_meshopt();
+    }
     fn io(p: &Path) -> impl FnOnce(std::io::Error) -> GltfExportError + '_ {
         move |source| GltfExportError::Io { path: p.display().to_string(), source }
     }
@@ -627,17 +637,17 @@ mod tests {
     fn write_makes_glb_gltf_with_bin_and_embedded_gltf() {
         let file = encoded(&procedural::demo_scene(), 0.02);
         let dir = tempfile::tempdir().unwrap();
-        let (_, w) = write(&file, &dir.path().join("a.glb"), BinStorage::Sidecar).unwrap();
+        let (_, w) = write(&file, &dir.path().join("a.glb"), BinStorage::Sidecar, false).unwrap();
         assert_eq!(w.len(), 1);
         assert_eq!(&std::fs::read(&w[0]).unwrap()[..4], b"glTF");
-        let (_, w) = write(&file, &dir.path().join("b.gltf"), BinStorage::Sidecar).unwrap();
+        let (_, w) = write(&file, &dir.path().join("b.gltf"), BinStorage::Sidecar, false).unwrap();
         assert_eq!(w, vec![dir.path().join("b.gltf"), dir.path().join("b.bin")]);
         let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&w[0]).unwrap()).unwrap();
         assert_eq!(json["buffers"][0]["uri"], "b.bin");
-        let (_, w) = write(&file, &dir.path().join("c.gltf"), BinStorage::Embedded).unwrap();
+        let (_, w) = write(&file, &dir.path().join("c.gltf"), BinStorage::Embedded, false).unwrap();
         let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&w[0]).unwrap()).unwrap();
         assert!(json["buffers"][0]["uri"].as_str().unwrap().starts_with("data:application/octet-stream;base64,"));
-        assert!(matches!(write(&file, &dir.path().join("d.obj"), BinStorage::Sidecar), Err(GltfExportError::UnknownExtension(_))));
+        assert!(matches!(write(&file, &dir.path().join("d.obj"), BinStorage::Sidecar, false), Err(GltfExportError::UnknownExtension(_))));
         assert!(!dir.path().join("d.obj").exists());
     }
 }

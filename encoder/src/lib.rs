@@ -31,6 +31,7 @@ pub mod error;
 pub mod error_eval;
 pub mod file_writer;
 pub mod gltf_export;
+pub mod gltf_meshopt;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod input;

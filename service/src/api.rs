@@ -218,8 +218,9 @@ impl CreateQuery {
     request_body(content = Vec<u8>, content_type = "application/octet-stream", description = "The scene file"),
     responses(
         (status = 202, description = "Queued", body = JobView, headers(("Location" = String, description = "The job's URL"))),
-        (status = 400, description = "Bad query", body = ErrorBody),
+        (status = 400, description = "Bad query, or the body was cut off", body = ErrorBody),
         (status = 401, description = "Missing or wrong token", body = ErrorBody),
+        (status = 408, description = "The body stalled for a minute", body = ErrorBody),
         (status = 413, description = "Larger than --max-upload", body = ErrorBody),
         (status = 422, description = "Not a scene of the format, or over --max-node-frames", body = ErrorBody),
         (status = 503, description = "Queue full (see Retry-After) or store unavailable", body = ErrorBody),
@@ -264,13 +265,23 @@ fn too_large(size: u64, max: u64) -> ApiError {
     ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, format!("the upload is {size} bytes or more; this server takes at most {max} (--max-upload)"))
 }
 
+/// Longest pause in an upload's body.
+const UPLOAD_IDLE: Duration = Duration::from_secs(60);
+
 /// Streams the request body into `path`, synced; at most `max` bytes.
 async fn receive(body: Body, path: &FsPath, max: u64) -> ApiResult<u64> {
     let io = |e: std::io::Error| ApiError::unavailable(anyhow::Error::from(e).context("cannot store the upload"));
     let mut file = tokio::fs::File::create(path).await.map_err(io)?;
     let mut stream = body.into_data_stream();
     let mut size = 0u64;
-    while let Some(chunk) = stream.next().await {
+    loop {
+        // A client that stops sending holds a connection and a temporary file: not for ever.
+        let next = tokio::time::timeout(UPLOAD_IDLE, stream.next()).await;
+        let chunk = match next {
+            Err(_) => return Err(ApiError::new(StatusCode::REQUEST_TIMEOUT, format!("the upload stalled: nothing arrived for {} s", UPLOAD_IDLE.as_secs()))),
+            Ok(None) => break,
+            Ok(Some(chunk)) => chunk,
+        };
         let chunk = chunk.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("the upload was cut off: {e}")))?;
         size += chunk.len() as u64;
         if size > max {

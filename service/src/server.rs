@@ -109,7 +109,12 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let store = Store::open(&store_spec)?;
     let queue = Queue::open(&queue_url).await?;
     if embedded {
-        // This process is the only worker: what was running when it stopped has no worker.
+        // This process is the only user of its store and spool: what a killed predecessor
+        // left half-written goes, and what was running when it stopped has no worker.
+        store.remove_partials().with_context(|| format!("cannot clean {store_spec}"))?;
+        for entry in std::fs::read_dir(&spool)?.flatten() {
+            let _ = std::fs::remove_dir_all(entry.path()).or_else(|_| std::fs::remove_file(entry.path()));
+        }
         let orphans = queue.orphan_running().await?;
         if orphans > 0 {
             eprintln!("crb serve: {orphans} job(s) were running when the server stopped; they run again");

@@ -132,6 +132,23 @@ impl Store {
         }
     }
 
+    /// Removes the temporaries of blobs that were never committed (a server killed mid-upload
+    /// leaves them). Only for a store no other process writes to: an embedded server's.
+    pub fn remove_partials(&self) -> io::Result<usize> {
+        let Store::Dir(dir) = self else { return Ok(0) };
+        let mut removed = 0;
+        for sub in ["uploads", "results"] {
+            for entry in std::fs::read_dir(dir.join(sub))? {
+                let entry = entry?;
+                if entry.file_name().to_string_lossy().starts_with(".partial-") {
+                    std::fs::remove_file(entry.path())?;
+                    removed += 1;
+                }
+            }
+        }
+        Ok(removed)
+    }
+
     /// Removes blob `key`; a missing blob is not an error.
     pub async fn delete(&self, key: &str) -> anyhow::Result<()> {
         let done = match self {
@@ -196,6 +213,9 @@ mod tests {
         store.delete(&key).await.unwrap();
         store.delete(&key).await.unwrap();
         assert!(!dir.path().join(&key).exists());
+        let left = store.staging(&upload_key(&id), dir.path(), ".npy").unwrap().keep().unwrap();
+        assert_eq!(store.remove_partials().unwrap(), 1);
+        assert!(!left.exists());
     }
 
     #[tokio::test]

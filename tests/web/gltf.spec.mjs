@@ -1,7 +1,8 @@
 // glTF export (`crb export demo.crb -o demo.glb`): the Khronos glTF-Validator finds no errors
 // in it, and three.js plays it: GLTFLoader loads it, its AnimationMixer is stepped to several
 // keyframes, every vertex is skinned on the CPU (SkinnedMesh.getVertexPosition, which applies
-// the bone transforms) and compared with the native decode of the same frames.
+// the bone transforms) and compared with the native decode of the same frames. The same for
+// `crb export --meshopt` (EXT_meshopt_compression), loaded through three.js's MeshoptDecoder.
 import { test, expect } from '@playwright/test';
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -12,6 +13,7 @@ import { watchErrors } from './helpers.mjs';
 
 const CRB = path.join( ROOT, 'target', 'release', 'crb' );
 const GLB = path.join( DEFAULT_DIR, 'demo.glb' );
+const GLB_MESHOPT = path.join( DEFAULT_DIR, 'demo-meshopt.glb' );
 const GLTF = path.join( DEFAULT_DIR, 'gltf-sidecar', 'demo.gltf' );
 const EPS = 0.01; // the fixture's ε (fixtures.mjs: crb demo --eps 0.01)
 
@@ -25,6 +27,7 @@ test.beforeAll( () => {
 	// Quick when up to date; the fixtures may have been reused from an older build.
 	execFileSync( 'cargo', [ 'build', '--release', '--locked', '--quiet', '-p', 'crb-cli', '--bin', 'crb' ], { cwd: ROOT, stdio: [ 'ignore', 'inherit', 'inherit' ] } );
 	execFileSync( CRB, [ 'export', path.join( DEFAULT_DIR, 'demo.crb' ), '-o', GLB ], { cwd: ROOT, stdio: [ 'ignore', 'ignore', 'inherit' ] } );
+	execFileSync( CRB, [ 'export', path.join( DEFAULT_DIR, 'demo.crb' ), '-o', GLB_MESHOPT, '--meshopt' ], { cwd: ROOT, stdio: [ 'ignore', 'ignore', 'inherit' ] } );
 	fs.mkdirSync( path.dirname( GLTF ), { recursive: true } );
 	execFileSync( CRB, [ 'export', path.join( DEFAULT_DIR, 'demo.crb' ), '-o', GLTF ], { cwd: ROOT, stdio: [ 'ignore', 'ignore', 'inherit' ] } );
 
@@ -41,9 +44,10 @@ async function validate( file ) {
 
 }
 
-test( 'the exported .glb and .gltf + .bin pass the Khronos glTF-Validator with no errors or warnings', async () => {
+test( 'the exported .glb, .gltf + .bin and --meshopt .glb pass the Khronos glTF-Validator with no errors or warnings', async () => {
 
-	for ( const file of [ GLB, GLTF ] ) {
+	expect( fs.statSync( GLB_MESHOPT ).size ).toBeLessThan( fs.statSync( GLB ).size );
+	for ( const file of [ GLB, GLTF, GLB_MESHOPT ] ) {
 
 		const report = await validate( file );
 		const messages = report.issues.messages.map( ( m ) => `${m.severity} ${m.code} ${m.pointer ?? ''}: ${m.message}` ).join( '\n' );
@@ -56,18 +60,20 @@ test( 'the exported .glb and .gltf + .bin pass the Khronos glTF-Validator with n
 
 } );
 
-test( 'three.js GLTFLoader + AnimationMixer skin every vertex to the native decode, within ε', async ( { page } ) => {
+for ( const [ name, url, meshopt ] of [ [ 'demo.glb', '/data/demo.glb', false ], [ 'demo-meshopt.glb (EXT_meshopt_compression)', '/data/demo-meshopt.glb', true ] ] ) test( `three.js GLTFLoader + AnimationMixer skin every vertex of ${name} to the native decode, within ε`, async ( { page } ) => {
 
 	const errors = watchErrors( page );
 	await page.route( '**/gltf-check.html', ( route ) => route.fulfill( { contentType: 'text/html', body: PAGE } ) );
 	await page.goto( '/gltf-check.html' );
 	const nat = nativeFrames( DEFAULT_DIR, 'demo' );
 	const frames = [ 0, 1, 17, Math.floor( nat.frames / 2 ), nat.frames - 1 ];
-	const result = await page.evaluate( async ( { url, frames } ) => {
+	const result = await page.evaluate( async ( { url, frames, meshopt } ) => {
 
 		const THREE = await import( 'three' );
 		const { GLTFLoader } = await import( 'three/addons/loaders/GLTFLoader.js' );
-		const gltf = await new GLTFLoader().loadAsync( url );
+		const loader = new GLTFLoader();
+		if ( meshopt ) loader.setMeshoptDecoder( ( await import( 'three/addons/libs/meshopt_decoder.module.js' ) ).MeshoptDecoder );
+		const gltf = await loader.loadAsync( url );
 		let mesh = null;
 		gltf.scene.traverse( ( o ) => {
 
@@ -101,7 +107,7 @@ test( 'three.js GLTFLoader + AnimationMixer skin every vertex to the native deco
 
 		return { out, count, keys: times.length, duration: clip.duration, bones: mesh.skeleton.bones.length, hasColor: !! mesh.geometry.attributes.color };
 
-	}, { url: '/data/demo.glb', frames } );
+	}, { url, frames, meshopt } );
 
 	expect( result.count ).toBe( nat.nodes );
 	expect( result.keys ).toBe( nat.frames );

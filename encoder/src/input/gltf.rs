@@ -507,7 +507,7 @@ mod tests {
         assert!(worst <= eps + 1e-4, "round trip moved a node by {worst} > ε {eps}");
         // The .gltf + .bin form reads the same.
         let gl = dir.path().join("three.gltf");
-        gltf_export::write(&file1, &gl, gltf_export::BinStorage::Sidecar).unwrap();
+        gltf_export::write(&file1, &gl, gltf_export::BinStorage::Sidecar, false).unwrap();
         assert_eq!(load(&gl, &opts()).unwrap().positions, s1.positions);
     }
 
