@@ -2,7 +2,8 @@
 // in it, and three.js plays it: GLTFLoader loads it, its AnimationMixer is stepped to several
 // keyframes, every vertex is skinned on the CPU (SkinnedMesh.getVertexPosition, which applies
 // the bone transforms) and compared with the native decode of the same frames. The same for
-// `crb export --meshopt` (EXT_meshopt_compression), loaded through three.js's MeshoptDecoder.
+// `crb export --meshopt` (EXT_meshopt_compression), loaded through three.js's MeshoptDecoder,
+// and for Babylon.js's glTF loader, whose CPU skinning runs in Node (NullEngine).
 import { test, expect } from '@playwright/test';
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -134,5 +135,55 @@ for ( const [ name, url, meshopt ] of [ [ 'demo.glb', '/data/demo.glb', false ],
 	expect( worst, `worst at ${JSON.stringify( at )}` ).toBeLessThan( 1e-4 );
 	expect( worst ).toBeLessThan( EPS );
 	errors.check();
+
+} );
+
+test( 'Babylon.js (NullEngine, its glTF loader) skins every vertex of demo.glb to the native decode, within ε', async () => {
+
+	// Babylon evaluates the skin on the CPU for getPositionData(applySkeleton): no WebGL needed.
+	const BABYLON = await import( '@babylonjs/core' );
+	await import( '@babylonjs/loaders/glTF/index.js' );
+	const engine = new BABYLON.NullEngine();
+	const scene = new BABYLON.Scene( engine );
+	new BABYLON.FreeCamera( 'camera', new BABYLON.Vector3( 0, 0, - 10 ), scene );
+	const container = await BABYLON.LoadAssetContainerAsync( new Uint8Array( fs.readFileSync( GLB ) ), scene, { pluginExtension: '.glb' } );
+	container.addAllToScene();
+	const nat = nativeFrames( DEFAULT_DIR, 'demo' );
+	const meshes = scene.meshes.filter( ( m ) => m.skeleton );
+	expect( meshes.length ).toBe( 2 ); // the triangles and the points primitive
+	const group = scene.animationGroups[ 0 ];
+	const fps = group.targetedAnimations[ 0 ].animation.framePerSecond;
+	// Babylon puts the glTF scene under __root__, which turns it left-handed: undo that.
+	const toGltf = scene.getMeshByName( '__root__' ).computeWorldMatrix( true ).clone().invert();
+	let worst = 0;
+	group.start( false, 1, group.from, group.to );
+	group.pause();
+	for ( const f of [ 0, 1, 17, Math.floor( nat.frames / 2 ), nat.frames - 1 ] ) {
+
+		group.goToFrame( f / 30 * fps );
+		scene.render();
+		const want = nat.data.subarray( f * nat.nodes * 3, ( f + 1 ) * nat.nodes * 3 );
+		for ( const mesh of meshes ) {
+
+			const local = mesh.getPositionData( true, true );
+			const world = mesh.computeWorldMatrix( true ).multiply( toGltf );
+			expect( local.length ).toBe( nat.nodes * 3 );
+			const v = new BABYLON.Vector3();
+			for ( let i = 0; i < nat.nodes; i ++ ) {
+
+				BABYLON.Vector3.TransformCoordinatesFromFloatsToRef( local[ i * 3 ], local[ i * 3 + 1 ], local[ i * 3 + 2 ], world, v );
+				const d = Math.hypot( v.x - want[ i * 3 ], v.y - want[ i * 3 + 1 ], v.z - want[ i * 3 + 2 ] );
+				if ( ! ( d <= worst ) ) worst = d;
+
+			}
+
+		}
+
+	}
+
+	engine.dispose();
+	console.log( `Babylon.js skin vs native decode: max distance ${worst}` );
+	expect( worst ).toBeLessThan( 1e-4 );
+	expect( worst ).toBeLessThan( EPS );
 
 } );
