@@ -143,8 +143,23 @@ pub fn router(app: Arc<App>) -> (axum::Router, utoipa::openapi::OpenApi) {
     let router = router
         .route("/v1/openapi.json", axum::routing::get(move || async move { ([(header::CONTENT_TYPE, "application/json")], document) }))
         .layer(axum::middleware::from_fn_with_state(Arc::clone(&app), require_token))
+        .layer(axum::middleware::from_fn(close_after_refused_body))
         .with_state(app);
     (router, openapi)
+}
+
+/// An error answered to a request with a body may leave that body unread (a 413 must), and
+/// then the connection cannot carry another request: say so, so the client opens a new one
+/// instead of sending its next request into a connection the server is closing.
+async fn close_after_refused_body(request: Request, next: Next) -> Response {
+    let headers = request.headers();
+    let has_body = headers.contains_key(header::TRANSFER_ENCODING)
+        || headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).is_some_and(|v| v.trim() != "0");
+    let mut response = next.run(request).await;
+    if has_body && (response.status().is_client_error() || response.status().is_server_error()) {
+        response.headers_mut().insert(header::CONNECTION, HeaderValue::from_static("close"));
+    }
+    response
 }
 
 /// With `--token`, every route but health, metrics and the hosted page needs it.
