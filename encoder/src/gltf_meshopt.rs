@@ -36,14 +36,11 @@ struct Layout {
 pub fn compress(root: &mut json::Root, bin: &[u8]) -> Vec<u8> {
     let layouts = layouts(root);
     let mut out = Vec::with_capacity(bin.len() / 2);
-    // Bounds the index codec's output: no accessor is longer than the vertex count... or it is
-    // the largest count, which is as good an upper bound.
-    let vertices = root.accessors.iter().map(|a| a.count.0 as usize).max().unwrap_or(0);
     for (view, layout) in root.buffer_views.iter_mut().zip(layouts) {
         let offset = view.byte_offset.map_or(0, |o| o.0 as usize);
         let bytes = &bin[offset..offset + view.byte_length.0 as usize];
         out.resize(out.len().next_multiple_of(4), 0);
-        let encoded = layout.and_then(|l| encode(bytes, l, vertices).map(|e| (l, e)));
+        let encoded = layout.and_then(|l| encode(bytes, l).map(|e| (l, e)));
         match encoded {
             Some((l, encoded)) => {
                 let mode = if l.mode == Mode::Triangles { "TRIANGLES" } else { "ATTRIBUTES" };
@@ -98,10 +95,12 @@ fn layouts(root: &json::Root) -> Vec<Option<Layout>> {
 }
 
 /// `bytes` in the layout's codec; `None` where the codec refuses (the view stays plain).
-fn encode(bytes: &[u8], layout: Layout, vertices: usize) -> Option<Vec<u8>> {
+fn encode(bytes: &[u8], layout: Layout) -> Option<Vec<u8>> {
     match layout.mode {
         Mode::Triangles => {
             let indices: Vec<u32> = bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            // The codec sizes its output from the vertex count: the indices give it.
+            let vertices = indices.iter().max().map_or(0, |&m| m as usize + 1);
             meshopt::encode_index_buffer(&indices, vertices).ok()
         }
         Mode::Attributes => match layout.stride {

@@ -266,12 +266,14 @@ async fn create_job(State(app): State<Arc<App>>, query: Result<Query<CreateQuery
         upload_check::Rejection::Io(e) => ApiError::unavailable(e.into()),
     })?;
     app.store.commit(staged, &key).await.map_err(ApiError::unavailable)?;
-    if let Err(e) = app.queue.insert(&id, &params, size, limits.max_attempts).await {
-        let _ = app.store.delete(&key).await;
-        return Err(ApiError::unavailable(e));
-    }
+    let job = match app.queue.insert(&id, &params, size, limits.max_attempts).await {
+        Ok(job) => job,
+        Err(e) => {
+            let _ = app.store.delete(&key).await;
+            return Err(ApiError::unavailable(e));
+        }
+    };
     app.wake.notify_one();
-    let job = app.queue.get(&id).await.map_err(ApiError::unavailable)?.ok_or_else(|| ApiError::not_found(id.as_str()))?;
     let location = HeaderValue::from_str(&format!("/v1/jobs/{id}")).expect("ids are ASCII");
     Ok((StatusCode::ACCEPTED, [(header::LOCATION, location)], Json(JobView::from(&job))).into_response())
 }

@@ -18,7 +18,6 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::pipeline::STAGES;
 use crb_encoder::{atomic_file, BackendChoice, EncodeError, EncodeOptions, Profile};
 
 use crate::job::{BackendName, JobParams, JobReport, ProfileName, SceneFormat};
@@ -172,7 +171,6 @@ fn encode(job: &EncodeJob) -> Result<JobReport, Failure> {
         on_stage: Some(on_stage),
         ..EncodeOptions::default()
     };
-    debug_assert!(STAGES.iter().all(|s| SHARES.iter().any(|(n, _)| n == s)));
     let encoded = crb_encoder::encode(&scene, &opts).map_err(|e| match e {
         EncodeError::Gpu(_) => Failure::crashed(e.to_string()),
         _ => Failure::rejected(e.to_string()),
@@ -206,17 +204,13 @@ fn unzip_frames(path: &Path, dir: &Path) -> Result<PathBuf, Failure> {
     std::fs::create_dir_all(dir).map_err(|e| Failure::crashed(format!("cannot unpack the upload: {e}")))?;
     let budget = size.saturating_mul(MAX_UNZIP_RATIO);
     let mut written = 0u64;
-    let mut names = std::collections::HashSet::new();
-    for i in 0..archive.len() {
-        let mut entry = archive.by_index(i).map_err(|e| bad(e.to_string()))?;
-        let Some(name) = entry.enclosed_name().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())) else { continue };
-        if entry.is_dir() || !is_frame_file(&name) {
-            continue;
-        }
-        if !names.insert(name.clone()) {
-            return Err(bad(format!("two frames are named {name}")));
-        }
-        let mut out = std::fs::File::create(dir.join(&name)).map_err(|e| Failure::crashed(format!("cannot unpack {name}: {e}")))?;
+    let frames = frame_entries(&mut archive).map_err(|e| bad(e.to_string()))?;
+    if let Some(pair) = frames.windows(2).find(|w| w[0].0 == w[1].0) {
+        return Err(bad(format!("two frames are named {}", pair[0].0)));
+    }
+    for (name, i) in &frames {
+        let mut entry = archive.by_index(*i).map_err(|e| bad(e.to_string()))?;
+        let mut out = std::fs::File::create(dir.join(name)).map_err(|e| Failure::crashed(format!("cannot unpack {name}: {e}")))?;
         // Read through a limit: the sizes a zip declares may lie.
         let mut limited = (&mut entry).take(budget - written + 1);
         let n = std::io::copy(&mut limited, &mut out).map_err(|e| bad(format!("{name}: {e}")))?;
@@ -225,14 +219,30 @@ fn unzip_frames(path: &Path, dir: &Path) -> Result<PathBuf, Failure> {
             return Err(bad(format!("it unpacks to more than {MAX_UNZIP_RATIO} times its size; refused as a zip bomb")));
         }
     }
-    if names.is_empty() {
+    if frames.is_empty() {
         return Err(bad("no .ply or .obj files in it".into()));
     }
     Ok(dir.to_path_buf())
 }
 
+/// The frames of a zip, as the encode takes them: the `.ply`/`.obj` files under their own
+/// names (folders dropped; an entry whose path climbs out is no frame), with their entry
+/// indices, in name order.
+pub fn frame_entries<R: Read + std::io::Seek>(archive: &mut zip::ZipArchive<R>) -> zip::result::ZipResult<Vec<(String, usize)>> {
+    let mut frames = Vec::new();
+    for i in 0..archive.len() {
+        let entry = archive.by_index(i)?;
+        let Some(name) = entry.enclosed_name().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())) else { continue };
+        if !entry.is_dir() && is_frame_file(&name) {
+            frames.push((name, i));
+        }
+    }
+    frames.sort();
+    Ok(frames)
+}
+
 /// Whether a zip entry named `name` is a frame `crb` reads.
-pub fn is_frame_file(name: &str) -> bool {
+fn is_frame_file(name: &str) -> bool {
     let lower = name.to_ascii_lowercase();
     (lower.ends_with(".ply") || lower.ends_with(".obj")) && !name.starts_with('.')
 }
@@ -259,6 +269,7 @@ fn watch_parent() {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crb_encoder::pipeline::STAGES;
 
     #[test]
     fn percent_grows_through_the_stages() {

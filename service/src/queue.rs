@@ -117,17 +117,34 @@ impl Queue {
         sqlx::query("SELECT 1").execute(&self.pool).await.is_ok()
     }
 
-    /// Adds a queued job (committed, hence durable, when this returns).
-    pub async fn insert(&self, id: &JobId, params: &JobParams, upload_bytes: u64, max_attempts: u32) -> anyhow::Result<()> {
+    /// Adds a queued job (committed, hence durable, when this returns) and returns it.
+    pub async fn insert(&self, id: &JobId, params: &JobParams, upload_bytes: u64, max_attempts: u32) -> anyhow::Result<JobRecord> {
+        let job = JobRecord {
+            id: id.clone(),
+            state: JobState::Queued,
+            params: params.clone(),
+            upload_bytes,
+            created_at: now_ms(),
+            started_at: None,
+            finished_at: None,
+            attempts: 0,
+            max_attempts,
+            stage: None,
+            percent: None,
+            report: None,
+            error: None,
+            result_key: None,
+            result_bytes: None,
+        };
         sqlx::query("INSERT INTO jobs (id, state, params, upload_bytes, created_at, attempts, max_attempts) VALUES ($1, 'queued', $2, $3, $4, 0, $5)")
             .bind(id.as_str())
             .bind(serde_json::to_string(params)?)
             .bind(upload_bytes as i64)
-            .bind(now_ms())
+            .bind(job.created_at)
             .bind(i64::from(max_attempts))
             .execute(&self.pool)
             .await?;
-        Ok(())
+        Ok(job)
     }
 
     /// The job `id`, if it exists.

@@ -5,7 +5,7 @@
 use std::io::{self, BufRead, BufReader, Read};
 use std::path::Path;
 
-use crate::encode_process::is_frame_file;
+use crate::encode_process::frame_entries;
 use crate::job::SceneFormat;
 
 /// Why an upload is not queued.
@@ -53,15 +53,11 @@ fn zip_shape(path: &Path) -> Result<(usize, usize), Rejection> {
         Ok(a) => a,
         Err(e) => return reject(format!("the upload is not a readable zip: {e}")),
     };
-    // The encode takes frames in name order, so the first frame is the least name.
-    let mut frames: Vec<(String, usize)> = (0..archive.len())
-        .filter_map(|i| {
-            let entry = archive.by_index(i).ok()?;
-            let name = entry.enclosed_name()?.file_name()?.to_string_lossy().into_owned();
-            (!entry.is_dir() && is_frame_file(&name)).then_some((name, i))
-        })
-        .collect();
-    frames.sort();
+    let frames = match frame_entries(&mut archive) {
+        Ok(f) => f,
+        Err(e) => return reject(format!("the upload is not a readable zip: {e}")),
+    };
+    // The encode takes frames in name order: the first frame is the first of these.
     let Some((first, index)) = frames.first().cloned() else { return reject("the zip holds no .ply or .obj frames".into()) };
     let entry = match archive.by_index(index) {
         Ok(e) => e,
