@@ -247,21 +247,15 @@ impl<'a> StageClock<'a> {
         }
     }
 
-    /// Tells `on_stage` the current stage is `done` (0..1) through.
-    fn report(&self, done: f64) {
-        if let Some(cb) = self.on_stage {
-            cb(STAGES[self.times.len()], done);
-        }
-    }
-
     /// Counts `total` steps of the current stage, for its progress reports.
     fn steps(&self, total: usize) -> StageSteps<'a> {
         StageSteps { on_stage: self.on_stage, stage: STAGES[self.times.len()], total: total.max(1), done: AtomicUsize::new(0) }
     }
 }
 
-/// The steps of a stage that runs in parallel: tells `on_stage` each time another percent of
-/// them is done (a hundred calls at most, whatever the step count).
+/// The steps of a stage: tells `on_stage` each time another percent of them is done (a
+/// hundred calls at most, whatever the step count), whether they are counted one by one from
+/// parallel threads ([`step`](Self::step)) or told as a running total ([`reach`](Self::reach)).
 struct StageSteps<'a> {
     on_stage: Option<&'a StageCallback>,
     stage: &'static str,
@@ -270,11 +264,23 @@ struct StageSteps<'a> {
 }
 
 impl StageSteps<'_> {
+    /// One more step is done.
     fn step(&self) {
-        let Some(cb) = self.on_stage else { return };
         let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
-        if done * 100 / self.total != (done - 1) * 100 / self.total {
-            cb(self.stage, done as f64 / self.total as f64);
+        self.report(done - 1, done);
+    }
+
+    /// `done` steps are done in all.
+    fn reach(&self, done: usize) {
+        let before = self.done.fetch_max(done, Ordering::Relaxed);
+        self.report(before, done);
+    }
+
+    fn report(&self, before: usize, done: usize) {
+        if let Some(cb) = self.on_stage {
+            if done * 100 / self.total > before * 100 / self.total {
+                cb(self.stage, done as f64 / self.total as f64);
+            }
         }
     }
 }
@@ -290,7 +296,8 @@ struct RigidBodies {
 /// SRB construction, SRB combination and UN compression 1 (three stages of the clock).
 fn rigid_bodies(ctx: &Context, backend: &dyn Backend, opts: &EncodeOptions, clock: &mut StageClock) -> crate::error::Result<RigidBodies> {
     let leaves = build_leaves(&ctx.reference, opts.leaf_size);
-    let built = srb_construction::build_srbs(ctx, backend, &leaves, &|done| clock.report(done))?;
+    let finished = clock.steps(leaves.len());
+    let built = srb_construction::build_srbs(ctx, backend, &leaves, &|done| finished.reach(done))?;
     let srbs = built.srbs.len();
     clock.next();
     let radius = search_radius(ctx, &leaves);

@@ -40,8 +40,8 @@ pub struct SrbOutput {
 }
 
 /// Builds the SRBs of all leaves.
-/// `on_progress` hears the fraction of leaves finished, each time another percent is.
-pub fn build_srbs(ctx: &Context, backend: &dyn Backend, leaves: &[Vec<u32>], on_progress: &dyn Fn(f64)) -> Result<SrbOutput, EncodeError> {
+/// `on_progress` hears how many leaves are finished, after every round.
+pub fn build_srbs(ctx: &Context, backend: &dyn Backend, leaves: &[Vec<u32>], on_progress: &dyn Fn(usize)) -> Result<SrbOutput, EncodeError> {
     let mut growths: Vec<Growth> = leaves.iter().map(|leaf| Growth::new(leaf.clone(), SEED_ATTEMPTS, usize::MAX, true)).collect();
     grow_all(ctx, backend, &mut growths, on_progress)?;
     let mut out = SrbOutput { srbs: Vec::new(), unassigned: Vec::new() };
@@ -196,14 +196,9 @@ impl Growth {
 }
 
 /// Advances all `growths` to the end, one round of batched questions at a time.
-fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth], on_progress: &dyn Fn(f64)) -> Result<(), EncodeError> {
-    let mut shown = 0;
+fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth], on_progress: &dyn Fn(usize)) -> Result<(), EncodeError> {
     loop {
-        let done = growths.iter().filter(|g| matches!(g.step, Step::Done)).count();
-        if done * 100 / growths.len().max(1) > shown {
-            shown = done * 100 / growths.len();
-            on_progress(done as f64 / growths.len() as f64);
-        }
+        on_progress(growths.iter().filter(|g| matches!(g.step, Step::Done)).count());
         let mut answers: Vec<(usize, Answer)> = Vec::new();
         {
             // One batch per kind of question.
