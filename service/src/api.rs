@@ -248,7 +248,7 @@ async fn create_job(State(app): State<Arc<App>>, query: Result<Query<CreateQuery
     if let Some(n) = declared.filter(|&n| n > limits.max_upload) {
         return Err(too_large(n, limits.max_upload));
     }
-    let queued = app.queue.counts().await.map_err(ApiError::unavailable)?[0];
+    let queued = app.queue.queued().await.map_err(ApiError::unavailable)?;
     if queued >= limits.max_queued {
         return Err(ApiError { status: StatusCode::SERVICE_UNAVAILABLE, message: format!("the queue is full ({queued} jobs waiting); try again later"), retry_after: Some(30) });
     }

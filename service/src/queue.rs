@@ -164,6 +164,12 @@ impl Queue {
         Ok((rows.iter().map(record).collect::<anyhow::Result<_>>()?, total as u64))
     }
 
+    /// Jobs waiting for a worker (from the state index, however many jobs have finished).
+    pub async fn queued(&self) -> anyhow::Result<u64> {
+        let n: i64 = sqlx::query("SELECT COUNT(*) FROM jobs WHERE state = 'queued'").fetch_one(&self.pool).await?.try_get(0)?;
+        Ok(n as u64)
+    }
+
     /// Jobs per state, in [`JobState::ALL`] order.
     pub async fn counts(&self) -> anyhow::Result<[u64; 4]> {
         let rows = sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetch_all(&self.pool).await?;
