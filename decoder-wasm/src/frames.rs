@@ -3,7 +3,7 @@
 //! looks back in time, so blocks decode in order as they stream in.
 
 use crate::bytes::Reader;
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result};
 use crate::format::{Predictor, Profile};
 use crate::header::Header;
 use crate::limits::Budget;
@@ -69,15 +69,20 @@ pub fn predict_position(
 
 /// SPEC §10.1: the grid position of UN `u` at frame `g ≥ -1`: stored from its rigid end on,
 /// the rounded rigid reconstruction before it, the rounded reference position at −1.
-#[inline]
+#[inline(always)]
 pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
-    let un = &t.uns[u];
-    let end = i64::from(un.rigid_end);
-    if g >= end {
+    if g >= i64::from(t.uns[u].rigid_end) {
         // Predictors look back at most two frames, which the ring still holds.
         return Ok(d.recent[u * 3 + (g % 3) as usize].map(i64::from));
     }
-    let n = un.node as usize;
+    rigid_grid_position(h, t, d, u, g)
+}
+
+/// [`grid_position_at`] before the UN's rigid end: a few times per UN, so kept out of the loop.
+#[cold]
+#[inline(never)]
+fn rigid_grid_position(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
+    let n = t.uns[u].node as usize;
     let p = [t.reference[n * 3], t.reference[n * 3 + 1], t.reference[n * 3 + 2]];
     let x = if g >= 0 {
         let c = t.un_crb_at(u, g as u32) as usize;
@@ -131,9 +136,16 @@ impl FrameData {
         if h.profile == Profile::Default {
             budget.reserve_items::<[[i32; 3]; 3]>(t.uns.len() as u64)?;
         }
+        // Every stored position the file holds, allocated once: no growth, no slack.
+        let stored: u64 = t.uns.iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
+        budget.reserve_items::<[f32; 3]>(stored)?;
+        let mut un_stored = Vec::new();
+        let over = || Error::from(ErrorKind::LimitExceeded { needed: stored.saturating_mul(12), limit: usize::MAX as u64 });
+        un_stored.try_reserve_exact(usize::try_from(stored).map_err(|_| over())?).map_err(|_| over())?;
         let mut d = FrameData {
             crb_affine: vec![Vec::new(); t.crbs.len()],
             crb_quant: vec![Vec::new(); t.crbs.len()],
+            un_stored,
             un_frame_start: vec![0],
             recent: if h.profile == Profile::Default { vec![[0; 3]; t.uns.len() * 3] } else { Vec::new() },
             ..FrameData::default()
@@ -175,11 +187,7 @@ impl FrameData {
                     self.read_transform(&mut r, coded.as_mut(), h, t, budget, c, f)?;
                 }
             }
-            for u in 0..t.uns.len() {
-                if t.uns[u].rigid_end <= f {
-                    self.read_position(&mut r, coded.as_mut(), h, t, budget, u, f)?;
-                }
-            }
+            self.read_positions(&mut r, coded.as_mut(), h, t, f)?;
             budget.reserve_items::<usize>(1)?;
             self.un_frame_start.push(self.un_stored.len());
             self.frames_ready = f + 1;
@@ -242,38 +250,58 @@ impl FrameData {
         Ok(())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn read_position(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, u: usize, f: u32) -> Result<()> {
-        budget.reserve_items::<[f32; 3]>(1)?;
-        match h.profile {
-            Profile::Paper => {
+    /// Reads the stored positions of frame `f`: the UNs with `rigid_end ≤ f`, in coding order.
+    fn read_positions(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, f: u32) -> Result<()> {
+        let Some((dec, models)) = coded else {
+            for u in (0..t.uns.len()).filter(|&u| t.uns[u].rigid_end <= f) {
                 let p = [r.f32()?, r.f32()?, r.f32()?];
                 if !p.iter().all(|v| v.is_finite()) {
                     return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.1)")));
                 }
                 self.un_stored.push(p);
             }
-            Profile::Default => {
-                let un = &t.uns[u];
-                let reference = un.reference as usize;
-                let pred = predict_position(
+            return Ok(());
+        };
+        // Ring slots of frames f, f - 1 and f - 2.
+        let (s0, s1, s2) = ((f % 3) as usize, ((f + 2) % 3) as usize, ((f + 1) % 3) as usize);
+        for u in 0..t.uns.len() {
+            let un = &t.uns[u];
+            if un.rigid_end > f {
+                continue;
+            }
+            let reference = un.reference as usize;
+            let recent = |v: usize, s: usize| {
+                let q = self.recent[v * 3 + s];
+                [i64::from(q[0]), i64::from(q[1]), i64::from(q[2])]
+            };
+            // Past the first frames after its rigid end a UN's predictions read only the ring.
+            let pred = match un.predictor {
+                Predictor::Order1 if f > un.rigid_end => recent(u, s1),
+                Predictor::Order2 if f > un.rigid_end + 1 => {
+                    let (p1, p2) = (recent(u, s1), recent(u, s2));
+                    [2 * p1[0] - p2[0], 2 * p1[1] - p2[1], 2 * p1[2] - p2[2]]
+                }
+                Predictor::NeighborVelocity if f > un.rigid_end && f > t.uns[reference].rigid_end => {
+                    let (p1, r0, r1) = (recent(u, s1), recent(reference, s0), recent(reference, s1));
+                    [p1[0] + r0[0] - r1[0], p1[1] + r0[1] - r1[1], p1[2] + r0[2] - r1[2]]
+                }
+                _ => predict_position(
                     un.predictor,
                     f,
                     |g| grid_position_at(h, t, self, u, g),
                     |g| grid_position_at(h, t, self, reference, g),
-                )?;
-                let (dec, models) = coded.expect("the default profile is range coded");
-                let mut q = [0i32; 3];
-                for a in 0..3 {
-                    let model = un.predictor.position_model(a).expect("parse_uns allows only range-coded predictors here");
-                    let prev = &mut models.prev_position[u][a];
-                    let res = dec.residual(&mut models.position[model], context_class(*prev))?;
-                    *prev = res;
-                    q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
-                }
-                self.recent[u * 3 + (f % 3) as usize] = q;
-                self.un_stored.push(h.un_grid.position(q));
+                )?,
+            };
+            let mut q = [0i32; 3];
+            for a in 0..3 {
+                let model = un.predictor.position_model(a).expect("parse_uns allows only range-coded predictors here");
+                let prev = &mut models.prev_position[u][a];
+                let res = dec.residual(&mut models.position[model], context_class(*prev))?;
+                *prev = res;
+                q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
             }
+            self.recent[u * 3 + s0] = q;
+            self.un_stored.push(h.un_grid.position(q));
         }
         Ok(())
     }

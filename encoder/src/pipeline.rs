@@ -201,6 +201,12 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let parts = FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
     let bytes = write_file(&parts, &|| coded.step());
     clock.next();
+    // Verification decodes every stored position: free the working copies of the scene (the
+    // node-major trajectories, the UN grid tracks) first, so they are not held at once.
+    let un_count = uns.len();
+    drop(parts);
+    drop(uns);
+    drop(ctx);
     let verified = clock.steps(scene.frames);
     let errors = verify(&bytes, scene, opts.eps, &|| verified.step())?;
     clock.next();
@@ -209,7 +215,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         frames: scene.frames,
         rbs: rbs.len(),
         crbs: tree.crbs.len(),
-        uns: uns.len(),
+        uns: un_count,
         un_stored_node_frames,
         srbs: found.srbs,
         bytes: bytes.len(),
