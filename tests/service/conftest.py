@@ -359,8 +359,8 @@ def small_scene(frames: int = 4, nodes: int = 200) -> np.ndarray:
 @pytest.fixture(scope="session")
 def slow_scene(tmp_path_factory) -> tuple[Path, bytes]:
     """The whole sph_dragon scene (81 frames x 46,076 particles, 45 MB): encoding it at
-    SLOW_EPS takes a few seconds on two cores, and its encode needs well over 512 MiB of
-    address space."""
+    SLOW_EPS takes a few seconds on two cores, and its encode needs more address space than
+    JOB_MEMORY."""
     arr = np.ascontiguousarray(_dataset("sph_dragon"), dtype=np.float32)
     path = tmp_path_factory.mktemp("slow") / "dragon.npy"
     np.save(path, arr)
@@ -368,6 +368,9 @@ def slow_scene(tmp_path_factory) -> tuple[Path, bytes]:
 
 
 SLOW_EPS = 0.0001
+# A --job-memory limit (address space) that the tiny scene's encode fits in and the slow
+# scene's does not: they need under 96 and over 256 MiB with `crb encode --backend cpu`.
+JOB_MEMORY = str(128 * 2**20)
 # Flags for servers that take the slow scene: limits well above it, whatever the defaults are.
 ROOMY = ["--max-upload", "1000000000", "--max-node-frames", "1000000000"]
 

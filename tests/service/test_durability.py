@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 
 from conftest import (
+    JOB_MEMORY,
     ROOMY,
     SLOW_EPS,
     assert_verifies,
@@ -73,9 +74,6 @@ def test_kill9_while_queued_then_restart(start_server, tiny, tmp_path_factory, t
     assert r.status_code == 200 and r.content == crb
     assert r.headers["etag"] == etag
     assert len(crb_files(s3.blobs)) == 1
-
-
-JOB_MEMORY = str(256 * 2**20)  # the whole sph_dragon encode needs well over 512 MiB
 
 
 def test_out_of_memory_is_retried_then_fails_after_3_attempts(

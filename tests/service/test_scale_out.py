@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from conftest import (
+    JOB_MEMORY,
     ROOMY,
     SLOW_EPS,
     assert_verifies,
@@ -109,7 +110,7 @@ def test_worker_job_memory_and_max_attempts(pg_url, start_server, start_worker, 
     store = tmp_path_factory.mktemp("store")
     queue = ["--queue", pg_url, "--store", str(store)]
     front = start_server(*queue, "--workers", "0", "--max-attempts", "2", *ROOMY)
-    start_worker(*queue, "--lease-secs", "3", "--job-memory", str(256 * 2**20))
+    start_worker(*queue, "--lease-secs", "3", "--job-memory", JOB_MEMORY)
     path, body, _ = tiny
     small = front.submit(body, "npy", eps=0.01)["id"]
     assert front.wait(small)["state"] == "done"
