@@ -140,7 +140,7 @@ impl FrameData {
         let stored: u64 = t.uns.iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
         budget.reserve_items::<[f32; 3]>(stored)?;
         let mut un_stored = Vec::new();
-        let over = || Error::from(ErrorKind::LimitExceeded { needed: stored.saturating_mul(12), limit: usize::MAX as u64 });
+        let over = || Error::from(ErrorKind::LimitExceeded { needed: stored.saturating_mul(std::mem::size_of::<[f32; 3]>() as u64), limit: usize::MAX as u64 });
         un_stored.try_reserve_exact(usize::try_from(stored).map_err(|_| over())?).map_err(|_| over())?;
         let mut d = FrameData {
             crb_affine: vec![Vec::new(); t.crbs.len()],
@@ -262,35 +262,24 @@ impl FrameData {
             }
             return Ok(());
         };
-        // Ring slots of frames f, f - 1 and f - 2.
-        let (s0, s1, s2) = ((f % 3) as usize, ((f + 2) % 3) as usize, ((f + 1) % 3) as usize);
         for u in 0..t.uns.len() {
             let un = &t.uns[u];
             if un.rigid_end > f {
                 continue;
             }
             let reference = un.reference as usize;
-            let recent = |v: usize, s: usize| {
-                let q = self.recent[v * 3 + s];
-                [i64::from(q[0]), i64::from(q[1]), i64::from(q[2])]
-            };
-            // Past the first frames after its rigid end a UN's predictions read only the ring.
-            let pred = match un.predictor {
-                Predictor::Order1 if f > un.rigid_end => recent(u, s1),
-                Predictor::Order2 if f > un.rigid_end + 1 => {
-                    let (p1, p2) = (recent(u, s1), recent(u, s2));
-                    [2 * p1[0] - p2[0], 2 * p1[1] - p2[1], 2 * p1[2] - p2[2]]
-                }
-                Predictor::NeighborVelocity if f > un.rigid_end && f > t.uns[reference].rigid_end => {
-                    let (p1, r0, r1) = (recent(u, s1), recent(reference, s0), recent(reference, s1));
-                    [p1[0] + r0[0] - r1[0], p1[1] + r0[1] - r1[1], p1[2] + r0[2] - r1[2]]
-                }
-                _ => predict_position(
-                    un.predictor,
-                    f,
-                    |g| grid_position_at(h, t, self, u, g),
-                    |g| grid_position_at(h, t, self, reference, g),
-                )?,
+            // Predictions read the UN at f - 1 and f - 2 and its reference at f and f - 1: past
+            // the rigid ends those are all in the rings, and only the frames just after a
+            // rigid end need the general lookup.
+            let in_rings = f > un.rigid_end + 1 && (!un.predictor.has_reference() || f > t.uns[reference].rigid_end);
+            let pred = if in_rings {
+                let ring = |v: usize, g: i64| {
+                    let q = self.recent[v * 3 + (g % 3) as usize];
+                    Ok([i64::from(q[0]), i64::from(q[1]), i64::from(q[2])])
+                };
+                predict_position(un.predictor, f, |g| ring(u, g), |g| ring(reference, g))?
+            } else {
+                predict_position(un.predictor, f, |g| grid_position_at(h, t, self, u, g), |g| grid_position_at(h, t, self, reference, g))?
             };
             let mut q = [0i32; 3];
             for a in 0..3 {
@@ -300,7 +289,7 @@ impl FrameData {
                 *prev = res;
                 q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
             }
-            self.recent[u * 3 + s0] = q;
+            self.recent[u * 3 + (f % 3) as usize] = q;
             self.un_stored.push(h.un_grid.position(q));
         }
         Ok(())
