@@ -204,7 +204,6 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     // Verification decodes every stored position: free the working copies of the scene (the
     // node-major trajectories, the UN grid tracks) first, so they are not held at once.
     let un_count = uns.len();
-    drop(parts);
     drop(uns);
     drop(ctx);
     let verified = clock.steps(scene.frames);

@@ -1,9 +1,12 @@
 //! Beyond the paper: how the stored positions of unassigned nodes are coded (default profile).
-//! Positions are rounded to a grid of step 2ε/√3 (so rounding alone stays within ε), and each
-//! grid position is stored as its difference from a prediction (SPEC §10.1). Per node, the
-//! encoder picks the predictor that makes the residuals smallest: the node's own motion
-//! (previous position, or linear extrapolation), or the motion of a nearby node coded before
-//! it, which captures the coherent flow of a fluid or a deforming sheet.
+//! Positions go on a grid of step 2ε/√3 (so rounding alone stays within ε), and each grid
+//! position is stored as its difference from a prediction (SPEC §10.1). Per node, the encoder
+//! picks the predictor that makes the residuals smallest: the node's own motion (previous
+//! position, or linear extrapolation), or the motion of a nearby node coded before it, which
+//! captures the coherent flow of a fluid or a deforming sheet. Then, rather than rounding, it
+//! stores the grid point within ε that is cheapest against that prediction (the prediction
+//! itself where it is close enough), which removes most of the rounding noise from the
+//! residuals.
 
 use crb_decoder::format::Predictor;
 use rayon::prelude::*;
@@ -61,24 +64,29 @@ fn residual_cost(v: i64) -> u32 {
     }
 }
 
-/// Sum of [`residual_cost`] over the stored frames of `track` under `predictor`. A direct
-/// transcription of `predict_position` on complete tracks (index `g + 1` is frame `g`): this
-/// runs for every candidate of every node, so it avoids the decoder's general closures;
-/// the file itself is written with `predict_position`.
+/// The prediction of axis `a` of `track` at index `i` (frame `i - 1`) under `predictor`,
+/// with `reference` the reference UN's track. A direct transcription of `predict_position` on
+/// complete tracks (index `g + 1` is frame `g`): this runs for every candidate of every node,
+/// so it avoids the decoder's general closures; the file itself is written with
+/// `predict_position`.
+#[inline(always)]
+fn predicted(predictor: Predictor, i: usize, a: usize, track: &[[i32; 3]], reference: &[[i32; 3]]) -> i64 {
+    let p = |k: usize| i64::from(track[k][a]);
+    let r = |k: usize| i64::from(reference[k][a]);
+    match predictor {
+        Predictor::RawFloat | Predictor::Order1 => p(i - 1),
+        Predictor::Order2 if i >= 2 => 2 * p(i - 1) - p(i - 2),
+        Predictor::Order2 => p(i - 1),
+        Predictor::NeighborVelocity => p(i - 1) + r(i) - r(i - 1),
+    }
+}
+
+/// Sum of [`residual_cost`] over the stored frames of `track` under `predictor`.
 fn track_cost(predictor: Predictor, rigid_end: u32, track: &[[i32; 3]], reference: &[[i32; 3]]) -> u64 {
     let mut cost = 0u64;
-    for f in rigid_end as usize..track.len() - 1 {
-        let i = f + 1; // index of frame f
+    for i in rigid_end as usize + 1..track.len() {
         for a in 0..3 {
-            let p = |k: usize| i64::from(track[k][a]);
-            let r = |k: usize| i64::from(reference[k][a]);
-            let pred = match predictor {
-                Predictor::RawFloat | Predictor::Order1 => p(i - 1),
-                Predictor::Order2 if f >= 1 => 2 * p(i - 1) - p(i - 2),
-                Predictor::Order2 => p(i - 1),
-                Predictor::NeighborVelocity => p(i - 1) + r(i) - r(i - 1),
-            };
-            cost += u64::from(residual_cost(p(i) - pred));
+            cost += u64::from(residual_cost(i64::from(track[i][a]) - predicted(predictor, i, a, track, reference)));
         }
     }
     cost
@@ -126,7 +134,7 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
         .collect();
     let mut plans: Vec<Option<UnPlan>> = plans.into_iter().map(Some).collect();
     let mut tracks: Vec<Option<Vec<[i32; 3]>>> = tracks.into_iter().map(Some).collect();
-    Ok(order
+    let mut coded: Vec<CodedUn> = order
         .iter()
         .zip(choices)
         .map(|(&u, (predictor, reference))| CodedUn {
@@ -135,12 +143,152 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
             reference,
             track: tracks[u].take().expect("each UN once"),
         })
-        .collect())
+        .collect();
+    snap_tracks(ctx, &mut coded);
+    Ok(coded)
+}
+
+/// Moves each stored grid position, within ε of the node, toward its prediction.
+///
+/// Rounding to the nearest grid point is one choice among up to eight: every corner of the
+/// grid cell around the node that lies within ε of it keeps the bound. Taking the one whose
+/// residual is cheapest turns most of the rounding noise a predictor would see into zeros:
+/// where the motion is smooth to within ε, the stored track follows the prediction exactly.
+/// A UN's prediction reads its own snapped past and its reference's snapped track, so the
+/// UNs go in waves: those predicted from their own motion first, then those whose reference is
+/// done, each wave in parallel (references come earlier in coding order).
+fn snap_tracks(ctx: &Context, coded: &mut [CodedUn]) {
+    let mut wave = vec![0usize; coded.len()];
+    for u in 0..coded.len() {
+        if coded[u].predictor.has_reference() {
+            wave[u] = wave[coded[u].reference as usize] + 1;
+        }
+    }
+    let mut waves: Vec<Vec<usize>> = vec![Vec::new(); wave.iter().max().map_or(0, |&w| w + 1)];
+    for (u, &w) in wave.iter().enumerate() {
+        waves[w].push(u);
+    }
+    let mut tracks: Vec<Vec<[i32; 3]>> = coded.iter_mut().map(|c| std::mem::take(&mut c.track)).collect();
+    for members in waves {
+        let mut work: Vec<(usize, Vec<[i32; 3]>)> = members.into_iter().map(|u| (u, std::mem::take(&mut tracks[u]))).collect();
+        work.par_iter_mut().for_each(|(u, track)| {
+            let un = &coded[*u];
+            let reference = un.predictor.has_reference().then(|| tracks[un.reference as usize].as_slice());
+            snap_track(ctx, un, track, reference);
+        });
+        for (u, track) in work {
+            tracks[u] = track;
+        }
+    }
+    for (c, track) in coded.iter_mut().zip(tracks) {
+        c.track = track;
+    }
+}
+
+/// [`snap_tracks`] for one UN, whose reference UN's track is `reference` (if it has one).
+fn snap_track(ctx: &Context, un: &CodedUn, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>) {
+    let grid = &ctx.un_grid;
+    // Radius of the ε ball in grid steps, a hair inside it for the rounding of this arithmetic
+    // (verification is the final check).
+    let radius2 = (ctx.eps / grid.step).powi(2) * (1.0 - 1e-9);
+    let inverse_step = 1.0 / grid.step;
+    let traj = ctx.trajectory(un.plan.node);
+    for i in un.plan.rigid_end as usize + 1..track.len() {
+        let pred = std::array::from_fn(|a| predicted(un.predictor, i, a, track, reference.unwrap_or(track)));
+        let x = std::array::from_fn(|a| (f64::from(traj[i - 1][a]) - grid.origin[a]) * inverse_step);
+        track[i] = snap(x, pred, radius2);
+    }
+}
+
+/// The grid point within `radius2` (squared, in grid steps) of `x` whose residual against
+/// `pred` costs least, the nearer of equals; the nearest grid point if none is that close.
+#[inline]
+fn snap(x: [f64; 3], pred: [i64; 3], radius2: f64) -> [i32; 3] {
+    // The prediction itself, when close enough, is the cheapest (all residuals zero): the
+    // common case on smooth motion, so tested first.
+    let to_pred: f64 = (0..3).map(|a| (pred[a] as f64 - x[a]).powi(2)).sum();
+    if to_pred <= radius2 {
+        return pred.map(|v| v as i32);
+    }
+    // floor without a libm call (baseline x86-64 has no rounding instruction); grid
+    // coordinates fit i64 by far.
+    let lo: [f64; 3] = std::array::from_fn(|a| {
+        let t = x[a] as i64 as f64;
+        if t > x[a] { t - 1.0 } else { t }
+    });
+    // Per axis, the lower and the upper neighbour: squared distance, cost, grid index.
+    let side = |a: usize, up: usize| {
+        let q = lo[a] as i64 + up as i64;
+        let d = x[a] - lo[a] - up as f64;
+        (d * d, residual_cost(q - pred[a]), q as i32)
+    };
+    let sides: [[(f64, u32, i32); 2]; 3] = std::array::from_fn(|a| [side(a, 0), side(a, 1)]);
+    let pick = |c: [usize; 3]| {
+        let d2: f64 = (0..3).map(|a| sides[a][c[a]].0).sum();
+        let cost: u32 = (0..3).map(|a| sides[a][c[a]].1).sum();
+        (cost, d2, c)
+    };
+    // The cost is a sum over axes, so the cheapest side of each axis (the nearer of equals)
+    // is the cheapest point, and the answer when it lies in the ball.
+    let cheapest = pick(std::array::from_fn(|a| usize::from((sides[a][1].1, sides[a][1].0) < (sides[a][0].1, sides[a][0].0))));
+    if cheapest.1 <= radius2 {
+        return std::array::from_fn(|a| sides[a][cheapest.2[a]].2);
+    }
+    let mut best = pick(std::array::from_fn(|a| usize::from(sides[a][1].0 < sides[a][0].0)));
+    for corner in 0..8 {
+        let c = [corner & 1, corner >> 1 & 1, corner >> 2 & 1];
+        let candidate = pick(c);
+        if candidate.1 <= radius2 && (candidate.0, candidate.1) < (best.0, best.1) {
+            best = candidate;
+        }
+    }
+    std::array::from_fn(|a| sides[a][best.2[a]].2)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const RADIUS2: f64 = 0.75 * (1.0 - 1e-9);
+
+    fn distance2(q: [i32; 3], x: [f64; 3]) -> f64 {
+        (0..3).map(|a| (f64::from(q[a]) - x[a]).powi(2)).sum()
+    }
+
+    fn residual_cost_3(q: [i32; 3], pred: [i64; 3]) -> u32 {
+        (0..3).map(|a| residual_cost(i64::from(q[a]) - pred[a])).sum()
+    }
+
+    #[test]
+    fn snap_takes_the_prediction_when_it_is_within_the_ball() {
+        // Nearest is (1, 0, 0); the prediction (0, 0, 0) is 0.6 away, inside √0.75.
+        assert_eq!(snap([0.6, 0.0, 0.0], [0, 0, 0], RADIUS2), [0, 0, 0]);
+        // Two axes at 0.6: 0.72 < 0.75, still inside.
+        assert_eq!(snap([0.6, 0.6, 0.0], [0, 0, 0], RADIUS2), [0, 0, 0]);
+        // Three axes at 0.6: 1.08, outside; one axis at 0 and two at 1 is 0.36 + 2 · 0.16 =
+        // 0.68, inside, and one zero residual cheaper than the nearest point (1, 1, 1).
+        let q = snap([0.6, 0.6, 0.6], [0, 0, 0], RADIUS2);
+        assert_eq!((q.iter().sum::<i32>(), q.iter().filter(|&&v| v == 0).count()), (2, 1), "{q:?}");
+        // Far from the prediction, the nearest point.
+        assert_eq!(snap([0.9, 0.1, 0.2], [5, 5, 5], RADIUS2), [1, 0, 0]);
+    }
+
+    #[test]
+    fn snap_never_leaves_the_ball() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..10000 {
+            let x = [next() * 20.0 - 10.0, next() * 20.0 - 10.0, next() * 20.0 - 10.0];
+            let pred = [0, 1, 2].map(|a| (x[a] + next() * 4.0 - 2.0).round() as i64);
+            let q = snap(x, pred, RADIUS2);
+            let nearest = x.map(|v| v.round() as i32);
+            assert!(distance2(q, x) <= RADIUS2 || q == nearest, "{x:?} {pred:?} → {q:?}");
+            assert!(residual_cost_3(q, pred) <= residual_cost_3(nearest, pred));
+        }
+    }
 
     #[test]
     fn morton_interleaves_axes() {
