@@ -8,7 +8,7 @@ use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
 use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder};
-use crb_decoder::transform::{Affine, QuantTransform};
+use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
 use rayon::prelude::*;
@@ -67,7 +67,7 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> Vec<u8
     header(parts).write(&mut body);
     write_section(&mut out, tag::HEAD, &body);
     let section = |out: &mut Vec<u8>, t: [u8; 4], raw: &[u8]| write_section(out, t, &pack_body(raw, deflate));
-    section(&mut out, tag::NODE, &node_section(ctx));
+    section(&mut out, tag::NODE, &node_section(ctx.profile, &ctx.node_grid, &ctx.reference));
     if let Some(colors) = &parts.scene.colors {
         section(&mut out, tag::COLR, colors.as_flattened());
     }
@@ -130,14 +130,14 @@ fn header(parts: &FileParts<'_>) -> Header {
 }
 
 /// NODE (SPEC §5): raw floats (paper) or grid coordinates as deltas from the previous node.
-fn node_section(ctx: &Context) -> Vec<u8> {
+pub fn node_section(profile: Profile, grid: &PositionGrid, reference: &[[f32; 3]]) -> Vec<u8> {
     let mut raw = Vec::new();
-    match ctx.profile {
-        Profile::Paper => ctx.reference.iter().for_each(|p| put_f32s(&mut raw, p)),
+    match profile {
+        Profile::Paper => reference.iter().for_each(|p| put_f32s(&mut raw, p)),
         Profile::Default => {
             let mut prev = [0i64; 3];
-            for p in &ctx.reference {
-                let q = ctx.node_grid.nearest(*p).expect("reference positions lie on the grid");
+            for p in reference {
+                let q = grid.nearest(*p).expect("reference positions lie on the grid");
                 for a in 0..3 {
                     put_svarint(&mut raw, i64::from(q[a]) - prev[a]);
                     prev[a] = i64::from(q[a]);

@@ -39,6 +39,7 @@ pub mod kd_tree;
 pub mod output;
 pub mod pipeline;
 pub mod procedural;
+pub mod reference_coding;
 pub mod rigid_fit;
 pub mod scene;
 pub mod spatial_hash;

@@ -19,7 +19,7 @@ use crate::crb_generation::CrbTree;
 use crate::srb_construction::Body;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure_reporting, ErrorStats};
-use crate::{crb_generation, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
+use crate::{crb_generation, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
@@ -182,7 +182,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let start = Instant::now();
     check_inputs(scene, opts)?;
     let mut clock = StageClock::start(opts.on_stage.as_ref());
-    let ctx = Context::new(scene, opts.eps, opts.profile)?;
+    let mut ctx = Context::new(scene, opts.eps, opts.profile)?;
     backend.prepare(&ctx)?;
     let backend = &*backend;
     let found = rigid_bodies(&ctx, backend, opts, &mut clock)?;
@@ -195,6 +195,11 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         Profile::Default => un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?,
         Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0, track: Vec::new() }).collect(),
     };
+    if opts.profile == Profile::Default {
+        if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, opts.eps) {
+            ctx.reference = placed;
+        }
+    }
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
     let blocks = (scene.frames as u32).div_ceil(opts.block_frames.max(1)) as usize;
     let coded = clock.steps(blocks);

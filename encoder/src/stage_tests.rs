@@ -123,3 +123,46 @@ fn free_particles_are_stored_within_the_bound_in_both_profiles() {
         assert_eq!(out.report.uns, nodes, "{profile:?}");
     }
 }
+
+/// Nodes of frame 0 decoded farther than `d` from the input. Frame 0 shows the reference
+/// positions (root CRBs hold the identity there).
+fn frame0_moved_past(bytes: &[u8], scene: &Scene, d: f64) -> usize {
+    let file = crb_decoder::CrbFile::parse(bytes).unwrap();
+    let mut frame = vec![0f32; scene.nodes * 3];
+    file.frame_into(0, &mut frame).unwrap();
+    frame
+        .chunks_exact(3)
+        .zip(scene.frame(0).chunks_exact(3))
+        .filter(|(got, want)| got.iter().zip(*want).map(|(&g, &w)| (f64::from(g) - f64::from(w)).powi(2)).sum::<f64>().sqrt() > d)
+        .count()
+}
+
+#[test]
+fn reference_positions_spend_the_rigid_fit_slack_only_where_node_gets_smaller() {
+    let pose = || -> Box<dyn Fn(usize) -> (Quat, Vec3)> { Box::new(|f| (Quat::from_rotation_y(0.02 * f as f32), Vec3::new(0.01 * f as f32, 0.0, 0.0))) };
+    // A lattice (points 6 cm apart in order) and a scatter of points in the same box.
+    let lattice = rigid_scene(&[RigidPart { points: box_points(Vec3::splat(0.3), 11), pose: pose() }], 30);
+    let mut seed = 7u64;
+    let mut next = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 40) as f32 / (1u64 << 24) as f32 * 0.6 - 0.3
+    };
+    let scatter = rigid_scene(&[RigidPart { points: (0..500).map(|_| Vec3::new(next(), next(), next())).collect(), pose: pose() }], 30);
+    for (scene, eps, placed) in [(&lattice, 0.05, false), (&scatter, 0.1, true)] {
+        let n = scene.nodes;
+        let out = encode(scene, &EncodeOptions { eps, ..Default::default() }).unwrap();
+        assert_eq!((out.report.rbs, out.report.uns), (1, 0), "{:?}", out.report);
+        assert!(decoded_max_error(&out.bytes, scene) <= eps);
+        // Rounding to the node grid alone moves a node by at most ε/8.
+        let moved = frame0_moved_past(&out.bytes, scene, eps / 8.0);
+        if placed {
+            // Scattered nodes: every grid step saved pays, and nodes move towards their
+            // predecessors by up to what the rigid fit leaves of ε.
+            assert!(moved > n / 2, "ε {eps}: {moved} of {n} nodes moved past rounding");
+        } else {
+            // On the lattice, deflate codes the regular spacing better than shorter but
+            // irregular steps: the references stay rounded.
+            assert_eq!(moved, 0, "ε {eps}");
+        }
+    }
+}

@@ -1,0 +1,81 @@
+//! Beyond the paper: where the reference (frame-0) positions of RB nodes sit on the node grid
+//! (default profile).
+//!
+//! A node of an RB is decoded at every frame as its CRB's transform applied to its reference
+//! position, and the rigid fit rarely uses all of ε: the rest is slack that the reference
+//! position may spend. `NODE` stores each node's grid coordinates as a difference from the
+//! previous node's (SPEC §5), so each RB node moves, within its slack, as close to the previous
+//! node as it can: smaller differences, fewer bytes. UNs keep their positions (their stored
+//! tracks and predictions were made from them).
+
+use crb_decoder::container::pack_body;
+use crb_decoder::Profile;
+use rayon::prelude::*;
+
+use crate::context::Context;
+use crate::crb_generation::CrbTree;
+use crate::file_writer::node_section;
+use crate::srb_construction::Body;
+
+/// The reference positions to write: `ctx.reference` with each RB node moved within its slack
+/// towards the previous node, or `None` where that does not make `NODE` smaller (deflate finds
+/// the regular spacing of a grid-like node order better than shorter but irregular steps).
+/// `eps` is the requested bound (the working bound less the float32 terms is what a move may
+/// use).
+pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -> Option<Vec<[f32; 3]>> {
+    let grid = &ctx.node_grid;
+    // Largest error of each RB node over all frames, as decoded (f32 transform arithmetic).
+    let mut worst = vec![f64::INFINITY; ctx.nodes];
+    let per_crb: Vec<Vec<(u32, f64)>> = tree
+        .crbs
+        .par_iter()
+        .map(|crb| {
+            let motion = &rbs[crb.seed as usize].motion;
+            let mut out = Vec::new();
+            for &b in &crb.rbs {
+                for &i in &rbs[b as usize].nodes {
+                    let p = ctx.reference[i as usize];
+                    let traj = ctx.trajectory(i);
+                    let e = (crb.ts..=crb.te)
+                        .map(|f| {
+                            let y = motion.affine[f as usize].apply(p);
+                            let x = traj[f as usize];
+                            (0..3).map(|a| (f64::from(y[a]) - f64::from(x[a])).powi(2)).sum::<f64>().sqrt()
+                        })
+                        .fold(0f64, f64::max);
+                    out.push((i, e));
+                }
+            }
+            out
+        })
+        .collect();
+    for (i, e) in per_crb.into_iter().flatten() {
+        let w = &mut worst[i as usize];
+        *w = if w.is_finite() { w.max(e) } else { e };
+    }
+    // A move changes a decoded position by the move turned by the transform, plus a different
+    // float32 rounding of the arithmetic: keep a relative and an absolute margin for those.
+    let float32 = eps - ctx.eps;
+    let mut placed = ctx.reference.clone();
+    let mut prev = [0i64; 3];
+    for (i, p) in placed.iter_mut().enumerate() {
+        let q0 = grid.nearest(*p).expect("reference positions lie on the grid").map(i64::from);
+        let slack = 0.999 * (ctx.eps - worst[i]) - 4.0 * float32;
+        let reach = slack / grid.step;
+        let q = if reach >= 1.0 {
+            let mut d: [f64; 3] = std::array::from_fn(|a| ((prev[a] - q0[a]) as f64).clamp(-reach, reach));
+            let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm > reach {
+                d = d.map(|v| v * reach / norm);
+            }
+            // Truncation towards zero only shortens the move.
+            std::array::from_fn(|a| q0[a] + d[a].trunc() as i64)
+        } else {
+            q0
+        };
+        *p = grid.position(q.map(|v| v as i32));
+        prev = q;
+    }
+    let size = |reference: &[[f32; 3]]| pack_body(&node_section(Profile::Default, grid, reference), true).len();
+    (size(&placed) < size(&ctx.reference)).then_some(placed)
+}
