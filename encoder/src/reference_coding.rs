@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use crate::context::Context;
 use crate::crb_generation::CrbTree;
+use crate::error_eval::dist2;
 use crate::file_writer::node_section;
 use crate::srb_construction::Body;
 
@@ -24,8 +25,12 @@ use crate::srb_construction::Body;
 /// use).
 pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -> Option<Vec<[f32; 3]>> {
     let grid = &ctx.node_grid;
-    // Largest error of each RB node over all frames, as decoded (f32 transform arithmetic).
+    // Largest error of each RB node over all frames, as decoded (f32 transform arithmetic);
+    // UNs have no slack.
     let mut worst = vec![f64::INFINITY; ctx.nodes];
+    for rb in rbs {
+        rb.nodes.iter().for_each(|&i| worst[i as usize] = 0.0);
+    }
     let per_crb: Vec<Vec<(u32, f64)>> = tree
         .crbs
         .par_iter()
@@ -36,13 +41,7 @@ pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -
                 for &i in &rbs[b as usize].nodes {
                     let p = ctx.reference[i as usize];
                     let traj = ctx.trajectory(i);
-                    let e = (crb.ts..=crb.te)
-                        .map(|f| {
-                            let y = motion.affine[f as usize].apply(p);
-                            let x = traj[f as usize];
-                            (0..3).map(|a| (f64::from(y[a]) - f64::from(x[a])).powi(2)).sum::<f64>().sqrt()
-                        })
-                        .fold(0f64, f64::max);
+                    let e = (crb.ts..=crb.te).map(|f| dist2(motion.affine[f as usize].apply(p), traj[f as usize])).fold(0f64, f64::max).sqrt();
                     out.push((i, e));
                 }
             }
@@ -50,8 +49,7 @@ pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -
         })
         .collect();
     for (i, e) in per_crb.into_iter().flatten() {
-        let w = &mut worst[i as usize];
-        *w = if w.is_finite() { w.max(e) } else { e };
+        worst[i as usize] = worst[i as usize].max(e);
     }
     // A move changes a decoded position by the move turned by the transform, plus a different
     // float32 rounding of the arithmetic: keep a relative and an absolute margin for those.
