@@ -7,7 +7,7 @@
 /// transfers and truncated downloads early.
 pub const SIGNATURE: [u8; 8] = [0x89, b'C', b'R', b'B', 0x0D, 0x0A, 0x1A, 0x0A];
 /// Major version this decoder reads (SPEC §2). A different major is refused.
-pub const VERSION_MAJOR: u16 = 1;
+pub const VERSION_MAJOR: u16 = 2;
 /// Minor version this crate writes. Readers accept any minor of their major.
 pub const VERSION_MINOR: u16 = 0;
 
@@ -50,6 +50,10 @@ pub mod codec {
 /// Deflate cannot expand data by more than about 1032:1; a section whose declared body is
 /// larger than this many times its compressed size is hostile (SPEC §3.1).
 pub const DEFLATE_MAX_RATIO: u64 = 1032;
+
+/// Most triangles a file may have per node (SPEC §7): copies make triangles cheap in bytes, so
+/// the count is bounded by the nodes, which the `NODE` section pays for.
+pub const MAX_FACES_PER_NODE: u64 = 8;
 
 /// Encoding profile (SPEC §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

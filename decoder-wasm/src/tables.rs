@@ -5,7 +5,7 @@ use std::ops::Range;
 
 use crate::bytes::Reader;
 use crate::error::{Error, Result};
-use crate::format::{Predictor, Profile};
+use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
 use crate::header::Header;
 use crate::limits::Budget;
 
@@ -144,23 +144,49 @@ pub fn parse_colors(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables
     Ok(())
 }
 
-/// SPEC §7: triangles, each index a signed delta from the previous index.
+/// SPEC §7: triangles as runs of literal triangles, each index a signed delta from the index
+/// before, and copies of earlier triangles plus an index offset.
 pub fn parse_faces(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "FACE section");
-    let count = r.count(body.len() as u64 / 3, "triangle count")? as usize;
+    let count = r.count(u64::from(h.nodes) * MAX_FACES_PER_NODE, "triangle count")? as usize;
     budget.reserve_items::<[u32; 3]>(count as u64)?;
-    let mut faces = Vec::with_capacity(count);
+    let nodes = i64::from(h.nodes);
+    let node = |v: Option<i64>| match v {
+        Some(v) if (0..nodes).contains(&v) => Ok(v as u32),
+        _ => Err(Error::malformed(format!("FACE: vertex index {} outside 0..{nodes} (SPEC §7)", v.map_or("past i64".into(), |v| v.to_string())))),
+    };
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(count);
     let mut prev = 0i64;
-    for _ in 0..count {
-        let mut tri = [0u32; 3];
-        for v in &mut tri {
-            prev = r.svarint_delta(prev, "vertex index (SPEC §7)")?;
-            if prev < 0 || prev >= i64::from(h.nodes) {
-                return Err(Error::malformed(format!("FACE: vertex index {prev} outside 0..{} (SPEC §7)", h.nodes)));
+    while faces.len() < count {
+        let literals = r.count((count - faces.len()) as u64, "literal triangles of a run")?;
+        for _ in 0..literals {
+            let mut tri = [0u32; 3];
+            for v in &mut tri {
+                prev = r.svarint_delta(prev, "vertex index (SPEC §7)")?;
+                *v = node(Some(prev))?;
             }
-            *v = prev as u32;
+            faces.push(tri);
         }
-        faces.push(tri);
+        let copied = r.count((count - faces.len()) as u64, "copied triangles of a run")? as usize;
+        if literals == 0 && copied == 0 {
+            return Err(Error::malformed("FACE: a run with no triangles (SPEC §7)"));
+        }
+        if copied > 0 {
+            let distance = r.count(faces.len() as u64, "copy distance")? as usize;
+            if distance == 0 {
+                return Err(Error::malformed("FACE: copy distance 0 (SPEC §7)"));
+            }
+            let offset = r.svarint()?;
+            // One triangle at a time: a copy may overlap the triangles it produces.
+            for _ in 0..copied {
+                let mut tri = [0u32; 3];
+                for (v, source) in tri.iter_mut().zip(faces[faces.len() - distance]) {
+                    *v = node(i64::from(source).checked_add(offset))?;
+                }
+                faces.push(tri);
+            }
+            prev = i64::from(faces[faces.len() - 1][2]);
+        }
     }
     r.finish()?;
     t.faces = Some(faces);

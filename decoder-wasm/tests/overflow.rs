@@ -66,11 +66,56 @@ fn face_index_delta_overflow_is_an_error() {
     assert_ne!(head[1] & flags::HAS_FACES, 0);
     let mut raw = Vec::new();
     put_uvarint(&mut raw, 1);
+    put_uvarint(&mut raw, 1);
     put_svarint(&mut raw, 1);
     put_svarint(&mut raw, i64::MAX);
     put_svarint(&mut raw, 0);
     let msg = malformed(&with_body("demo_small.crb", tag::FACE, &raw));
     assert!(msg.contains("FACE") && msg.contains("overflow"), "{msg}");
+}
+
+/// A FACE body for demo_small: the triangle count, then runs of (literal triangles as index
+/// deltas, copied triangles, and for a copy its distance and offset).
+fn face_body(count: u64, runs: &[(&[i64], u64, u64, i64)]) -> Vec<u8> {
+    let mut raw = Vec::new();
+    put_uvarint(&mut raw, count);
+    for &(deltas, copied, distance, offset) in runs {
+        put_uvarint(&mut raw, deltas.len() as u64 / 3);
+        deltas.iter().for_each(|&d| put_svarint(&mut raw, d));
+        put_uvarint(&mut raw, copied);
+        if copied > 0 {
+            put_uvarint(&mut raw, distance);
+            put_svarint(&mut raw, offset);
+        }
+    }
+    raw
+}
+
+#[test]
+fn face_copies_overlap_and_shift_their_source() {
+    // [0 1 2], then two copies of the triangle before, each plus one: a strip.
+    let bytes = with_body("demo_small.crb", tag::FACE, &face_body(3, &[(&[0, 1, 1], 2, 1, 1)]));
+    let file = CrbFile::parse(&bytes).unwrap();
+    assert_eq!(file.faces(), Some(&[[0, 1, 2], [1, 2, 3], [2, 3, 4]][..]));
+}
+
+#[test]
+fn face_runs_that_reach_outside_are_errors() {
+    let nodes = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap().header().nodes;
+    let tri: &[i64] = &[0, 1, 1];
+    let cases: [(Vec<u8>, &str); 7] = [
+        (face_body(2, &[(tri, 1, 2, 0)]), "copy distance is 2, over the limit of 1"),
+        (face_body(2, &[(tri, 1, 0, 0)]), "copy distance 0"),
+        (face_body(2, &[(tri, 1, 1, i64::from(nodes) - 2)]), "outside"),
+        (face_body(2, &[(&[1, 1, 1], 1, 1, i64::MAX)]), "past i64"),
+        (face_body(2, &[(tri, 0, 0, 0), (&[], 0, 0, 0)]), "a run with no triangles"),
+        (face_body(2, &[(tri, 2, 1, 0)]), "copied triangles of a run is 2, over the limit of 1"),
+        (face_body(8 * u64::from(nodes) + 1, &[]), "triangle count"),
+    ];
+    for (raw, expected) in cases {
+        let msg = malformed(&with_body("demo_small.crb", tag::FACE, &raw));
+        assert!(msg.contains("FACE") && msg.contains(expected), "{expected}: {msg}");
+    }
 }
 
 #[test]

@@ -36,6 +36,7 @@ fn reference_decoder_reproduces_every_vector_and_crb_decoder() {
         assert!(header.contains(&format!("({}, {}, 3)", ours.frames, ours.nodes)), "{name}: {header}");
         assert_eq!(ours.positions.len(), expected.len(), "{name}");
         let file = CrbFile::parse(&bytes).unwrap();
+        assert_eq!(file.faces().unwrap_or_default(), &ours.faces[..], "{name}: faces");
         let n = ours.nodes * 3;
         let mut frame = vec![0f32; n];
         for f in 0..ours.frames {

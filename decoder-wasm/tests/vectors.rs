@@ -104,8 +104,8 @@ fn bad_signature_and_future_major_version_are_refused() {
     b[1] = b'X';
     assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::BadSignature));
     let mut b = bytes;
-    b[8] = 2;
-    assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::UnsupportedVersion { major: 2, .. }));
+    b[8] = 3;
+    assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::UnsupportedVersion { major: 3, .. }));
 }
 
 /// Rewrites the CRC of the section starting at `at` so a targeted change passes the checksum.

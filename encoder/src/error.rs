@@ -100,6 +100,17 @@ mod tests {
     }
 
     #[test]
+    fn faces_the_format_cannot_hold_are_an_invalid_scene() {
+        let mut s = scene();
+        s.faces = Some(vec![[0, 1, 2], [0, 3, 1]]);
+        assert_eq!(message(&s, &EncodeOptions::default()).0, "triangle 1 refers to node 3, but there are only 3 nodes");
+        s.faces = Some(vec![[0, 1, 2]; 25]);
+        assert_eq!(message(&s, &EncodeOptions::default()).0, "25 triangles for 3 nodes, more than the format's 8 a node");
+        s.faces = Some(vec![[0, 1, 2]; 24]);
+        assert!(encode(&s, &EncodeOptions::default()).is_ok());
+    }
+
+    #[test]
     fn an_eps_too_small_for_float32_says_so_with_short_numbers() {
         let mut s = scene();
         s.positions.iter_mut().for_each(|v| *v = *v * 1e30 + 1e38);

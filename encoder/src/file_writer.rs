@@ -72,7 +72,7 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> Vec<u8
         section(&mut out, tag::COLR, colors.as_flattened());
     }
     if let Some(faces) = &parts.scene.faces {
-        section(&mut out, tag::FACE, &face_section(faces));
+        section(&mut out, tag::FACE, &crate::face_coding::face_section(faces));
     }
     section(&mut out, tag::RBOD, &rb_section(parts.rbs));
     // The decoder-side tables the frame predictions read, built beside their sections.
@@ -144,18 +144,6 @@ pub fn node_section(profile: Profile, grid: &PositionGrid, reference: &[[f32; 3]
                 }
             }
         }
-    }
-    raw
-}
-
-/// FACE (SPEC §7): the count, then every index as a delta from the previous one.
-fn face_section(faces: &[[u32; 3]]) -> Vec<u8> {
-    let mut raw = Vec::new();
-    put_uvarint(&mut raw, faces.len() as u64);
-    let mut prev = 0i64;
-    for &v in faces.as_flattened() {
-        put_svarint(&mut raw, i64::from(v) - prev);
-        prev = i64::from(v);
     }
     raw
 }

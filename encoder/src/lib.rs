@@ -8,7 +8,8 @@
 //!
 //! One module per stage, in pipeline order: [`kd_tree`], [`srb_construction`],
 //! [`srb_combination`], [`un_compression1`], [`crb_generation`], [`un_compression2`],
-//! [`un_prediction`] and [`file_writer`] (entropy coding), [`verify`]; [`pipeline`] runs them.
+//! [`un_prediction`], [`reference_coding`] and [`face_coding`] and [`file_writer`] (entropy
+//! coding), [`verify`]; [`pipeline`] runs them.
 //! The heavy stages ask their error tests through a [`backend::Backend`]: the CPU (rayon), or
 //! with feature `gpu` (on by default) wgpu compute kernels in `gpu`, whose binary32 answers
 //! are only filters that the CPU confirms with the decoder's arithmetic.
@@ -29,6 +30,7 @@ pub mod context;
 pub mod crb_generation;
 pub mod error;
 pub mod error_eval;
+pub mod face_coding;
 pub mod file_writer;
 pub mod gltf_export;
 pub mod gltf_meshopt;

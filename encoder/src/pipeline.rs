@@ -3,7 +3,7 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use crb_decoder::format::{Predictor, MAX_UNITS_BYTES};
+use crb_decoder::format::{Predictor, MAX_FACES_PER_NODE, MAX_UNITS_BYTES};
 use crb_decoder::header::{MAX_FRAMES, MAX_NODES};
 use crb_decoder::{CrbFile, Profile};
 use serde::Serialize;
@@ -150,6 +150,14 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
     if let Some(at) = scene.positions.iter().position(|v| !v.is_finite()) {
         let (frame, node) = (at / 3 / scene.nodes, at / 3 % scene.nodes);
         return invalid_scene(format!("frame {frame}, node {node}: non-finite coordinate {}", scene.positions[at]));
+    }
+    if let Some(faces) = &scene.faces {
+        if faces.len() as u64 > MAX_FACES_PER_NODE * scene.nodes as u64 {
+            return invalid_scene(format!("{} triangles for {} nodes, more than the format's {MAX_FACES_PER_NODE} a node", faces.len(), scene.nodes));
+        }
+        if let Some((face, index)) = faces.iter().enumerate().find_map(|(k, t)| t.iter().find(|&&v| v as usize >= scene.nodes).map(|&v| (k, v))) {
+            return invalid_scene(format!("triangle {face} refers to node {index}, but there are only {} nodes", scene.nodes));
+        }
     }
     if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
         return invalid_scene(format!("the frame rate must be a positive number, not {}", scene.frame_rate));

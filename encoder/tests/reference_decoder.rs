@@ -23,7 +23,8 @@ impl Rng {
 }
 
 /// Two rigid boxes (one turning about z while it drifts, one sliding) and a cloud of
-/// particles on noisy random walks.
+/// particles on noisy random walks; the boxes' layers are meshed as grids (runs that FACE
+/// codes as copies), the particles joined by random triangles (literals).
 fn random_scene(seed: u64, frames: usize) -> Scene {
     let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
     let cube = |n: usize, spacing: f32, at: [f32; 3]| -> Vec<[f32; 3]> {
@@ -55,7 +56,22 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
             positions.extend(*p);
         }
     }
-    Scene { frames, nodes, positions, frame_rate: 30.0, ..Scene::default() }
+    let mut faces = Vec::new();
+    for (n, base) in [(5u32, 0u32), (4, a.len() as u32)] {
+        for q in 0..n * n * n {
+            let (i, j) = (q % n, q / n % n);
+            if i + 1 < n && j + 1 < n {
+                let v = base + q;
+                faces.extend([[v, v + 1, v + n], [v + 1, v + n + 1, v + n]]);
+            }
+        }
+    }
+    let first_particle = (a.len() + b.len()) as f32;
+    let particle = |rng: &mut Rng| (first_particle + (rng.uniform() + 1.0) * 0.5 * particles.len() as f32) as u32;
+    for _ in 0..30 {
+        faces.push([particle(&mut rng), particle(&mut rng), particle(&mut rng)]);
+    }
+    Scene { frames, nodes, positions, faces: Some(faces), frame_rate: 30.0, ..Scene::default() }
 }
 
 #[test]
@@ -70,6 +86,8 @@ fn reference_decoder_agrees_with_crb_decoder_on_random_scenes() {
             let ours = reference::decode(&bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert_eq!((ours.frames, ours.nodes), (scene.frames, scene.nodes), "{what}");
             let file = CrbFile::parse(&bytes).unwrap();
+            assert_eq!(Some(&ours.faces), scene.faces.as_ref(), "{what}: faces, reference decoder");
+            assert_eq!(file.faces(), scene.faces.as_deref(), "{what}: faces, crb_decoder");
             let h = file.header();
             assert!(h.rb_count > 0 && h.un_count > 0, "{what}: the scene should give both rigid bodies and unassigned nodes");
             let n = scene.nodes * 3;

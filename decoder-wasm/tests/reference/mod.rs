@@ -16,6 +16,8 @@ pub struct Decoded {
     pub frames: usize,
     pub nodes: usize,
     pub positions: Vec<f32>,
+    /// §7 triangles, empty without `FACE`.
+    pub faces: Vec<[u32; 3]>,
 }
 
 type Res<T> = Result<T, String>;
@@ -385,8 +387,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 1 {
-        return bad("major version is not 1");
+    if c.u16()? != 2 {
+        return bad("major version is not 2");
     }
     c.u16()?; // any minor
 
@@ -468,22 +470,42 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     }
     c.finish("NODE")?;
 
-    // §6 COLR and §7 FACE carry nothing positions depend on; check their shape only.
+    // §6 COLR carries nothing positions depend on: check its length only.
     if h.flags & 2 != 0 && next(b"COLR")?.len() != 3 * n {
         return bad("COLR length");
     }
+    let mut triangles = Vec::new();
     if h.flags & 1 != 0 {
         let face_body = next(b"FACE")?;
         let mut c = Cursor::new(&face_body);
-        let t = c.index(face_body.len() as u64 / 3)?;
+        let t = c.index(8 * n as u64)? as usize;
+        let mut faces: Vec<i64> = Vec::new();
         let mut index: i64 = 0;
-        for _ in 0..3 * t {
-            index = index.checked_add(c.svarint()?).ok_or("FACE: overflow")?;
-            if index < 0 || index >= n as i64 {
-                return bad("FACE: index out of range");
+        let in_range = |v: i64| if (0..n as i64).contains(&v) { Ok(v) } else { bad("FACE: index out of range") };
+        while faces.len() < 3 * t {
+            let literals = c.index((t - faces.len() / 3) as u64)?;
+            for _ in 0..3 * literals {
+                index = in_range(index.checked_add(c.svarint()?).ok_or("FACE: overflow")?)?;
+                faces.push(index);
+            }
+            let copied = c.index((t - faces.len() / 3) as u64)? as usize;
+            if literals == 0 && copied == 0 {
+                return bad("FACE: empty run");
+            }
+            if copied > 0 {
+                let distance = c.index((faces.len() / 3) as u64)? as usize;
+                if distance == 0 {
+                    return bad("FACE: copy distance 0");
+                }
+                let offset = c.svarint()?;
+                for _ in 0..3 * copied {
+                    index = in_range(faces[faces.len() - 3 * distance].checked_add(offset).ok_or("FACE: overflow")?)?;
+                    faces.push(index);
+                }
             }
         }
         c.finish("FACE")?;
+        triangles = faces.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
     }
 
     // §8 RBOD.
@@ -739,5 +761,5 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
             out[un.node * 3..un.node * 3 + 3].copy_from_slice(&x);
         }
     }
-    Ok(Decoded { frames: f_count, nodes: n, positions })
+    Ok(Decoded { frames: f_count, nodes: n, positions, faces: triangles })
 }
