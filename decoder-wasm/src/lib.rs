@@ -32,6 +32,7 @@ pub mod format;
 pub mod frames;
 pub mod header;
 pub mod limits;
+pub mod node_prediction;
 pub mod range_coder;
 pub mod tables;
 pub mod transform;
@@ -66,9 +67,9 @@ pub struct CrbFile {
 enum Stage {
     Preamble,
     Header,
+    Faces,
     Nodes,
     Colors,
-    Faces,
     RigidBodies,
     CrbTree,
     Uns,
@@ -155,15 +156,15 @@ impl ParseState {
                 return Err(Error::malformed(format!("section {} before HEAD (SPEC §3)", s.name())));
             }
             self.header = Some(Header::parse(s.payload, self.version_minor)?);
-            self.stage = Stage::Nodes;
+            self.stage = Stage::Faces;
             return Ok(());
         }
         let h = self.header.clone().expect("header parsed in an earlier stage");
         // Optional sections are skipped in the order when the header says they are absent.
-        if self.stage == Stage::Colors && !h.has_colors() {
-            self.stage = Stage::Faces;
-        }
         if self.stage == Stage::Faces && !h.has_faces() {
+            self.stage = Stage::Nodes;
+        }
+        if self.stage == Stage::Colors && !h.has_colors() {
             self.stage = Stage::RigidBodies;
         }
         let expected = match self.stage {
@@ -196,16 +197,16 @@ impl ParseState {
         let t = &mut self.tables;
         let b = &mut self.budget;
         match self.stage {
+            Stage::Faces => {
+                tables::parse_faces(&body, &h, b, t)?;
+                self.stage = Stage::Nodes;
+            }
             Stage::Nodes => {
                 tables::parse_nodes(&body, &h, b, t)?;
                 self.stage = Stage::Colors;
             }
             Stage::Colors => {
                 tables::parse_colors(&body, &h, b, t)?;
-                self.stage = Stage::Faces;
-            }
-            Stage::Faces => {
-                tables::parse_faces(&body, &h, b, t)?;
                 self.stage = Stage::RigidBodies;
             }
             Stage::RigidBodies => {

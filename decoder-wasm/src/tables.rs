@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
 use crate::header::Header;
 use crate::limits::Budget;
+use crate::node_prediction::NodePredictor;
 
 /// Marks a node that belongs to no rigid body (an unassigned node) in [`Tables::node_rb`].
 pub const NO_RB: u32 = u32::MAX;
@@ -119,15 +120,22 @@ pub fn parse_nodes(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables)
             }
         }
         Profile::Default => {
-            let mut q = [0i64; 3];
-            for _ in 0..n {
+            let faces = t.faces.as_deref().unwrap_or_default();
+            let temporary = NodePredictor::table_bytes(n, faces.len()) + std::mem::size_of::<[i32; 3]>() as u64 * n as u64;
+            budget.reserve(temporary)?;
+            let predictor = NodePredictor::new(n, faces);
+            let mut q: Vec<[i32; 3]> = Vec::with_capacity(n);
+            for i in 0..n {
+                let prediction = predictor.predict(i, &q);
                 let mut g = [0i32; 3];
                 for a in 0..3 {
-                    q[a] = r.svarint_delta(q[a], "grid coordinate (SPEC §5)")?;
-                    g[a] = i32::try_from(q[a]).map_err(|_| Error::malformed("NODE: grid coordinate outside 32 bits (SPEC §5)"))?;
+                    let v = r.svarint_delta(prediction[a], "grid coordinate (SPEC §5)")?;
+                    g[a] = i32::try_from(v).map_err(|_| Error::malformed("NODE: grid coordinate outside 32 bits (SPEC §5)"))?;
                 }
+                q.push(g);
                 t.reference.extend_from_slice(&h.node_grid.position(g));
             }
+            budget.release(temporary);
         }
     }
     r.finish()

@@ -7,6 +7,7 @@ use crb_decoder::bytes::{put_svarint, put_uvarint};
 use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
+use crb_decoder::node_prediction::NodePredictor;
 use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder};
 use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
@@ -67,12 +68,13 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> Vec<u8
     header(parts).write(&mut body);
     write_section(&mut out, tag::HEAD, &body);
     let section = |out: &mut Vec<u8>, t: [u8; 4], raw: &[u8]| write_section(out, t, &pack_body(raw, deflate));
-    section(&mut out, tag::NODE, &node_section(ctx.profile, &ctx.node_grid, &ctx.reference));
+    let faces = parts.scene.faces.as_deref();
+    if let Some(faces) = faces {
+        section(&mut out, tag::FACE, &crate::face_coding::face_section(faces));
+    }
+    section(&mut out, tag::NODE, &node_section(ctx.profile, &ctx.node_grid, &ctx.reference, faces.unwrap_or_default()));
     if let Some(colors) = &parts.scene.colors {
         section(&mut out, tag::COLR, colors.as_flattened());
-    }
-    if let Some(faces) = &parts.scene.faces {
-        section(&mut out, tag::FACE, &crate::face_coding::face_section(faces));
     }
     section(&mut out, tag::RBOD, &rb_section(parts.rbs));
     // The decoder-side tables the frame predictions read, built beside their sections.
@@ -129,19 +131,18 @@ fn header(parts: &FileParts<'_>) -> Header {
     }
 }
 
-/// NODE (SPEC §5): raw floats (paper) or grid coordinates as deltas from the previous node.
-pub fn node_section(profile: Profile, grid: &PositionGrid, reference: &[[f32; 3]]) -> Vec<u8> {
+/// NODE (SPEC §5): raw floats (paper) or grid coordinates as differences from their
+/// prediction through `faces` (SPEC §5.1).
+pub fn node_section(profile: Profile, grid: &PositionGrid, reference: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<u8> {
     let mut raw = Vec::new();
     match profile {
         Profile::Paper => reference.iter().for_each(|p| put_f32s(&mut raw, p)),
         Profile::Default => {
-            let mut prev = [0i64; 3];
-            for p in reference {
-                let q = grid.nearest(*p).expect("reference positions lie on the grid");
-                for a in 0..3 {
-                    put_svarint(&mut raw, i64::from(q[a]) - prev[a]);
-                    prev[a] = i64::from(q[a]);
-                }
+            let q: Vec<[i32; 3]> = reference.iter().map(|p| grid.nearest(*p).expect("reference positions lie on the grid")).collect();
+            let predictor = NodePredictor::new(q.len(), faces);
+            for (i, g) in q.iter().enumerate() {
+                let prediction = predictor.predict(i, &q[..i]);
+                (0..3).for_each(|a| put_svarint(&mut raw, i64::from(g[a]) - prediction[a]));
             }
         }
     }

@@ -204,7 +204,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0, track: Vec::new() }).collect(),
     };
     if opts.profile == Profile::Default {
-        if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, opts.eps) {
+        if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, scene.faces.as_deref().unwrap_or_default(), opts.eps) {
             ctx.reference = placed;
         }
     }

@@ -3,12 +3,13 @@
 //!
 //! A node of an RB is decoded at every frame as its CRB's transform applied to its reference
 //! position, and the rigid fit rarely uses all of ε: the rest is slack that the reference
-//! position may spend. `NODE` stores each node's grid coordinates as a difference from the
-//! previous node's (SPEC §5), so each RB node moves, within its slack, as close to the previous
-//! node as it can: smaller differences, fewer bytes. UNs keep their positions (their stored
-//! tracks and predictions were made from them).
+//! position may spend. `NODE` stores each node's grid coordinates as a difference from their
+//! prediction from the nodes before it (SPEC §5.1), so each RB node moves, within its slack, as
+//! close to its prediction as it can: smaller differences, fewer bytes. UNs keep their positions
+//! (their stored tracks and predictions were made from them).
 
 use crb_decoder::container::pack_body;
+use crb_decoder::node_prediction::NodePredictor;
 use crb_decoder::Profile;
 use rayon::prelude::*;
 
@@ -19,11 +20,11 @@ use crate::file_writer::node_section;
 use crate::srb_construction::Body;
 
 /// The reference positions to write: `ctx.reference` with each RB node moved within its slack
-/// towards the previous node, or `None` where that does not make `NODE` smaller (deflate finds
-/// the regular spacing of a grid-like node order better than shorter but irregular steps).
-/// `eps` is the requested bound (the working bound less the float32 terms is what a move may
-/// use).
-pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -> Option<Vec<[f32; 3]>> {
+/// towards its prediction through `faces`, or `None` where that does not make `NODE` smaller
+/// (deflate finds the regular spacing of a grid-like node order better than shorter but
+/// irregular steps). `eps` is the requested bound (the working bound less the float32 terms is
+/// what a move may use).
+pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, faces: &[[u32; 3]], eps: f64) -> Option<Vec<[f32; 3]>> {
     let grid = &ctx.node_grid;
     // Largest error of each RB node over all frames, as decoded (f32 transform arithmetic);
     // UNs have no slack.
@@ -54,14 +55,16 @@ pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -
     // A move changes a decoded position by the move turned by the transform, plus a different
     // float32 rounding of the arithmetic: keep a relative and an absolute margin for those.
     let float32 = eps - ctx.eps;
+    let predictor = NodePredictor::new(ctx.nodes, faces);
     let mut placed = ctx.reference.clone();
-    let mut prev = [0i64; 3];
+    let mut q: Vec<[i32; 3]> = Vec::with_capacity(ctx.nodes);
     for (i, p) in placed.iter_mut().enumerate() {
+        let prediction = predictor.predict(i, &q);
         let q0 = grid.nearest(*p).expect("reference positions lie on the grid").map(i64::from);
         let slack = 0.999 * (ctx.eps - worst[i]) - 4.0 * float32;
         let reach = slack / grid.step;
-        let q = if reach >= 1.0 {
-            let mut d: [f64; 3] = std::array::from_fn(|a| ((prev[a] - q0[a]) as f64).clamp(-reach, reach));
+        let q_i = if reach >= 1.0 {
+            let mut d: [f64; 3] = std::array::from_fn(|a| ((prediction[a] - q0[a]) as f64).clamp(-reach, reach));
             let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
             if norm > reach {
                 d = d.map(|v| v * reach / norm);
@@ -71,9 +74,10 @@ pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, eps: f64) -
         } else {
             q0
         };
-        *p = grid.position(q.map(|v| v as i32));
-        prev = q;
+        let q_i = q_i.map(|v| v as i32);
+        *p = grid.position(q_i);
+        q.push(q_i);
     }
-    let size = |reference: &[[f32; 3]]| pack_body(&node_section(Profile::Default, grid, reference), true).len();
+    let size = |reference: &[[f32; 3]]| pack_body(&node_section(Profile::Default, grid, reference, faces), true).len();
     (size(&placed) < size(&ctx.reference)).then_some(placed)
 }

@@ -380,6 +380,38 @@ fn fit_i32(v: i64, what: &str) -> Res<i64> {
     Ok(v)
 }
 
+/// §5.1: the prediction of node `i`'s grid coordinates from `q` (nodes `0..i`).
+fn predict_node(i: usize, triangles: &[[u32; 3]], triangles_of: &[Vec<usize>], q: &[[i64; 3]]) -> [i64; 3] {
+    for &t in &triangles_of[i] {
+        let tri = triangles[t].map(|v| v as usize);
+        for c in 0..3 {
+            let (j, k) = (tri[(c + 1) % 3], tri[(c + 2) % 3]);
+            if tri[c] != i || j >= i || k >= i || j == k {
+                continue;
+            }
+            let search = if triangles_of[k].len() < triangles_of[j].len() { &triangles_of[k] } else { &triangles_of[j] };
+            for &s in search.iter().take(16) {
+                let e = triangles[s].map(|v| v as usize);
+                for (a, b, l) in [(e[0], e[1], e[2]), (e[1], e[2], e[0]), (e[2], e[0], e[1])] {
+                    if ((a, b) == (j, k) || (a, b) == (k, j)) && l < i {
+                        return [0, 1, 2].map(|x| q[j][x] + q[k][x] - q[l][x]);
+                    }
+                }
+            }
+        }
+    }
+    for &t in &triangles_of[i] {
+        if let Some(&v) = triangles[t].iter().filter(|&&v| (v as usize) < i).max() {
+            return q[v as usize];
+        }
+    }
+    if i == 0 {
+        [0; 3]
+    } else {
+        q[i - 1]
+    }
+}
+
 /// Decodes a whole `.crb` file.
 pub fn decode(file: &[u8]) -> Res<Decoded> {
     // §2 preamble.
@@ -428,12 +460,13 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         return bad("first section is not HEAD");
     }
     let h = parse_head(head_payload)?;
-    let mut expected: Vec<&[u8; 4]> = vec![b"HEAD", b"NODE"];
-    if h.flags & 2 != 0 {
-        expected.push(b"COLR");
-    }
+    let mut expected: Vec<&[u8; 4]> = vec![b"HEAD"];
     if h.flags & 1 != 0 {
         expected.push(b"FACE");
+    }
+    expected.push(b"NODE");
+    if h.flags & 2 != 0 {
+        expected.push(b"COLR");
     }
     expected.extend([b"RBOD", b"CRBT", b"UNOD"]);
     let blocks = h.frames.div_ceil(h.block_frames);
@@ -449,31 +482,6 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     };
     let (n, r_count, c_count, u_count, f_count) = (h.nodes, h.rbs, h.crbs, h.uns, h.frames);
 
-    // §5 NODE: reference positions p_i.
-    let node_body = next(b"NODE")?;
-    let mut c = Cursor::new(&node_body);
-    let mut p: Vec<[f32; 3]> = Vec::new();
-    let mut q = [0i64; 3];
-    for _ in 0..n {
-        if h.paper {
-            let v = [c.f32()?, c.f32()?, c.f32()?];
-            if !v.iter().all(|x| x.is_finite()) {
-                return bad("NODE: not finite");
-            }
-            p.push(v);
-        } else {
-            for qa in &mut q {
-                *qa = fit_i32(qa.checked_add(c.svarint()?).ok_or("NODE: overflow")?, "NODE coordinate")?;
-            }
-            p.push(grid_point(h.node_grid, q));
-        }
-    }
-    c.finish("NODE")?;
-
-    // §6 COLR carries nothing positions depend on: check its length only.
-    if h.flags & 2 != 0 && next(b"COLR")?.len() != 3 * n {
-        return bad("COLR length");
-    }
     let mut triangles = Vec::new();
     if h.flags & 1 != 0 {
         let face_body = next(b"FACE")?;
@@ -508,6 +516,44 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         triangles = faces.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
     }
 
+    // §5 NODE: reference positions p_i, each default-profile q_i the prediction of §5.1 plus
+    // the stored differences.
+    let node_body = next(b"NODE")?;
+    let mut c = Cursor::new(&node_body);
+    let mut p: Vec<[f32; 3]> = Vec::new();
+    let mut q: Vec<[i64; 3]> = Vec::new();
+    // The triangles of each node, in FACE order, each once.
+    let mut triangles_of: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (t, tri) in triangles.iter().enumerate() {
+        for &v in tri {
+            if triangles_of[v as usize].last() != Some(&t) {
+                triangles_of[v as usize].push(t);
+            }
+        }
+    }
+    for i in 0..n {
+        if h.paper {
+            let v = [c.f32()?, c.f32()?, c.f32()?];
+            if !v.iter().all(|x| x.is_finite()) {
+                return bad("NODE: not finite");
+            }
+            p.push(v);
+            continue;
+        }
+        let pred = predict_node(i, &triangles, &triangles_of, &q);
+        let mut qi = [0i64; 3];
+        for a in 0..3 {
+            qi[a] = fit_i32(pred[a].checked_add(c.svarint()?).ok_or("NODE: overflow")?, "NODE coordinate")?;
+        }
+        q.push(qi);
+        p.push(grid_point(h.node_grid, qi));
+    }
+    c.finish("NODE")?;
+
+    // §6 COLR carries nothing positions depend on: check its length only.
+    if h.flags & 2 != 0 && next(b"COLR")?.len() != 3 * n {
+        return bad("COLR length");
+    }
     // §8 RBOD.
     let rbod_body = next(b"RBOD")?;
     let mut c = Cursor::new(&rbod_body);
