@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use crb_encoder::output::create_sink;
-use crb_encoder::procedural::{box_points, demo_scene, rigid_scene, RigidPart};
+use crb_encoder::procedural::{box_faces, box_points, demo_scene, rigid_scene, RigidPart};
 use crb_encoder::{encode, EncodeOptions, Profile, Scene};
 use glam::{Quat, Vec3};
 
@@ -20,12 +20,21 @@ fn two_boxes() -> Scene {
     rigid_scene(&[RigidPart { points: box_points(Vec3::splat(0.25), 6), pose: pose(-1.0) }, RigidPart { points: box_points(Vec3::splat(0.25), 6), pose: pose(1.0) }], 20)
 }
 
+/// `two_boxes` meshed: FACE copies (along the grid rows, and the second box as the first plus
+/// 216) and NODE predictions across edges.
+fn meshed_boxes() -> Scene {
+    Scene { faces: Some([box_faces(6, 0), box_faces(6, 216)].concat()), ..two_boxes() }
+}
+
 fn main() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors");
     std::fs::create_dir_all(&dir).unwrap();
     let demo = demo_scene();
     let small = demo.subset(0..24, &(0..demo.nodes).step_by(10).collect::<Vec<_>>());
-    let vectors = [("two_boxes", two_boxes(), Profile::Default, 0.002, 4), ("demo_small", small.clone(), Profile::Default, 0.01, 8), ("demo_small_paper", small, Profile::Paper, 0.01, 8)];
+    let vectors = [
+        ("two_boxes", two_boxes(), Profile::Default, 0.002, 4),
+        ("meshed_boxes", meshed_boxes(), Profile::Default, 0.002, 4),
+        ("demo_small", small.clone(), Profile::Default, 0.01, 8), ("demo_small_paper", small, Profile::Paper, 0.01, 8)];
     let mut checksums = String::new();
     for (name, scene, profile, eps, block_frames) in vectors {
         let out = encode(&scene, &EncodeOptions { eps, profile, block_frames, ..Default::default() }).unwrap();

@@ -28,7 +28,7 @@ fn reference_decoder_reproduces_every_vector_and_crb_decoder() {
         .filter(|n| n.ends_with(".crb"))
         .collect();
     names.sort();
-    assert_eq!(names.len(), 3, "{names:?}");
+    assert_eq!(names.len(), 4, "{names:?}");
     for name in names {
         let bytes = std::fs::read(vectors().join(&name)).unwrap();
         let ours = reference::decode(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));

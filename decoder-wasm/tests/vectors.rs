@@ -40,7 +40,7 @@ fn decode_all(file: &CrbFile) -> Vec<f32> {
 #[test]
 fn vectors_decode_to_their_expected_positions_and_checksums() {
     let sums = checksums();
-    assert_eq!(sums.len(), 3);
+    assert_eq!(sums.len(), 4);
     for (name, crc) in sums {
         let bytes = std::fs::read(vectors().join(&name)).unwrap();
         let file = CrbFile::parse(&bytes).unwrap();

@@ -48,6 +48,23 @@ pub fn box_points(half: Vec3, per_edge: usize) -> Vec<Vec3> {
     pts
 }
 
+/// Triangles over [`box_points`]`(_, per_edge)` numbered from `first`: each face's grid of
+/// points as two triangles a cell, wound outwards on the positive sides.
+pub fn box_faces(per_edge: usize, first: u32) -> Vec<[u32; 3]> {
+    let n = per_edge.max(2) as u32;
+    let mut faces = Vec::new();
+    for face in 0..6 {
+        let base = first + face * n * n;
+        for a in 0..n - 1 {
+            for b in 0..n - 1 {
+                let v = base + a * n + b;
+                faces.extend([[v, v + n, v + 1], [v + 1, v + n, v + n + 1]]);
+            }
+        }
+    }
+    faces
+}
+
 /// A rigid body in a procedural scene: its local points and its pose at each frame.
 pub struct RigidPart {
     /// Points in body coordinates.
