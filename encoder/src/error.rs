@@ -103,7 +103,7 @@ mod tests {
     fn faces_the_format_cannot_hold_are_an_invalid_scene() {
         let mut s = scene();
         s.faces = Some(vec![[0, 1, 2], [0, 3, 1]]);
-        assert_eq!(message(&s, &EncodeOptions::default()).0, "triangle 1 refers to node 3, but there are only 3 nodes");
+        assert_eq!(message(&s, &EncodeOptions::default()).0, "face 1 refers to node 3, but there are only 3 nodes");
         s.faces = Some(vec![[0, 1, 2]; 25]);
         assert_eq!(message(&s, &EncodeOptions::default()).0, "25 triangles for 3 nodes, more than the format's 8 a node");
         s.faces = Some(vec![[0, 1, 2]; 24]);

@@ -155,8 +155,8 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
         if faces.len() as u64 > MAX_FACES_PER_NODE * scene.nodes as u64 {
             return invalid_scene(format!("{} triangles for {} nodes, more than the format's {MAX_FACES_PER_NODE} a node", faces.len(), scene.nodes));
         }
-        if let Some((face, index)) = faces.iter().enumerate().find_map(|(k, t)| t.iter().find(|&&v| v as usize >= scene.nodes).map(|&v| (k, v))) {
-            return invalid_scene(format!("triangle {face} refers to node {index}, but there are only {} nodes", scene.nodes));
+        if let Some(kind) = crate::input::bad_face_index(faces, scene.nodes) {
+            return invalid_scene(kind.to_string());
         }
     }
     if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {

@@ -416,12 +416,12 @@ fn check_finite(path: &Path, frame: usize, positions: &[f32]) -> Result<()> {
 
 /// Fails on the first face corner that is not a node index.
 fn check_faces(path: &Path, faces: &[[u32; 3]], nodes: usize) -> Result<()> {
-    for (face, t) in faces.iter().enumerate() {
-        if let Some(&index) = t.iter().find(|&&v| v as usize >= nodes) {
-            return Err(InputError::new(path, InputErrorKind::FaceIndex { face, index, nodes }));
-        }
-    }
-    Ok(())
+    bad_face_index(faces, nodes).map_or(Ok(()), |kind| Err(InputError::new(path, kind)))
+}
+
+/// The first face corner that is not a node index, as the error it makes.
+pub fn bad_face_index(faces: &[[u32; 3]], nodes: usize) -> Option<InputErrorKind> {
+    faces.iter().enumerate().find_map(|(face, t)| t.iter().find(|&&v| v as usize >= nodes).map(|&index| InputErrorKind::FaceIndex { face, index, nodes }))
 }
 
 fn mesh_count(what: &'static str, found: usize, expected: usize) -> InputErrorKind {
