@@ -281,12 +281,12 @@ impl FrameData {
             } else {
                 predict_position(un.predictor, f, |g| grid_position_at(h, t, self, u, g), |g| grid_position_at(h, t, self, reference, g))?
             };
+            let first_model = un.predictor.position_model(0).expect("parse_uns allows only range-coded predictors here");
+            let (position, prev) = (&mut models.position[first_model..first_model + 3], &mut models.prev_position[u]);
             let mut q = [0i32; 3];
             for a in 0..3 {
-                let model = un.predictor.position_model(a).expect("parse_uns allows only range-coded predictors here");
-                let prev = &mut models.prev_position[u][a];
-                let res = dec.residual(&mut models.position[model], context_class(*prev))?;
-                *prev = res;
+                let res = dec.residual(&mut position[a], context_class(prev[a]))?;
+                prev[a] = res;
                 q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
             }
             self.recent[u * 3 + (f % 3) as usize] = q;

@@ -101,6 +101,9 @@ pub struct RangeDecoder<'a> {
     pos: usize,
     range: u32,
     code: u32,
+    /// Whether a bit needed a byte past the end. Bits then read zero bytes, and the residual
+    /// they belong to fails, so the hot path has no error branch of its own.
+    overrun: bool,
 }
 
 impl<'a> RangeDecoder<'a> {
@@ -113,59 +116,80 @@ impl<'a> RangeDecoder<'a> {
             return Err(Error::malformed("range-coded stream does not start with a zero byte (SPEC §3.3.1)"));
         }
         let code = u32::from_be_bytes([data[1], data[2], data[3], data[4]]);
-        Ok(RangeDecoder { data, pos: 5, range: u32::MAX, code })
+        Ok(RangeDecoder { data, pos: 5, range: u32::MAX, code, overrun: false })
     }
 
-    #[inline]
-    fn bit(&mut self, prob: &mut u16) -> Result<bool> {
-        let bound = (self.range >> PROB_BITS) * u32::from(*prob);
-        let bit = if self.code < bound {
-            self.range = bound;
-            *prob += ((1 << PROB_BITS) - *prob) >> MOVE_BITS;
-            false
-        } else {
+    #[inline(always)]
+    fn bit(&mut self, prob: &mut u16) -> bool {
+        let p = u32::from(*prob);
+        let bound = (self.range >> PROB_BITS) * p;
+        let bit = self.code >= bound;
+        if bit {
             self.range -= bound;
             self.code -= bound;
-            *prob -= *prob >> MOVE_BITS;
-            true
-        };
+            *prob = (p - (p >> MOVE_BITS)) as u16;
+        } else {
+            self.range = bound;
+            *prob = (p + (((1 << PROB_BITS) - p) >> MOVE_BITS)) as u16;
+        }
         if self.range < TOP {
-            let Some(&byte) = self.data.get(self.pos) else {
-                return Err(Error::truncated("range-coded stream ends early (SPEC §3.3.1)"));
+            let byte = match self.data.get(self.pos) {
+                Some(&byte) => byte,
+                None => {
+                    self.overrun = true;
+                    0
+                }
             };
             self.pos += 1;
             self.range <<= 8;
             self.code = (self.code << 8) | u32::from(byte);
         }
-        Ok(bit)
+        bit
     }
 
     /// Decodes one residual in context class `class` of `model` (SPEC §3.3.2).
+    #[inline]
     pub fn residual(&mut self, model: &mut ResidualModel, class: usize) -> Result<i64> {
-        let base = class * PER_CLASS;
-        let p = &mut model.probs;
-        if !self.bit(&mut p[base])? {
-            return Ok(0);
-        }
-        let negative = self.bit(&mut p[base + 1])?;
-        let mut len = 1;
-        while self.bit(&mut p[base + 2 + len - 1])? {
-            len += 1;
-            if len > MAX_MAGNITUDE_BITS {
-                return Err(Error::malformed("residual longer than 40 bits (SPEC §3.3.2)"));
+        let p = &mut model.probs[class * PER_CLASS..(class + 1) * PER_CLASS];
+        let (flags, rest) = p.split_at_mut(2);
+        let (unary, mantissas) = rest.split_at_mut(MAX_MAGNITUDE_BITS + 1);
+        let value = if !self.bit(&mut flags[0]) {
+            0
+        } else {
+            let negative = self.bit(&mut flags[1]);
+            let mut len = 1;
+            while self.bit(&mut unary[len - 1]) {
+                len += 1;
+                if len > MAX_MAGNITUDE_BITS {
+                    return Err(if self.overrun { ran_out() } else { Error::malformed("residual longer than 40 bits (SPEC §3.3.2)") });
+                }
             }
+            let mut magnitude: i64 = 1;
+            for prob in &mut mantissas[(len - 1) * MAX_MAGNITUDE_BITS..][..len - 1] {
+                magnitude = (magnitude << 1) | i64::from(self.bit(prob));
+            }
+            if negative {
+                -magnitude
+            } else {
+                magnitude
+            }
+        };
+        if self.overrun {
+            return Err(ran_out());
         }
-        let mut magnitude: i64 = 1;
-        for i in 0..len - 1 {
-            magnitude = (magnitude << 1) | i64::from(self.bit(&mut p[mantissa_slot(base, len, i)])?);
-        }
-        Ok(if negative { -magnitude } else { magnitude })
+        Ok(value)
     }
 
     /// Bytes consumed so far.
     pub fn position(&self) -> usize {
         self.pos
     }
+}
+
+/// The error of a stream that ends before its last residual.
+#[cold]
+fn ran_out() -> Error {
+    Error::truncated("range-coded stream ends early (SPEC §3.3.1)")
 }
 
 /// Range encoder (the encoder's half of [`RangeDecoder`]).
