@@ -124,14 +124,12 @@ impl<'a> RangeDecoder<'a> {
         let p = u32::from(*prob);
         let bound = (self.range >> PROB_BITS) * p;
         let bit = self.code >= bound;
-        if bit {
-            self.range -= bound;
-            self.code -= bound;
-            *prob = (p - (p >> MOVE_BITS)) as u16;
-        } else {
-            self.range = bound;
-            *prob = (p + (((1 << PROB_BITS) - p) >> MOVE_BITS)) as u16;
-        }
+        // Both outcomes computed and one selected by mask: the bit is as good as random, and a
+        // mispredicted branch costs more than the arithmetic of the other side.
+        let one = u32::from(bit).wrapping_neg();
+        self.range = (bound & !one) | (self.range.wrapping_sub(bound) & one);
+        self.code -= bound & one;
+        *prob = (((p + (((1 << PROB_BITS) - p) >> MOVE_BITS)) & !one) | ((p - (p >> MOVE_BITS)) & one)) as u16;
         if self.range < TOP {
             let byte = match self.data.get(self.pos) {
                 Some(&byte) => byte,
