@@ -82,7 +82,7 @@ fn demo_encode_decode_inspect_verify_round_trip() {
     let inspect = run_ok(crb().args(["demo", "--eps", "0.005", "--quiet", "-o"]).arg(&crb_path).arg("--scene-output").arg(&scene_path));
     let demo = crb_encoder::procedural::demo_scene();
     // --quiet drops the summary; what is left is `inspect`, whose counts are the scene's.
-    assert!(inspect.starts_with(&format!("{}: crb 2.", crb_path.display())), "{inspect}");
+    assert!(inspect.starts_with(&format!("{}: crb {}.", crb_path.display(), crb_decoder::format::VERSION_MAJOR)), "{inspect}");
     assert!(inspect.contains(&format!("\n  {} nodes × {} frames at 30 fps, ε = 0.005 m\n", demo.nodes, demo.frames)), "{inspect}");
     // Re-encode the written scene from disk, as a user would.
     let again = dir.join("again.crb");

@@ -9,6 +9,7 @@ use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
 use crate::header::Header;
 use crate::limits::Budget;
 use crate::node_prediction::NodePredictor;
+use crate::transform::PositionGrid;
 
 /// Marks a node that belongs to no rigid body (an unassigned node) in [`Tables::node_rb`].
 pub const NO_RB: u32 = u32::MAX;
@@ -318,29 +319,80 @@ pub fn parse_crb_tree(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tabl
     Ok(())
 }
 
+/// SPEC §10: the coding order of the unassigned nodes `nodes` (increasing node indices),
+/// which UNOD's records follow. Paper profile: as given. Default profile: by the Morton code
+/// of their reference positions on the UN grid, relative to the smallest and coarsened by 4,
+/// then by node index; neighbours in space come close in the stream, which the neighbour
+/// predictor and the adaptive models use. `None` if a position is outside the UN grid.
+pub fn un_coding_order(profile: Profile, grid: &PositionGrid, reference: &[f32], nodes: &[u32]) -> Option<Vec<u32>> {
+    if profile == Profile::Paper {
+        return Some(nodes.to_vec());
+    }
+    let q: Vec<[i32; 3]> = nodes.iter().map(|&n| grid.nearest(std::array::from_fn(|a| reference[n as usize * 3 + a]))).collect::<Option<_>>()?;
+    let lo = q.iter().fold([i32::MAX; 3], |m, p| std::array::from_fn(|a| m[a].min(p[a])));
+    let keyed: Vec<(u64, u32)> =
+        q.iter().zip(nodes).map(|(p, &n)| (morton(std::array::from_fn(|a| ((i64::from(p[a]) - i64::from(lo[a])) >> 2).min(0x1f_ffff) as u32)), n)).collect();
+    // `nodes` are increasing, so a stable sort by key alone breaks ties by node.
+    Some(radix_sort_by_key(keyed).into_iter().map(|(_, n)| n).collect())
+}
+
+/// Stable LSD radix sort by the 64-bit key, a byte per pass: linear time, and a few hundred
+/// bytes of WebAssembly where the standard library's sorts would cost kilobytes of the
+/// decoder's size budget.
+fn radix_sort_by_key(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
+    let mut spare = items.clone();
+    for shift in (0..64).step_by(8) {
+        let mut starts = [0usize; 257];
+        for &(key, _) in &items {
+            starts[((key >> shift) & 0xFF) as usize + 1] += 1;
+        }
+        if starts[1..].contains(&items.len()) {
+            continue; // every key has the same byte here
+        }
+        for b in 0..256 {
+            starts[b + 1] += starts[b];
+        }
+        for &item in &items {
+            let b = ((item.0 >> shift) & 0xFF) as usize;
+            spare[starts[b]] = item;
+            starts[b] += 1;
+        }
+        std::mem::swap(&mut items, &mut spare);
+    }
+    items
+}
+
+/// Interleaves the bits of three 21-bit coordinates: bit `b` of `k[a]` goes to bit `3b + a`.
+fn morton(k: [u32; 3]) -> u64 {
+    let spread = |v: u32| {
+        let mut x = u64::from(v) & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f00000000ffff;
+        x = (x | x << 16) & 0x1f0000ff0000ff;
+        x = (x | x << 8) & 0x100f00f00f00f00f;
+        x = (x | x << 4) & 0x10c30c30c30c30c3;
+        (x | x << 2) & 0x1249249249249249
+    };
+    spread(k[0]) | spread(k[1]) << 1 | spread(k[2]) << 2
+}
+
 /// SPEC §10: unassigned nodes. Checks that every node is in exactly one RB or is a UN.
 pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "UNOD section");
     let un_count = h.un_count as usize;
-    if un_count * 4 > body.len() {
+    if un_count * 3 > body.len() {
         return Err(Error::truncated(format!("UNOD holds {} bytes for {un_count} UNs (SPEC §10)", body.len())));
     }
-    // The UNs; per node whether it was listed.
-    budget.reserve_items::<Un>(un_count as u64)?;
-    budget.reserve_items::<bool>(u64::from(h.nodes))?;
+    // The UNs are the nodes in no RB, in the coding order the decoder derives (SPEC §10).
+    let unassigned = t.node_rb.iter().filter(|&&rb| rb == NO_RB).count();
+    if unassigned != un_count {
+        return Err(Error::malformed(format!("{unassigned} nodes are in no rigid body, but the header counts {un_count} UNs (SPEC §10)")));
+    }
+    budget.reserve_items::<(Un, u32, [i32; 3], [(u64, u32); 2], u32)>(un_count as u64)?;
+    let nodes: Vec<u32> = (0..h.nodes).filter(|&n| t.node_rb[n as usize] == NO_RB).collect();
+    let order = un_coding_order(h.profile, &h.un_grid, &t.reference, &nodes)
+        .ok_or_else(|| Error::malformed("UNOD: a UN's reference position is outside the UN grid (SPEC §10)"))?;
     t.uns = Vec::with_capacity(un_count);
-    let mut node = 0i64;
-    let mut seen_un = vec![false; h.nodes as usize];
-    for u in 0..un_count {
-        node = r.svarint_delta(node, "node index (SPEC §10)")?;
-        if node < 0 || node >= i64::from(h.nodes) {
-            return Err(Error::malformed(format!("UNOD: UN {u} names node {node}, outside 0..{} (SPEC §10)", h.nodes)));
-        }
-        let n = node as usize;
-        if t.node_rb[n] != NO_RB || seen_un[n] {
-            return Err(Error::malformed(format!("UNOD: node {n} is listed twice (SPEC §10)")));
-        }
-        seen_un[n] = true;
+    for (u, &n) in order.iter().enumerate() {
         let len = r.count(u64::from(h.crb_count), "CRB path length")?;
         if len as usize > r.remaining() {
             return Err(Error::truncated(format!("UNOD: UN {u} path of {len} CRBs (SPEC §10)")));
@@ -380,16 +432,52 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
             if u == 0 {
                 return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10.1)"));
             }
-            r.count(u as u64 - 1, "reference UN")?
+            // Stored as the distance back: references are near in coding order.
+            u as u32 - 1 - r.count(u as u64 - 1, "reference UN distance")?
         } else {
             0
         };
-        t.uns.push(Un { node: n as u32, path: start as u32..table_end(t.un_paths.len(), "UNOD: UN paths")?, rigid_end, predictor, reference });
+        t.uns.push(Un { node: n, path: start as u32..table_end(t.un_paths.len(), "UNOD: UN paths")?, rigid_end, predictor, reference });
     }
-    r.finish()?;
-    let assigned = t.node_rb.iter().filter(|&&rb| rb != NO_RB).count() + un_count;
-    if assigned != h.nodes as usize {
-        return Err(Error::malformed(format!("{} nodes are neither in a rigid body nor unassigned (SPEC §10)", h.nodes as usize - assigned)));
+    r.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn morton_interleaves_axes() {
+        assert_eq!(morton([1, 0, 0]), 1);
+        assert_eq!(morton([0, 1, 0]), 2);
+        assert_eq!(morton([0, 0, 1]), 4);
+        assert_eq!(morton([3, 0, 0]), 0b1001);
+        assert_eq!(morton([0x1f_ffff, 0, 0]), 0x1249_2492_4924_9249);
     }
-    Ok(())
+
+    #[test]
+    fn radix_sort_is_a_stable_sort_by_key() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let items: Vec<(u64, u32)> = (0..2000u32)
+            .map(|i| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                ((x % 50) << (i % 3 * 20), i)
+            })
+            .collect();
+        let mut expected = items.clone();
+        expected.sort_by_key(|&(k, _)| k);
+        assert_eq!(radix_sort_by_key(items), expected);
+    }
+
+    #[test]
+    fn un_coding_order_is_morton_then_node() {
+        let grid = PositionGrid { origin: [0.0; 3], step: 1.0 };
+        // Nodes 0..4 at x = 8, 0, 4, 0 (coarsened by 4: 2, 0, 1, 0); node 1 and 3 tie.
+        let reference = [8.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(un_coding_order(Profile::Default, &grid, &reference, &[0, 1, 2, 3]).unwrap(), [1, 3, 2, 0]);
+        assert_eq!(un_coding_order(Profile::Paper, &grid, &reference, &[0, 1, 2, 3]).unwrap(), [0, 1, 2, 3]);
+        assert!(un_coding_order(Profile::Default, &grid, &[1e30, 0.0, 0.0], &[0]).is_none());
+    }
 }

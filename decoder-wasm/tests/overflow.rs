@@ -119,21 +119,27 @@ fn face_runs_that_reach_outside_are_errors() {
 }
 
 #[test]
-fn un_node_delta_overflow_is_an_error() {
-    // demo_small: a valid first UN record (a real unassigned node other than 0, no path,
-    // order-1 predictor), then a node delta of i64::MAX on top of it.
+fn un_reference_distances_out_of_range_are_errors() {
+    // demo_small's UNOD rewritten: every record without a path, order 1, except one with the
+    // neighbour predictor whose reference distance reaches before the first UN.
     let file = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap();
-    let node = *file.un_nodes().iter().max().unwrap();
-    assert!(node > 0 && file.un_nodes().len() >= 2);
-    let mut raw = Vec::new();
-    put_svarint(&mut raw, i64::from(node));
-    put_uvarint(&mut raw, 0); // path length
-    put_uvarint(&mut raw, 0); // rigid end
-    raw.push(1); // order 1
-    put_svarint(&mut raw, i64::MAX);
-    raw.resize(4 * file.un_nodes().len(), 0);
-    let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &raw));
-    assert!(msg.contains("UNOD") && msg.contains("overflow"), "{msg}");
+    let uns = file.un_nodes().len();
+    assert!(uns >= 3);
+    for (at, distance, expected) in [(0, 0, "first UN cannot have a reference"), (2, 2, "reference UN distance")] {
+        let mut raw = Vec::new();
+        for u in 0..uns {
+            put_uvarint(&mut raw, 0); // path length
+            put_uvarint(&mut raw, 0); // rigid end
+            if u == at {
+                raw.push(3); // neighbour velocity
+                put_uvarint(&mut raw, distance);
+            } else {
+                raw.push(1); // order 1
+            }
+        }
+        let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &raw));
+        assert!(msg.contains("UNOD") && msg.contains(expected), "{expected}: {msg}");
+    }
 }
 
 #[test]

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crb_decoder::format::VERSION_MAJOR;
 use crb_decoder::{CrbFile, ErrorKind, Limits, StreamDecoder};
 
 fn vectors() -> PathBuf {
@@ -103,9 +104,12 @@ fn bad_signature_and_future_major_version_are_refused() {
     let mut b = bytes.clone();
     b[1] = b'X';
     assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::BadSignature));
-    let mut b = bytes;
-    b[8] = 3;
-    assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::UnsupportedVersion { major: 3, .. }));
+    // The major after this one, and the one before: files of older majors are refused too.
+    for major in [VERSION_MAJOR + 1, VERSION_MAJOR - 1] {
+        let mut b = bytes.clone();
+        b[8..10].copy_from_slice(&major.to_le_bytes());
+        assert!(matches!(CrbFile::parse(&b).unwrap_err().kind(), ErrorKind::UnsupportedVersion { major: m, .. } if *m == major));
+    }
 }
 
 /// Rewrites the CRC of the section starting at `at` so a targeted change passes the checksum.

@@ -179,14 +179,11 @@ fn crb_section(tree: &CrbTree, tables: &mut Tables) -> Vec<u8> {
     raw
 }
 
-/// UNOD (SPEC §10); adds the UNs to `tables`.
+/// UNOD (SPEC §10), in the coding order the decoder derives; adds the UNs to `tables`.
 fn un_section(uns: &[CodedUn], tables: &mut Tables) -> Vec<u8> {
     let mut raw = Vec::new();
-    let mut prev_node = 0i64;
-    for un in uns {
+    for (u, un) in uns.iter().enumerate() {
         let p = &un.plan;
-        put_svarint(&mut raw, i64::from(p.node) - prev_node);
-        prev_node = i64::from(p.node);
         put_uvarint(&mut raw, p.path.len() as u64);
         for &c in &p.path {
             put_uvarint(&mut raw, u64::from(c));
@@ -194,7 +191,7 @@ fn un_section(uns: &[CodedUn], tables: &mut Tables) -> Vec<u8> {
         put_uvarint(&mut raw, u64::from(p.rigid_end));
         raw.push(un.predictor as u8);
         if un.predictor.has_reference() {
-            put_uvarint(&mut raw, u64::from(un.reference));
+            put_uvarint(&mut raw, (u - 1 - un.reference as usize) as u64);
         }
         let start = tables.un_paths.len() as u32;
         tables.un_paths.extend_from_slice(&p.path);

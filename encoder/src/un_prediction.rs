@@ -9,6 +9,7 @@
 //! residuals.
 
 use crb_decoder::format::Predictor;
+use crb_decoder::tables::un_coding_order;
 use rayon::prelude::*;
 
 use crate::context::Context;
@@ -92,27 +93,15 @@ fn track_cost(predictor: Predictor, rigid_end: u32, track: &[[i32; 3]], referenc
     cost
 }
 
-/// Interleaves the bits of three 21-bit coordinates (Morton order keeps neighbours close).
-fn morton(q: [u32; 3]) -> u64 {
-    let spread = |v: u32| {
-        let mut x = u64::from(v) & 0x1f_ffff;
-        x = (x | x << 32) & 0x1f00000000ffff;
-        x = (x | x << 16) & 0x1f0000ff0000ff;
-        x = (x | x << 8) & 0x100f00f00f00f00f;
-        x = (x | x << 4) & 0x10c30c30c30c30c3;
-        (x | x << 2) & 0x1249249249249249
-    };
-    spread(q[0]) | spread(q[1]) << 1 | spread(q[2]) << 2
-}
-
 /// Orders the UNs for coding and picks each one's predictor (default profile).
 pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<Vec<CodedUn>> {
     let tracks: Vec<Vec<[i32; 3]>> = plans.par_iter().map(|p| grid_track(ctx, rbs, tree, p)).collect::<crate::error::Result<_>>()?;
-    // Morton order of the frame-0 grid positions, relative to their minimum.
-    let lo = tracks.iter().fold([i32::MAX; 3], |m, t| [0, 1, 2].map(|a| m[a].min(t[0][a])));
-    let mut order: Vec<usize> = (0..plans.len()).collect();
-    let key = |u: usize| morton([0, 1, 2].map(|a| ((i64::from(tracks[u][0][a]) - i64::from(lo[a])) >> 2).min(0x1f_ffff) as u32));
-    order.sort_by_key(|&u| (key(u), plans[u].node));
+    // The coding order is the decoder's to derive (SPEC §10): Morton order of the reference
+    // positions on the UN grid. `plans` are in node order.
+    let nodes: Vec<u32> = plans.iter().map(|p| p.node).collect();
+    let reference = ctx.reference.as_flattened();
+    let coding = un_coding_order(ctx.profile, &ctx.un_grid, reference, &nodes).ok_or_else(|| EncodeError::Verification("a UN leaves the position grid".into()))?;
+    let order: Vec<usize> = coding.iter().map(|n| nodes.binary_search(n).expect("the order permutes the UNs")).collect();
     let choices: Vec<(Predictor, u32)> = (0..order.len())
         .into_par_iter()
         .map(|pos| {
@@ -288,14 +277,6 @@ mod tests {
             assert!(distance2(q, x) <= RADIUS2 || q == nearest, "{x:?} {pred:?} → {q:?}");
             assert!(residual_cost_3(q, pred) <= residual_cost_3(nearest, pred));
         }
-    }
-
-    #[test]
-    fn morton_interleaves_axes() {
-        assert_eq!(morton([1, 0, 0]), 1);
-        assert_eq!(morton([0, 1, 0]), 2);
-        assert_eq!(morton([0, 0, 1]), 4);
-        assert_eq!(morton([3, 0, 0]), 0b1001);
     }
 }
 

@@ -419,8 +419,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 2 {
-        return bad("major version is not 2");
+    if c.u16()? != 3 {
+        return bad("major version is not 3");
     }
     c.u16()?; // any minor
 
@@ -606,16 +606,34 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         }
     }
 
-    // §10 UNOD.
+    // §10 UNOD. The UNs are the nodes in no RB; their coding order is derived: node order
+    // (paper), else by (Morton code of the coarsened UN-grid reference position, node).
+    let un_nodes: Vec<usize> = (0..n).filter(|&i| rb_of_node[i].is_none()).collect();
+    if un_nodes.len() != u_count {
+        return bad("UN count does not match the nodes in no RB");
+    }
+    let mut coding: Vec<usize> = un_nodes.clone();
+    if !h.paper {
+        let q: Vec<[i64; 3]> = un_nodes.iter().map(|&i| nearest(h.un_grid, p[i])).collect::<Res<_>>()?;
+        let lo: Vec<i64> = (0..3).map(|a| q.iter().map(|v| v[a]).min().unwrap_or(0)).collect();
+        let key = |v: &[i64; 3]| -> u64 {
+            let mut key = 0u64;
+            for a in 0..3 {
+                let k = ((v[a] - lo[a]) >> 2).min((1 << 21) - 1) as u64;
+                for b in 0..21 {
+                    key |= ((k >> b) & 1) << (3 * b + a);
+                }
+            }
+            key
+        };
+        let mut keyed: Vec<(u64, usize)> = q.iter().zip(&un_nodes).map(|(v, &i)| (key(v), i)).collect();
+        keyed.sort();
+        coding = keyed.into_iter().map(|(_, i)| i).collect();
+    }
     let unod_body = next(b"UNOD")?;
     let mut c = Cursor::new(&unod_body);
     let mut uns: Vec<Un> = Vec::new();
-    let mut node: i64 = 0;
-    for u in 0..u_count {
-        node = node.checked_add(c.svarint()?).ok_or("UNOD: overflow")?;
-        if node < 0 || node >= n as i64 {
-            return bad("UNOD: node out of range");
-        }
+    for (u, &node) in coding.iter().enumerate() {
         let len = c.index(c_count as u64)?;
         let mut path = Vec::new();
         for i in 0..len {
@@ -636,19 +654,15 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         if !ok || !allowed {
             return bad(format!("UNOD: record {u} breaks §10"));
         }
-        let reference = if predictor == 3 { c.index((u as u64).checked_sub(1).ok_or("UNOD: first UN has a reference")?)? as usize } else { 0 };
-        uns.push(Un { node: node as usize, path, rigid_end, predictor, reference });
+        let reference = if predictor == 3 {
+            let back = (u as u64).checked_sub(1).ok_or("UNOD: first UN has a reference")?;
+            u - 1 - c.index(back)? as usize
+        } else {
+            0
+        };
+        uns.push(Un { node, path, rigid_end, predictor, reference });
     }
     c.finish("UNOD")?;
-    let mut listed = vec![false; n];
-    for un in &uns {
-        if rb_of_node[un.node].is_some() || std::mem::replace(&mut listed[un.node], true) {
-            return bad("UNOD: node in an RB or listed twice");
-        }
-    }
-    if (0..n).any(|i| rb_of_node[i].is_none() && !listed[i]) {
-        return bad("a node is neither in an RB nor a UN");
-    }
 
     // §11 FRAM blocks. Per CRB and frame: its grid transform (default) and affine; per UN and
     // frame: its stored grid coordinates (default) or position (paper).
