@@ -88,5 +88,5 @@ pub fn scene(r: Recipe, seed: u64) -> Scene {
             }
         }
     }
-    Scene { frames: r.frames, nodes, positions, frame_rate: 30.0, ..Default::default() }
+    Scene { frames: r.frames, nodes, positions: positions.into(), frame_rate: 30.0, ..Default::default() }
 }

@@ -14,6 +14,10 @@ pub const NODE_ERROR_SHARE: f64 = 1.0 / 8.0;
 /// Share of ε one quantisation unit of a transform may move a node (default profile).
 pub const TRANSFORM_ERROR_SHARE: f64 = 1.0 / 32.0;
 
+/// Frames per pass of the transposition into [`Context::trajectories`]: each node's share of a
+/// pass is a few cache lines.
+const TRANSPOSE_FRAMES: usize = 16;
+
 /// Read-only state shared by all stages.
 pub struct Context {
     /// Number of frames.
@@ -69,12 +73,18 @@ impl Context {
             };
             return Err(EncodeError::EpsilonTooSmall { eps, min_eps: budget.float32 + budget.min_work, reason });
         }
+        // Transposed a few frames at a time, each pass releasing the frames it read, so that
+        // mapped input is not resident beside its copy.
         let mut trajectories = vec![[0f32; 3]; frames * nodes];
-        trajectories.par_chunks_mut(frames).enumerate().for_each(|(i, traj)| {
-            for (f, p) in traj.iter_mut().enumerate() {
-                *p = scene.position(f, i);
-            }
-        });
+        for pass in (0..frames).step_by(TRANSPOSE_FRAMES) {
+            let pass = pass..(pass + TRANSPOSE_FRAMES).min(frames);
+            trajectories.par_chunks_mut(frames).enumerate().for_each(|(i, traj)| {
+                for f in pass.clone() {
+                    traj[f] = scene.position(f, i);
+                }
+            });
+            scene.positions.release(pass.start * nodes * 3..pass.end * nodes * 3);
+        }
         let center = [0, 1, 2].map(|a| ((f64::from(lo[a]) + f64::from(hi[a])) / 2.0).round());
         // Grid steps so that rounding to the grid moves a point by at most the share of ε:
         // half a step per axis is √3/2 of a step in all.

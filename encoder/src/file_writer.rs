@@ -18,7 +18,7 @@ use crate::context::Context;
 use crate::crb_generation::CrbTree;
 use crate::scene::Scene;
 use crate::srb_construction::Body;
-use crate::un_prediction::CodedUn;
+use crate::un_prediction::{CodedUn, TrackSnapper, TrackWindow};
 
 /// Everything the file is made from.
 pub struct FileParts<'a> {
@@ -57,7 +57,7 @@ fn put_f32s(out: &mut Vec<u8>, values: &[f32]) {
 
 /// Serialises the file: signature, HEAD, the static tables, the FRAM blocks, END_.
 /// `on_block` is called as each FRAM block is coded (from several threads).
-pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> Vec<u8> {
+pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate::error::Result<Vec<u8>> {
     let ctx = parts.ctx;
     let deflate = ctx.profile == Profile::Default;
     let mut out = Vec::new();
@@ -88,23 +88,36 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> Vec<u8
     };
     let (crb_affine, crb_quant): (Vec<_>, Vec<_>) = parts.tree.crbs.iter().map(seed_track).unzip();
     let tracks = FrameData::from_tracks(crb_affine, crb_quant, ctx.frames as u32);
-    // Blocks are independent (fresh models, predictions from complete tracks): code them in
-    // parallel, then append them in order.
+    // Blocks are independent (fresh models, predictions from complete tracks): code a group at
+    // a time in parallel, each group from one window of UN tracks, so the tracks of all frames
+    // are never held at once.
+    let snapper = (ctx.profile == Profile::Default).then(|| TrackSnapper::new(ctx, parts.rbs, parts.tree, parts.uns));
     let blocks: Vec<u32> = (0..(ctx.frames as u32).div_ceil(parts.block_frames)).collect();
-    let coded: Vec<Vec<u8>> = blocks
-        .par_iter()
-        .map(|&b| {
-            let block = frame_block(parts, &tables, &tracks, b);
-            on_block();
-            block
-        })
-        .collect();
-    for block in coded {
-        write_section(&mut out, tag::FRAM, &block);
+    let group = rayon::current_num_threads().min((WINDOW_FRAMES / parts.block_frames).max(1) as usize);
+    let mut window: Option<TrackWindow> = None;
+    for group in blocks.chunks(group) {
+        if let Some(snapper) = &snapper {
+            let frames = group[0] * parts.block_frames..((group[group.len() - 1] + 1) * parts.block_frames).min(ctx.frames as u32);
+            window = Some(snapper.window(window.take(), frames)?);
+        }
+        let coded: Vec<Vec<u8>> = group
+            .par_iter()
+            .map(|&b| {
+                let block = frame_block(parts, &tables, &tracks, window.as_ref(), b);
+                on_block();
+                block
+            })
+            .collect();
+        for block in coded {
+            write_section(&mut out, tag::FRAM, &block);
+        }
     }
     write_section(&mut out, tag::END, &[]);
-    out
+    Ok(out)
 }
+
+/// Frames of UN tracks made at a time, at most (a group of blocks is at least one block).
+const WINDOW_FRAMES: u32 = 64;
 
 /// HEAD (SPEC §4).
 fn header(parts: &FileParts<'_>) -> Header {
@@ -203,14 +216,13 @@ fn un_section(uns: &[CodedUn], tables: &mut Tables) -> Vec<u8> {
 /// FRAM block `b` (SPEC §11): per frame, the live CRBs' transforms, then the stored UN
 /// positions; raw floats (paper) or residuals against the decoder's predictions in one
 /// range-coded stream with fresh models (default, SPEC §11 and §3.3).
-fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, b: u32) -> Vec<u8> {
+fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, window: Option<&TrackWindow>, b: u32) -> Vec<u8> {
     let ctx = parts.ctx;
     let first = b * parts.block_frames;
     let count = parts.block_frames.min(ctx.frames as u32 - first);
     let mut raw = Vec::new();
     put_uvarint(&mut raw, u64::from(first));
     put_uvarint(&mut raw, u64::from(count));
-    let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
     let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
     for f in first..first + count {
         if f >= 1 {
@@ -238,9 +250,10 @@ fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, b: u3
             match &mut coder {
                 None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
                 Some((enc, models)) => {
-                    let reference = &parts.uns[un.reference as usize].track;
-                    let pred = predict_position(un.predictor, f, |g| at(&un.track, g), |g| at(reference, g)).expect("tracks are complete");
-                    let q = un.track[f as usize + 1];
+                    let window = window.expect("the default profile has UN tracks");
+                    let at = |v: usize, g: i64| Ok(window.at(v, g).map(i64::from));
+                    let pred = predict_position(un.predictor, f, |g| at(u, g), |g| at(un.reference as usize, g)).expect("the window holds the frames a prediction reads");
+                    let q = window.at(u, i64::from(f));
                     for a in 0..3 {
                         let res = i64::from(q[a]) - pred[a];
                         let prev = &mut models.prev_position[u][a];

@@ -625,7 +625,7 @@ mod tests {
                 positions.extend_from_slice(&[(i % 64) as f32 * 0.5 + a.cos(), (i / 64) as f32 * 0.5 + a.sin(), (i as f32 * 0.37).sin() * f as f32]);
             }
         }
-        let scene = Scene { frames, nodes, positions, faces: Some(vec![[0, 1, 2]]), frame_rate: 30.0, ..Scene::default() };
+        let scene = Scene { frames, nodes, positions: positions.into(), faces: Some(vec![[0, 1, 2]]), frame_rate: 30.0, ..Scene::default() };
         let file = encoded(&scene, 1e-3);
         assert!(file.un_nodes().len() > MAX_UN_JOINTS, "{} UNs", file.un_nodes().len());
         let e = export(&file).err().unwrap();

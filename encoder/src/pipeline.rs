@@ -147,7 +147,7 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
     if scene.positions.len() != scene.frames * scene.nodes * 3 {
         return invalid_scene(format!("{} coordinates for {} frames of {} nodes", scene.positions.len(), scene.frames, scene.nodes));
     }
-    if let Some(at) = scene.positions.iter().position(|v| !v.is_finite()) {
+    if let Some(at) = scene.positions.scan(|offset, chunk| chunk.iter().position(|v| !v.is_finite()).map(|i| offset + i)) {
         let (frame, node) = (at / 3 / scene.nodes, at / 3 % scene.nodes);
         return invalid_scene(format!("frame {frame}, node {node}: non-finite coordinate {}", scene.positions[at]));
     }
@@ -201,7 +201,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     clock.next();
     let uns: Vec<CodedUn> = match opts.profile {
         Profile::Default => un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?,
-        Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0, track: Vec::new() }).collect(),
+        Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0 }).collect(),
     };
     if opts.profile == Profile::Default {
         if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, scene.faces.as_deref().unwrap_or_default(), opts.eps) {
@@ -212,7 +212,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let blocks = (scene.frames as u32).div_ceil(opts.block_frames.max(1)) as usize;
     let coded = clock.steps(blocks);
     let parts = FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
-    let bytes = write_file(&parts, &|| coded.step());
+    let bytes = write_file(&parts, &|| coded.step())?;
     clock.next();
     // Verification decodes every stored position: free the working copies of the scene (the
     // node-major trajectories, the UN grid tracks) first, so they are not held at once.

@@ -85,7 +85,7 @@ pub fn rigid_scene(parts: &[RigidPart], frames: usize) -> Scene {
             }
         }
     }
-    Scene { frames, nodes, positions, frame_rate: 30.0, ..Scene::default() }
+    Scene { frames, nodes, positions: positions.into(), frame_rate: 30.0, ..Scene::default() }
 }
 
 /// The demo scene: two spinning boxes that drift apart, a waving sheet (deforming), and a
@@ -154,5 +154,5 @@ pub fn demo_scene() -> Scene {
     colors[parts[0].points.len()..rigid.nodes].fill([60, 120, 200]);
     colors[rigid.nodes..rigid.nodes + sheet * sheet].fill([90, 180, 90]);
     colors[rigid.nodes + sheet * sheet..].fill([230, 230, 240]);
-    Scene { frames, nodes, positions, faces: Some(faces), colors: Some(colors), frame_rate: 30.0, ..Scene::default() }
+    Scene { frames, nodes, positions: positions.into(), faces: Some(faces), colors: Some(colors), frame_rate: 30.0, ..Scene::default() }
 }

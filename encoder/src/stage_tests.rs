@@ -94,7 +94,7 @@ fn node_that_follows_its_crb_until_frame_k_then_drifts_is_stored_from_k() {
         }
         positions.extend_from_slice(&p.to_array());
     }
-    let scene = crate::Scene { frames: 50, nodes: box_scene.nodes + 1, positions, frame_rate: 30.0, ..Default::default() };
+    let scene = crate::Scene { frames: 50, nodes: box_scene.nodes + 1, positions: positions.into(), frame_rate: 30.0, ..Default::default() };
     let out = encode(&scene, &EncodeOptions { eps: 0.002, ..Default::default() }).unwrap();
     let file = crb_decoder::CrbFile::parse(&out.bytes).unwrap();
     let uns = &file.tables().uns;
@@ -114,7 +114,7 @@ fn free_particles_are_stored_within_the_bound_in_both_profiles() {
             positions.extend_from_slice(&[s[0] + rng.next_f32() * 0.1 * f as f32, s[1] - 0.01 * (f * f) as f32, s[2]]);
         }
     }
-    let scene = crate::Scene { frames, nodes, positions, frame_rate: 30.0, ..Default::default() };
+    let scene = crate::Scene { frames, nodes, positions: positions.into(), frame_rate: 30.0, ..Default::default() };
     for profile in [Profile::Default, Profile::Paper] {
         let out = encode(&scene, &EncodeOptions { eps: 0.01, profile, ..Default::default() }).unwrap();
         let measured = decoded_max_error(&out.bytes, &scene);
@@ -165,4 +165,19 @@ fn reference_positions_spend_the_rigid_fit_slack_only_where_node_gets_smaller() 
             assert_eq!(moved, 0, "ε {eps}");
         }
     }
+}
+
+#[test]
+fn un_tracks_code_the_same_whatever_their_window() {
+    // The stored UN tracks are made a window of blocks at a time, as many blocks as there are
+    // threads: one thread makes a window per block, three a window per three blocks.
+    let demo = crate::procedural::demo_scene();
+    // The cloth, the demo's last nodes: UNs stored from frame 0 and from later rigid ends.
+    let scene = demo.subset(0..40, &(demo.nodes - 600..demo.nodes).collect::<Vec<_>>());
+    let opts = EncodeOptions { eps: 0.005, block_frames: 4, backend: crate::BackendChoice::Cpu, ..Default::default() };
+    let in_pool = |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| encode(&scene, &opts).unwrap());
+    let (one, three) = (in_pool(1), in_pool(3));
+    assert!(one.report.uns > 100, "{:?}", one.report);
+    assert_eq!(one.bytes, three.bytes);
+    assert!(decoded_max_error(&one.bytes, &scene) <= 0.005);
 }

@@ -21,7 +21,7 @@ use crate::un_compression2::UnPlan;
 /// Earlier nodes (in coding order) tried as the reference of a neighbour predictor.
 const REFERENCE_WINDOW: usize = 4;
 
-/// A UN ready to write: its plan, predictor and grid track.
+/// A UN ready to write: its plan, predictor and reference.
 pub struct CodedUn {
     /// Where it follows the tree.
     pub plan: UnPlan,
@@ -29,30 +29,33 @@ pub struct CodedUn {
     pub predictor: Predictor,
     /// Index (in coding order) of the reference UN, for the neighbour predictors.
     pub reference: u32,
-    /// Grid positions at frames −1 (the reference position), 0, 1, … (index `g + 1`).
-    pub track: Vec<[i32; 3]>,
 }
 
-/// The grid positions of `plan`'s node at frames −1..frames, as the decoder derives them.
-fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> crate::error::Result<Vec<[i32; 3]>> {
+/// UNs whose predictors are chosen together: their grid tracks, and those of the
+/// [`REFERENCE_WINDOW`] UNs before them, are made for the choice and dropped after it.
+const CHOICE_CHUNK: usize = 256;
+
+/// The UN's grid position at frame `g ≥ -1` before snapping, as the decoder derives the rigid
+/// frames (SPEC §10.1): the rounded reference position at −1, the rounded reconstruction
+/// through the tree before the rigid end, the rounded trajectory from it on.
+fn grid_position(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan, g: i64) -> crate::error::Result<[i32; 3]> {
     let n = plan.node;
     let p = ctx.reference[n as usize];
-    let traj = ctx.trajectory(n);
-    let near = |x: [f32; 3]| ctx.un_grid.nearest(x).ok_or_else(|| EncodeError::Verification(format!("node {n} leaves the position grid")));
-    let mut track = Vec::with_capacity(ctx.frames + 1);
-    track.push(near(p)?);
-    for g in 0..ctx.frames as u32 {
-        let x = if g < plan.rigid_end {
-            let c = *plan.path.iter().rev().find(|&&c| tree.crbs[c as usize].ts <= g).expect("the path covers the rigid frames");
-            rbs[tree.crbs[c as usize].seed as usize].motion.affine[g as usize].apply(p)
-        } else {
-            traj[g as usize]
-        };
-        track.push(near(x)?);
-    }
-    Ok(track)
+    let x = if g < 0 {
+        p
+    } else if (g as u32) < plan.rigid_end {
+        let c = *plan.path.iter().rev().find(|&&c| tree.crbs[c as usize].ts <= g as u32).expect("the path covers the rigid frames");
+        rbs[tree.crbs[c as usize].seed as usize].motion.affine[g as usize].apply(p)
+    } else {
+        ctx.trajectory(n)[g as usize]
+    };
+    ctx.un_grid.nearest(x).ok_or_else(|| EncodeError::Verification(format!("node {n} leaves the position grid")))
 }
 
+/// The grid positions of `plan`'s node at frames −1..frames (index `g + 1`), unsnapped.
+fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> crate::error::Result<Vec<[i32; 3]>> {
+    (-1..ctx.frames as i64).map(|g| grid_position(ctx, rbs, tree, plan, g)).collect()
+}
 /// Bits a residual roughly costs after adaptive range coding (SPEC §3.3.2), in half bits: a
 /// nonzero one pays zero flag, sign, unary length and mantissa, about twice its bit length; a
 /// zero is charged two bits, not the half bit a run of zeros costs: on the shared datasets
@@ -65,11 +68,13 @@ fn residual_cost(v: i64) -> u32 {
     }
 }
 
-/// The prediction of axis `a` of `track` at index `i` (frame `i - 1`) under `predictor`,
-/// with `reference` the reference UN's track. A direct transcription of `predict_position` on
-/// complete tracks (index `g + 1` is frame `g`): this runs for every candidate of every node,
-/// so it avoids the decoder's general closures; the file itself is written with
-/// `predict_position`.
+/// The prediction of axis `a` of `track` at index `i` under `predictor`, with `reference` the
+/// reference UN's track over the same frames. Indices `i - 1` and `i - 2` are the two frames
+/// before; where `track` starts at frame −1 (index `g + 1` is frame `g`), index 1 is frame 0,
+/// and where it starts at frame −2, that frame repeats frame −1, so that either way Order2 at
+/// frame 0 predicts frame −1. A direct transcription of `predict_position`: this runs for every
+/// candidate of every node, so it avoids the decoder's general closures; the file itself is
+/// written with `predict_position`.
 #[inline(always)]
 fn predicted(predictor: Predictor, i: usize, a: usize, track: &[[i32; 3]], reference: &[[i32; 3]]) -> i64 {
     let p = |k: usize| i64::from(track[k][a]);
@@ -93,51 +98,78 @@ fn track_cost(predictor: Predictor, rigid_end: u32, track: &[[i32; 3]], referenc
     cost
 }
 
-/// Orders the UNs for coding and picks each one's predictor (default profile).
+/// Orders the UNs for coding and picks each one's predictor (default profile), by the cost of
+/// its residuals over all frames before snapping. The grid tracks this needs are made a chunk
+/// of UNs at a time, so they are never all held at once.
 pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<Vec<CodedUn>> {
-    let tracks: Vec<Vec<[i32; 3]>> = plans.par_iter().map(|p| grid_track(ctx, rbs, tree, p)).collect::<crate::error::Result<_>>()?;
     // The coding order is the decoder's to derive (SPEC §10): Morton order of the reference
     // positions on the UN grid. `plans` are in node order.
     let nodes: Vec<u32> = plans.iter().map(|p| p.node).collect();
     let reference = ctx.reference.as_flattened();
     let coding = un_coding_order(ctx.profile, &ctx.un_grid, reference, &nodes).ok_or_else(|| EncodeError::Verification("a UN leaves the position grid".into()))?;
     let order: Vec<usize> = coding.iter().map(|n| nodes.binary_search(n).expect("the order permutes the UNs")).collect();
-    let choices: Vec<(Predictor, u32)> = (0..order.len())
+    let chunks: Vec<Vec<(Predictor, u32)>> = (0..order.len())
+        .step_by(CHOICE_CHUNK)
+        .collect::<Vec<_>>()
         .into_par_iter()
-        .map(|pos| {
-            let u = order[pos];
-            let own = |p| track_cost(p, plans[u].rigid_end, &tracks[u], &tracks[u]);
-            let mut best = (own(Predictor::Order1), Predictor::Order1, 0u32);
-            let c2 = own(Predictor::Order2);
-            if c2 < best.0 {
-                best = (c2, Predictor::Order2, 0);
-            }
-            for r in pos.saturating_sub(REFERENCE_WINDOW)..pos {
-                let c = track_cost(Predictor::NeighborVelocity, plans[u].rigid_end, &tracks[u], &tracks[order[r]]);
-                if c < best.0 {
-                    best = (c, Predictor::NeighborVelocity, r as u32);
-                }
-            }
-            (best.1, best.2)
+        .map(|first| {
+            let end = (first + CHOICE_CHUNK).min(order.len());
+            let lead = first.saturating_sub(REFERENCE_WINDOW);
+            let tracks: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
+            let track = |pos: usize| tracks[pos - lead].as_slice();
+            Ok((first..end)
+                .map(|pos| {
+                    let rigid_end = plans[order[pos]].rigid_end;
+                    let own = |p| track_cost(p, rigid_end, track(pos), track(pos));
+                    let mut best = (own(Predictor::Order1), Predictor::Order1, 0u32);
+                    let c2 = own(Predictor::Order2);
+                    if c2 < best.0 {
+                        best = (c2, Predictor::Order2, 0);
+                    }
+                    for r in pos.saturating_sub(REFERENCE_WINDOW)..pos {
+                        let c = track_cost(Predictor::NeighborVelocity, rigid_end, track(pos), track(r));
+                        if c < best.0 {
+                            best = (c, Predictor::NeighborVelocity, r as u32);
+                        }
+                    }
+                    (best.1, best.2)
+                })
+                .collect())
         })
-        .collect();
+        .collect::<crate::error::Result<_>>()?;
     let mut plans: Vec<Option<UnPlan>> = plans.into_iter().map(Some).collect();
-    let mut tracks: Vec<Option<Vec<[i32; 3]>>> = tracks.into_iter().map(Some).collect();
-    let mut coded: Vec<CodedUn> = order
+    Ok(order
         .iter()
-        .zip(choices)
-        .map(|(&u, (predictor, reference))| CodedUn {
-            plan: plans[u].take().expect("each UN once"),
-            predictor,
-            reference,
-            track: tracks[u].take().expect("each UN once"),
-        })
-        .collect();
-    snap_tracks(ctx, &mut coded);
-    Ok(coded)
+        .zip(chunks.into_iter().flatten())
+        .map(|(&u, (predictor, reference))| CodedUn { plan: plans[u].take().expect("each UN once"), predictor, reference })
+        .collect())
 }
 
-/// Moves each stored grid position, within ε of the node, toward its prediction.
+/// The stored grid positions of every UN over a range of frames, and at the two frames before
+/// it: all the history a prediction reads (SPEC §10.1).
+pub struct TrackWindow {
+    /// First frame held: the range's first frame less two (frame −2 repeats frame −1).
+    start: i64,
+    /// Frames held per UN.
+    len: usize,
+    /// UN-major, in coding order: UN `u` at frame `g` is `q[u * len + (g - start)]`.
+    q: Vec<[i32; 3]>,
+}
+
+impl TrackWindow {
+    /// UN `u`'s grid positions, from frame `start`.
+    fn track(&self, u: usize) -> &[[i32; 3]] {
+        &self.q[u * self.len..(u + 1) * self.len]
+    }
+
+    /// UN `u`'s grid position at frame `g`, which the window must hold.
+    pub fn at(&self, u: usize, g: i64) -> [i32; 3] {
+        self.q[u * self.len + (g - self.start) as usize]
+    }
+}
+
+/// Makes the [`TrackWindow`]s of a file in frame order: each stored grid position, within ε of
+/// the node, is moved toward its prediction.
 ///
 /// Rounding to the nearest grid point is one choice among up to eight: every corner of the
 /// grid cell around the node that lies within ε of it keeps the bound. Taking the one whose
@@ -145,47 +177,92 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
 /// where the motion is smooth to within ε, the stored track follows the prediction exactly.
 /// A UN's prediction reads its own snapped past and its reference's snapped track, so the
 /// UNs go in waves: those predicted from their own motion first, then those whose reference is
-/// done, each wave in parallel (references come earlier in coding order).
-fn snap_tracks(ctx: &Context, coded: &mut [CodedUn]) {
-    let mut wave = vec![0usize; coded.len()];
-    for u in 0..coded.len() {
-        if coded[u].predictor.has_reference() {
-            wave[u] = wave[coded[u].reference as usize] + 1;
-        }
-    }
-    let mut waves: Vec<Vec<usize>> = vec![Vec::new(); wave.iter().max().map_or(0, |&w| w + 1)];
-    for (u, &w) in wave.iter().enumerate() {
-        waves[w].push(u);
-    }
-    let mut tracks: Vec<Vec<[i32; 3]>> = coded.iter_mut().map(|c| std::mem::take(&mut c.track)).collect();
-    for members in waves {
-        let mut work: Vec<(usize, Vec<[i32; 3]>)> = members.into_iter().map(|u| (u, std::mem::take(&mut tracks[u]))).collect();
-        work.par_iter_mut().for_each(|(u, track)| {
-            let un = &coded[*u];
-            let reference = un.predictor.has_reference().then(|| tracks[un.reference as usize].as_slice());
-            snap_track(ctx, un, track, reference);
-        });
-        for (u, track) in work {
-            tracks[u] = track;
-        }
-    }
-    for (c, track) in coded.iter_mut().zip(tracks) {
-        c.track = track;
-    }
+/// done, each wave in parallel (references come earlier in coding order). A window at a time,
+/// the tracks never take the memory of all frames at once.
+pub struct TrackSnapper<'a> {
+    ctx: &'a Context,
+    rbs: &'a [Body],
+    tree: &'a CrbTree,
+    uns: &'a [CodedUn],
+    /// The UNs of each wave after the first (the first is every UN without a reference).
+    waves: Vec<Vec<usize>>,
 }
 
-/// [`snap_tracks`] for one UN, whose reference UN's track is `reference` (if it has one).
-fn snap_track(ctx: &Context, un: &CodedUn, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>) {
-    let grid = &ctx.un_grid;
-    // Radius of the ε ball in grid steps, a hair inside it for the rounding of this arithmetic
-    // (verification is the final check).
-    let radius2 = (ctx.eps / grid.step).powi(2) * (1.0 - 1e-9);
-    let inverse_step = 1.0 / grid.step;
-    let traj = ctx.trajectory(un.plan.node);
-    for i in un.plan.rigid_end as usize + 1..track.len() {
-        let pred = std::array::from_fn(|a| predicted(un.predictor, i, a, track, reference.unwrap_or(track)));
-        let x = std::array::from_fn(|a| (f64::from(traj[i - 1][a]) - grid.origin[a]) * inverse_step);
-        track[i] = snap(x, pred, radius2);
+impl<'a> TrackSnapper<'a> {
+    /// Snaps the tracks of `uns` (in coding order).
+    pub fn new(ctx: &'a Context, rbs: &'a [Body], tree: &'a CrbTree, uns: &'a [CodedUn]) -> TrackSnapper<'a> {
+        let mut wave = vec![0usize; uns.len()];
+        for u in 0..uns.len() {
+            if uns[u].predictor.has_reference() {
+                wave[u] = wave[uns[u].reference as usize] + 1;
+            }
+        }
+        let mut waves: Vec<Vec<usize>> = vec![Vec::new(); wave.iter().max().copied().unwrap_or(0)];
+        for (u, &w) in wave.iter().enumerate() {
+            if w > 0 {
+                waves[w - 1].push(u);
+            }
+        }
+        TrackSnapper { ctx, rbs, tree, uns, waves }
+    }
+
+    /// The window of `frames`, which follow those of `before` (the window before, `None` for
+    /// frames from 0). Only the last two frames of `before` are kept while this one is made.
+    pub fn window(&self, before: Option<TrackWindow>, frames: std::ops::Range<u32>) -> crate::error::Result<TrackWindow> {
+        let start = i64::from(frames.start) - 2;
+        debug_assert!(before.as_ref().map_or(start == -2, |w| w.start + w.len as i64 == start + 2));
+        let carried: Option<Vec<[i32; 3]>> = before.map(|w| (0..self.uns.len()).flat_map(|u| [w.at(u, start), w.at(u, start + 1)]).collect());
+        let len = frames.len() + 2;
+        let mut window = TrackWindow { start, len, q: vec![[0; 3]; self.uns.len() * len] };
+        window.q.par_chunks_mut(len).enumerate().try_for_each(|(u, track)| {
+            for (k, g) in (start..start + 2).enumerate() {
+                track[k] = match &carried {
+                    Some(c) => c[u * 2 + k],
+                    None => grid_position(self.ctx, self.rbs, self.tree, &self.uns[u].plan, g.max(-1))?,
+                };
+            }
+            if !self.uns[u].predictor.has_reference() {
+                self.snap(u, track, None, start)?;
+            }
+            Ok::<_, EncodeError>(())
+        })?;
+        for members in &self.waves {
+            let done: Vec<(usize, Vec<[i32; 3]>)> = members
+                .par_iter()
+                .map(|&u| {
+                    let mut track = window.track(u).to_vec();
+                    self.snap(u, &mut track, Some(window.track(self.uns[u].reference as usize)), start)?;
+                    Ok((u, track))
+                })
+                .collect::<crate::error::Result<_>>()?;
+            for (u, track) in done {
+                window.q[u * len..(u + 1) * len].copy_from_slice(&track);
+            }
+        }
+        Ok(window)
+    }
+
+    /// Fills `track` (UN `u` from frame `start`, its first two frames given) with the stored
+    /// grid positions, reading the reference UN's track in the same window where it has one.
+    fn snap(&self, u: usize, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>, start: i64) -> crate::error::Result<()> {
+        let (ctx, un) = (self.ctx, &self.uns[u]);
+        let grid = &ctx.un_grid;
+        // Radius of the ε ball in grid steps, a hair inside it for the rounding of this
+        // arithmetic (verification is the final check).
+        let radius2 = (ctx.eps / grid.step).powi(2) * (1.0 - 1e-9);
+        let inverse_step = 1.0 / grid.step;
+        let traj = ctx.trajectory(un.plan.node);
+        for i in 2..track.len() {
+            let g = start + i as i64;
+            track[i] = if g < i64::from(un.plan.rigid_end) {
+                grid_position(ctx, self.rbs, self.tree, &un.plan, g)?
+            } else {
+                let pred = std::array::from_fn(|a| predicted(un.predictor, i, a, track, reference.unwrap_or(track)));
+                let x = std::array::from_fn(|a| (f64::from(traj[g as usize][a]) - grid.origin[a]) * inverse_step);
+                snap(x, pred, radius2)
+            };
+        }
+        Ok(())
     }
 }
 

@@ -79,6 +79,7 @@ pub fn measure_reporting(file: &CrbFile, scene: &Scene, on_frame: &(dyn Fn() + S
                 if s.non_finite > 0 {
                     s.max = f64::INFINITY;
                 }
+                scene.positions.release(f * scene.nodes * 3..(f + 1) * scene.nodes * 3);
                 on_frame();
                 s
             },

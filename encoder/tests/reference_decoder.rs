@@ -71,7 +71,7 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
     for _ in 0..30 {
         faces.push([particle(&mut rng), particle(&mut rng), particle(&mut rng)]);
     }
-    Scene { frames, nodes, positions, faces: Some(faces), frame_rate: 30.0, ..Scene::default() }
+    Scene { frames, nodes, positions: positions.into(), faces: Some(faces), frame_rate: 30.0, ..Scene::default() }
 }
 
 #[test]

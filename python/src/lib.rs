@@ -120,7 +120,7 @@ fn scene_positions(obj: &Bound<'_, PyAny>) -> Result<Scene, String> {
         let kind = InputErrorKind::NotFinite { frame: i / (nodes * 3), node: i / 3 % nodes, value: positions[i] };
         return Err(format!("positions: {kind}"));
     }
-    Ok(Scene { frames, nodes, positions, narrowing_error, ..Scene::default() })
+    Ok(Scene { frames, nodes, positions: positions.into(), narrowing_error, ..Scene::default() })
 }
 
 /// Triangles from an int32, int64 or uint32 `[F, 3]` array, each corner below `nodes`.

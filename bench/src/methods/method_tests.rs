@@ -92,7 +92,7 @@ fn rbd_reports_a_time_out() {
 fn its_keeps_two_keys_for_linear_motion() {
     let frames = 30;
     let positions: Vec<f32> = (0..frames).flat_map(|f| [f as f32 * 0.1, 1.0, -2.0 + f as f32 * 0.05]).collect();
-    let s = Scene { frames, nodes: 1, positions, frame_rate: 30.0, ..Default::default() };
+    let s = Scene { frames, nodes: 1, positions: positions.into(), frame_rate: 30.0, ..Default::default() };
     let (enc, _) = check(&its::Its, &s, 0.001);
     assert_eq!(enc.info.its_keys, Some(2));
 }
@@ -109,7 +109,7 @@ fn tc_clusters_nodes_sharing_a_trajectory() {
         }
         positions.extend([5.0, -y, 0.0]);
     }
-    let s = Scene { frames, nodes: 5, positions, frame_rate: 30.0, ..Default::default() };
+    let s = Scene { frames, nodes: 5, positions: positions.into(), frame_rate: 30.0, ..Default::default() };
     let (enc, _) = check(&tc_its::TcIts, &s, 0.01);
     assert_eq!(enc.info.clusters, Some(2));
 }
@@ -121,7 +121,7 @@ fn generic_lands_on_the_grid_and_picks_second_order_for_smooth_motion() {
         let t = f as f32 / 30.0;
         [t * t * 3.0, 1.0 + t, 0.5]
     }).collect();
-    let s = Scene { frames, nodes: 1, positions, frame_rate: 30.0, ..Default::default() };
+    let s = Scene { frames, nodes: 1, positions: positions.into(), frame_rate: 30.0, ..Default::default() };
     let g = generic::Generic::zstd();
     let (enc, _) = check(&g, &s, 0.001);
     // Second-order residuals of a parabola are tiny: the stream is far below raw size.

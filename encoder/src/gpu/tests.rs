@@ -50,7 +50,7 @@ fn random_scene(frames: usize, nodes: usize, seed: u64) -> Scene {
             positions.extend_from_slice(&x.to_array());
         }
     }
-    Scene { frames, nodes, positions, frame_rate: 30.0, ..Default::default() }
+    Scene { frames, nodes, positions: positions.into(), frame_rate: 30.0, ..Default::default() }
 }
 
 /// The four cluster motions, as the true rigid transforms rounded to binary32.

@@ -441,7 +441,7 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
     }
     scene.frames = frames as usize;
     scene.nodes = total;
-    scene.positions = positions;
+    scene.positions = positions.into();
     scene.faces = Some(faces);
     scene.colors = any_color.then(|| colors.into_iter().map(|c| c.unwrap_or([255, 255, 255])).collect());
     Ok(())
@@ -583,7 +583,7 @@ mod tests {
     #[test]
     fn test_every_prefix_and_garbage_of_a_glb_is_an_error_not_a_panic() {
         let positions: Vec<f32> = (0..6).flat_map(|f| [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.3 * f as f32, 0.5, 0.2].map(|v| v + f as f32 * 0.1)).collect();
-        let scene = Scene { frames: 6, nodes: 4, positions, faces: Some(vec![[0, 1, 2], [1, 3, 2]]), frame_rate: 30.0, ..Scene::default() };
+        let scene = Scene { frames: 6, nodes: 4, positions: positions.into(), faces: Some(vec![[0, 1, 2], [1, 3, 2]]), frame_rate: 30.0, ..Scene::default() };
         let glb = gltf_export::export(&encode_file(&scene, 0.01)).unwrap().to_glb();
         let dir = tempfile::tempdir().unwrap();
         assert_eq!(load(&write(&dir, "ok.glb", &glb), &opts()).unwrap().nodes, 4);

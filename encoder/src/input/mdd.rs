@@ -64,7 +64,7 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
     }
     // Both lengths are checked against the file size above: they fit in memory's address space.
     reader.seek_relative(times_len as i64).map_err(|e| fail(e.into()))?;
-    scene.positions = read_f32s(&mut reader, data_len as usize, f32::from_be_bytes).map_err(|e| fail(e.into()))?;
+    scene.positions = read_f32s(&mut reader, data_len as usize, f32::from_be_bytes).map_err(|e| fail(e.into()))?.into();
     (scene.frames, scene.nodes) = (frames as usize, points as usize);
     Ok(())
 }

@@ -20,6 +20,7 @@
 //! finite coordinates, face indices in range, one colour per node.
 
 mod gltf;
+pub(crate) mod mapped;
 pub(crate) mod mdd;
 pub(crate) mod npy;
 mod obj;
@@ -236,6 +237,8 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
     }
     for f in 0..scene.frames {
         check_finite(source(f), f, scene.frame(f))?;
+        // Mapped positions: the frame is read again when encoding starts, not soon.
+        scene.positions.release(f * scene.nodes * 3..(f + 1) * scene.nodes * 3);
     }
     if let Some(topology) = &opts.topology {
         let mesh = obj::read(topology)?;
@@ -289,7 +292,7 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
             // Sized from the files at hand, not a header; if it cannot be had, the frames
             // still arrive one by one.
             if let Some(n) = files.len().checked_mul(nodes * 3) {
-                let _ = scene.positions.try_reserve_exact(n);
+                let _ = scene.positions.to_mut().try_reserve_exact(n);
             }
             scene.faces = frame.faces;
             scene.colors = frame.colors;
@@ -297,7 +300,7 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
             let kind = InputErrorKind::NodeCount { frame: f, found: nodes, expected: scene.nodes };
             return Err(InputError::new(file, kind));
         }
-        scene.positions.extend_from_slice(&frame.positions);
+        scene.positions.to_mut().extend_from_slice(&frame.positions);
         scene.narrowing_error = scene.narrowing_error.max(frame.narrowing_error);
         scene.frames += 1;
     }

@@ -9,8 +9,9 @@
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
+use super::mapped::MappedFloats;
 use super::{narrow, InputError, InputErrorKind, Result};
-use crate::scene::Scene;
+use crate::scene::{Positions, Scene};
 
 /// Every `.npy` file starts with these 6 bytes.
 pub(crate) const MAGIC: &[u8; 6] = b"\x93NUMPY";
@@ -41,11 +42,23 @@ struct Array {
     reader: BufReader<std::fs::File>,
     /// Product of `shape`, checked: it fits the file.
     elements: usize,
+    /// Byte offset of the data in the file.
+    data_start: u64,
 }
 
 /// Reads float32 or float64 `[frames, nodes, 3]` positions into `scene`, narrowing float64.
+/// Little-endian float32, the common case and the one that can be large, is mapped and read
+/// in place rather than copied ([`Positions::Mapped`]).
 pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
     let (mut array, frames, nodes) = open_positions(path)?;
+    // Both fit usize: their product with 3 is `elements`.
+    (scene.frames, scene.nodes) = (frames as usize, nodes as usize);
+    if array.dtype == (Dtype { kind: b'f', size: 4, big_endian: false }) {
+        if let Some(mapped) = MappedFloats::map(array.reader.get_ref(), array.data_start, array.elements) {
+            scene.positions = Positions::Mapped(mapped);
+            return Ok(());
+        }
+    }
     let mut positions = Vec::with_capacity(array.elements);
     let mut error = 0.0f64;
     match (array.dtype.kind, array.dtype.size) {
@@ -61,9 +74,7 @@ pub(super) fn read_positions(path: &Path, scene: &mut Scene) -> Result<()> {
         }
         _ => unreachable!("open_positions checked the dtype"),
     }
-    // Both fit usize: their product with 3 is `elements`.
-    (scene.frames, scene.nodes) = (frames as usize, nodes as usize);
-    scene.positions = positions;
+    scene.positions = positions.into();
     scene.narrowing_error = error;
     Ok(())
 }
@@ -242,7 +253,7 @@ fn open(path: &Path) -> Result<Array> {
         }
     }
     let elements = (available / dtype.size as u64) as usize;
-    Ok(Array { dtype, descr, shape, reader, elements })
+    Ok(Array { dtype, descr, shape, reader, elements, data_start })
 }
 
 impl Array {
@@ -462,8 +473,26 @@ mod tests {
         let scene = load(&dir.join("positions.npy"), &InputOptions::default()).unwrap();
         assert_eq!((scene.frames, scene.nodes, scene.narrowing_error), (2, 3, 0.0));
         assert_eq!(scene.positions, pos);
+        assert!(scene.positions.is_mapped(), "little-endian float32 is read in place");
         assert_eq!(scene.faces, Some(vec![[0, 1, 2]]));
         assert_eq!(scene.colors, Some(vec![[1, 2, 3], [4, 5, 6], [7, 8, 9]]));
+    }
+
+    #[test]
+    fn mapped_positions_encode_as_positions_in_memory_do() {
+        let scene = crate::procedural::demo_scene().subset(0..12, &(0..300).collect::<Vec<_>>());
+        let path = temp_dir("npy-mapped").join("p.npy");
+        std::fs::write(&path, npy("<f4", &[12, 300, 3], &f32_bytes(&scene.positions))).unwrap();
+        let mapped = load(&path, &InputOptions::default()).unwrap();
+        assert!(mapped.positions.is_mapped() && !scene.positions.is_mapped());
+        let opts = crate::EncodeOptions { eps: 0.01, backend: crate::BackendChoice::Cpu, ..Default::default() };
+        let in_memory = Scene { faces: None, colors: None, ..scene.clone() };
+        assert_eq!(crate::encode(&mapped, &opts).unwrap().bytes, crate::encode(&in_memory, &opts).unwrap().bytes);
+        // Writing to mapped positions copies them into memory first; the file is untouched.
+        let mut written = load(&path, &InputOptions::default()).unwrap();
+        written.positions[0] += 1.0;
+        assert!(!written.positions.is_mapped());
+        assert_eq!((written.positions[0], mapped.positions[0]), (scene.positions[0] + 1.0, scene.positions[0]));
     }
 
     #[test]
@@ -626,6 +655,7 @@ mod tests {
         }
         let scene = load(&path, &InputOptions::default()).unwrap();
         assert_eq!((scene.frames, scene.nodes), (381, 7319));
+        assert!(scene.positions.is_mapped());
         assert_eq!(scene.faces.as_ref().map(Vec::len), Some(12200));
         assert_eq!(scene.colors.as_ref().map(Vec::len), Some(7319));
     }

@@ -42,7 +42,7 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
     // Checked against the file size by `open_cache`, so this allocates no more than the file holds.
     let positions = super::read_f32s(&mut reader, data_len, f32::from_le_bytes).map_err(|e| fail(e.into()))?;
     (scene.frames, scene.nodes) = (samples as usize, points as usize);
-    scene.positions = positions;
+    scene.positions = positions.into();
     Ok(())
 }
 
