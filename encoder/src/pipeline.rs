@@ -214,8 +214,8 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let parts = FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
     let bytes = write_file(&parts, &|| coded.step())?;
     clock.next();
-    // Verification decodes every stored position: free the working copies of the scene (the
-    // node-major trajectories, the UN grid tracks) first, so they are not held at once.
+    // Verification decodes every stored position: free the encoder's working state (the
+    // node-major trajectories, the UN plans) first, so they are not held at once.
     let un_count = uns.len();
     drop(uns);
     drop(ctx);
