@@ -27,6 +27,9 @@ pub struct Context {
     /// Trajectories, node-major: node `i` at frame `f` is `trajectories[i * frames + f]`.
     /// Error tests walk one node over all frames, so this keeps them on contiguous memory.
     pub trajectories: Vec<[f32; 3]>,
+    /// Axis-aligned bounding box of the scene over all frames: (min, max). Kept so that no
+    /// later stage makes another pass over the input for it.
+    pub bounding_box: ([f32; 3], [f32; 3]),
     /// Frame-0 positions as the decoder reconstructs them (quantised in the default profile).
     pub reference: Vec<[f32; 3]>,
     /// The bound every decision is tested against: ε less the float64→32 narrowing of the
@@ -113,6 +116,7 @@ impl Context {
             frames,
             nodes,
             trajectories,
+            bounding_box: (lo, hi),
             reference,
             eps: eps_work,
             eps2: eps_work * eps_work,

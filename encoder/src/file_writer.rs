@@ -122,7 +122,7 @@ const WINDOW_FRAMES: u32 = 64;
 /// HEAD (SPEC §4).
 fn header(parts: &FileParts<'_>) -> Header {
     let (ctx, scene) = (parts.ctx, parts.scene);
-    let (bbox_min, bbox_max) = scene.bounding_box();
+    let (bbox_min, bbox_max) = ctx.bounding_box;
     Header {
         version_minor: VERSION_MINOR,
         profile: ctx.profile,
