@@ -6,7 +6,8 @@
 //! captures the coherent flow of a fluid or a deforming sheet. Then, rather than rounding, it
 //! stores the grid point within ε that is cheapest against that prediction (the prediction
 //! itself where it is close enough), which removes most of the rounding noise from the
-//! residuals.
+//! residuals. Since snapping changes which predictor is cheapest, the choice snaps the track
+//! toward each of the few best candidates of a cheap proxy and keeps the cheapest result.
 
 use crb_decoder::format::Predictor;
 use crb_decoder::tables::un_coding_order;
@@ -19,7 +20,10 @@ use crate::srb_construction::Body;
 use crate::un_compression2::UnPlan;
 
 /// Earlier nodes (in coding order) tried as the reference of a neighbour predictor.
-const REFERENCE_WINDOW: usize = 4;
+const REFERENCE_WINDOW: usize = 16;
+/// Predictors, the cheapest by [`track_cost`], whose tracks are snapped to choose among them:
+/// the proxy sees the residuals before snapping, which can take most of a predictor's noise.
+const SNAPPED_CANDIDATES: usize = 2;
 
 /// A UN ready to write: its plan, predictor and reference.
 pub struct CodedUn {
@@ -87,20 +91,53 @@ fn predicted(predictor: Predictor, i: usize, a: usize, track: &[[i32; 3]], refer
     }
 }
 
-/// Sum of [`residual_cost`] over the stored frames of `track` under `predictor`.
-fn track_cost(predictor: Predictor, rigid_end: u32, track: &[[i32; 3]], reference: &[[i32; 3]]) -> u64 {
-    let mut cost = 0u64;
-    for i in rigid_end as usize + 1..track.len() {
-        for a in 0..3 {
-            cost += u64::from(residual_cost(i64::from(track[i][a]) - predicted(predictor, i, a, track, reference)));
-        }
-    }
-    cost
+/// Per-axis first differences of a grid track: entry `3 (i − 1) + a` is axis `a` of
+/// `track[i] − track[i − 1]`. Every predictor's residual is a difference of two such
+/// velocities (or a velocity itself), which makes the proxy a flat loop over `i32`s.
+fn velocities(track: &[[i32; 3]]) -> Vec<i32> {
+    track.windows(2).flat_map(|w| [0, 1, 2].map(|a| w[1][a].wrapping_sub(w[0][a]))).collect()
 }
 
-/// Orders the UNs for coding and picks each one's predictor (default profile), by the cost of
-/// its residuals over all frames before snapping. The grid tracks this needs are made a chunk
-/// of UNs at a time, so they are never all held at once.
+/// [`residual_cost`] summed over `residuals`.
+#[inline(always)]
+fn summed_cost(residuals: impl Iterator<Item = i32>) -> u64 {
+    residuals.map(|v| u64::from(magnitude_cost(v))).sum()
+}
+
+/// `a[k] − b[k]`, wrapped to `i32`. Grid indices take 30 bits, so a velocity fits 31 and a
+/// difference of two is at most 2³¹ in magnitude, which [`magnitude_cost`] reads back exactly.
+fn differences<'s>(a: &'s [i32], b: &'s [i32]) -> impl Iterator<Item = i32> + 's {
+    a.iter().zip(b).map(|(&x, &y)| x.wrapping_sub(y))
+}
+
+/// [`residual_cost`] of `v`, a residual wrapped to `i32`, read back exactly: `f64` holds any
+/// `i32`, and the magnitude of `i32::MIN` is the 2³¹ it wrapped from. The bit length comes
+/// from the float's exponent, which vectorises where `leading_zeros` does not (baseline
+/// x86-64 has no vector count of leading zeros).
+#[inline(always)]
+fn magnitude_cost(v: i32) -> u32 {
+    // Biased exponent: 1022 + the bit length of |v|.
+    let exponent = (f64::from(v).abs().to_bits() >> 52) as u32;
+    if v == 0 { 4 } else { 4 * exponent - 4086 }
+}
+
+/// Sum of [`residual_cost`] over the stored frames (from `rigid_end` on) of a track with
+/// velocities `own` under `predictor`, `reference` the reference UN's velocities.
+fn track_cost(predictor: Predictor, rigid_end: u32, own: &[i32], reference: &[i32]) -> u64 {
+    let from = 3 * rigid_end as usize;
+    match predictor {
+        Predictor::RawFloat | Predictor::Order1 => summed_cost(own[from..].iter().copied()),
+        // At frame 0 Order2 predicts frame −1, as Order1 does.
+        Predictor::Order2 if from == 0 => summed_cost(own[..3].iter().copied()) + summed_cost(differences(&own[3..], &own[..own.len() - 3])),
+        Predictor::Order2 => summed_cost(differences(&own[from..], &own[from - 3..own.len() - 3])),
+        Predictor::NeighborVelocity => summed_cost(differences(&own[from..], &reference[from..])),
+    }
+}
+
+/// Orders the UNs for coding and picks each one's predictor (default profile): a proxy (the
+/// cost of the residuals before snapping) ranks the candidates, and the few best are snapped
+/// and compared by the cost of what would be stored. The grid tracks this needs are made a
+/// chunk of UNs at a time, so they are never all held at once.
 pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<Vec<CodedUn>> {
     // The coding order is the decoder's to derive (SPEC §10): Morton order of the reference
     // positions on the UN grid. `plans` are in node order.
@@ -115,26 +152,36 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
         .map(|first| {
             let end = (first + CHOICE_CHUNK).min(order.len());
             let lead = first.saturating_sub(REFERENCE_WINDOW);
-            let tracks: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
-            let track = |pos: usize| tracks[pos - lead].as_slice();
-            Ok((first..end)
-                .map(|pos| {
-                    let rigid_end = plans[order[pos]].rigid_end;
-                    let own = |p| track_cost(p, rigid_end, track(pos), track(pos));
-                    let mut best = (own(Predictor::Order1), Predictor::Order1, 0u32);
-                    let c2 = own(Predictor::Order2);
-                    if c2 < best.0 {
-                        best = (c2, Predictor::Order2, 0);
-                    }
-                    for r in pos.saturating_sub(REFERENCE_WINDOW)..pos {
-                        let c = track_cost(Predictor::NeighborVelocity, rigid_end, track(pos), track(r));
-                        if c < best.0 {
-                            best = (c, Predictor::NeighborVelocity, r as u32);
-                        }
-                    }
-                    (best.1, best.2)
-                })
-                .collect())
+            let rounded: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
+            // The tracks as stored, and their velocities: each UN's is snapped once its
+            // predictor is chosen, so that the UNs after it are costed against the reference
+            // the decoder will see. Those of the UNs before the chunk stay rounded (another
+            // thread chooses them), which costs a little precision at chunk starts only.
+            let mut stored = rounded.clone();
+            let mut stored_velocities: Vec<Vec<i32>> = rounded.iter().map(|t| velocities(t)).collect();
+            let mut chosen = Vec::with_capacity(end - first);
+            for pos in first..end {
+                let plan = &plans[order[pos]];
+                let own = &stored_velocities[pos - lead];
+                let mut candidates = vec![(Predictor::Order1, pos), (Predictor::Order2, pos)];
+                candidates.extend((pos.saturating_sub(REFERENCE_WINDOW)..pos).map(|r| (Predictor::NeighborVelocity, r)));
+                // The SNAPPED_CANDIDATES cheapest by proxy, cheapest first (the earlier of
+                // equals).
+                let mut by_proxy: Vec<(u64, Predictor, usize)> = candidates.into_iter().map(|(p, r)| (track_cost(p, plan.rigid_end, own, &stored_velocities[r - lead]), p, r)).collect();
+                by_proxy.sort_by_key(|c| c.0);
+                by_proxy.truncate(SNAPPED_CANDIDATES);
+                // The proxy's best few, tried as they will be stored: snapped toward each.
+                let snapped = |&(_, p, r): &(u64, Predictor, usize)| {
+                    let mut track = rounded[pos - lead].clone();
+                    let reference = p.has_reference().then(|| stored[r - lead].as_slice());
+                    (snap_stored(ctx, p, plan.node, &mut track, reference, plan.rigid_end as usize + 1, -1), p, r as u32, track)
+                };
+                let (_, predictor, reference, track) = by_proxy.iter().map(snapped).min_by_key(|c| c.0).expect("Order1 is always a candidate");
+                stored_velocities[pos - lead] = velocities(&track);
+                stored[pos - lead] = track;
+                chosen.push((predictor, reference));
+            }
+            Ok(chosen)
         })
         .collect::<crate::error::Result<_>>()?;
     let mut plans: Vec<Option<UnPlan>> = plans.into_iter().map(Some).collect();
@@ -246,69 +293,83 @@ impl<'a> TrackSnapper<'a> {
     /// grid positions, reading the reference UN's track in the same window where it has one.
     fn snap(&self, u: usize, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>, start: i64) -> crate::error::Result<()> {
         let (ctx, un) = (self.ctx, &self.uns[u]);
-        let grid = &ctx.un_grid;
-        // Radius of the ε ball in grid steps, a hair inside it for the rounding of this
-        // arithmetic (verification is the final check).
-        let radius2 = (ctx.eps / grid.step).powi(2) * (1.0 - 1e-9);
-        let inverse_step = 1.0 / grid.step;
-        let traj = ctx.trajectory(un.plan.node);
-        for i in 2..track.len() {
-            let g = start + i as i64;
-            track[i] = if g < i64::from(un.plan.rigid_end) {
-                grid_position(ctx, self.rbs, self.tree, &un.plan, g)?
-            } else {
-                let pred = std::array::from_fn(|a| predicted(un.predictor, i, a, track, reference.unwrap_or(track)));
-                let x = std::array::from_fn(|a| (f64::from(traj[g as usize][a]) - grid.origin[a]) * inverse_step);
-                snap(x, pred, radius2)
-            };
+        // Frames before the rigid end come first: the rounded rigid reconstruction.
+        let stored_from = (i64::from(un.plan.rigid_end) - start).clamp(2, track.len() as i64) as usize;
+        for (i, q) in track.iter_mut().enumerate().take(stored_from).skip(2) {
+            *q = grid_position(ctx, self.rbs, self.tree, &un.plan, start + i as i64)?;
         }
+        snap_stored(ctx, un.predictor, un.plan.node, track, reference, stored_from, start);
         Ok(())
     }
 }
 
-/// The grid point within `radius2` (squared, in grid steps) of `x` whose residual against
-/// `pred` costs least, the nearer of equals; the nearest grid point if none is that close.
-#[inline]
-fn snap(x: [f64; 3], pred: [i64; 3], radius2: f64) -> [i32; 3] {
-    // The prediction itself, when close enough, is the cheapest (all residuals zero): the
-    // common case on smooth motion, so tested first.
-    let to_pred: f64 = (0..3).map(|a| (pred[a] as f64 - x[a]).powi(2)).sum();
-    if to_pred <= radius2 {
-        return pred.map(|v| v as i32);
+/// Snaps `track[i]` for `i` from `from` on, in order, each toward its prediction under
+/// `predictor` from the entries before it (`reference`: the reference UN's track over the
+/// same frames). Index `i` is frame `i + start` of `node`. Returns the [`residual_cost`] of the
+/// snapped residuals.
+fn snap_stored(ctx: &Context, predictor: Predictor, node: u32, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>, from: usize, start: i64) -> u64 {
+    // One loop per predictor, so that none decides the predictor per axis and frame.
+    match (predictor, reference) {
+        (Predictor::NeighborVelocity, Some(r)) => snap_each(ctx, node, track, from, start, |t, i, a| predicted(Predictor::NeighborVelocity, i, a, t, r)),
+        (Predictor::Order2, _) => snap_each(ctx, node, track, from, start, |t, i, a| predicted(Predictor::Order2, i, a, t, t)),
+        _ => snap_each(ctx, node, track, from, start, |t, i, a| predicted(Predictor::Order1, i, a, t, t)),
     }
+}
+
+/// [`snap_stored`] with the prediction of axis `a` at index `i` given by `predict`.
+#[inline(always)]
+fn snap_each(ctx: &Context, node: u32, track: &mut [[i32; 3]], from: usize, start: i64, predict: impl Fn(&[[i32; 3]], usize, usize) -> i64) -> u64 {
+    let grid = &ctx.un_grid;
+    // Radius of the ε ball in grid steps, a hair inside it for the rounding of this
+    // arithmetic (verification is the final check).
+    let radius2 = (ctx.eps / grid.step).powi(2) * (1.0 - 1e-9);
+    let inverse_step = 1.0 / grid.step;
+    let traj = ctx.trajectory(node);
+    let mut cost = 0u64;
+    for i in from..track.len() {
+        let pred: [i64; 3] = std::array::from_fn(|a| predict(track, i, a));
+        let x = std::array::from_fn(|a| (f64::from(traj[(start + i as i64) as usize][a]) - grid.origin[a]) * inverse_step);
+        track[i] = snap(x, pred, radius2);
+        cost += (0..3).map(|a| u64::from(residual_cost(i64::from(track[i][a]) - pred[a]))).sum::<u64>();
+    }
+    cost
+}
+
+/// The grid point within `radius2` (squared, in grid steps) of `x` whose residual against
+/// `pred` costs least, then the nearest of those; the nearest grid point if none is that close.
+///
+/// The ball's radius is under one step, so on each axis only the grid lines either side of
+/// the node can be in it: the answer is a corner of the cell around `x`. All eight are scored
+/// without branches (the choices are close calls, which a branch would mispredict) by an
+/// integer key, cost above squared distance in fixed point. The distance is rounded up, so a
+/// corner the key counts as inside is inside.
+#[inline(always)]
+fn snap(x: [f64; 3], pred: [i64; 3], radius2: f64) -> [i32; 3] {
+    // Fixed point of the squared distances: 3 · 2²⁴ (plus the round-up) stays under 2²⁶.
+    const ONE: f64 = (1 << 24) as f64;
+    const DISTANCE: u64 = (1 << 26) - 1;
     // floor without a libm call (baseline x86-64 has no rounding instruction); grid
     // coordinates fit i64 by far.
-    let lo: [f64; 3] = std::array::from_fn(|a| {
-        let t = x[a] as i64 as f64;
-        if t > x[a] { t - 1.0 } else { t }
+    let lo: [i64; 3] = std::array::from_fn(|a| {
+        let t = x[a] as i64;
+        t - i64::from(t as f64 > x[a])
     });
-    // Per axis, the lower and the upper neighbour: squared distance, cost, grid index.
-    let side = |a: usize, up: usize| {
-        let q = lo[a] as i64 + up as i64;
-        let d = x[a] - lo[a] - up as f64;
-        (d * d, residual_cost(q - pred[a]), q as i32)
-    };
-    let sides: [[(f64, u32, i32); 2]; 3] = std::array::from_fn(|a| [side(a, 0), side(a, 1)]);
-    let pick = |c: [usize; 3]| {
-        let d2: f64 = (0..3).map(|a| sides[a][c[a]].0).sum();
-        let cost: u32 = (0..3).map(|a| sides[a][c[a]].1).sum();
-        (cost, d2, c)
-    };
-    // The cost is a sum over axes, so the cheapest side of each axis (the nearer of equals)
-    // is the cheapest point, and the answer when it lies in the ball.
-    let cheapest = pick(std::array::from_fn(|a| usize::from((sides[a][1].1, sides[a][1].0) < (sides[a][0].1, sides[a][0].0))));
-    if cheapest.1 <= radius2 {
-        return std::array::from_fn(|a| sides[a][cheapest.2[a]].2);
+    // Per axis, the key of the lower and of the upper neighbour.
+    let keys: [[u64; 2]; 3] = std::array::from_fn(|a| {
+        std::array::from_fn(|up| {
+            let d = x[a] - lo[a] as f64 - up as f64;
+            (u64::from(residual_cost(lo[a] + up as i64 - pred[a])) << 26) + (d * d * ONE) as u64 + 1
+        })
+    });
+    let inside = (radius2 * ONE) as u64;
+    let mut best = u64::MAX;
+    for corner in 0..8u64 {
+        let key = keys[0][corner as usize & 1] + keys[1][corner as usize >> 1 & 1] + keys[2][corner as usize >> 2];
+        let candidate = if key & DISTANCE <= inside { key << 3 | corner } else { u64::MAX };
+        best = best.min(candidate);
     }
-    let mut best = pick(std::array::from_fn(|a| usize::from(sides[a][1].0 < sides[a][0].0)));
-    for corner in 0..8 {
-        let c = [corner & 1, corner >> 1 & 1, corner >> 2 & 1];
-        let candidate = pick(c);
-        if candidate.1 <= radius2 && (candidate.0, candidate.1) < (best.0, best.1) {
-            best = candidate;
-        }
-    }
-    std::array::from_fn(|a| sides[a][best.2[a]].2)
+    let corner = if best == u64::MAX { (0..3).map(|a| u64::from(keys[a][1] & DISTANCE < keys[a][0] & DISTANCE) << a).sum() } else { best & 7 };
+    std::array::from_fn(|a| (lo[a] + (corner >> a & 1) as i64) as i32)
 }
 
 #[cfg(test)]
@@ -362,21 +423,32 @@ mod cost_tests {
     use super::*;
     use crb_decoder::frames::predict_position;
 
+    #[test]
+    fn magnitude_cost_is_residual_cost() {
+        for v in [0i64, 1, -1, 2, 3, -4, 1000, -65537, i64::from(i32::MAX), 1 << 31, -(1 << 31)] {
+            assert_eq!(magnitude_cost(v as i32), residual_cost(v), "{v}");
+        }
+    }
+
     /// The fast cost loop predicts exactly what the file's predictor does.
     #[test]
     fn track_cost_matches_the_decoder_predictions() {
         let track: Vec<[i32; 3]> = (0..20).map(|g| [g * g, 3 * g - 7, (g * 37) % 11]).collect();
         let reference: Vec<[i32; 3]> = (0..20).map(|g| [g * g + 1, 2 * g, (g * 13) % 5]).collect();
         for p in [Predictor::Order1, Predictor::Order2, Predictor::NeighborVelocity] {
-            let at = |t: &[[i32; 3]], g: i64| Ok(t[(g + 1) as usize].map(i64::from));
-            let mut expected = 0u64;
-            for f in 2..19u32 {
-                let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap();
-                for a in 0..3 {
-                    expected += u64::from(residual_cost(i64::from(track[f as usize + 1][a]) - pred[a]));
+            // Frame −2 repeats frame −1 (SPEC §10.1).
+            let at = |t: &[[i32; 3]], g: i64| Ok(t[(g.max(-1) + 1) as usize].map(i64::from));
+            for rigid_end in [0, 2] {
+                let mut expected = 0u64;
+                for f in rigid_end..19u32 {
+                    let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap();
+                    for a in 0..3 {
+                        expected += u64::from(residual_cost(i64::from(track[f as usize + 1][a]) - pred[a]));
+                    }
                 }
+                assert_eq!(track_cost(p, rigid_end, &velocities(&track), &velocities(&reference)), expected, "{p:?} from {rigid_end}");
             }
-            assert_eq!(track_cost(p, 2, &track, &reference), expected, "{p:?}");
         }
     }
 }
+
