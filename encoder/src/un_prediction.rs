@@ -336,40 +336,48 @@ fn snap_each(ctx: &Context, node: u32, track: &mut [[i32; 3]], from: usize, star
 }
 
 /// The grid point within `radius2` (squared, in grid steps) of `x` whose residual against
-/// `pred` costs least, then the nearest of those; the nearest grid point if none is that close.
-///
-/// The ball's radius is under one step, so on each axis only the grid lines either side of
-/// the node can be in it: the answer is a corner of the cell around `x`. All eight are scored
-/// without branches (the choices are close calls, which a branch would mispredict) by an
-/// integer key, cost above squared distance in fixed point. The distance is rounded up, so a
-/// corner the key counts as inside is inside.
-#[inline(always)]
+/// `pred` costs least, the nearer of equals; the nearest grid point if none is that close.
+#[inline]
 fn snap(x: [f64; 3], pred: [i64; 3], radius2: f64) -> [i32; 3] {
-    // Fixed point of the squared distances: 3 · 2²⁴ (plus the round-up) stays under 2²⁶.
-    const ONE: f64 = (1 << 24) as f64;
-    const DISTANCE: u64 = (1 << 26) - 1;
+    // The prediction itself, when close enough, is the cheapest (all residuals zero): the
+    // common case on smooth motion, so tested first.
+    let to_pred: f64 = (0..3).map(|a| (pred[a] as f64 - x[a]).powi(2)).sum();
+    if to_pred <= radius2 {
+        return pred.map(|v| v as i32);
+    }
     // floor without a libm call (baseline x86-64 has no rounding instruction); grid
     // coordinates fit i64 by far.
-    let lo: [i64; 3] = std::array::from_fn(|a| {
-        let t = x[a] as i64;
-        t - i64::from(t as f64 > x[a])
+    let lo: [f64; 3] = std::array::from_fn(|a| {
+        let t = x[a] as i64 as f64;
+        if t > x[a] { t - 1.0 } else { t }
     });
-    // Per axis, the key of the lower and of the upper neighbour.
-    let keys: [[u64; 2]; 3] = std::array::from_fn(|a| {
-        std::array::from_fn(|up| {
-            let d = x[a] - lo[a] as f64 - up as f64;
-            (u64::from(residual_cost(lo[a] + up as i64 - pred[a])) << 26) + (d * d * ONE) as u64 + 1
-        })
-    });
-    let inside = (radius2 * ONE) as u64;
-    let mut best = u64::MAX;
-    for corner in 0..8u64 {
-        let key = keys[0][corner as usize & 1] + keys[1][corner as usize >> 1 & 1] + keys[2][corner as usize >> 2];
-        let candidate = if key & DISTANCE <= inside { key << 3 | corner } else { u64::MAX };
-        best = best.min(candidate);
+    // Per axis, the lower and the upper neighbour: squared distance, cost, grid index.
+    let side = |a: usize, up: usize| {
+        let q = lo[a] as i64 + up as i64;
+        let d = x[a] - lo[a] - up as f64;
+        (d * d, residual_cost(q - pred[a]), q as i32)
+    };
+    let sides: [[(f64, u32, i32); 2]; 3] = std::array::from_fn(|a| [side(a, 0), side(a, 1)]);
+    let pick = |c: [usize; 3]| {
+        let d2: f64 = (0..3).map(|a| sides[a][c[a]].0).sum();
+        let cost: u32 = (0..3).map(|a| sides[a][c[a]].1).sum();
+        (cost, d2, c)
+    };
+    // The cost is a sum over axes, so the cheapest side of each axis (the nearer of equals)
+    // is the cheapest point, and the answer when it lies in the ball.
+    let cheapest = pick(std::array::from_fn(|a| usize::from((sides[a][1].1, sides[a][1].0) < (sides[a][0].1, sides[a][0].0))));
+    if cheapest.1 <= radius2 {
+        return std::array::from_fn(|a| sides[a][cheapest.2[a]].2);
     }
-    let corner = if best == u64::MAX { (0..3).map(|a| u64::from(keys[a][1] & DISTANCE < keys[a][0] & DISTANCE) << a).sum() } else { best & 7 };
-    std::array::from_fn(|a| (lo[a] + (corner >> a & 1) as i64) as i32)
+    let mut best = pick(std::array::from_fn(|a| usize::from(sides[a][1].0 < sides[a][0].0)));
+    for corner in 0..8 {
+        let c = [corner & 1, corner >> 1 & 1, corner >> 2 & 1];
+        let candidate = pick(c);
+        if candidate.1 <= radius2 && (candidate.0, candidate.1) < (best.0, best.1) {
+            best = candidate;
+        }
+    }
+    std::array::from_fn(|a| sides[a][best.2[a]].2)
 }
 
 #[cfg(test)]
