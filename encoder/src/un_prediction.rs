@@ -76,9 +76,9 @@ fn residual_cost(v: i64) -> u32 {
 /// reference UN's track over the same frames. Indices `i - 1` and `i - 2` are the two frames
 /// before; where `track` starts at frame −1 (index `g + 1` is frame `g`), index 1 is frame 0,
 /// and where it starts at frame −2, that frame repeats frame −1, so that either way Order2 at
-/// frame 0 predicts frame −1. A direct transcription of `predict_position`: this runs for every
-/// candidate of every node, so it avoids the decoder's general closures; the file itself is
-/// written with `predict_position`.
+/// frame 0 predicts frame −1. A direct transcription of `predict_position`: this runs in every
+/// snap (each candidate's and the stored track's, every node-frame), so it avoids the
+/// decoder's general closures; the file itself is written with `predict_position`.
 #[inline(always)]
 fn predicted(predictor: Predictor, i: usize, a: usize, track: &[[i32; 3]], reference: &[[i32; 3]]) -> i64 {
     let p = |k: usize| i64::from(track[k][a]);
@@ -438,7 +438,7 @@ mod cost_tests {
         }
     }
 
-    /// The fast cost loop predicts exactly what the file's predictor does.
+    /// The proxy and the snapping loop predict exactly what the file's predictor does.
     #[test]
     fn track_cost_matches_the_decoder_predictions() {
         let track: Vec<[i32; 3]> = (0..20).map(|g| [g * g, 3 * g - 7, (g * 37) % 11]).collect();
@@ -455,6 +455,12 @@ mod cost_tests {
                     }
                 }
                 assert_eq!(track_cost(p, rigid_end, &velocities(&track), &velocities(&reference)), expected, "{p:?} from {rigid_end}");
+            }
+            // The snapping loop's predictions, from frame 0 on.
+            for f in 0..19u32 {
+                let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap();
+                let snapping: [i64; 3] = std::array::from_fn(|a| predicted(p, f as usize + 1, a, &track, &reference));
+                assert_eq!(snapping, pred, "{p:?} at frame {f}");
             }
         }
     }
