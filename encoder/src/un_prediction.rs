@@ -35,9 +35,15 @@ pub struct CodedUn {
     pub reference: u32,
 }
 
-/// UNs whose predictors are chosen together: their grid tracks, and those of the
-/// [`REFERENCE_WINDOW`] UNs before them, are made for the choice and dropped after it.
-const CHOICE_CHUNK: usize = 256;
+/// UN-frames whose predictors are chosen together: the grid tracks of a chunk of UNs, and
+/// those of the [`REFERENCE_WINDOW`] UNs before it, are made for the choice and dropped after
+/// it. A chunk's first UNs read their references before the chunk as rounded, not as stored,
+/// so longer chunks choose better: sph_dragon (81 frames) at 100 mm is 0.45 % smaller with
+/// 1,213 UNs a chunk than with 256. A budget in UN-frames holds the memory of long scenes
+/// where it was (fem_bunny, 381 frames: 258 UNs).
+const CHOICE_CHUNK_UN_FRAMES: usize = 98_304;
+/// The fewest UNs in a chunk, however many frames.
+const CHOICE_CHUNK_MIN: usize = 256;
 
 /// The UN's grid position at frame `g ≥ -1` before snapping, as the decoder derives the rigid
 /// frames (SPEC §10.1): the rounded reference position at −1, the rounded reconstruction
@@ -145,12 +151,13 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
     let reference = ctx.reference.as_flattened();
     let coding = un_coding_order(ctx.profile, &ctx.un_grid, reference, &nodes).ok_or_else(|| EncodeError::Verification("a UN leaves the position grid".into()))?;
     let order: Vec<usize> = coding.iter().map(|n| nodes.binary_search(n).expect("the order permutes the UNs")).collect();
+    let chunk = (CHOICE_CHUNK_UN_FRAMES / ctx.frames.max(1)).max(CHOICE_CHUNK_MIN);
     let chunks: Vec<Vec<(Predictor, u32)>> = (0..order.len())
-        .step_by(CHOICE_CHUNK)
+        .step_by(chunk)
         .collect::<Vec<_>>()
         .into_par_iter()
         .map(|first| {
-            let end = (first + CHOICE_CHUNK).min(order.len());
+            let end = (first + chunk).min(order.len());
             let lead = first.saturating_sub(REFERENCE_WINDOW);
             let rounded: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
             // The tracks as stored, and their velocities: each UN's is snapped once its
