@@ -7,7 +7,7 @@
 /// transfers and truncated downloads early.
 pub const SIGNATURE: [u8; 8] = [0x89, b'C', b'R', b'B', 0x0D, 0x0A, 0x1A, 0x0A];
 /// Major version this decoder reads (SPEC §2). A different major is refused.
-pub const VERSION_MAJOR: u16 = 3;
+pub const VERSION_MAJOR: u16 = 4;
 /// Minor version this crate writes. Readers accept any minor of their major.
 pub const VERSION_MINOR: u16 = 0;
 
@@ -105,14 +105,14 @@ pub enum Predictor {
 }
 
 impl Predictor {
-    /// The predictor with this code, if any.
-    pub fn from_code(code: u8) -> Option<Predictor> {
-        match code {
-            0 => Some(Predictor::RawFloat),
-            1 => Some(Predictor::Order1),
-            2 => Some(Predictor::Order2),
-            3 => Some(Predictor::NeighborVelocity),
-            _ => None,
+    /// The `UNOD` symbol of a default-profile predictor (SPEC §10): 0 for order 1, 1 for
+    /// order 2, `2 + distance` for the neighbour velocity whose reference is `distance + 1`
+    /// UNs back in coding order.
+    pub fn symbol(self, distance: u32) -> i64 {
+        match self {
+            Predictor::RawFloat | Predictor::Order1 => 0,
+            Predictor::Order2 => 1,
+            Predictor::NeighborVelocity => 2 + i64::from(distance),
         }
     }
 

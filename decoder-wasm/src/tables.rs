@@ -9,6 +9,7 @@ use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
 use crate::header::Header;
 use crate::limits::Budget;
 use crate::node_prediction::NodePredictor;
+use crate::range_coder::{context_class, RangeDecoder, ResidualModel};
 use crate::transform::PositionGrid;
 
 /// Marks a node that belongs to no rigid body (an unassigned node) in [`Tables::node_rb`].
@@ -379,7 +380,9 @@ fn morton(k: [u32; 3]) -> u64 {
 pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "UNOD section");
     let un_count = h.un_count as usize;
-    if un_count * 3 > body.len() {
+    // Each record takes at least two bytes, three in the paper profile with its predictor.
+    let record_bytes = if h.profile == Profile::Paper { 3 } else { 2 };
+    if un_count * record_bytes > body.len() {
         return Err(Error::truncated(format!("UNOD holds {} bytes for {un_count} UNs (SPEC §10)", body.len())));
     }
     // The UNs are the nodes in no RB, in the coding order the decoder derives (SPEC §10).
@@ -422,24 +425,52 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
         if !covered {
             return Err(Error::malformed(format!("UNOD: UN {u} rigid end {rigid_end} does not match its CRB path (SPEC §10)")));
         }
-        let code = r.u8()?;
-        let predictor = Predictor::from_code(code)
-            .ok_or_else(|| Error::malformed(format!("UNOD: unknown predictor {code} (SPEC §10.1)")))?;
-        if (predictor == Predictor::RawFloat) != (h.profile == Profile::Paper) {
-            return Err(Error::malformed(format!("UNOD: predictor {code} is not allowed in the {} profile (SPEC §10.1)", h.profile.name())));
-        }
-        let reference = if predictor.has_reference() {
-            if u == 0 {
-                return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10.1)"));
-            }
-            // Stored as the distance back: references are near in coding order.
-            u as u32 - 1 - r.count(u as u64 - 1, "reference UN distance")?
-        } else {
-            0
+        let predictor = match h.profile {
+            Profile::Paper => match r.u8()? {
+                0 => Predictor::RawFloat,
+                code => return Err(Error::malformed(format!("UNOD: predictor {code} is not allowed in the paper profile (SPEC §10.1)"))),
+            },
+            // Read from the symbol stream after the records.
+            Profile::Default => Predictor::Order1,
         };
+        let reference = 0;
         t.uns.push(Un { node: n, path: start as u32..table_end(t.un_paths.len(), "UNOD: UN paths")?, rigid_end, predictor, reference });
     }
-    r.finish()
+    match h.profile {
+        Profile::Default if un_count > 0 => parse_predictors(r.bytes(r.remaining())?, &mut t.uns),
+        _ => r.finish(),
+    }
+}
+
+/// The range-coded predictor symbols that end a default-profile `UNOD` body (SPEC §10), one
+/// per UN in coding order, each in the class of the symbol before it.
+fn parse_predictors(stream: &[u8], uns: &mut [Un]) -> Result<()> {
+    let mut dec = RangeDecoder::new(stream)?;
+    let mut model = ResidualModel::new();
+    let mut prev = 0;
+    for u in 0..uns.len() {
+        let symbol = dec.residual(&mut model, context_class(prev))?;
+        prev = symbol;
+        let (predictor, reference) = match symbol {
+            0 => (Predictor::Order1, 0),
+            1 => (Predictor::Order2, 0),
+            s if s >= 2 => {
+                if u == 0 {
+                    return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10)"));
+                }
+                // Stored as the distance back: references are near in coding order.
+                let distance = u64::try_from(s - 2).expect("s ≥ 2");
+                if distance >= u as u64 {
+                    return Err(Error::malformed(format!("UNOD: UN {u} reference UN distance {distance} reaches before the first UN (SPEC §10)")));
+                }
+                (Predictor::NeighborVelocity, (u as u64 - 1 - distance) as u32)
+            }
+            s => return Err(Error::malformed(format!("UNOD: UN {u} has the negative predictor symbol {s} (SPEC §10)"))),
+        };
+        uns[u].predictor = predictor;
+        uns[u].reference = reference;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

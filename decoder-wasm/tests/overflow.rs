@@ -8,6 +8,7 @@ use std::path::Path;
 use crb_decoder::bytes::{put_svarint, put_uvarint};
 use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, PREAMBLE_BYTES};
+use crb_decoder::range_coder::{context_class, RangeEncoder, ResidualModel};
 use crb_decoder::{CrbFile, ErrorKind};
 
 /// A file's sections as `(type, payload)`, in order.
@@ -119,24 +120,25 @@ fn face_runs_that_reach_outside_are_errors() {
 }
 
 #[test]
-fn un_reference_distances_out_of_range_are_errors() {
-    // demo_small's UNOD rewritten: every record without a path, order 1, except one with the
-    // neighbour predictor whose reference distance reaches before the first UN.
+fn un_predictor_symbols_out_of_range_are_errors() {
+    // demo_small's UNOD rewritten: every record without a path, then the symbols: order 1,
+    // except one that is negative or whose reference distance reaches before the first UN.
     let file = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap();
     let uns = file.un_nodes().len();
     assert!(uns >= 3);
-    for (at, distance, expected) in [(0, 0, "first UN cannot have a reference"), (2, 2, "reference UN distance")] {
+    for (at, symbol, expected) in [(0, 2, "first UN cannot have a reference"), (2, 4, "reference UN distance 2"), (1, -1, "negative predictor symbol")] {
         let mut raw = Vec::new();
-        for u in 0..uns {
+        for _ in 0..uns {
             put_uvarint(&mut raw, 0); // path length
             put_uvarint(&mut raw, 0); // rigid end
-            if u == at {
-                raw.push(3); // neighbour velocity
-                put_uvarint(&mut raw, distance);
-            } else {
-                raw.push(1); // order 1
-            }
         }
+        let (mut enc, mut model, mut prev) = (RangeEncoder::new(), ResidualModel::new(), 0);
+        for u in 0..uns {
+            let s = if u == at { symbol } else { 0 };
+            enc.residual(&mut model, context_class(prev), s);
+            prev = s;
+        }
+        raw.extend_from_slice(&enc.finish());
         let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &raw));
         assert!(msg.contains("UNOD") && msg.contains(expected), "{expected}: {msg}");
     }

@@ -8,7 +8,7 @@ use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
 use crb_decoder::node_prediction::NodePredictor;
-use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder};
+use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder, ResidualModel};
 use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
@@ -80,7 +80,7 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate:
     // The decoder-side tables the frame predictions read, built beside their sections.
     let mut tables = Tables { reference: ctx.reference.as_flattened().to_vec(), ..Tables::default() };
     section(&mut out, tag::CRBT, &crb_section(parts.tree, &mut tables));
-    section(&mut out, tag::UNOD, &un_section(parts.uns, &mut tables));
+    section(&mut out, tag::UNOD, &un_section(parts.uns, ctx.profile, &mut tables));
     let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
         let m = &parts.rbs[crb.seed as usize].motion;
         let range = crb.ts as usize..=crb.te as usize;
@@ -193,8 +193,11 @@ fn crb_section(tree: &CrbTree, tables: &mut Tables) -> Vec<u8> {
 }
 
 /// UNOD (SPEC §10), in the coding order the decoder derives; adds the UNs to `tables`.
-fn un_section(uns: &[CodedUn], tables: &mut Tables) -> Vec<u8> {
+fn un_section(uns: &[CodedUn], profile: Profile, tables: &mut Tables) -> Vec<u8> {
     let mut raw = Vec::new();
+    // Default profile: the predictors follow the records as range-coded symbols, each in the
+    // class of the one before (neighbours in coding order tend to choose alike).
+    let mut symbols = (profile == Profile::Default && !uns.is_empty()).then(|| (RangeEncoder::new(), ResidualModel::new(), 0));
     for (u, un) in uns.iter().enumerate() {
         let p = &un.plan;
         put_uvarint(&mut raw, p.path.len() as u64);
@@ -202,13 +205,21 @@ fn un_section(uns: &[CodedUn], tables: &mut Tables) -> Vec<u8> {
             put_uvarint(&mut raw, u64::from(c));
         }
         put_uvarint(&mut raw, u64::from(p.rigid_end));
-        raw.push(un.predictor as u8);
-        if un.predictor.has_reference() {
-            put_uvarint(&mut raw, (u - 1 - un.reference as usize) as u64);
+        match &mut symbols {
+            None => raw.push(un.predictor as u8),
+            Some((enc, model, prev)) => {
+                let distance = if un.predictor.has_reference() { u as u32 - 1 - un.reference } else { 0 };
+                let symbol = un.predictor.symbol(distance);
+                enc.residual(model, context_class(*prev), symbol);
+                *prev = symbol;
+            }
         }
         let start = tables.un_paths.len() as u32;
         tables.un_paths.extend_from_slice(&p.path);
         tables.uns.push(Un { node: p.node, path: start..tables.un_paths.len() as u32, rigid_end: p.rigid_end, predictor: un.predictor, reference: un.reference });
+    }
+    if let Some((enc, _, _)) = symbols {
+        raw.extend_from_slice(&enc.finish());
     }
     raw
 }

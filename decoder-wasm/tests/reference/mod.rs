@@ -419,8 +419,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 3 {
-        return bad("major version is not 3");
+    if c.u16()? != 4 {
+        return bad("major version is not 4");
     }
     c.u16()?; // any minor
 
@@ -649,18 +649,31 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
             None => rigid_end == 0,
             Some(&k) => crbs[k].ts < rigid_end && rigid_end <= crbs[k].te + 1,
         };
-        let predictor = c.u8()?;
-        let allowed = if h.paper { predictor == 0 } else { (1..=3).contains(&predictor) };
-        if !ok || !allowed {
+        // Paper: the predictor byte (0). Default: read from the symbols after the records.
+        let predictor = if h.paper { c.u8()? } else { 1 };
+        if !ok || (h.paper && predictor != 0) {
             return bad(format!("UNOD: record {u} breaks §10"));
         }
-        let reference = if predictor == 3 {
-            let back = (u as u64).checked_sub(1).ok_or("UNOD: first UN has a reference")?;
-            u - 1 - c.index(back)? as usize
-        } else {
-            0
-        };
-        uns.push(Un { node, path, rigid_end, predictor, reference });
+        uns.push(Un { node, path, rigid_end, predictor, reference: 0 });
+    }
+    // Default profile with UNs: one range-coded symbol per UN, in the class of the one before.
+    if !h.paper && !uns.is_empty() {
+        let mut rc = RangeDecoder::new(&unod_body[c.at..])?;
+        let mut model = Model::new();
+        let mut prev = 0;
+        for u in 0..uns.len() {
+            let s = model.residual(&mut rc, class(prev))?;
+            prev = s;
+            match s {
+                0 | 1 => uns[u].predictor = s as u8 + 1,
+                _ if s >= 2 && ((s - 2) as u64) < u as u64 => {
+                    uns[u].predictor = 3;
+                    uns[u].reference = u - 1 - (s - 2) as usize;
+                }
+                _ => return bad(format!("UNOD: symbol {s} of UN {u} breaks §10")),
+            }
+        }
+        c.at = unod_body.len();
     }
     c.finish("UNOD")?;
 
