@@ -16,7 +16,7 @@ pub enum ErrorKind {
     #[error("not a .crb file (bad signature)")]
     BadSignature,
     /// The file is a `.crb` file of a major version this decoder does not read (SPEC §2).
-    #[error("unsupported .crb version {major}.{minor} (this decoder reads 3.x)")]
+    #[error("unsupported .crb version {major}.{minor} (this decoder reads {}.x)", crate::format::VERSION_MAJOR)]
     UnsupportedVersion {
         /// Major version found.
         major: u16,

@@ -448,7 +448,7 @@ fn parse_predictors(stream: &[u8], uns: &mut [Un]) -> Result<()> {
     let mut dec = RangeDecoder::new(stream)?;
     let mut model = ResidualModel::new();
     let mut prev = 0;
-    for u in 0..uns.len() {
+    for (u, un) in uns.iter_mut().enumerate() {
         let symbol = dec.residual(&mut model, context_class(prev))?;
         prev = symbol;
         let (predictor, reference) = match symbol {
@@ -467,8 +467,8 @@ fn parse_predictors(stream: &[u8], uns: &mut [Un]) -> Result<()> {
             }
             s => return Err(Error::malformed(format!("UNOD: UN {u} has the negative predictor symbol {s} (SPEC §10)"))),
         };
-        uns[u].predictor = predictor;
-        uns[u].reference = reference;
+        un.predictor = predictor;
+        un.reference = reference;
     }
     Ok(())
 }

@@ -661,14 +661,14 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         let mut rc = RangeDecoder::new(&unod_body[c.at..])?;
         let mut model = Model::new();
         let mut prev = 0;
-        for u in 0..uns.len() {
+        for (u, un) in uns.iter_mut().enumerate() {
             let s = model.residual(&mut rc, class(prev))?;
             prev = s;
             match s {
-                0 | 1 => uns[u].predictor = s as u8 + 1,
+                0 | 1 => un.predictor = s as u8 + 1,
                 _ if s >= 2 && ((s - 2) as u64) < u as u64 => {
-                    uns[u].predictor = 3;
-                    uns[u].reference = u - 1 - (s - 2) as usize;
+                    un.predictor = 3;
+                    un.reference = u - 1 - (s - 2) as usize;
                 }
                 _ => return bad(format!("UNOD: symbol {s} of UN {u} breaks §10")),
             }
