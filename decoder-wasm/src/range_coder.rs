@@ -55,8 +55,7 @@ impl BlockModels {
     /// memory budget.
     pub fn heap_bytes(crbs: u64, uns: u64) -> u64 {
         use std::mem::size_of;
-        let probs = (QuantTransform::COMPONENTS + POSITION_MODELS) * CONTEXT_CLASSES * PER_CLASS * size_of::<u16>();
-        probs as u64 + crbs * size_of::<[i64; QuantTransform::COMPONENTS]>() as u64 + uns * size_of::<[i64; 3]>() as u64
+        (QuantTransform::COMPONENTS + POSITION_MODELS) as u64 * ResidualModel::HEAP_BYTES + crbs * size_of::<[i64; QuantTransform::COMPONENTS]>() as u64 + uns * size_of::<[i64; 3]>() as u64
     }
 }
 
@@ -77,6 +76,9 @@ pub fn context_class(prev: i64) -> usize {
 }
 
 impl ResidualModel {
+    /// Heap bytes [`ResidualModel::new`] allocates, for the memory budget.
+    pub const HEAP_BYTES: u64 = (CONTEXT_CLASSES * PER_CLASS * std::mem::size_of::<u16>()) as u64;
+
     /// Every probability at one half.
     pub fn new() -> ResidualModel {
         ResidualModel { probs: vec![PROB_INIT; CONTEXT_CLASSES * PER_CLASS] }

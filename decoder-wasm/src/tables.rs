@@ -433,11 +433,15 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
             // Read from the symbol stream after the records.
             Profile::Default => Predictor::Order1,
         };
-        let reference = 0;
-        t.uns.push(Un { node: n, path: start as u32..table_end(t.un_paths.len(), "UNOD: UN paths")?, rigid_end, predictor, reference });
+        t.uns.push(Un { node: n, path: start as u32..table_end(t.un_paths.len(), "UNOD: UN paths")?, rigid_end, predictor, reference: 0 });
     }
     match h.profile {
-        Profile::Default if un_count > 0 => parse_predictors(r.bytes(r.remaining())?, &mut t.uns),
+        Profile::Default if un_count > 0 => {
+            budget.reserve(ResidualModel::HEAP_BYTES)?;
+            parse_predictors(r.bytes(r.remaining())?, &mut t.uns)?;
+            budget.release(ResidualModel::HEAP_BYTES);
+            Ok(())
+        }
         _ => r.finish(),
     }
 }
