@@ -21,8 +21,32 @@ pub struct UnPlan {
     pub rigid_end: u32,
 }
 
+/// Most first-miss questions asked in one batch. A node asks one per child of its CRB, and a
+/// CRB that divides early in a large scene can have thousands of children: one batch for
+/// every node would hold nodes × children questions and answers at once (gigabytes).
+const MAX_BATCH_QUESTIONS: usize = 1 << 20;
+
+/// `items` in consecutive runs of at most [`MAX_BATCH_QUESTIONS`] questions (one item alone
+/// may ask more), `questions(item)` being how many an item asks.
+fn question_batches<T>(items: &[T], questions: impl Fn(&T) -> usize) -> Vec<&[T]> {
+    let mut batches = Vec::new();
+    let (mut start, mut asked) = (0, 0);
+    for (i, item) in items.iter().enumerate() {
+        let q = questions(item);
+        if i > start && asked + q > MAX_BATCH_QUESTIONS {
+            batches.push(&items[start..i]);
+            (start, asked) = (i, 0);
+        }
+        asked += q;
+    }
+    if start < items.len() {
+        batches.push(&items[start..]);
+    }
+    batches
+}
+
 /// Plans every unassigned node: all nodes descend together, one tree level per round, each
-/// round one batch of first-miss questions (one per node and child CRB).
+/// round asks the first-miss questions (one per node and child CRB) in bounded batches.
 pub fn compress(ctx: &Context, backend: &dyn Backend, rbs: &[Body], tree: &CrbTree, unassigned: &[u32]) -> Result<Vec<UnPlan>, EncodeError> {
     let mut plans: Vec<UnPlan> = unassigned.iter().map(|&n| UnPlan { node: n, path: Vec::new(), rigid_end: 0 }).collect();
     if tree.crbs.is_empty() {
@@ -51,19 +75,37 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, rbs: &[Body], tree: &CrbTr
                 descending.push((k, c));
             }
         }
-        let queries: Vec<Query> = descending.iter().flat_map(|&(k, c)| tree.children[c as usize].iter().map(move |&child| (child, k))).map(|(child, k)| query(child, plans[k].node)).collect();
-        let misses = backend.first_misses(ctx, &motions, &queries)?;
-        let mut misses = misses.into_iter();
         active.clear();
-        for &(k, c) in &descending {
-            // Follow the child the node stays with longest.
-            let best = tree.children[c as usize].iter().map(|&child| (reach(child, misses.next().expect("one answer per child")), child)).max_by_key(|&(r, child)| (r, std::cmp::Reverse(child)));
-            if let Some((r, child)) = best {
-                if r > tree.crbs[child as usize].ts {
-                    active.push((k, child, r));
+        for batch in question_batches(&descending, |&(_, c)| tree.children[c as usize].len()) {
+            let queries: Vec<Query> = batch.iter().flat_map(|&(k, c)| tree.children[c as usize].iter().map(move |&child| (child, k))).map(|(child, k)| query(child, plans[k].node)).collect();
+            let mut misses = backend.first_misses(ctx, &motions, &queries)?.into_iter();
+            for &(k, c) in batch {
+                // Follow the child the node stays with longest.
+                let best = tree.children[c as usize].iter().map(|&child| (reach(child, misses.next().expect("one answer per child")), child)).max_by_key(|&(r, child)| (r, std::cmp::Reverse(child)));
+                if let Some((r, child)) = best {
+                    if r > tree.crbs[child as usize].ts {
+                        active.push((k, child, r));
+                    }
                 }
             }
         }
     }
     Ok(plans)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn question_batches_stay_under_the_bound_and_keep_every_item_in_order() {
+        let big = MAX_BATCH_QUESTIONS;
+        let items = [big / 2, big / 2, 1, big + 5, 3, big - 3, 3];
+        let batches = question_batches(&items, |&q| q);
+        let lens: Vec<usize> = batches.iter().map(|b| b.len()).collect();
+        // The first two fill a batch exactly; an item over the bound goes alone.
+        assert_eq!(lens, [2, 1, 1, 2, 1]);
+        assert_eq!(batches.concat(), items);
+        assert!(question_batches(&[] as &[usize], |&q| q).is_empty());
+    }
 }
