@@ -3,10 +3,11 @@
 //! The paper (after Rosen & Popescu) takes a body's transform from three of its nodes; one
 //! noisy node then tilts the whole body. A least-squares fit over every node (Kabsch: the
 //! rotation of the polar decomposition of the cross-covariance) spreads the misfit, so more
-//! nodes stay within ε and bodies grow larger. The rotation is found with the iteration of
+//! nodes stay within ε and bodies grow larger. The rotation is found by the iteration of
 //! Müller et al. 2016 ("A robust method to extract the rotational part of deformations"),
-//! warm-started from the previous frame: one or two steps per frame, no SVD, and a stable
-//! answer for degenerate (flat or collinear) bodies.
+//! warm-started from the previous frame, with its step made a Newton step: no SVD, a stable
+//! answer for degenerate (flat or collinear) bodies, and about three steps a frame where
+//! Müller's step alone took sixteen on flat bodies.
 
 use crb_decoder::transform::{Affine, QuantTransform};
 use crb_decoder::Profile;
@@ -23,8 +24,8 @@ pub struct Motion {
     pub quant: Vec<QuantTransform>,
 }
 
-/// Most rotation-refinement steps per frame (a warm start needs one or two); the GPU fit
-/// (`gpu::srb_kernel`) uses the same count.
+/// Most rotation-refinement steps per frame (a warm start needs two to four); the GPU fit
+/// (`gpu::srb_kernel`), which keeps Müller's step in binary32, uses the same count.
 pub const MAX_ITERATIONS: usize = 16;
 /// Rotation steps below this many radians end the refinement: far below any quantisation
 /// step the file can use.
@@ -34,9 +35,8 @@ const CONVERGED: f64 = 1e-9;
 pub(crate) fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
     for _ in 0..MAX_ITERATIONS {
         let r = DMat3::from_quat(q);
-        let num = r.x_axis.cross(a.x_axis) + r.y_axis.cross(a.y_axis) + r.z_axis.cross(a.z_axis);
-        let den = (r.x_axis.dot(a.x_axis) + r.y_axis.dot(a.y_axis) + r.z_axis.dot(a.z_axis)).abs() + 1e-12;
-        let omega = num / den;
+        let gradient = r.x_axis.cross(a.x_axis) + r.y_axis.cross(a.y_axis) + r.z_axis.cross(a.z_axis);
+        let omega = newton_step(&(r * a.transpose()), gradient);
         let w = omega.length();
         if w.is_nan() || w <= CONVERGED {
             break;
@@ -47,6 +47,29 @@ pub(crate) fn extract_rotation(a: &DMat3, mut q: DQuat) -> DQuat {
         q = (step * q).normalize();
     }
     q
+}
+
+/// Relative damping of the Newton step: it bounds the step about the axis of a collinear body
+/// (along which the fit is undetermined and the curvature zero) without slowing the others.
+const DAMPING: f64 = 1e-6;
+
+/// The turn (rotation vector) that maximises `tr(Rᵀ A)` to second order, given `b = R Aᵀ` and
+/// the gradient `Σ rᵢ × aᵢ`. The curvature is `tr(b) I − sym(b)`; Müller et al. replace it by
+/// `tr(b) I`, which converges only linearly (sixteen steps and more on flat or elongated
+/// bodies), so the full curvature is solved for wherever it is positive definite, and
+/// Müller's step taken elsewhere (far from the optimum).
+fn newton_step(b: &DMat3, gradient: DVec3) -> DVec3 {
+    let trace = b.x_axis.x + b.y_axis.y + b.z_axis.z;
+    let curvature = DMat3::from_diagonal(DVec3::splat(trace * (1.0 + DAMPING))) - (*b + b.transpose()) * 0.5;
+    let c = curvature;
+    // Sylvester's criterion: the leading minors are all positive.
+    let minor2 = c.x_axis.x * c.y_axis.y - c.x_axis.y * c.y_axis.x;
+    let det = c.determinant();
+    if trace > 0.0 && c.x_axis.x > 0.0 && minor2 > 0.0 && det > 0.0 {
+        c.inverse() * gradient
+    } else {
+        gradient / (trace.abs() + 1e-12)
+    }
 }
 
 pub(crate) fn v64(p: [f32; 3]) -> DVec3 {
@@ -140,5 +163,18 @@ mod tests {
         let a = DMat3::from_quat(truth) * DMat3::from_diagonal(DVec3::new(3.0, 2.0, 1.0));
         let q = extract_rotation(&a, DQuat::IDENTITY);
         assert!(q.dot(truth).abs() > 1.0 - 1e-9, "{q:?} vs {truth:?}");
+    }
+
+    /// A flat, elongated body (singular values 1, 0.05, 0): Müller's step shrinks the error
+    /// about its long axis by only 5 % a step, so sixteen steps leave most of it; the Newton
+    /// step recovers the rotation to the convergence threshold.
+    #[test]
+    fn rotation_extraction_converges_on_a_flat_elongated_body() {
+        let truth = DQuat::from_axis_angle(DVec3::new(0.3, -1.0, 0.5).normalize(), 0.7);
+        let a = DMat3::from_quat(truth) * DMat3::from_diagonal(DVec3::new(1.0, 0.05, 0.0));
+        let warm = DQuat::from_axis_angle(DVec3::X, 0.05) * truth;
+        let q = extract_rotation(&a, warm);
+        let angle = 2.0 * q.dot(truth).abs().min(1.0).acos();
+        assert!(angle < 1e-8, "{angle} rad off");
     }
 }
