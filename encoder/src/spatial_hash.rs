@@ -1,7 +1,7 @@
 //! A uniform hash grid over frame-0 positions, for the radius-limited searches of the UN
 //! compressions.
 
-use std::collections::HashMap;
+use foldhash::HashMap;
 
 /// Points bucketed by a cubic cell of side `cell`.
 pub struct SpatialHash {
@@ -12,7 +12,7 @@ pub struct SpatialHash {
 impl SpatialHash {
     /// Buckets `ids`, whose positions are `points[id]`.
     pub fn new(points: &[[f32; 3]], ids: impl IntoIterator<Item = u32>, cell: f32) -> SpatialHash {
-        let mut hash = SpatialHash { cell: cell.max(f32::MIN_POSITIVE), buckets: HashMap::new() };
+        let mut hash = SpatialHash { cell: cell.max(f32::MIN_POSITIVE), buckets: HashMap::default() };
         for id in ids {
             let key = hash.key(points[id as usize]);
             hash.buckets.entry(key).or_default().push(id);
@@ -38,22 +38,24 @@ impl SpatialHash {
                 }
             }
         }
-        // Distances once per candidate, not once per comparison.
-        let mut keyed: Vec<(f32, u32)> = out
+        // One integer key per candidate, distance then id: squared distances are never
+        // negative, so their bits order as the numbers do, and integer keys sort several times
+        // faster than a comparison closure.
+        let mut keyed: Vec<u64> = out
             .iter()
             .map(|&id| {
                 let q = points[id as usize];
-                ((0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>(), id)
+                let d2 = (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>();
+                u64::from(d2.to_bits()) << 32 | u64::from(id)
             })
             .collect();
-        let order = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
         if keyed.len() > limit && limit > 0 {
-            keyed.select_nth_unstable_by(limit - 1, order);
+            keyed.select_nth_unstable(limit - 1);
             keyed.truncate(limit);
         }
-        keyed.sort_unstable_by(order);
+        keyed.sort_unstable();
         out.clear();
-        out.extend(keyed.iter().map(|&(_, id)| id));
+        out.extend(keyed.iter().map(|&k| k as u32));
         out
     }
 }
