@@ -116,6 +116,16 @@ impl Predictor {
         }
     }
 
+    /// The inverse of [`Predictor::symbol`]: the predictor and the reference distance (0 for
+    /// the predictors without a reference), or `None` for a negative symbol.
+    pub fn from_symbol(symbol: i64) -> Option<(Predictor, u64)> {
+        match symbol {
+            0 => Some((Predictor::Order1, 0)),
+            1 => Some((Predictor::Order2, 0)),
+            s => u64::try_from(s).ok().map(|s| (Predictor::NeighborVelocity, s - 2)),
+        }
+    }
+
     /// Whether this predictor names a reference node.
     pub fn has_reference(self) -> bool {
         self == Predictor::NeighborVelocity
@@ -134,3 +144,17 @@ pub const POSITION_MODELS: usize = 3 * 3;
 
 /// Longest unit string in the header, in bytes (SPEC §4).
 pub const MAX_UNITS_BYTES: usize = 32;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn predictor_symbols_round_trip() {
+        for (predictor, distance) in [(Predictor::Order1, 0), (Predictor::Order2, 0), (Predictor::NeighborVelocity, 0), (Predictor::NeighborVelocity, 15), (Predictor::NeighborVelocity, u32::MAX)] {
+            assert_eq!(Predictor::from_symbol(predictor.symbol(distance)), Some((predictor, u64::from(distance))));
+        }
+        assert_eq!(Predictor::from_symbol(-1), None);
+        assert_eq!(Predictor::from_symbol(i64::MIN), None);
+    }
+}

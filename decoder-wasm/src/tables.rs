@@ -455,21 +455,20 @@ fn parse_predictors(stream: &[u8], uns: &mut [Un]) -> Result<()> {
     for (u, un) in uns.iter_mut().enumerate() {
         let symbol = dec.residual(&mut model, context_class(prev))?;
         prev = symbol;
-        let (predictor, reference) = match symbol {
-            0 => (Predictor::Order1, 0),
-            1 => (Predictor::Order2, 0),
-            s if s >= 2 => {
-                if u == 0 {
-                    return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10)"));
-                }
-                // Stored as the distance back: references are near in coding order.
-                let distance = u64::try_from(s - 2).expect("s ≥ 2");
-                if distance >= u as u64 {
-                    return Err(Error::malformed(format!("UNOD: UN {u} reference UN distance {distance} reaches before the first UN (SPEC §10)")));
-                }
-                (Predictor::NeighborVelocity, (u as u64 - 1 - distance) as u32)
+        let Some((predictor, distance)) = Predictor::from_symbol(symbol) else {
+            return Err(Error::malformed(format!("UNOD: UN {u} has the negative predictor symbol {symbol} (SPEC §10)")));
+        };
+        let reference = if predictor.has_reference() {
+            if u == 0 {
+                return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10)"));
             }
-            s => return Err(Error::malformed(format!("UNOD: UN {u} has the negative predictor symbol {s} (SPEC §10)"))),
+            // Stored as the distance back: references are near in coding order.
+            if distance >= u as u64 {
+                return Err(Error::malformed(format!("UNOD: UN {u} reference UN distance {distance} reaches before the first UN (SPEC §10)")));
+            }
+            (u as u64 - 1 - distance) as u32
+        } else {
+            0
         };
         un.predictor = predictor;
         un.reference = reference;
