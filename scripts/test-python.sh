@@ -4,7 +4,7 @@
 # python/tests with pytest, warnings as errors. Called by scripts/test.sh; safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-step() { printf '\n== %s\n' "$*"; }
+step() { printf '\n== %s (%s UTC)\n' "$*" "$(date -u +%H:%M:%S)"; }
 
 # Pinned so a run is reproducible; bump together with python/pyproject.toml's bounds.
 MATURIN=1.16.0

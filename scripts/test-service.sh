@@ -9,7 +9,7 @@
 #   extra arguments go to pytest (e.g. -k token, -x)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-step() { printf '\n== %s\n' "$*"; }
+step() { printf '\n== %s (%s UTC)\n' "$*" "$(date -u +%H:%M:%S)"; }
 
 # Pinned so a run is reproducible.
 NUMPY=2.4.6
