@@ -60,8 +60,7 @@ const DAMPING: f64 = 1e-6;
 /// Müller's step taken elsewhere (far from the optimum).
 fn newton_step(b: &DMat3, gradient: DVec3) -> DVec3 {
     let trace = b.x_axis.x + b.y_axis.y + b.z_axis.z;
-    let curvature = DMat3::from_diagonal(DVec3::splat(trace * (1.0 + DAMPING))) - (*b + b.transpose()) * 0.5;
-    let c = curvature;
+    let c = DMat3::from_diagonal(DVec3::splat(trace * (1.0 + DAMPING))) - (*b + b.transpose()) * 0.5;
     // Sylvester's criterion: the leading minors are all positive.
     let minor2 = c.x_axis.x * c.y_axis.y - c.x_axis.y * c.y_axis.x;
     let det = c.determinant();
