@@ -27,35 +27,30 @@ impl SpatialHash {
     /// Up to `limit` ids within one cell of `p` on each axis (a superset of those within
     /// `cell`), nearest first.
     pub fn near(&self, points: &[[f32; 3]], p: [f32; 3], limit: usize) -> Vec<u32> {
+        // One integer key per candidate, distance then id: squared distances are never
+        // negative, so their bits order as the numbers do, and integer keys sort several times
+        // faster than a comparison closure.
+        let key = |id: u32| {
+            let q = points[id as usize];
+            let d2 = (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>();
+            u64::from(d2.to_bits()) << 32 | u64::from(id)
+        };
         let k = self.key(p);
-        let mut out = Vec::new();
+        let mut keyed: Vec<u64> = Vec::new();
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
                     if let Some(ids) = self.buckets.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        out.extend_from_slice(ids);
+                        keyed.extend(ids.iter().map(|&id| key(id)));
                     }
                 }
             }
         }
-        // One integer key per candidate, distance then id: squared distances are never
-        // negative, so their bits order as the numbers do, and integer keys sort several times
-        // faster than a comparison closure.
-        let mut keyed: Vec<u64> = out
-            .iter()
-            .map(|&id| {
-                let q = points[id as usize];
-                let d2 = (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f32>();
-                u64::from(d2.to_bits()) << 32 | u64::from(id)
-            })
-            .collect();
         if keyed.len() > limit && limit > 0 {
             keyed.select_nth_unstable(limit - 1);
             keyed.truncate(limit);
         }
         keyed.sort_unstable();
-        out.clear();
-        out.extend(keyed.iter().map(|&k| k as u32));
-        out
+        keyed.into_iter().map(|k| k as u32).collect()
     }
 }
