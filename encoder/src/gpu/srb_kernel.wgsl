@@ -147,8 +147,8 @@ fn quat_mul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
 }
 
 // rigid_fit.rs `extract_rotation`, in binary32, with Müller's step only: the Newton step's
-// damping there is sized for binary64, and binary32 rounding in the gradient, divided by it,
-// would turn a collinear body about its free axis by up to a tenth of a radian a step.
+// damping there (1e-6) is sized for binary64: binary32 rounding in the gradient (about 1e-7
+// of it) divided by it would turn a collinear body about its free axis by some 0.1 rad a step.
 fn extract_rotation(a: mat3x3<f32>, q0: vec4<f32>) -> vec4<f32> {
     var q = q0;
     for (var i = 0u; i < MAX_ITERATIONS; i++) {
