@@ -69,6 +69,18 @@ struct EncodeArgs {
     /// hardware GPU when one is found and the scene is large enough to pay for the transfers).
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendArg,
+    /// Trade some encode time for memory; the file is the same. Default: on for scenes of
+    /// 256 MiB of positions and more.
+    #[arg(long, value_enum, default_value = "auto")]
+    low_memory: LowMemoryArg,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum LowMemoryArg {
+    On,
+    Off,
+    /// On for scenes of 256 MiB of positions and more.
+    Auto,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -369,6 +381,11 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
             BackendArg::Cpu => BackendChoice::Cpu,
             BackendArg::Gpu => BackendChoice::Gpu,
             BackendArg::Auto => BackendChoice::Auto,
+        },
+        low_memory: match args.low_memory {
+            LowMemoryArg::On => Some(true),
+            LowMemoryArg::Off => Some(false),
+            LowMemoryArg::Auto => None,
         },
     };
     let start = Instant::now();

@@ -15,8 +15,8 @@ use rayon::prelude::*;
 
 use crate::context::Context;
 use crate::error::EncodeError;
-use crate::error_eval::{first_miss, node_fits, node_fits_frame, pair_rigid};
-use crate::rigid_fit::{fit_motion, fit_motion_while, Motion};
+use crate::error_eval::{first_miss, motion_keeps, node_fits, node_fits_frame, pair_rigid};
+use crate::rigid_fit::{fit_motion, fit_motion_while, Motion, Transforms};
 use crate::srb_construction::Body;
 
 /// Which backend `encode` should use.
@@ -86,11 +86,11 @@ pub trait Backend: Sync {
 
     /// For each `(node, motion)`: whether the node stays within ε at every frame under
     /// `motions[motion]`.
-    fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError>;
+    fn fits(&self, ctx: &Context, motions: &[Transforms], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError>;
 
     /// For each `(node, candidate motions)`: the first candidate that keeps the node within ε
     /// at every frame.
-    fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError>;
+    fn first_fitting(&self, ctx: &Context, motions: &[Transforms], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError>;
 
     /// For each `(motion body, node body)`: whether every node of `bodies[node body]` stays
     /// within ε at every frame under `bodies[motion body]`'s motion (Algorithm 1).
@@ -104,7 +104,7 @@ pub trait Backend: Sync {
     fn first_rigid_pair(&self, ctx: &Context, lists: &[&[[u32; 2]]]) -> Result<Vec<Option<usize>>, EncodeError>;
 
     /// For each query: the first frame the node misses, or `None`.
-    fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError>;
+    fn first_misses(&self, ctx: &Context, motions: &[Transforms], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError>;
 
     /// For each CRB `(members, from)`: the first frame at or after `from` at which some node
     /// of an RB other than `members[0]` leaves ε under `members[0]`'s transform (the only
@@ -146,16 +146,16 @@ impl Backend for CpuBackend {
         }))
     }
 
-    fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
+    fn fits(&self, ctx: &Context, motions: &[Transforms], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
         Ok(answer(tests, |&(n, m)| node_fits(ctx, n, motions[m as usize])))
     }
 
-    fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
+    fn first_fitting(&self, ctx: &Context, motions: &[Transforms], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
         Ok(answer(candidates, |(n, list)| list.iter().copied().find(|&m| node_fits(ctx, *n, motions[m as usize]))))
     }
 
     fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
-        Ok(answer(tests, |&(m, n)| bodies[n as usize].nodes.iter().all(|&i| node_fits(ctx, i, &bodies[m as usize].motion.affine))))
+        Ok(answer(tests, |&(m, n)| motion_keeps(ctx, &bodies[m as usize].motion, bodies[n as usize].nodes.iter().copied())))
     }
 
     fn pairs_rigid(&self, ctx: &Context, pairs: &[[u32; 2]]) -> Result<Vec<bool>, EncodeError> {
@@ -166,8 +166,8 @@ impl Backend for CpuBackend {
         Ok(answer(lists, |list| list.iter().position(|&[i, j]| pair_rigid(ctx, i, j))))
     }
 
-    fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
-        Ok(answer(queries, |q| first_miss(ctx, q.node, &motions[q.motion as usize][q.f0 as usize..q.f1 as usize], q.f0 as usize).map(|f| f as u32)))
+    fn first_misses(&self, ctx: &Context, motions: &[Transforms], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
+        Ok(answer(queries, |q| first_miss(ctx, q.node, motions[q.motion as usize], q.f0 as usize..q.f1 as usize).map(|f| f as u32)))
     }
 
     fn division_frames(&self, ctx: &Context, rbs: &[Body], crbs: &[DivisionAsk]) -> Result<Vec<Option<u32>>, EncodeError> {
@@ -177,10 +177,13 @@ impl Backend for CpuBackend {
             .par_iter()
             .map(|&(members, from)| {
                 let (&lead, others) = members.split_first()?;
-                let motion = &rbs[lead as usize].motion.affine;
-                let splits = |f: usize, rb: &u32| !rbs[*rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, &motion[f], f));
+                let motion = rbs[lead as usize].motion.transforms(&ctx.transform_grid);
+                let splits = |f: usize, a: &Affine, rb: &u32| !rbs[*rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f));
                 (from as usize..ctx.frames)
-                    .find(|&f| if others.len() < PARALLEL_MIN { others.iter().any(|rb| splits(f, rb)) } else { others.par_iter().any(|rb| splits(f, rb)) })
+                    .find(|&f| {
+                        let a = motion.at(f);
+                        if others.len() < PARALLEL_MIN { others.iter().any(|rb| splits(f, &a, rb)) } else { others.par_iter().any(|rb| splits(f, &a, rb)) }
+                    })
                     .map(|f| f as u32)
             })
             .collect())

@@ -47,6 +47,10 @@ pub struct Context {
     pub transform_grid: TransformGrid,
     /// Frames `1..` in coarse-to-fine order, so a failing error test fails early.
     pub probe_order: Vec<u32>,
+    /// Whether finished bodies hold their motions compact ([`crate::rigid_fit::Motion::compact`])
+    /// and stages hand freed heap pages back ([`crate::EncodeOptions::low_memory`]); off
+    /// unless the pipeline turns it on.
+    pub low_memory: bool,
 }
 
 impl Context {
@@ -125,6 +129,7 @@ impl Context {
             un_grid,
             transform_grid,
             probe_order,
+            low_memory: false,
         })
     }
 

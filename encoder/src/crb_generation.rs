@@ -4,6 +4,7 @@
 //! transform keeps all its nodes within ε at that frame, or starts a new group. A division
 //! ends the CRB at the previous frame; its groups become children that start at this frame.
 
+use crb_decoder::transform::Affine;
 use rayon::prelude::*;
 
 use crate::backend::{Backend, DivisionAsk};
@@ -49,22 +50,19 @@ impl CrbTree {
     }
 }
 
-/// Whether every node of `rb` is within ε at frame `f` under `seed`'s transform.
-fn follows(ctx: &Context, rbs: &[Body], seed: u32, rb: u32, f: usize) -> bool {
-    let a = &rbs[seed as usize].motion.affine[f];
-    rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f))
-}
-
-/// Algorithm 5: the groups of `members` at frame `f`, each led by its first RB.
+/// Algorithm 5: the groups of `members` at frame `f`, each led by its first RB: an RB joins
+/// the first group whose leader's transform at `f` keeps all its nodes within ε.
 pub fn divide(ctx: &Context, rbs: &[Body], members: &[u32], f: usize) -> Vec<Vec<u32>> {
-    let mut groups: Vec<Vec<u32>> = vec![vec![members[0]]];
+    let lead = |rb: u32| rbs[rb as usize].motion.transforms(&ctx.transform_grid).at(f);
+    let mut groups: Vec<(Affine, Vec<u32>)> = vec![(lead(members[0]), vec![members[0]])];
     for &rb in &members[1..] {
-        match groups.iter_mut().find(|g| follows(ctx, rbs, g[0], rb, f)) {
-            Some(g) => g.push(rb),
-            None => groups.push(vec![rb]),
+        let nodes = &rbs[rb as usize].nodes;
+        match groups.iter_mut().find(|(a, _)| nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f))) {
+            Some((_, g)) => g.push(rb),
+            None => groups.push((lead(rb), vec![rb])),
         }
     }
-    groups
+    groups.into_iter().map(|(_, g)| g).collect()
 }
 
 /// A CRB before it has an id: its RBs, first frame, division frame and children.

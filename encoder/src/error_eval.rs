@@ -6,6 +6,7 @@
 use crb_decoder::transform::Affine;
 
 use crate::context::Context;
+use crate::rigid_fit::{Motion, Transforms};
 
 /// Squared distance in binary64 between two binary32 points.
 #[inline(always)]
@@ -16,15 +17,32 @@ pub fn dist2(a: [f32; 3], b: [f32; 3]) -> f64 {
     dx * dx + dy * dy + dz * dz
 }
 
-/// Whether node `i` stays within ε at every frame under `motion` (one transform per frame,
-/// frame 0 the identity). Frames are probed coarse to fine so misfits are found early.
-pub fn node_fits(ctx: &Context, i: u32, motion: &[Affine]) -> bool {
+/// Whether node `i` stays within ε at every frame under `motion` (frame 0 the identity).
+/// Frames are probed coarse to fine so misfits are found early.
+pub fn node_fits(ctx: &Context, i: u32, motion: Transforms) -> bool {
     let traj = ctx.trajectory(i);
     let p = ctx.reference[i as usize];
     if dist2(p, traj[0]) > ctx.eps2 {
         return false;
     }
-    ctx.probe_order.iter().all(|&f| dist2(motion[f as usize].apply(p), traj[f as usize]) <= ctx.eps2)
+    ctx.probe_order.iter().all(|&f| dist2(motion.at(f as usize).apply(p), traj[f as usize]) <= ctx.eps2)
+}
+
+/// Whether every node of `nodes` stays within ε at every frame under `motion` (Algorithm 1).
+/// A compact motion's transforms are made frame by frame for the first node, which is where
+/// most such tests fail, and all at once for the others.
+pub fn motion_keeps(ctx: &Context, motion: &Motion, mut nodes: impl Iterator<Item = u32>) -> bool {
+    let transforms = motion.transforms(&ctx.transform_grid);
+    let Some(first) = nodes.next() else { return true };
+    if !node_fits(ctx, first, transforms) {
+        return false;
+    }
+    let mut rest = nodes.peekable();
+    if rest.peek().is_none() {
+        return true;
+    }
+    let all = transforms.all();
+    rest.all(|n| node_fits(ctx, n, Transforms::Held(&all)))
 }
 
 /// Whether node `i` is within ε at frame `f` under transform `a`.
@@ -33,12 +51,12 @@ pub fn node_fits_frame(ctx: &Context, i: u32, a: &Affine, f: usize) -> bool {
     dist2(a.apply(ctx.reference[i as usize]), ctx.trajectory(i)[f]) <= ctx.eps2
 }
 
-/// The first frame of `first..first + motion.len()` at which node `i` leaves ε under `motion`
-/// (`motion[k]` applies at frame `first + k`), or `None` if it never does.
-pub fn first_miss(ctx: &Context, i: u32, motion: &[Affine], first: usize) -> Option<usize> {
-    let traj = &ctx.trajectory(i)[first..first + motion.len()];
+/// The first frame of `frames` at which node `i` leaves ε under `motion`, or `None` if it
+/// never does.
+pub fn first_miss(ctx: &Context, i: u32, motion: Transforms, frames: std::ops::Range<usize>) -> Option<usize> {
+    let traj = ctx.trajectory(i);
     let p = ctx.reference[i as usize];
-    traj.iter().zip(motion).position(|(x, a)| dist2(a.apply(p), *x) > ctx.eps2).map(|k| first + k)
+    frames.into_iter().find(|&f| dist2(motion.at(f).apply(p), traj[f]) > ctx.eps2)
 }
 
 /// Whether the distance between nodes `i` and `j` stays within ε of its frame-0 value at every

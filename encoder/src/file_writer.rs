@@ -84,7 +84,8 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate:
     let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
         let m = &parts.rbs[crb.seed as usize].motion;
         let range = crb.ts as usize..=crb.te as usize;
-        (m.affine[range.clone()].to_vec(), if m.quant.is_empty() { Vec::new() } else { m.quant[range].to_vec() })
+        let quant = if m.quant().is_empty() { Vec::new() } else { m.quant()[range.clone()].to_vec() };
+        (m.transforms(&ctx.transform_grid).all()[range].to_vec(), quant)
     };
     let (crb_affine, crb_quant): (Vec<_>, Vec<_>) = parts.tree.crbs.iter().map(seed_track).unzip();
     let tracks = FrameData::from_tracks(crb_affine, crb_quant, ctx.frames as u32);

@@ -34,6 +34,7 @@ pub mod face_coding;
 pub mod file_writer;
 pub mod gltf_export;
 pub mod gltf_meshopt;
+mod heap;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod input;

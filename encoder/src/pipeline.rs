@@ -19,7 +19,7 @@ use crate::crb_generation::CrbTree;
 use crate::srb_construction::Body;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure_reporting, ErrorStats};
-use crate::{crb_generation, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
+use crate::{crb_generation, heap, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
@@ -50,7 +50,16 @@ pub struct EncodeOptions {
     pub on_stage: Option<StageCallback>,
     /// CPU, GPU or auto (see [`crate::backend::select`]).
     pub backend: BackendChoice,
+    /// Whether to trade some encode time for memory: motions held compact through the body
+    /// stages and freed heap pages handed back between stages. `None`: on for scenes of at
+    /// least [`LOW_MEMORY_AUTO_BYTES`] of positions. The file is the same either way.
+    pub low_memory: Option<bool>,
 }
+
+/// Size of the input positions (binary32) from which [`EncodeOptions::low_memory`] is on by
+/// default. Below it the memory saved is small, and remaking transforms costs 3–10 % of the
+/// encode on scenes of many small bodies.
+pub const LOW_MEMORY_AUTO_BYTES: u64 = 256 << 20;
 
 impl Default for EncodeOptions {
     fn default() -> EncodeOptions {
@@ -63,6 +72,7 @@ impl Default for EncodeOptions {
             units: "m".to_string(),
             on_stage: None,
             backend: BackendChoice::default(),
+            low_memory: None,
         }
     }
 }
@@ -191,10 +201,13 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     check_inputs(scene, opts)?;
     let mut clock = StageClock::start(opts.on_stage.as_ref());
     let mut ctx = Context::new(scene, opts.eps, opts.profile)?;
+    ctx.low_memory = opts.low_memory.unwrap_or(scene.raw_bytes() >= LOW_MEMORY_AUTO_BYTES);
     backend.prepare(&ctx)?;
     let backend = &*backend;
     let found = rigid_bodies(&ctx, backend, opts, &mut clock)?;
     let (rbs, tree, unassigned) = composite_bodies(&ctx, backend, found.rbs, found.unassigned)?;
+    // The dissolved RBs' motions.
+    release_free_pages(&ctx);
     clock.next();
     let mut plans = un_compression2::compress(&ctx, backend, &rbs, &tree, &unassigned)?;
     plans.sort_by_key(|p| p.node);
@@ -317,6 +330,8 @@ fn rigid_bodies(ctx: &Context, backend: &dyn Backend, opts: &EncodeOptions, cloc
     let finished = clock.steps(leaves.len());
     let built = srb_construction::build_srbs(ctx, backend, &leaves, &|done| finished.reach(done))?;
     let srbs = built.srbs.len();
+    // The bodies that lost to larger ones, and the finished bodies' binary32 transforms.
+    release_free_pages(ctx);
     clock.next();
     let radius = search_radius(ctx, &leaves);
     let combined = srb_combination::combine(ctx, backend, built.srbs, opts.grid)?;
@@ -325,11 +340,19 @@ fn rigid_bodies(ctx: &Context, backend: &dyn Backend, opts: &EncodeOptions, cloc
     unassigned.extend(combined.unassigned);
     clock.next();
     let un1 = un_compression1::compress(ctx, backend, combined_rbs, unassigned, radius)?;
+    release_free_pages(ctx);
     let mut rbs = srb_combination::union_neighbours(ctx, backend, un1.rbs, radius)?;
     // Largest first: the first RB of a CRB lends it its transforms.
     rbs.sort_by_key(|b| (std::cmp::Reverse(b.nodes.len()), b.nodes[0]));
     clock.next();
     Ok(RigidBodies { rbs, unassigned: un1.unassigned, srbs })
+}
+
+/// Hands freed heap pages back to the system, in low-memory encodes ([`heap`]).
+fn release_free_pages(ctx: &Context) {
+    if ctx.low_memory {
+        heap::release_free_pages();
+    }
 }
 
 /// CRB generation. The paper keeps every RB; the default profile dissolves the RBs whose
@@ -341,18 +364,20 @@ fn composite_bodies(ctx: &Context, backend: &dyn Backend, rbs: Vec<Body>, mut un
         Profile::Default => crb_generation::costly_rbs(&rbs, &tree, ctx.frames),
         Profile::Paper => Vec::new(),
     };
-    if costly.is_empty() {
-        return Ok((rbs, tree, unassigned));
-    }
     let mut dissolve = vec![false; rbs.len()];
     costly.iter().for_each(|&rb| dissolve[rb as usize] = true);
     let mut kept = Vec::with_capacity(rbs.len() - costly.len());
-    for (body, gone) in rbs.into_iter().zip(dissolve) {
+    for (mut body, gone) in rbs.into_iter().zip(dissolve) {
         if gone {
             unassigned.extend_from_slice(&body.nodes);
         } else {
+            // The stages after this one read every kept RB's transforms at every frame.
+            body.motion.expand(&ctx.transform_grid);
             kept.push(body);
         }
+    }
+    if costly.is_empty() {
+        return Ok((kept, tree, unassigned));
     }
     let tree = crb_generation::generate(ctx, backend, &kept)?;
     Ok((kept, tree, unassigned))

@@ -36,13 +36,13 @@ pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, faces: &[[u
         .crbs
         .par_iter()
         .map(|crb| {
-            let motion = &rbs[crb.seed as usize].motion;
+            let motion = rbs[crb.seed as usize].motion.transforms(&ctx.transform_grid).all();
             let mut out = Vec::new();
             for &b in &crb.rbs {
                 for &i in &rbs[b as usize].nodes {
                     let p = ctx.reference[i as usize];
                     let traj = ctx.trajectory(i);
-                    let e = (crb.ts..=crb.te).map(|f| dist2(motion.affine[f as usize].apply(p), traj[f as usize])).fold(0f64, f64::max).sqrt();
+                    let e = (crb.ts..=crb.te).map(|f| dist2(motion[f as usize].apply(p), traj[f as usize])).fold(0f64, f64::max).sqrt();
                     out.push((i, e));
                 }
             }

@@ -9,19 +9,122 @@
 //! answer for degenerate (flat or collinear) bodies, and about three steps a frame where
 //! Müller's step alone took sixteen on flat bodies.
 
-use crb_decoder::transform::{Affine, QuantTransform};
+use crb_decoder::transform::{Affine, QuantTransform, TransformGrid};
 use crb_decoder::Profile;
 use glam::{DMat3, DQuat, DVec3};
 
 use crate::context::Context;
 
 /// A body's transform at every frame (frame 0 is the identity).
+///
+/// In the default profile a frame is held twice: quantised (28 bytes, what the file stores)
+/// and as the binary32 affine the decoder makes of it (48 bytes, what the error tests apply).
+/// A scene that breaks into many small bodies holds tens of thousands of motions through the
+/// body stages, most of which CRB generation then dissolves, so a finished body keeps only the
+/// quantised frames ([`Motion::compact`]) and its affines are made again where they are read.
 #[derive(Clone, Debug, Default)]
 pub struct Motion {
-    /// The transforms as the decoder applies them.
-    pub affine: Vec<Affine>,
+    /// The transforms as the decoder applies them; empty while the motion is compact.
+    affine: Vec<Affine>,
     /// The same on the integer grid (default profile; empty in the paper profile).
-    pub quant: Vec<QuantTransform>,
+    quant: Vec<QuantTransform>,
+}
+
+impl Motion {
+    /// The identity at frame 0, with room for `ctx.frames` frames.
+    pub fn start(ctx: &Context) -> Motion {
+        let mut motion = Motion { affine: Vec::with_capacity(ctx.frames), quant: Vec::new() };
+        motion.affine.push(Affine::IDENTITY);
+        if ctx.profile == Profile::Default {
+            motion.quant.reserve(ctx.frames);
+            motion.quant.push(ctx.transform_grid.identity());
+        }
+        motion
+    }
+
+    /// A motion of binary32 transforms only, as the paper profile fits them.
+    #[cfg(test)]
+    pub fn from_affines(affine: Vec<Affine>) -> Motion {
+        Motion { affine, quant: Vec::new() }
+    }
+
+    /// The quantised transforms (default profile; empty in the paper profile).
+    pub fn quant(&self) -> &[QuantTransform] {
+        &self.quant
+    }
+
+    /// The transforms as the error tests read them.
+    pub fn transforms<'a>(&'a self, grid: &'a TransformGrid) -> Transforms<'a> {
+        if self.affine.is_empty() && !self.quant.is_empty() {
+            Transforms::Quantised(&self.quant, grid)
+        } else {
+            Transforms::Held(&self.affine)
+        }
+    }
+
+    /// Drops the binary32 transforms where the quantised ones can make them again.
+    pub fn compact(&mut self) {
+        if !self.quant.is_empty() {
+            self.affine = Vec::new();
+        }
+    }
+
+    /// Holds the binary32 transforms again, for a body whose motion is read often.
+    pub fn expand(&mut self, grid: &TransformGrid) {
+        if self.affine.is_empty() {
+            self.affine = self.quant.iter().map(|q| quantised_affine(grid, q)).collect();
+        }
+    }
+}
+
+/// The decoder's affine of a transform the encoder quantised itself (so never zero).
+#[inline]
+fn quantised_affine(grid: &TransformGrid, q: &QuantTransform) -> Affine {
+    grid.affine(q).expect("a unit quaternion is not zero")
+}
+
+/// A motion's transforms as the error tests read them: held, or made frame by frame from
+/// the quantised transforms of a compact motion (a test that fails, as most do, reads only
+/// the few frames it probes).
+#[derive(Clone, Copy, Debug)]
+pub enum Transforms<'a> {
+    /// Binary32 transforms, one per frame.
+    Held(&'a [Affine]),
+    /// Quantised transforms, one per frame, and the grid that makes them affine.
+    Quantised(&'a [QuantTransform], &'a TransformGrid),
+}
+
+impl<'a> Transforms<'a> {
+    /// The transform at frame `f`.
+    #[inline(always)]
+    pub fn at(&self, f: usize) -> Affine {
+        match self {
+            Transforms::Held(a) => a[f],
+            Transforms::Quantised(q, grid) => quantised_affine(grid, &q[f]),
+        }
+    }
+
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        match self {
+            Transforms::Held(a) => a.len(),
+            Transforms::Quantised(q, _) => q.len(),
+        }
+    }
+
+    /// Every frame's transform, borrowed where held.
+    pub fn all(self) -> std::borrow::Cow<'a, [Affine]> {
+        match self {
+            Transforms::Held(a) => std::borrow::Cow::Borrowed(a),
+            Transforms::Quantised(q, grid) => std::borrow::Cow::Owned(q.iter().map(|q| quantised_affine(grid, q)).collect()),
+        }
+    }
+}
+
+impl<'a> From<&'a [Affine]> for Transforms<'a> {
+    fn from(a: &'a [Affine]) -> Transforms<'a> {
+        Transforms::Held(a)
+    }
 }
 
 /// Most rotation-refinement steps per frame (a warm start needs two to four); the GPU fit
@@ -87,13 +190,7 @@ pub fn fit_motion_while(ctx: &Context, nodes: &[u32], mut keep: impl FnMut(&Affi
     let n = nodes.len() as f64;
     let p_mean = nodes.iter().map(|&i| v64(ctx.reference[i as usize])).sum::<DVec3>() / n;
     let centred: Vec<DVec3> = nodes.iter().map(|&i| v64(ctx.reference[i as usize]) - p_mean).collect();
-    let grid = &ctx.transform_grid;
-    let mut motion = Motion { affine: Vec::with_capacity(ctx.frames), quant: Vec::new() };
-    motion.affine.push(Affine::IDENTITY);
-    if ctx.profile == Profile::Default {
-        motion.quant.reserve(ctx.frames);
-        motion.quant.push(grid.identity());
-    }
+    let mut motion = Motion::start(ctx);
     let mut q = DQuat::IDENTITY;
     for f in 1..ctx.frames {
         // The centred reference points sum to zero, so the cross-covariance Σ (x - x̄) pᵀ is
@@ -146,7 +243,7 @@ pub fn push_frame(ctx: &Context, motion: &mut Motion, q: DQuat, x_mean: DVec3, p
             }
             let t = 1.0 / grid.translation_step;
             let quant = QuantTransform { rot, trans: [d.x, d.y, d.z].map(|c| (c * t).round() as i32) };
-            motion.affine.push(grid.affine(&quant).expect("a unit quaternion is not zero"));
+            motion.affine.push(quantised_affine(grid, &quant));
             motion.quant.push(quant);
         }
     }
@@ -162,6 +259,29 @@ mod tests {
         let a = DMat3::from_quat(truth) * DMat3::from_diagonal(DVec3::new(3.0, 2.0, 1.0));
         let q = extract_rotation(&a, DQuat::IDENTITY);
         assert!(q.dot(truth).abs() > 1.0 - 1e-9, "{q:?} vs {truth:?}");
+    }
+
+    /// A compact motion reads back the transforms it held, bit for bit, and expands to them.
+    #[test]
+    fn compact_motions_make_the_transforms_they_held() {
+        let parts = [crate::procedural::RigidPart {
+            points: crate::procedural::box_points(glam::Vec3::splat(0.4), 4),
+            pose: Box::new(|f| (glam::Quat::from_axis_angle(glam::Vec3::new(1.0, 2.0, 0.5).normalize(), 0.11 * f as f32), glam::Vec3::new(0.02 * f as f32, 0.0, -0.01 * f as f32))),
+        }];
+        let scene = crate::procedural::rigid_scene(&parts, 20);
+        let ctx = Context::new(&scene, 0.01, Profile::Default).unwrap();
+        let nodes: Vec<u32> = (0..ctx.nodes as u32).collect();
+        let held = fit_motion(&ctx, &nodes);
+        let mut compact = held.clone();
+        compact.compact();
+        let grid = &ctx.transform_grid;
+        assert!(matches!(compact.transforms(grid), Transforms::Quantised(..)));
+        let (a, b) = (held.transforms(grid), compact.transforms(grid));
+        assert_eq!(a.frames(), 20);
+        assert!((0..20).all(|f| a.at(f) == b.at(f)));
+        assert!(b.all()[..] == a.all()[..]);
+        compact.expand(grid);
+        assert!(matches!(compact.transforms(grid), Transforms::Held(t) if t == &a.all()[..]));
     }
 
     /// A flat, elongated body (singular values 1, 0.05, 0): Müller's step shrinks the error

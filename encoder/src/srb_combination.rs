@@ -10,7 +10,7 @@ use crate::backend::Backend;
 use crate::context::Context;
 use crate::error::EncodeError;
 use crate::scene::bounding_box;
-use crate::error_eval::node_fits;
+use crate::error_eval::motion_keeps;
 use crate::srb_construction::Body;
 
 /// Default grid resolution per axis (the paper's 64³).
@@ -18,7 +18,7 @@ pub const DEFAULT_GRID: usize = 64;
 
 /// Algorithm 1: whether every node of `other` fits `body`'s transforms.
 pub fn can_merge(ctx: &Context, body: &Body, other: &Body) -> bool {
-    other.nodes.iter().all(|&n| node_fits(ctx, n, &body.motion.affine))
+    motion_keeps(ctx, &body.motion, other.nodes.iter().copied())
 }
 
 /// Algorithm 1 answers fetched ahead in one batch, for a backend that prefers batches (the
@@ -63,7 +63,7 @@ impl Prefetched {
     fn can_merge(&self, ctx: &Context, big: &Body, big_index: usize, small_index: usize) -> bool {
         self.members[small_index].iter().all(|&s| match self.holds.get(&(big_index, s)) {
             Some(&h) => h,
-            None => self.nodes[s].iter().all(|&n| node_fits(ctx, n, &big.motion.affine)),
+            None => motion_keeps(ctx, &big.motion, self.nodes[s].iter().copied()),
         })
     }
 

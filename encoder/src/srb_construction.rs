@@ -12,12 +12,10 @@
 //! pair tests, the nodes a motion keeps), the round asks every leaf's question of the backend
 //! in one batch per kind, and each leaf takes its next step on the answer.
 
-use crb_decoder::transform::Affine;
-
 use crate::backend::Backend;
 use crate::context::Context;
 use crate::error::EncodeError;
-use crate::rigid_fit::Motion;
+use crate::rigid_fit::{Motion, Transforms};
 
 /// A rigid body being built: its nodes and its motion.
 #[derive(Clone, Debug)]
@@ -123,7 +121,8 @@ impl Growth {
         let candidates = self.candidates();
         self.step = match (std::mem::replace(&mut self.step, Step::Done), answer) {
             (Step::WholePool, Answer::Motion(Some(motion))) => {
-                self.bodies.push(Body { nodes: std::mem::take(&mut self.remaining), motion });
+                let nodes = std::mem::take(&mut self.remaining);
+                self.finish(ctx, Body { nodes, motion });
                 Step::Done
             }
             (Step::WholePool, Answer::Motion(None)) => Step::Seed(0),
@@ -156,7 +155,7 @@ impl Growth {
                     .collect();
                 let body = Body { nodes: members, motion };
                 if body.nodes.len() <= 3 {
-                    self.finish(body)
+                    self.finish(ctx, body)
                 } else {
                     Step::Refit(body)
                 }
@@ -167,15 +166,19 @@ impl Growth {
                 // members that still fit, plus any newcomers that now do).
                 let members: Vec<u32> = candidates.into_iter().zip(fits).filter_map(|(n, ok)| ok.then_some(n)).collect();
                 let keep = members.len() >= body.nodes.len() && members.first() == body.nodes.first();
-                self.finish(if keep { Body { nodes: members, motion } } else { body })
+                self.finish(ctx, if keep { Body { nodes: members, motion } } else { body })
             }
             _ => unreachable!("every step gets the answer to its own question"),
         };
         self.settle();
     }
 
-    /// Takes a finished body out of the pool; the next step.
-    fn finish(&mut self, body: Body) -> Step {
+    /// Takes a finished body out of the pool (its motion compact in low-memory encodes); the
+    /// next step.
+    fn finish(&mut self, ctx: &Context, mut body: Body) -> Step {
+        if ctx.low_memory {
+            body.motion.compact();
+        }
         self.remaining.retain(|n| !body.nodes.contains(n));
         self.bodies.push(body);
         if self.bodies.len() >= self.max_bodies {
@@ -213,7 +216,7 @@ fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth], on_pro
                         rigid.push((k, g.remaining.iter().filter(|&&j| j != i).map(|&j| [i, j]).collect::<Vec<_>>()));
                     }
                     Step::Partners { pairs, .. } => first_pair.push((k, &pairs[..])),
-                    Step::Grow(_, motion) | Step::RefitTest(_, motion) => fits.push((k, &motion.affine[..], g.candidates())),
+                    Step::Grow(_, motion) | Step::RefitTest(_, motion) => fits.push((k, motion.transforms(&ctx.transform_grid), g.candidates())),
                     Step::Done => {}
                 }
             }
@@ -241,7 +244,7 @@ fn grow_all(ctx: &Context, backend: &dyn Backend, growths: &mut [Growth], on_pro
                 answers.extend(first_pair.iter().map(|&(k, _)| k).zip(found.into_iter().map(Answer::FirstPair)));
             }
             if !fits.is_empty() {
-                let motions: Vec<&[Affine]> = fits.iter().map(|&(_, m, _)| m).collect();
+                let motions: Vec<Transforms> = fits.iter().map(|&(_, m, _)| m).collect();
                 let tests: Vec<(u32, u32)> = fits.iter().enumerate().flat_map(|(m, (_, _, nodes))| nodes.iter().map(move |&n| (n, m as u32))).collect();
                 let mut answer = backend.fits(ctx, &motions, &tests)?.into_iter();
                 answers.extend(fits.iter().map(|(k, _, nodes)| (*k, Answer::Fits(answer.by_ref().take(nodes.len()).collect()))));

@@ -181,3 +181,18 @@ fn un_tracks_code_the_same_whatever_their_window() {
     assert_eq!(one.bytes, three.bytes);
     assert!(decoded_max_error(&one.bytes, &scene) <= 0.005);
 }
+
+/// Compact motions and heap pages handed back change no byte: a cut of fem_bunny (hundreds of
+/// small bodies, most of them dissolved, and UNs that follow the tree) encodes the same with
+/// low memory on and off.
+#[test]
+fn low_memory_writes_the_same_file() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets/fem_bunny/positions.npy");
+    let scene = crate::input::load(&root, &crate::input::InputOptions::default()).unwrap();
+    let nodes: Vec<usize> = (0..scene.nodes).step_by(2).collect();
+    let cut = scene.subset(200..320, &nodes);
+    let encode_with = |low_memory| encode(&cut, &EncodeOptions { low_memory: Some(low_memory), backend: crate::BackendChoice::Cpu, ..Default::default() }).unwrap();
+    let (on, off) = (encode_with(true), encode_with(false));
+    assert!(on.report.rbs >= 3 && on.report.uns > 1000 && on.report.srbs > 10 * on.report.rbs, "{:?}", (on.report.rbs, on.report.uns, on.report.srbs));
+    assert!(on.bytes == off.bytes, "{} bytes against {}", on.bytes.len(), off.bytes.len());
+}

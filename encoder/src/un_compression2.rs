@@ -2,12 +2,12 @@
 //! root as far as it stays within ε under the CRBs' transforms; from the first frame where it
 //! does not, its positions are stored.
 
-use crb_decoder::transform::Affine;
 
 use crate::backend::{Backend, Query};
 use crate::context::Context;
 use crate::crb_generation::CrbTree;
 use crate::error::EncodeError;
+use crate::rigid_fit::Transforms;
 use crate::srb_construction::Body;
 
 /// Where an unassigned node follows the tree and where its stored positions begin.
@@ -52,7 +52,7 @@ pub fn compress(ctx: &Context, backend: &dyn Backend, rbs: &[Body], tree: &CrbTr
     if tree.crbs.is_empty() {
         return Ok(plans);
     }
-    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
+    let motions: Vec<Transforms> = rbs.iter().map(|b| b.motion.transforms(&ctx.transform_grid)).collect();
     // How far node `n` follows CRB `c`: the first frame it misses, or one past `te`.
     let query = |c: u32, n: u32| {
         let crb = &tree.crbs[c as usize];

@@ -55,7 +55,7 @@ fn grid_position(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan, g: 
         p
     } else if (g as u32) < plan.rigid_end {
         let c = *plan.path.iter().rev().find(|&&c| tree.crbs[c as usize].ts <= g as u32).expect("the path covers the rigid frames");
-        rbs[tree.crbs[c as usize].seed as usize].motion.affine[g as usize].apply(p)
+        rbs[tree.crbs[c as usize].seed as usize].motion.transforms(&ctx.transform_grid).at(g as usize).apply(p)
     } else {
         ctx.trajectory(n)[g as usize]
     };

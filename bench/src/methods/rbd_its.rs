@@ -108,7 +108,7 @@ impl Search<'_> {
         let c0 = crate::rigid::centroid(&src).map(|v| v as f32);
         let c = DVec3::from_array(c0.map(f64::from));
         let mut b = Body { c0, q: Vec::new(), t: Vec::new(), tf: Vec::new(), members: ids };
-        for a in &motion.affine[1..] {
+        for a in &motion.transforms(&self.ctx.transform_grid).all()[1..] {
             // Affine: x = M p + t, M row-major. As a rotation about c0: x = M (p − c0) + (M c0 + t).
             let m = DMat3::from_cols_array(&a.m.map(f64::from)).transpose();
             let q = DQuat::from_mat3(&m).normalize();

@@ -4,7 +4,6 @@
 //! exactly on the CPU.
 
 use bytemuck::{Pod, Zeroable};
-use crb_decoder::transform::Affine;
 use rayon::prelude::*;
 
 use super::device::{GpuError, GpuScene};
@@ -12,6 +11,7 @@ use super::error_kernel::NONE;
 use crate::backend::DivisionAsk;
 use crate::context::Context;
 use crate::error_eval::node_fits_frame;
+use crate::rigid_fit::Transforms;
 use crate::srb_construction::Body;
 
 /// Uniforms of one dispatch. Must be kept in sync with `DivisionParams` in crb_division.wgsl.
@@ -165,7 +165,7 @@ pub fn division_frames(scene: &GpuScene, kernel: &CrbDivision, ctx: &Context, rb
     if result.iter().all(Option::is_some) {
         return Ok(result.into_iter().map(Option::flatten).collect());
     }
-    let motions: Vec<&[Affine]> = rbs.iter().map(|b| &b.motion.affine[..]).collect();
+    let motions: Vec<Transforms> = rbs.iter().map(|b| b.motion.transforms(&ctx.transform_grid)).collect();
     let rows = super::error_kernel::motion_rows(&motions);
     let uploaded = UploadedMotions::new(scene, ctx.frames as u32, &rows);
     let lo2 = super::error_kernel::sure_bound2(scene, ctx.eps);
@@ -193,8 +193,8 @@ pub fn division_frames(scene: &GpuScene, kernel: &CrbDivision, ctx: &Context, rb
                     return (k, Some(None));
                 }
                 let members = crbs[k].0;
-                let a = &motions[members[0] as usize][f as usize];
-                let splits = members[1..].iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, a, f as usize)));
+                let a = motions[members[0] as usize].at(f as usize);
+                let splits = members[1..].iter().any(|&rb| !rbs[rb as usize].nodes.iter().all(|&n| node_fits_frame(ctx, n, &a, f as usize)));
                 (k, if splits { Some(Some(f)) } else { None })
             })
             .collect();

@@ -8,12 +8,12 @@
 //! with nothing reported surely fits everywhere.
 
 use bytemuck::{Pod, Zeroable};
-use crb_decoder::transform::Affine;
 use rayon::prelude::*;
 
 use super::device::{GpuError, GpuScene};
 use crate::context::Context;
 use crate::error_eval::{first_miss, node_fits};
+use crate::rigid_fit::Transforms;
 
 /// Uniforms of one dispatch. Must be kept in sync with `ErrorParams` in error_kernel.wgsl.
 #[repr(C)]
@@ -47,8 +47,8 @@ pub struct ErrorKernel {
 }
 
 /// Transforms as the kernel reads them: `frames` × three rows per motion.
-pub fn motion_rows(motions: &[&[Affine]]) -> Vec<[f32; 12]> {
-    motions.iter().flat_map(|m| m.iter().map(Affine::to_rows)).collect()
+pub fn motion_rows(motions: &[Transforms]) -> Vec<[f32; 12]> {
+    motions.iter().flat_map(|m| (0..m.frames()).map(|f| m.at(f).to_rows())).collect()
 }
 
 /// `(eps - margin)²`, rounded down to binary32: below it a binary32 distance surely fits.
@@ -198,13 +198,13 @@ pub fn first_suspicious_cpu(ctx: &Context, rows: &[[f32; 12]], queries: &[Query]
 
 /// Turns probe-mode answers into exact yes/no: a reported query is re-tested with
 /// [`node_fits`] (which walks the same coarse-to-fine order and stops at the first miss).
-pub fn confirm_fits(ctx: &Context, motions: &[&[Affine]], queries: &[Query], suspicious: &[u32]) -> Vec<bool> {
+pub fn confirm_fits(ctx: &Context, motions: &[Transforms], queries: &[Query], suspicious: &[u32]) -> Vec<bool> {
     queries.par_iter().zip(suspicious).map(|(q, &s)| s == NONE || node_fits(ctx, q.node, motions[q.motion as usize])).collect()
 }
 
 /// Turns the kernel's raw answers into exact first misses: a reported frame and everything
 /// after it in the query's range are re-tested on the CPU with the decoder's arithmetic.
-pub fn confirm(ctx: &Context, motions: &[&[Affine]], queries: &[Query], suspicious: &[u32]) -> Vec<Option<u32>> {
+pub fn confirm(ctx: &Context, motions: &[Transforms], queries: &[Query], suspicious: &[u32]) -> Vec<Option<u32>> {
     queries
         .par_iter()
         .zip(suspicious)
@@ -212,8 +212,7 @@ pub fn confirm(ctx: &Context, motions: &[&[Affine]], queries: &[Query], suspicio
             if s == NONE {
                 return None;
             }
-            let m = &motions[q.motion as usize][s as usize..q.f1 as usize];
-            first_miss(ctx, q.node, m, s as usize).map(|f| f as u32)
+            first_miss(ctx, q.node, motions[q.motion as usize], s as usize..q.f1 as usize).map(|f| f as u32)
         })
         .collect()
 }

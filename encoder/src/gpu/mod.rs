@@ -19,14 +19,13 @@ pub mod device;
 pub mod error_kernel;
 pub mod srb_kernel;
 
-use crb_decoder::transform::Affine;
 use rayon::prelude::*;
 
 use crate::backend::{Backend, DivisionAsk, Query};
 use crate::context::Context;
 use crate::error::EncodeError;
 use crate::error_eval::pair_rigid;
-use crate::rigid_fit::{fit_motion, Motion};
+use crate::rigid_fit::{fit_motion, Motion, Transforms};
 use crate::srb_construction::Body;
 use device::{Gpu, GpuError, GpuScene};
 use error_kernel::{ErrorKernel, NONE};
@@ -93,7 +92,7 @@ impl GpuBackend {
     }
 
     /// Exact first misses: the error kernel filters, [`error_kernel::confirm`] decides.
-    pub fn exact_first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, GpuError> {
+    pub fn exact_first_misses(&self, ctx: &Context, motions: &[Transforms], queries: &[Query]) -> Result<Vec<Option<u32>>, GpuError> {
         let scene = self.scene();
         let rows = error_kernel::motion_rows(motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
@@ -108,7 +107,7 @@ impl GpuBackend {
 
     /// Exact yes/no "does node stay within ε at every frame" for queries over all frames:
     /// the kernel probes coarse to fine, [`error_kernel::confirm_fits`] decides.
-    pub fn all_frames_fit(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<bool>, GpuError> {
+    pub fn all_frames_fit(&self, ctx: &Context, motions: &[Transforms], queries: &[Query]) -> Result<Vec<bool>, GpuError> {
         let scene = self.scene();
         let rows = error_kernel::motion_rows(motions);
         let lo2 = error_kernel::sure_bound2(scene, ctx.eps);
@@ -179,18 +178,18 @@ impl Backend for GpuBackend {
 
     fn fit_holding(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Option<Motion>>, EncodeError> {
         let motions = self.fit_bodies(ctx, bodies)?;
-        let affines: Vec<&[Affine]> = motions.iter().map(|m| &m.affine[..]).collect();
+        let affines: Vec<Transforms> = motions.iter().map(|m| m.transforms(&ctx.transform_grid)).collect();
         let tests: Vec<(u32, u32)> = bodies.iter().enumerate().flat_map(|(m, nodes)| nodes.iter().map(move |&n| (n, m as u32))).collect();
         let mut holds = self.fits(ctx, &affines, &tests)?.into_iter();
         Ok(bodies.iter().zip(motions).map(|(nodes, motion)| holds.by_ref().take(nodes.len()).fold(true, |all, ok| all & ok).then_some(motion)).collect())
     }
 
-    fn fits(&self, ctx: &Context, motions: &[&[Affine]], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
+    fn fits(&self, ctx: &Context, motions: &[Transforms], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
         let queries: Vec<Query> = tests.iter().map(|&(node, motion)| Query { node, motion, f0: 0, f1: ctx.frames as u32 }).collect();
         Ok(self.all_frames_fit(ctx, motions, &queries)?)
     }
 
-    fn first_fitting(&self, ctx: &Context, motions: &[&[Affine]], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
+    fn first_fitting(&self, ctx: &Context, motions: &[Transforms], candidates: &[(u32, Vec<u32>)]) -> Result<Vec<Option<u32>>, EncodeError> {
         let queries: Vec<Query> = candidates.iter().flat_map(|(n, list)| list.iter().map(|&b| Query { node: *n, motion: b, f0: 0, f1: ctx.frames as u32 })).collect();
         let mut fits = self.all_frames_fit(ctx, motions, &queries)?.into_iter();
         Ok(candidates.iter().map(|(_, list)| list.iter().zip(fits.by_ref().take(list.len())).fold(None, |pick, (&b, ok)| pick.or(ok.then_some(b)))).collect())
@@ -216,7 +215,7 @@ impl Backend for GpuBackend {
         Ok(spans.par_iter().map(|(list, raw)| list.iter().zip(raw.iter()).position(|(&[i, j], &r)| r == NONE || pair_rigid(ctx, i, j))).collect())
     }
 
-    fn first_misses(&self, ctx: &Context, motions: &[&[Affine]], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
+    fn first_misses(&self, ctx: &Context, motions: &[Transforms], queries: &[Query]) -> Result<Vec<Option<u32>>, EncodeError> {
         Ok(self.exact_first_misses(ctx, motions, queries)?)
     }
 
@@ -229,7 +228,10 @@ impl Backend for GpuBackend {
     }
 
     fn bodies_hold(&self, ctx: &Context, bodies: &[&Body], tests: &[(u32, u32)]) -> Result<Vec<bool>, EncodeError> {
-        let motions: Vec<&[Affine]> = bodies.iter().map(|b| &b.motion.affine[..]).collect();
+        // Held for the batch: every motion is read at every frame, by the upload and by the
+        // confirmations.
+        let held: Vec<_> = bodies.iter().map(|b| b.motion.transforms(&ctx.transform_grid).all()).collect();
+        let motions: Vec<Transforms> = held.iter().map(|a| Transforms::Held(a)).collect();
         // Most tests fail, and fail on their first nodes (the CPU stops there). So the first
         // PREFIX nodes of every test go first; only tests that pass them send the rest.
         const PREFIX: usize = 4;

@@ -251,12 +251,7 @@ pub fn motions_from_fit(ctx: &Context, bodies: &[&[u32]], fitted: &[Vec<FittedFr
         .zip(fitted)
         .map(|(nodes, frames)| {
             let p_mean = reference_mean(ctx, nodes);
-            let mut motion = Motion { affine: Vec::with_capacity(ctx.frames), quant: Vec::new() };
-            motion.affine.push(crb_decoder::transform::Affine::IDENTITY);
-            if ctx.profile == crb_decoder::Profile::Default {
-                motion.quant.reserve(ctx.frames);
-                motion.quant.push(ctx.transform_grid.identity());
-            }
+            let mut motion = Motion::start(ctx);
             for (q, m) in &frames[1..] {
                 let q = DQuat::from_xyzw(f64::from(q[0]), f64::from(q[1]), f64::from(q[2]), f64::from(q[3]));
                 // A degenerate fit (NaN) falls back to the identity: a wrong motion only makes

@@ -16,6 +16,7 @@ use crate::backend::Backend as _;
 use crate::context::Context;
 use crate::error_eval::{first_miss, pair_rigid};
 use crate::procedural::Rng;
+use crate::rigid_fit::Transforms;
 use crate::{encode, encode_with, BackendChoice, EncodeOptions, Profile, Scene};
 
 /// A device, or `None` (after saying why) outside CI.
@@ -79,7 +80,7 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
     let gs = GpuScene::upload(gpu, &ctx, Some(64 << 10)).unwrap();
     assert!(gs.chunks.len() > 20, "{} chunks", gs.chunks.len());
     let motions = cluster_motions(frames);
-    let refs: Vec<&[Affine]> = motions.iter().map(|m| &m[..]).collect();
+    let refs: Vec<Transforms> = motions.iter().map(|m| Transforms::Held(m)).collect();
     let rows = error_kernel::motion_rows(&refs);
     let mut rng = Rng::new(11);
     let queries: Vec<Query> = (0..40_000)
@@ -100,7 +101,7 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
         if g != c {
             differ += 1;
             let f = g.min(c) as usize;
-            let d2 = crate::error_eval::dist2(refs[q.motion as usize][f].apply(ctx.reference[q.node as usize]), ctx.trajectory(q.node)[f]);
+            let d2 = crate::error_eval::dist2(refs[q.motion as usize].at(f).apply(ctx.reference[q.node as usize]), ctx.trajectory(q.node)[f]);
             assert!((d2 / f64::from(lo2) - 1.0).abs() < 1e-5, "{q:?}: gpu {g} cpu {c}, d2 {d2} vs {lo2}");
         }
     }
@@ -110,7 +111,7 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
     assert!(misses > 1000 && misses < queries.len() - 1000, "{misses} of {} reported", queries.len());
     let confirmed = error_kernel::confirm(&ctx, &refs, &queries, &gpu_raw);
     for (q, got) in queries.iter().zip(&confirmed) {
-        let want = first_miss(&ctx, q.node, &refs[q.motion as usize][q.f0 as usize..], q.f0 as usize).map(|f| f as u32);
+        let want = first_miss(&ctx, q.node, refs[q.motion as usize], q.f0 as usize..frames).map(|f| f as u32);
         assert_eq!(*got, want, "{q:?}");
     }
     // Probe mode (yes/no over all frames, coarse to fine): same tolerance, exact verdicts.
@@ -141,7 +142,7 @@ fn error_kernel_handles_more_than_one_dispatch_row() {
     }
     let gs = GpuScene::upload(gpu, &ctx, None).unwrap();
     let motions = cluster_motions(frames);
-    let refs: Vec<&[Affine]> = motions.iter().map(|m| &m[..]).collect();
+    let refs: Vec<Transforms> = motions.iter().map(|m| Transforms::Held(m)).collect();
     let rows = error_kernel::motion_rows(&refs);
     let queries: Vec<Query> = (0..count as u32).map(|k| Query { node: k % nodes as u32, motion: (k / 7) % 4, f0: k % frames as u32, f1: (k % frames as u32) + 1 }).collect();
     assert!(gs.gpu.grid(count as u32).1 >= 2, "needs two rows");
@@ -197,7 +198,7 @@ fn srb_kernels_match_their_twins() {
     }
     // The fitted motions hold the cluster within ε nearly everywhere.
     let motions = srb_kernel::motions_from_fit(&ctx, &slices, &fitted);
-    let held = slices.iter().zip(&motions).map(|(nodes, m)| nodes.iter().filter(|&&n| crate::error_eval::node_fits(&ctx, n, &m.affine)).count()).sum::<usize>();
+    let held = slices.iter().zip(&motions).map(|(nodes, m)| nodes.iter().filter(|&&n| crate::error_eval::node_fits(&ctx, n, m.transforms(&ctx.transform_grid))).count()).sum::<usize>();
     assert!(held * 2 >= slices.len() * 24, "{held} nodes held");
 }
 
@@ -210,7 +211,7 @@ fn crb_division_matches_its_twin_and_the_cpu_tree() {
     let gs = GpuScene::upload(gpu, &ctx, Some(32 << 10)).unwrap();
     let kernel = crb_division::CrbDivision::new(&gs.gpu.device);
     let motions = cluster_motions(frames);
-    let refs: Vec<&[Affine]> = motions.iter().map(|m| &m[..]).collect();
+    let refs: Vec<Transforms> = motions.iter().map(|m| Transforms::Held(m)).collect();
     let rows = error_kernel::motion_rows(&refs);
     let queries: Vec<DivisionQuery> = (0..nodes as u32).map(|n| DivisionQuery { node: n, motion: (n / 3) % 4, f0: 1 + n % 5, slot: n % 37 }).collect();
     let lo2 = error_kernel::sure_bound2(&gs, ctx.eps);
@@ -221,7 +222,7 @@ fn crb_division_matches_its_twin_and_the_cpu_tree() {
     let bodies: Vec<crate::srb_construction::Body> = (0..12u32)
         .map(|b| {
             let nodes: Vec<u32> = (0..nodes as u32).filter(|n| n % 4 == b % 4 && (n / 4) % 3 == b / 4).collect();
-            crate::srb_construction::Body { nodes, motion: crate::rigid_fit::Motion { affine: motions[(b % 4) as usize].clone(), quant: Vec::new() } }
+            crate::srb_construction::Body { nodes, motion: crate::rigid_fit::Motion::from_affines(motions[(b % 4) as usize].clone()) }
         })
         .collect();
     let cpu = crate::crb_generation::generate(&ctx, &crate::backend::CpuBackend, &bodies).unwrap();
@@ -263,6 +264,9 @@ fn shared_datasets_encode_alike_on_both_backends() {
         backend.max_chunk_bytes = Some(64 << 10);
         let same = encode_with(&cut, &opts, &mut backend).unwrap();
         assert!(backend.scene().chunks.len() > 1, "{name}: chunking exercised");
+        // Compact motions go to the kernels as they are made from the quantised transforms.
+        let compact = encode_with(&cut, &EncodeOptions { low_memory: Some(true), ..opts.clone() }, &mut backend).unwrap();
+        assert!(compact.bytes == cpu.bytes, "{name}: the gpu stages on compact motions differ from the cpu backend");
         for (what, out) in [("cpu", &cpu), ("gpu", &gpu)] {
             let file = crb_decoder::CrbFile::parse(&out.bytes).unwrap();
             let stats = crate::verify::measure(&file, &cut).unwrap();
