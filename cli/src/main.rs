@@ -77,7 +77,9 @@ struct EncodeArgs {
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum LowMemoryArg {
+    /// Compact motions, freed memory handed back between stages.
     On,
+    /// Every transform held, for speed.
     Off,
     /// On for scenes of 256 MiB of positions and more.
     Auto,
