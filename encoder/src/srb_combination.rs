@@ -35,10 +35,12 @@ struct Prefetched {
 }
 
 impl Prefetched {
-    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Body], tests: Vec<(usize, usize)>) -> Result<Option<Prefetched>, EncodeError> {
+    /// The answers for both directions of every pair, for a backend that prefers batches.
+    fn new(ctx: &Context, backend: &dyn Backend, bodies: &[Body], pairs: &[(u32, u32)]) -> Result<Option<Prefetched>, EncodeError> {
         if !backend.prefers_batches() {
             return Ok(None);
         }
+        let tests = pairs.iter().flat_map(|&(a, b)| [(a as usize, b as usize), (b as usize, a as usize)]);
         let live: Vec<&Body> = bodies.iter().collect();
         // Only the direction the union will most likely ask: the larger body's motion against
         // the smaller's nodes (ranks only grow, so a smaller original rarely leads). Testing
@@ -48,7 +50,7 @@ impl Prefetched {
         // test stops at its first nodes there.
         const PREFETCH_MAX_NODES: usize = 64;
         let size = |k: usize| live[k].nodes.len();
-        let mut tests: Vec<(usize, usize)> = tests.into_iter().filter(|&(m, n)| size(m) >= size(n) && size(n) <= PREFETCH_MAX_NODES).collect();
+        let mut tests: Vec<(usize, usize)> = tests.filter(|&(m, n)| size(m) >= size(n) && size(n) <= PREFETCH_MAX_NODES).collect();
         tests.sort_unstable();
         tests.dedup();
         let asks: Vec<(u32, u32)> = tests.iter().map(|&(m, n)| (m as u32, n as u32)).collect();
@@ -119,7 +121,7 @@ pub fn combine(ctx: &Context, backend: &dyn Backend, srbs: Vec<Body>, grid: usiz
     // Algorithms 2 and 3: cells in index order, each with its forward neighbours.
     let mut cells: Vec<(usize, usize)> = cell_body.iter().map(|(&c, &b)| (c, b)).collect();
     cells.sort_unstable();
-    let pairs: Vec<(usize, usize)> = cells.iter().flat_map(|&(cell, b)| grid.forward_neighbours(cell).filter_map(|n| cell_body.get(&n)).map(move |&nb| (b, nb))).collect();
+    let pairs: Vec<(u32, u32)> = cells.iter().flat_map(|&(cell, b)| grid.forward_neighbours(cell).filter_map(|n| cell_body.get(&n)).map(move |&nb| (b as u32, nb as u32))).collect();
     let rbs = union(ctx, backend, bodies, &pairs)?;
     Ok(Combination { rbs, unassigned })
 }
@@ -177,9 +179,8 @@ fn claim_cells(ctx: &Context, backend: &dyn Backend, grid: &Grid, srbs: Vec<Body
 /// Disjoint union over `pairs` of body indices, in order (Algorithm 3): wherever two
 /// different roots meet, the smaller (fewer nodes; rank) joins the larger if Algorithm 1
 /// allows. Returns the roots.
-fn union(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, pairs: &[(usize, usize)]) -> Result<Vec<Body>, EncodeError> {
-    let tests: Vec<(usize, usize)> = pairs.iter().flat_map(|&(a, b)| [(a, b), (b, a)]).collect();
-    let mut pre = Prefetched::new(ctx, backend, &bodies, tests)?;
+fn union(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, pairs: &[(u32, u32)]) -> Result<Vec<Body>, EncodeError> {
+    let mut pre = Prefetched::new(ctx, backend, &bodies, pairs)?;
     let mut bodies: Vec<Option<Body>> = bodies.into_iter().map(Some).collect();
     let mut parent: Vec<usize> = (0..bodies.len()).collect();
     fn find(parent: &mut [usize], mut x: usize) -> usize {
@@ -190,7 +191,7 @@ fn union(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, pairs: &[(usiz
         x
     }
     for &(a, b) in pairs {
-        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        let (ra, rb) = (find(&mut parent, a as usize), find(&mut parent, b as usize));
         if ra == rb {
             continue;
         }
@@ -222,11 +223,15 @@ fn union(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, pairs: &[(usiz
 pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>, cell: f32) -> Result<Vec<Body>, EncodeError> {
     use std::collections::BTreeSet;
     let cell = cell.max(f32::MIN_POSITIVE);
-    let mut cells: HashMap<[i32; 3], BTreeSet<u32>> = HashMap::new();
+    // The bodies of each cell, ascending (bodies are visited in order).
+    let mut cells: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
     for (b, body) in bodies.iter().enumerate() {
         for &n in &body.nodes {
             let key = ctx.reference[n as usize].map(|v| (v / cell).floor() as i32);
-            cells.entry(key).or_default().insert(b as u32);
+            let here = cells.entry(key).or_default();
+            if here.last() != Some(&(b as u32)) {
+                here.push(b as u32);
+            }
         }
     }
     let mut pairs: BTreeSet<(u32, u32)> = BTreeSet::new();
@@ -249,6 +254,7 @@ pub fn union_neighbours(ctx: &Context, backend: &dyn Backend, bodies: Vec<Body>,
             }
         }
     }
-    let pairs: Vec<(usize, usize)> = pairs.into_iter().map(|(a, b)| (a as usize, b as usize)).collect();
+    drop(cells);
+    let pairs: Vec<(u32, u32)> = pairs.into_iter().collect();
     union(ctx, backend, bodies, &pairs)
 }
