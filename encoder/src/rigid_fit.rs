@@ -20,8 +20,9 @@ use crate::context::Context;
 /// In the default profile a frame is held twice: quantised (28 bytes, what the file stores)
 /// and as the binary32 affine the decoder makes of it (48 bytes, what the error tests apply).
 /// A scene that breaks into many small bodies holds tens of thousands of motions through the
-/// body stages, most of which CRB generation then dissolves, so a finished body keeps only the
-/// quantised frames ([`Motion::compact`]) and its affines are made again where they are read.
+/// body stages, most of which CRB generation then dissolves, so in low-memory encodes a
+/// finished body keeps only the quantised frames ([`Motion::compact`]) and its affines are
+/// made again where they are read.
 #[derive(Clone, Debug, Default)]
 pub struct Motion {
     /// The transforms as the decoder applies them; empty while the motion is compact.
@@ -118,12 +119,6 @@ impl<'a> Transforms<'a> {
             Transforms::Held(a) => std::borrow::Cow::Borrowed(a),
             Transforms::Quantised(q, grid) => std::borrow::Cow::Owned(q.iter().map(|q| quantised_affine(grid, q)).collect()),
         }
-    }
-}
-
-impl<'a> From<&'a [Affine]> for Transforms<'a> {
-    fn from(a: &'a [Affine]) -> Transforms<'a> {
-        Transforms::Held(a)
     }
 }
 

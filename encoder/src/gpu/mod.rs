@@ -178,9 +178,9 @@ impl Backend for GpuBackend {
 
     fn fit_holding(&self, ctx: &Context, bodies: &[&[u32]]) -> Result<Vec<Option<Motion>>, EncodeError> {
         let motions = self.fit_bodies(ctx, bodies)?;
-        let affines: Vec<Transforms> = motions.iter().map(|m| m.transforms(&ctx.transform_grid)).collect();
+        let transforms: Vec<Transforms> = motions.iter().map(|m| m.transforms(&ctx.transform_grid)).collect();
         let tests: Vec<(u32, u32)> = bodies.iter().enumerate().flat_map(|(m, nodes)| nodes.iter().map(move |&n| (n, m as u32))).collect();
-        let mut holds = self.fits(ctx, &affines, &tests)?.into_iter();
+        let mut holds = self.fits(ctx, &transforms, &tests)?.into_iter();
         Ok(bodies.iter().zip(motions).map(|(nodes, motion)| holds.by_ref().take(nodes.len()).fold(true, |all, ok| all & ok).then_some(motion)).collect())
     }
 
