@@ -73,7 +73,7 @@ impl Motion {
     /// Holds the binary32 transforms again, for a body whose motion is read often.
     pub fn expand(&mut self, grid: &TransformGrid) {
         if self.affine.is_empty() {
-            self.affine = self.quant.iter().map(|q| quantised_affine(grid, q)).collect();
+            self.affine = self.transforms(grid).all().into_owned();
         }
     }
 }

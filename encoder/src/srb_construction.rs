@@ -122,8 +122,7 @@ impl Growth {
         self.step = match (std::mem::replace(&mut self.step, Step::Done), answer) {
             (Step::WholePool, Answer::Motion(Some(motion))) => {
                 let nodes = std::mem::take(&mut self.remaining);
-                self.finish(ctx, Body { nodes, motion });
-                Step::Done
+                self.finish(ctx, Body { nodes, motion })
             }
             (Step::WholePool, Answer::Motion(None)) => Step::Seed(0),
             (Step::Seed(a), Answer::Rigid(rigid)) => {

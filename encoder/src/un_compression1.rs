@@ -28,7 +28,7 @@ pub struct Un1Output {
 /// tests go through `backend`.
 pub fn compress(ctx: &Context, backend: &dyn Backend, mut rbs: Vec<Body>, unassigned: Vec<u32>, radius: f32) -> Result<Un1Output, EncodeError> {
     let points = &ctx.reference;
-    // Its lookups are dropped before RBD starts.
+    // Merging first, in a function of its own so that its lookups are dropped before RBD.
     let rest = merge_into_bodies(ctx, backend, &mut rbs, unassigned, radius)?;
 
     // RBD on what is left, each search limited to the neighbours within the radius. A node
