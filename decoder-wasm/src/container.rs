@@ -1,7 +1,6 @@
 //! The chunked container (SPEC §2, §3): preamble, then sections of
 //! `length u32 | type [u8; 4] | payload | CRC-32 u32`, and the codec header of each body.
 
-use std::io::Read;
 
 use crate::bytes::Reader;
 use crate::error::{Error, ErrorKind, Result};
@@ -130,11 +129,11 @@ pub fn unpack_body(section: &Section<'_>, budget: &mut Budget) -> Result<Vec<u8>
             budget.reserve(raw_len)?;
             let capacity = usize::try_from(raw_len)
                 .map_err(|_| Error::malformed(format!("section {name} declares {raw_len} bytes, more than this machine addresses")))?;
-            let mut out = Vec::with_capacity(capacity);
-            let mut inflater = flate2::read::DeflateDecoder::new(data).take(raw_len + 1);
-            inflater
-                .read_to_end(&mut out)
-                .map_err(|e| Error::malformed(format!("section {name}: bad deflate stream ({e}) (SPEC §3.1)")))?;
+            // miniz_oxide's inflate, without flate2's reader around it: the .wasm is smaller.
+            let out = miniz_oxide::inflate::decompress_to_vec_with_limit(data, capacity).map_err(|e| match e.status {
+                miniz_oxide::inflate::TINFLStatus::HasMoreOutput => Error::malformed(format!("section {name} inflates to more than the {raw_len} bytes its header says (SPEC §3.1)")),
+                _ => Error::malformed(format!("section {name}: bad deflate stream ({e}) (SPEC §3.1)")),
+            })?;
             if out.len() as u64 != raw_len {
                 return Err(Error::malformed(format!(
                     "section {name} inflates to {} bytes, header says {raw_len} (SPEC §3.1)",

@@ -28,6 +28,7 @@
 pub mod bytes;
 pub mod container;
 pub mod error;
+pub mod face_connectivity;
 pub mod format;
 pub mod frames;
 pub mod header;
@@ -198,7 +199,7 @@ impl ParseState {
         let b = &mut self.budget;
         match self.stage {
             Stage::Faces => {
-                tables::parse_faces(&body, &h, b, t)?;
+                tables::parse_faces(&body, h.nodes, b, t)?;
                 self.stage = Stage::Nodes;
             }
             Stage::Nodes => {

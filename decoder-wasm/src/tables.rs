@@ -5,6 +5,7 @@ use std::ops::Range;
 
 use crate::bytes::Reader;
 use crate::error::{Error, Result};
+use crate::face_connectivity::{canonical, FaceState, EXPLICIT_CORNER, EXPLICIT_TRIANGLE, NEXT_CORNER};
 use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
 use crate::header::Header;
 use crate::limits::Budget;
@@ -154,51 +155,75 @@ pub fn parse_colors(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables
     Ok(())
 }
 
-/// SPEC §7: triangles as runs of literal triangles, each index a signed delta from the index
-/// before, and copies of earlier triangles plus an index offset.
-pub fn parse_faces(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -> Result<()> {
+/// SPEC §7: triangles as runs of literal triangles, coded against the connectivity of those
+/// before (§7.1), and copies of earlier triangles plus an index offset, for a scene of `nodes`.
+#[inline(never)]
+pub fn parse_faces(body: &[u8], nodes: u32, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "FACE section");
-    let count = r.count(u64::from(h.nodes) * MAX_FACES_PER_NODE, "triangle count")? as usize;
+    let count = r.count(u64::from(nodes) * MAX_FACES_PER_NODE, "triangle count")? as usize;
+    let control_len = r.count(r.remaining() as u64, "FACE control length")? as usize;
+    let (mut control, mut indices) = {
+        let rest = r.bytes(r.remaining())?;
+        (Reader::new(&rest[..control_len], "FACE control"), Reader::new(&rest[control_len..], "FACE indices"))
+    };
     budget.reserve_items::<[u32; 3]>(count as u64)?;
-    let nodes = i64::from(h.nodes);
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(count);
+    if count > 0 {
+        budget.reserve(FaceState::table_bytes(u64::from(nodes)))?;
+    }
+    let mut state = FaceState::new(if count > 0 { nodes as usize } else { 0 });
+    let nodes = i64::from(nodes);
     let node = |v: Option<i64>| match v {
         Some(v) if (0..nodes).contains(&v) => Ok(v as u32),
         _ => Err(Error::malformed(format!("FACE: vertex index {} outside 0..{nodes} (SPEC §7)", v.map_or("past i64".into(), |v| v.to_string())))),
     };
-    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(count);
-    let mut prev = 0i64;
+    let mut explicit = |state: &mut FaceState| -> Result<u32> {
+        state.last = indices.svarint_delta(state.last, "vertex index (SPEC §7.1)")?;
+        node(Some(state.last))
+    };
     while faces.len() < count {
-        let literals = r.count((count - faces.len()) as u64, "literal triangles of a run")?;
+        let literals = control.count((count - faces.len()) as u64, "literal triangles of a run")?;
         for _ in 0..literals {
-            let mut tri = [0u32; 3];
-            for v in &mut tri {
-                prev = r.svarint_delta(prev, "vertex index (SPEC §7)")?;
-                *v = node(Some(prev))?;
-            }
+            let code = control.u8()?;
+            let tri = if code == EXPLICIT_TRIANGLE {
+                [explicit(&mut state)?, explicit(&mut state)?, explicit(&mut state)?]
+            } else {
+                let (e, k) = (usize::from(code >> 4), code & 15);
+                let (u, v) = state.edge(e).ok_or_else(|| Error::malformed("FACE: a triangle across a recent edge, while fewer edges are recent (SPEC §7.1)"))?;
+                let w = match k {
+                    NEXT_CORNER => node(Some(i64::from(state.next)))?,
+                    EXPLICIT_CORNER => explicit(&mut state)?,
+                    _ => state.candidate(u, v, usize::from(k) - 1).ok_or_else(|| Error::malformed("FACE: a neighbour of an edge with fewer (SPEC §7.1)"))?,
+                };
+                [v, u, w]
+            };
+            let tri = canonical(tri);
+            state.push(tri);
             faces.push(tri);
         }
-        let copied = r.count((count - faces.len()) as u64, "copied triangles of a run")? as usize;
+        let copied = control.count((count - faces.len()) as u64, "copied triangles of a run")? as usize;
         if literals == 0 && copied == 0 {
             return Err(Error::malformed("FACE: a run with no triangles (SPEC §7)"));
         }
         if copied > 0 {
-            let distance = r.count(faces.len() as u64, "copy distance")? as usize;
+            let distance = control.count(faces.len() as u64, "copy distance")? as usize;
             if distance == 0 {
                 return Err(Error::malformed("FACE: copy distance 0 (SPEC §7)"));
             }
-            let offset = r.svarint()?;
+            let offset = control.svarint()?;
             // One triangle at a time: a copy may overlap the triangles it produces.
             for _ in 0..copied {
                 let mut tri = [0u32; 3];
                 for (v, source) in tri.iter_mut().zip(faces[faces.len() - distance]) {
                     *v = node(i64::from(source).checked_add(offset))?;
                 }
+                state.push(tri);
                 faces.push(tri);
             }
-            prev = i64::from(faces[faces.len() - 1][2]);
         }
     }
-    r.finish()?;
+    control.finish()?;
+    indices.finish()?;
     t.faces = Some(faces);
     Ok(())
 }

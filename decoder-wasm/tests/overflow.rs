@@ -65,31 +65,48 @@ fn face_index_delta_overflow_is_an_error() {
     let (_, secs) = sections("demo_small.crb");
     let (_, head) = secs.iter().find(|(t, _)| *t == tag::HEAD).unwrap();
     assert_ne!(head[1] & flags::HAS_FACES, 0);
-    let mut raw = Vec::new();
-    put_uvarint(&mut raw, 1);
-    put_uvarint(&mut raw, 1);
-    put_svarint(&mut raw, 1);
-    put_svarint(&mut raw, i64::MAX);
-    put_svarint(&mut raw, 0);
-    let msg = malformed(&with_body("demo_small.crb", tag::FACE, &raw));
+    let msg = malformed(&with_body("demo_small.crb", tag::FACE, &face_body(1, &[(&[1, i64::MAX, 0], 0, 0, 0)])));
     assert!(msg.contains("FACE") && msg.contains("overflow"), "{msg}");
 }
 
-/// A FACE body for demo_small: the triangle count, then runs of (literal triangles as index
-/// deltas, copied triangles, and for a copy its distance and offset).
-fn face_body(count: u64, runs: &[(&[i64], u64, u64, i64)]) -> Vec<u8> {
+/// A FACE body (SPEC §7) of `count` triangles from raw parts: the control bytes and the
+/// explicit index deltas.
+fn coded_face_body(count: u64, control: &[u8], deltas: &[i64]) -> Vec<u8> {
     let mut raw = Vec::new();
     put_uvarint(&mut raw, count);
-    for &(deltas, copied, distance, offset) in runs {
-        put_uvarint(&mut raw, deltas.len() as u64 / 3);
-        deltas.iter().for_each(|&d| put_svarint(&mut raw, d));
-        put_uvarint(&mut raw, copied);
+    put_uvarint(&mut raw, control.len() as u64);
+    raw.extend_from_slice(control);
+    deltas.iter().for_each(|&d| put_svarint(&mut raw, d));
+    raw
+}
+
+/// A FACE body for demo_small: the triangle count, then runs of (literal triangles as explicit
+/// index deltas, copied triangles, and for a copy its distance and offset).
+fn face_body(count: u64, runs: &[(&[i64], u64, u64, i64)]) -> Vec<u8> {
+    let (mut control, mut deltas) = (Vec::new(), Vec::new());
+    for &(literal, copied, distance, offset) in runs {
+        put_uvarint(&mut control, literal.len() as u64 / 3);
+        control.extend(std::iter::repeat_n(0xFF, literal.len() / 3));
+        deltas.extend_from_slice(literal);
+        put_uvarint(&mut control, copied);
         if copied > 0 {
-            put_uvarint(&mut raw, distance);
-            put_svarint(&mut raw, offset);
+            put_uvarint(&mut control, distance);
+            put_svarint(&mut control, offset);
         }
     }
-    raw
+    coded_face_body(count, &control, &deltas)
+}
+
+#[test]
+fn face_triangles_cross_recent_edges_to_a_new_neighbour_or_named_corner() {
+    // (0 1 2) explicit; across its edge (2, 0) to the next index, 3: (0 2 3); across (3, 0),
+    // the latest edge, to candidate 2 of nb(3) = [0, 2] without 0 and nb(0) = [1, 2, 3]
+    // without 3: (0 3 1); then across (1, 2), the eighth latest, to the explicit 4 (the index
+    // part's 2 + the last explicit, 2): (2 1 4) turns to (1 4 2).
+    let control = [4, 0xFF, 0x00, 0x02, 0x7F, 0];
+    let bytes = with_body("demo_small.crb", tag::FACE, &coded_face_body(4, &control, &[0, 1, 1, 2]));
+    let file = CrbFile::parse(&bytes).unwrap();
+    assert_eq!(file.faces(), Some(&[[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 4, 2]][..]));
 }
 
 #[test]
@@ -104,7 +121,7 @@ fn face_copies_overlap_and_shift_their_source() {
 fn face_runs_that_reach_outside_are_errors() {
     let nodes = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap().header().nodes;
     let tri: &[i64] = &[0, 1, 1];
-    let cases: [(Vec<u8>, &str); 7] = [
+    let cases: [(Vec<u8>, &str); 11] = [
         (face_body(2, &[(tri, 1, 2, 0)]), "copy distance is 2, over the limit of 1"),
         (face_body(2, &[(tri, 1, 0, 0)]), "copy distance 0"),
         (face_body(2, &[(tri, 1, 1, i64::from(nodes) - 2)]), "outside"),
@@ -112,6 +129,10 @@ fn face_runs_that_reach_outside_are_errors() {
         (face_body(2, &[(tri, 0, 0, 0), (&[], 0, 0, 0)]), "a run with no triangles"),
         (face_body(2, &[(tri, 2, 1, 0)]), "copied triangles of a run is 2, over the limit of 1"),
         (face_body(8 * u64::from(nodes) + 1, &[]), "triangle count"),
+        (coded_face_body(1, &[1, 0x00, 0], &[]), "a recent edge, while fewer edges are recent"),
+        (coded_face_body(2, &[2, 0xFF, 0x30, 0], &[0, 1, 1]), "while fewer edges are recent"),
+        (coded_face_body(2, &[2, 0xFF, 0x05, 0], &[0, 1, 1]), "a neighbour of an edge with fewer"),
+        (coded_face_body(1, &[1, 0xFF, 0], &[0, 1, 1, 7]), "FACE indices"),
     ];
     for (raw, expected) in cases {
         let msg = malformed(&with_body("demo_small.crb", tag::FACE, &raw));

@@ -18,14 +18,17 @@ use crate::context::Context;
 use crate::crb_generation::CrbTree;
 use crate::scene::Scene;
 use crate::srb_construction::Body;
+use crate::face_coding::CodedFaces;
 use crate::un_prediction::{CodedUn, TrackSnapper, TrackWindow};
 
 /// Everything the file is made from.
 pub struct FileParts<'a> {
     /// Shared encoder state.
     pub ctx: &'a Context,
-    /// The input (faces, colours, frame rate, bounding box).
+    /// The input (colours, frame rate, bounding box).
     pub scene: &'a Scene,
+    /// The triangles as FACE holds them, if the scene has any.
+    pub faces: Option<&'a CodedFaces>,
     /// Rigid bodies, in file order.
     pub rbs: &'a [Body],
     /// The CRB tree.
@@ -68,11 +71,11 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate:
     header(parts).write(&mut body);
     write_section(&mut out, tag::HEAD, &body);
     let section = |out: &mut Vec<u8>, t: [u8; 4], raw: &[u8]| write_section(out, t, &pack_body(raw, deflate));
-    let faces = parts.scene.faces.as_deref();
-    if let Some(faces) = faces {
-        section(&mut out, tag::FACE, &crate::face_coding::face_section(faces));
+    if let Some(faces) = parts.faces {
+        section(&mut out, tag::FACE, &faces.body);
     }
-    section(&mut out, tag::NODE, &node_section(ctx.profile, &ctx.node_grid, &ctx.reference, faces.unwrap_or_default()));
+    let triangles = parts.faces.map_or(&[][..], |f| &f.triangles);
+    section(&mut out, tag::NODE, &node_section(ctx.profile, &ctx.node_grid, &ctx.reference, triangles));
     if let Some(colors) = &parts.scene.colors {
         section(&mut out, tag::COLR, colors.as_flattened());
     }

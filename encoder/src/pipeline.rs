@@ -5,13 +5,14 @@ use std::time::Instant;
 
 use crb_decoder::format::{Predictor, MAX_FACES_PER_NODE, MAX_UNITS_BYTES};
 use crb_decoder::header::{MAX_FRAMES, MAX_NODES};
+use crb_decoder::container::pack_body;
 use crb_decoder::{CrbFile, Profile};
 use serde::Serialize;
 
 use crate::backend::{Backend, BackendChoice};
 use crate::context::Context;
 use crate::error::EncodeError;
-use crate::file_writer::{write_file, FileParts};
+use crate::file_writer::{node_section, write_file, FileParts};
 use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
 use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
@@ -19,7 +20,7 @@ use crate::crb_generation::CrbTree;
 use crate::srb_construction::Body;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure_reporting, ErrorStats};
-use crate::{crb_generation, heap, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
+use crate::{crb_generation, face_coding, heap, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
 /// second of data, large enough that deflate has material to work with.
@@ -213,18 +214,27 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     plans.sort_by_key(|p| p.node);
     clock.next();
     let uns: Vec<CodedUn> = match opts.profile {
-        Profile::Default => un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?,
+        Profile::Default => {
+            let (grid, uns) = un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?;
+            ctx.un_grid = grid;
+            uns
+        }
         Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0 }).collect(),
     };
+    // FACE's order and corners are the encoder's to choose (SPEC §7); NODE's predictions read
+    // the triangles as the decoder will.
+    let node_bytes = |t: &[[u32; 3]]| pack_body(&node_section(ctx.profile, &ctx.node_grid, &ctx.reference, t), ctx.profile == Profile::Default).len();
+    let faces = scene.faces.as_deref().map(|f| face_coding::code_faces(f, scene.nodes, &node_bytes));
+    let triangles = faces.as_ref().map_or(&[][..], |f| &f.triangles);
     if opts.profile == Profile::Default {
-        if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, scene.faces.as_deref().unwrap_or_default(), opts.eps) {
+        if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, triangles, opts.eps) {
             ctx.reference = placed;
         }
     }
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
     let blocks = (scene.frames as u32).div_ceil(opts.block_frames.max(1)) as usize;
     let coded = clock.steps(blocks);
-    let parts = FileParts { ctx: &ctx, scene, rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
+    let parts = FileParts { ctx: &ctx, scene, faces: faces.as_ref(), rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
     let bytes = write_file(&parts, &|| coded.step())?;
     clock.next();
     // Verification decodes every stored position: free the encoder's working state (the

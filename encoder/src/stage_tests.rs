@@ -196,3 +196,33 @@ fn low_memory_writes_the_same_file() {
     assert!(on.report.rbs >= 3 && on.report.uns > 1000 && on.report.srbs > 10 * on.report.rbs, "{:?}", (on.report.rbs, on.report.uns, on.report.srbs));
     assert!(on.bytes == off.bytes, "{} bytes against {}", on.bytes.len(), off.bytes.len());
 }
+
+/// The UN grid step follows the motion: particles moving smoothly against ε are stored on a
+/// grid finer than rounding needs (snapping then lands on the prediction more often), and
+/// particles jumping several ε a frame on the coarsest. Either way every node keeps the bound.
+#[test]
+fn the_un_grid_is_finer_where_motion_is_smooth_against_eps() {
+    let mut rng = crate::procedural::Rng::new(11);
+    let (frames, nodes, eps) = (40, 400, 0.01);
+    let seeds: Vec<[f32; 3]> = (0..nodes).map(|_| [rng.next_f32(), rng.next_f32(), rng.next_f32()]).collect();
+    let scene_of = |at: &mut dyn FnMut(usize, &[f32; 3]) -> [f32; 3]| {
+        let positions: Vec<f32> = (0..frames).flat_map(|f| seeds.iter().flat_map(|s| at(f, s)).collect::<Vec<_>>()).collect();
+        crate::Scene { frames, nodes, positions: positions.into(), frame_rate: 30.0, ..Default::default() }
+    };
+    // A slow swirl: a few millimetres a frame, curving.
+    let smooth = scene_of(&mut |f, s| {
+        let a = 0.02 * f as f32 + 100.0 * (s[0] + s[1] + s[2]);
+        [s[0] + 0.1 * a.cos(), s[1] + 0.1 * a.sin(), s[2]]
+    });
+    // Jumps of up to 5 ε a frame on every axis.
+    let jumping = scene_of(&mut |_, s| [s[0] + rng.next_f32() * 0.05, s[1] + rng.next_f32() * 0.05, s[2] + rng.next_f32() * 0.05]);
+    let largest = 2.0 * eps / 3f64.sqrt();
+    for (scene, finer) in [(&smooth, true), (&jumping, false)] {
+        let out = encode(scene, &EncodeOptions { eps, ..Default::default() }).unwrap();
+        assert!(out.report.uns > nodes / 2, "{:?}", out.report);
+        assert!(decoded_max_error(&out.bytes, scene) <= eps);
+        let step = crb_decoder::CrbFile::parse(&out.bytes).unwrap().header().un_grid.step;
+        assert!(step <= largest * 1.000_001, "{step} against {largest}");
+        assert_eq!(step < largest * 0.95, finer, "smooth {finer}: step {step}, largest {largest}");
+    }
+}

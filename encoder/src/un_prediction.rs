@@ -11,6 +11,7 @@
 
 use crb_decoder::format::Predictor;
 use crb_decoder::tables::un_coding_order;
+use crb_decoder::transform::PositionGrid;
 use rayon::prelude::*;
 
 use crate::context::Context;
@@ -48,7 +49,7 @@ const CHOICE_CHUNK_MIN: usize = 256;
 /// The UN's grid position at frame `g ≥ -1` before snapping, as the decoder derives the rigid
 /// frames (SPEC §10.1): the rounded reference position at −1, the rounded reconstruction
 /// through the tree before the rigid end, the rounded trajectory from it on.
-fn grid_position(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan, g: i64) -> crate::error::Result<[i32; 3]> {
+fn grid_position(ctx: &Context, grid: &PositionGrid, rbs: &[Body], tree: &CrbTree, plan: &UnPlan, g: i64) -> crate::error::Result<[i32; 3]> {
     let n = plan.node;
     let p = ctx.reference[n as usize];
     let x = if g < 0 {
@@ -59,12 +60,12 @@ fn grid_position(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan, g: 
     } else {
         ctx.trajectory(n)[g as usize]
     };
-    ctx.un_grid.nearest(x).ok_or_else(|| EncodeError::Verification(format!("node {n} leaves the position grid")))
+    grid.nearest(x).ok_or_else(|| EncodeError::Verification(format!("node {n} leaves the position grid")))
 }
 
 /// The grid positions of `plan`'s node at frames −1..frames (index `g + 1`), unsnapped.
-fn grid_track(ctx: &Context, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> crate::error::Result<Vec<[i32; 3]>> {
-    (-1..ctx.frames as i64).map(|g| grid_position(ctx, rbs, tree, plan, g)).collect()
+fn grid_track(ctx: &Context, grid: &PositionGrid, rbs: &[Body], tree: &CrbTree, plan: &UnPlan) -> crate::error::Result<Vec<[i32; 3]>> {
+    (-1..ctx.frames as i64).map(|g| grid_position(ctx, grid, rbs, tree, plan, g)).collect()
 }
 /// Bits a residual roughly costs after adaptive range coding (SPEC §3.3.2), in half bits: a
 /// nonzero one pays zero flag, sign, unary length and mantissa, about twice its bit length; a
@@ -140,63 +141,121 @@ fn track_cost(predictor: Predictor, rigid_end: u32, own: &[i32], reference: &[i3
     }
 }
 
-/// Orders the UNs for coding and picks each one's predictor (default profile): a proxy (the
-/// cost of the residuals before snapping) ranks the candidates, and the few best are snapped
-/// and compared by the cost of what would be stored. The grid tracks this needs are made a
-/// chunk of UNs at a time, so they are never all held at once.
-pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<Vec<CodedUn>> {
-    // The coding order is the decoder's to derive (SPEC §10): Morton order of the reference
-    // positions on the UN grid. `plans` are in node order.
-    let nodes: Vec<u32> = plans.iter().map(|p| p.node).collect();
-    let reference = ctx.reference.as_flattened();
-    let coding = un_coding_order(ctx.profile, &ctx.un_grid, reference, &nodes).ok_or_else(|| EncodeError::Verification("a UN leaves the position grid".into()))?;
-    let order: Vec<usize> = coding.iter().map(|n| nodes.binary_search(n).expect("the order permutes the UNs")).collect();
+/// Steps of the UN grid tried, as fractions of the largest that rounding alone keeps within ε
+/// (2ε/√3). A finer grid holds several points of the ε ball around each position, so snapping
+/// finds the prediction itself more often and velocities resolve finer, while each nonzero
+/// residual takes more steps: on the shared datasets 1.0 is best for a splashing fluid at
+/// 10 mm, 0.6–0.8 where motion is smooth against ε (sph_dragon −4 % at 50 mm, −12 % at 100 mm;
+/// fem_bunny −6 % at 10 mm). 0.9 was never the best there.
+const GRID_STEP_FRACTIONS: [f64; 4] = [1.0, 0.8, 0.7, 0.6];
+/// One chunk of UNs in this many is coded on every grid to choose among them. Whole chunks:
+/// a chunk's first UNs read references before it as rounded, not as stored, a bias toward
+/// coarse grids that smaller samples (a quarter chunk, every 16th) turned into wrong choices.
+const GRID_SAMPLE_EVERY: usize = 8;
+
+/// A chunk's choices: predictor, reference and snapped cost of each UN.
+type ChunkChoice = Vec<(Predictor, u32, u64)>;
+
+/// Chooses the UN grid, orders the UNs for coding and picks each one's predictor (default
+/// profile).
+/// - Grid: for each step of [`GRID_STEP_FRACTIONS`], every [`GRID_SAMPLE_EVERY`]th chunk of UNs
+///   (in that grid's coding order) is coded, and the grid whose snapped residuals cost least
+///   is kept.
+/// - Predictors: a proxy (the cost of the residuals before snapping) ranks the candidates, and
+///   the few best are snapped and compared by the cost of what would be stored.
+///
+/// The grid tracks this needs are made a chunk of UNs at a time, so they are never all held
+/// at once. Returns the grid (the step in `ctx` is the largest, where the search starts).
+pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<(PositionGrid, Vec<CodedUn>)> {
     let chunk = (CHOICE_CHUNK_UN_FRAMES / ctx.frames.max(1)).max(CHOICE_CHUNK_MIN);
-    let chunks: Vec<Vec<(Predictor, u32)>> = (0..order.len())
-        .step_by(chunk)
-        .collect::<Vec<_>>()
-        .into_par_iter()
-        .map(|first| {
-            let end = (first + chunk).min(order.len());
-            let lead = first.saturating_sub(REFERENCE_WINDOW);
-            let rounded: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
-            // The tracks as stored, and their velocities: each UN's is snapped once its
-            // predictor is chosen, so that the UNs after it are costed against the reference
-            // the decoder will see. Those of the UNs before the chunk stay rounded (another
-            // thread chooses them), which costs a little precision at chunk starts only.
-            let mut stored = rounded.clone();
-            let mut stored_velocities: Vec<Vec<i32>> = rounded.iter().map(|t| velocities(t)).collect();
-            let mut chosen = Vec::with_capacity(end - first);
-            for pos in first..end {
-                let plan = &plans[order[pos]];
-                let own = &stored_velocities[pos - lead];
-                let mut candidates = vec![(Predictor::Order1, pos), (Predictor::Order2, pos)];
-                candidates.extend((pos.saturating_sub(REFERENCE_WINDOW)..pos).map(|r| (Predictor::NeighborVelocity, r)));
-                // The SNAPPED_CANDIDATES cheapest by proxy, cheapest first (the earlier of
-                // equals).
-                let mut by_proxy: Vec<(u64, Predictor, usize)> = candidates.into_iter().map(|(p, r)| (track_cost(p, plan.rigid_end, own, &stored_velocities[r - lead]), p, r)).collect();
-                by_proxy.sort_by_key(|c| c.0);
-                by_proxy.truncate(SNAPPED_CANDIDATES);
-                // The proxy's best few, tried as they will be stored: snapped toward each.
-                let snapped = |&(_, p, r): &(u64, Predictor, usize)| {
-                    let mut track = rounded[pos - lead].clone();
-                    let reference = p.has_reference().then(|| stored[r - lead].as_slice());
-                    (snap_stored(ctx, p, plan.node, &mut track, reference, plan.rigid_end as usize + 1, -1), p, r as u32, track)
-                };
-                let (_, predictor, reference, track) = by_proxy.iter().map(snapped).min_by_key(|c| c.0).expect("Order1 is always a candidate");
-                stored_velocities[pos - lead] = velocities(&track);
-                stored[pos - lead] = track;
-                chosen.push((predictor, reference));
-            }
-            Ok(chosen)
+    let largest = ctx.un_grid;
+    let grids: Vec<(PositionGrid, Vec<usize>)> = GRID_STEP_FRACTIONS
+        .iter()
+        .map(|&fraction| {
+            let grid = PositionGrid { step: largest.step * fraction, ..largest };
+            Ok((grid, coding_order(ctx, &grid, &plans)?))
         })
         .collect::<crate::error::Result<_>>()?;
+    // The sampled chunks of every grid in one parallel pass, so no thread waits between grids.
+    let firsts: Vec<usize> = (0..plans.len()).step_by(chunk * GRID_SAMPLE_EVERY).collect();
+    let tasks: Vec<(usize, usize)> = (0..grids.len()).flat_map(|g| firsts.iter().map(move |&first| (g, first))).collect();
+    let mut sampled: Vec<Vec<(usize, ChunkChoice)>> = vec![Vec::new(); grids.len()];
+    let done: Vec<(usize, usize, ChunkChoice)> = tasks
+        .into_par_iter()
+        .map(|(g, first)| {
+            let (grid, order) = &grids[g];
+            Ok((g, first, choose_chunk(ctx, grid, rbs, tree, &plans, order, first..(first + chunk).min(order.len()))?))
+        })
+        .collect::<crate::error::Result<_>>()?;
+    for (g, first, choice) in done {
+        sampled[g].push((first, choice));
+    }
+    let cost = |g: usize| sampled[g].iter().flat_map(|(_, c)| c.iter().map(|u| u.2)).sum::<u64>();
+    // The cheapest, the coarser of equals.
+    let best = (0..grids.len()).min_by_key(|&g| cost(g)).expect("a grid is tried");
+    let sampled = std::mem::take(&mut sampled[best]);
+    let (grid, order) = grids.into_iter().nth(best).expect("in range");
+    // The other chunks on the chosen grid; the sampled ones are done.
+    let mut chunks: Vec<(usize, ChunkChoice)> = (0..order.len())
+        .step_by(chunk)
+        .filter(|first| first % (chunk * GRID_SAMPLE_EVERY) != 0)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|first| Ok((first, choose_chunk(ctx, &grid, rbs, tree, &plans, &order, first..(first + chunk).min(order.len()))?)))
+        .collect::<crate::error::Result<_>>()?;
+    chunks.extend(sampled);
+    chunks.sort_unstable_by_key(|c| c.0);
     let mut plans: Vec<Option<UnPlan>> = plans.into_iter().map(Some).collect();
-    Ok(order
+    let uns = order
         .iter()
-        .zip(chunks.into_iter().flatten())
-        .map(|(&u, (predictor, reference))| CodedUn { plan: plans[u].take().expect("each UN once"), predictor, reference })
-        .collect())
+        .zip(chunks.into_iter().flat_map(|c| c.1))
+        .map(|(&u, (predictor, reference, _))| CodedUn { plan: plans[u].take().expect("each UN once"), predictor, reference })
+        .collect();
+    Ok((grid, uns))
+}
+
+/// Indices into `plans` (in node order) in the coding order on `grid` (SPEC §10): Morton order
+/// of the reference positions, which the decoder derives.
+fn coding_order(ctx: &Context, grid: &PositionGrid, plans: &[UnPlan]) -> crate::error::Result<Vec<usize>> {
+    let nodes: Vec<u32> = plans.iter().map(|p| p.node).collect();
+    let coding = un_coding_order(ctx.profile, grid, ctx.reference.as_flattened(), &nodes).ok_or_else(|| EncodeError::Verification("a UN leaves the position grid".into()))?;
+    Ok(coding.iter().map(|n| nodes.binary_search(n).expect("the order permutes the UNs")).collect())
+}
+
+/// The predictor, reference and snapped cost of the UNs at `range` of the coding `order` (indices
+/// into `plans`), on `grid`.
+fn choose_chunk(ctx: &Context, grid: &PositionGrid, rbs: &[Body], tree: &CrbTree, plans: &[UnPlan], order: &[usize], range: std::ops::Range<usize>) -> crate::error::Result<Vec<(Predictor, u32, u64)>> {
+    let (first, end) = (range.start, range.end);
+    let lead = first.saturating_sub(REFERENCE_WINDOW);
+    let rounded: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, grid, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
+    // The tracks as stored, and their velocities: each UN's is snapped once its predictor is
+    // chosen, so that the UNs after it are costed against the reference the decoder will see.
+    // Those of the UNs before the chunk stay rounded (another thread chooses them), which
+    // costs a little precision at chunk starts only.
+    let mut stored = rounded.clone();
+    let mut stored_velocities: Vec<Vec<i32>> = rounded.iter().map(|t| velocities(t)).collect();
+    let mut chosen = Vec::with_capacity(end - first);
+    for pos in first..end {
+        let plan = &plans[order[pos]];
+        let own = &stored_velocities[pos - lead];
+        let mut candidates = vec![(Predictor::Order1, pos), (Predictor::Order2, pos)];
+        candidates.extend((pos.saturating_sub(REFERENCE_WINDOW)..pos).map(|r| (Predictor::NeighborVelocity, r)));
+        // The SNAPPED_CANDIDATES cheapest by proxy, cheapest first (the earlier of equals).
+        let mut by_proxy: Vec<(u64, Predictor, usize)> = candidates.into_iter().map(|(p, r)| (track_cost(p, plan.rigid_end, own, &stored_velocities[r - lead]), p, r)).collect();
+        by_proxy.sort_by_key(|c| c.0);
+        by_proxy.truncate(SNAPPED_CANDIDATES);
+        // The proxy's best few, tried as they will be stored: snapped toward each.
+        let snapped = |&(_, p, r): &(u64, Predictor, usize)| {
+            let mut track = rounded[pos - lead].clone();
+            let reference = p.has_reference().then(|| stored[r - lead].as_slice());
+            (snap_stored(SnapTarget { ctx, grid, node: plan.node }, p, &mut track, reference, plan.rigid_end as usize + 1, -1), p, r as u32, track)
+        };
+        let (cost, predictor, reference, track) = by_proxy.iter().map(snapped).min_by_key(|c| c.0).expect("Order1 is always a candidate");
+        stored_velocities[pos - lead] = velocities(&track);
+        stored[pos - lead] = track;
+        chosen.push((predictor, reference, cost));
+    }
+    Ok(chosen)
 }
 
 /// The stored grid positions of every UN over a range of frames, and at the two frames before
@@ -272,7 +331,7 @@ impl<'a> TrackSnapper<'a> {
             for (k, g) in (start..start + 2).enumerate() {
                 track[k] = match &carried {
                     Some(c) => c[u * 2 + k],
-                    None => grid_position(self.ctx, self.rbs, self.tree, &self.uns[u].plan, g.max(-1))?,
+                    None => grid_position(self.ctx, &self.ctx.un_grid, self.rbs, self.tree, &self.uns[u].plan, g.max(-1))?,
                 };
             }
             if !self.uns[u].predictor.has_reference() {
@@ -303,30 +362,37 @@ impl<'a> TrackSnapper<'a> {
         // Frames before the rigid end come first: the rounded rigid reconstruction.
         let stored_from = (i64::from(un.plan.rigid_end) - start).clamp(2, track.len() as i64) as usize;
         for (i, q) in track.iter_mut().enumerate().take(stored_from).skip(2) {
-            *q = grid_position(ctx, self.rbs, self.tree, &un.plan, start + i as i64)?;
+            *q = grid_position(ctx, &ctx.un_grid, self.rbs, self.tree, &un.plan, start + i as i64)?;
         }
-        snap_stored(ctx, un.predictor, un.plan.node, track, reference, stored_from, start);
+        snap_stored(SnapTarget { ctx, grid: &ctx.un_grid, node: un.plan.node }, un.predictor, track, reference, stored_from, start);
         Ok(())
     }
 }
 
+/// The node a track is snapped for, and the grid it is stored on.
+#[derive(Clone, Copy)]
+struct SnapTarget<'a> {
+    ctx: &'a Context,
+    grid: &'a PositionGrid,
+    node: u32,
+}
+
 /// Snaps `track[i]` for `i` from `from` on, in order, each toward its prediction under
 /// `predictor` from the entries before it (`reference`: the reference UN's track over the
-/// same frames). Index `i` is frame `i + start` of `node`. Returns the [`residual_cost`] of the
-/// snapped residuals.
-fn snap_stored(ctx: &Context, predictor: Predictor, node: u32, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>, from: usize, start: i64) -> u64 {
+/// same frames). Index `i` is frame `i + start` of the target's node. Returns the
+/// [`residual_cost`] of the snapped residuals.
+fn snap_stored(target: SnapTarget<'_>, predictor: Predictor, track: &mut [[i32; 3]], reference: Option<&[[i32; 3]]>, from: usize, start: i64) -> u64 {
     // One loop per predictor, so that none decides the predictor per axis and frame.
     match (predictor, reference) {
-        (Predictor::NeighborVelocity, Some(r)) => snap_each(ctx, node, track, from, start, |t, i, a| predicted(Predictor::NeighborVelocity, i, a, t, r)),
-        (Predictor::Order2, _) => snap_each(ctx, node, track, from, start, |t, i, a| predicted(Predictor::Order2, i, a, t, t)),
-        _ => snap_each(ctx, node, track, from, start, |t, i, a| predicted(Predictor::Order1, i, a, t, t)),
+        (Predictor::NeighborVelocity, Some(r)) => snap_each(target, track, from, start, |t, i, a| predicted(Predictor::NeighborVelocity, i, a, t, r)),
+        (Predictor::Order2, _) => snap_each(target, track, from, start, |t, i, a| predicted(Predictor::Order2, i, a, t, t)),
+        _ => snap_each(target, track, from, start, |t, i, a| predicted(Predictor::Order1, i, a, t, t)),
     }
 }
 
 /// [`snap_stored`] with the prediction of axis `a` at index `i` given by `predict`.
 #[inline(always)]
-fn snap_each(ctx: &Context, node: u32, track: &mut [[i32; 3]], from: usize, start: i64, predict: impl Fn(&[[i32; 3]], usize, usize) -> i64) -> u64 {
-    let grid = &ctx.un_grid;
+fn snap_each(SnapTarget { ctx, grid, node }: SnapTarget<'_>, track: &mut [[i32; 3]], from: usize, start: i64, predict: impl Fn(&[[i32; 3]], usize, usize) -> i64) -> u64 {
     // Radius of the ε ball in grid steps, a hair inside it for the rounding of this
     // arithmetic (verification is the final check).
     let radius2 = (ctx.eps / grid.step).powi(2) * (1.0 - 1e-9);

@@ -6,6 +6,7 @@
 #[path = "../../decoder-wasm/tests/reference/mod.rs"]
 mod reference;
 
+use crb_decoder::face_connectivity::same_triangles;
 use crb_decoder::CrbFile;
 use crb_encoder::{encode, EncodeOptions, Profile, Scene};
 
@@ -86,8 +87,9 @@ fn reference_decoder_agrees_with_crb_decoder_on_random_scenes() {
             let ours = reference::decode(&bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert_eq!((ours.frames, ours.nodes), (scene.frames, scene.nodes), "{what}");
             let file = CrbFile::parse(&bytes).unwrap();
-            assert_eq!(Some(&ours.faces), scene.faces.as_ref(), "{what}: faces, reference decoder");
-            assert_eq!(file.faces(), scene.faces.as_deref(), "{what}: faces, crb_decoder");
+            // FACE gives the triangles back reordered and turned (SPEC §7), the same in both.
+            assert!(same_triangles(&ours.faces, scene.faces.as_deref().unwrap()), "{what}: faces, reference decoder");
+            assert_eq!(file.faces(), Some(&ours.faces[..]), "{what}: faces, crb_decoder");
             let h = file.header();
             assert!(h.rb_count > 0 && h.un_count > 0, "{what}: the scene should give both rigid bodies and unassigned nodes");
             let n = scene.nodes * 3;

@@ -69,7 +69,8 @@ class CrbFile:
         """The profile the file was encoded with."""
     @property
     def faces(self) -> Optional[npt.NDArray[np.int32]]:
-        """Triangles as an int32 ``[faces, 3]`` array of node indices, or None."""
+        """Triangles as an int32 ``[faces, 3]`` array of node indices, or None: those encoded, each
+        with its winding, but possibly in another order and from another corner (SPEC §7)."""
     @property
     def colors(self) -> Optional[npt.NDArray[np.uint8]]:
         """Per-node RGB colours as a uint8 ``[nodes, 3]`` array, or None."""

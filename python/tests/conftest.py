@@ -46,3 +46,16 @@ def mesh() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def max_error(decoded: np.ndarray, original: np.ndarray) -> float:
     """Largest Euclidean distance of a decoded node from the original, in float64."""
     return float(np.linalg.norm(decoded.astype(np.float64) - np.asarray(original, dtype=np.float64), axis=-1).max())
+
+
+def same_triangles(got: np.ndarray, want: np.ndarray) -> bool:
+    """Whether two ``[F, 3]`` arrays hold the same triangles with the same winding, in any order and
+    each from any corner: a file gives its faces back reordered and turned (SPEC §7)."""
+
+    def canonical(t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=np.int64)
+        turn = np.argmin(t, axis=1)
+        rows = np.stack([np.roll(row, -k) for row, k in zip(t, turn)]) if len(t) else t.reshape(0, 3)
+        return rows[np.lexsort(rows.T[::-1])]
+
+    return got.shape == want.shape and bool(np.array_equal(canonical(got), canonical(want)))

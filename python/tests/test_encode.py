@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import crb
-from conftest import load_dataset, max_error
+from conftest import load_dataset, max_error, same_triangles
 
 
 def test_round_trip_is_within_eps_on_the_datasets(dataset: np.ndarray) -> None:
@@ -63,14 +63,14 @@ def test_faces_and_colors_round_trip(mesh) -> None:
     positions, faces, colors = mesh
     f = crb.open(crb.encode(positions, eps=0.001, faces=faces, colors=colors))
     assert f.faces is not None and f.faces.dtype == np.int32
-    np.testing.assert_array_equal(f.faces, faces)
+    assert same_triangles(f.faces, faces)
     assert f.colors is not None and f.colors.dtype == np.uint8
     np.testing.assert_array_equal(f.colors, colors)
     plain = crb.open(crb.encode(positions, eps=0.001))
     assert plain.faces is None and plain.colors is None
     # int32 and uint32 faces and a strided colour view are taken too.
     again = crb.open(crb.encode(positions, eps=0.001, faces=faces.astype(np.uint32), colors=np.asfortranarray(colors)))
-    np.testing.assert_array_equal(again.faces, faces)
+    assert same_triangles(again.faces, faces)
     np.testing.assert_array_equal(again.colors, colors)
 
 

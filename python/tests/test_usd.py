@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import crb
+from conftest import same_triangles
 
 pxr = pytest.importorskip("pxr", reason="usd-core is not installed (pip install 'crb[usd]')")
 from pxr import Gf, Usd, UsdGeom  # noqa: E402
@@ -47,7 +48,7 @@ def test_mesh_points_are_sampled_in_world_space_with_faces_fanned(tmp_path: Path
     data = crb.encode(positions, eps=0.01, faces=faces, frame_rate=rate)
     f = crb.open(data)
     assert (f.frames, f.nodes) == (3, 5)
-    np.testing.assert_array_equal(f.faces, faces)
+    assert same_triangles(f.faces, faces)
 
 
 def test_points_prim_without_samples_is_the_stage_range(tmp_path: Path) -> None:

@@ -419,8 +419,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 4 {
-        return bad("major version is not 4");
+    if c.u16()? != 5 {
+        return bad("major version is not 5");
     }
     c.u16()?; // any minor
 
@@ -487,33 +487,91 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         let face_body = next(b"FACE")?;
         let mut c = Cursor::new(&face_body);
         let t = c.index(8 * n as u64)? as usize;
-        let mut faces: Vec<i64> = Vec::new();
-        let mut index: i64 = 0;
+        let control_len = c.index(c.left() as u64)? as usize;
+        let control_bytes = c.take(control_len)?;
+        let index_bytes = c.take(c.left())?;
+        let (mut c, mut ix) = (Cursor::new(control_bytes), Cursor::new(index_bytes));
+        let mut faces: Vec<[i64; 3]> = Vec::new();
         let in_range = |v: i64| if (0..n as i64).contains(&v) { Ok(v) } else { bad("FACE: index out of range") };
-        while faces.len() < 3 * t {
-            let literals = c.index((t - faces.len() / 3) as u64)?;
-            for _ in 0..3 * literals {
-                index = in_range(index.checked_add(c.svarint()?).ok_or("FACE: overflow")?)?;
-                faces.push(index);
+        // §7.1 state: recent edges (latest last), neighbour lists, next, last.
+        let mut edges: Vec<(i64, i64)> = Vec::new();
+        let mut nb: Vec<Vec<i64>> = vec![Vec::new(); n];
+        let (mut next_index, mut last) = (0i64, 0i64);
+        let produce = |tri: [i64; 3], faces: &mut Vec<[i64; 3]>, edges: &mut Vec<(i64, i64)>, nb: &mut Vec<Vec<i64>>, next_index: &mut i64| -> Res<()> {
+            for v in tri {
+                in_range(v)?;
             }
-            let copied = c.index((t - faces.len() / 3) as u64)? as usize;
+            let [a, b, cc] = tri;
+            for (x, y) in [(a, b), (b, cc), (cc, a)] {
+                edges.push((x, y));
+                if edges.len() > 15 {
+                    edges.remove(0);
+                }
+                for (p, q) in [(x, y), (y, x)] {
+                    let list = &mut nb[p as usize];
+                    if p != q && !list.contains(&q) && list.len() < 8 {
+                        list.push(q);
+                    }
+                }
+            }
+            *next_index = (*next_index).max(a.max(b).max(cc) + 1);
+            faces.push(tri);
+            Ok(())
+        };
+        while faces.len() < t {
+            let literals = c.index((t - faces.len()) as u64)?;
+            for _ in 0..literals {
+                let code = c.u8()?;
+                let mut explicit = || -> Res<i64> {
+                    last = last.checked_add(ix.svarint()?).ok_or("FACE: overflow")?;
+                    Ok(last)
+                };
+                let tri = if code == 0xFF {
+                    [explicit()?, explicit()?, explicit()?]
+                } else {
+                    let (e, k) = ((code >> 4) as usize, code & 15);
+                    if edges.len() <= e {
+                        return bad("FACE: edge past the recent ones");
+                    }
+                    let (u, v) = edges[edges.len() - 1 - e];
+                    let w = match k {
+                        0 => next_index,
+                        15 => explicit()?,
+                        _ => {
+                            let mut candidates: Vec<i64> = nb[in_range(u)? as usize].iter().copied().filter(|&x| x != v).collect();
+                            candidates.extend(nb[in_range(v)? as usize].iter().copied().filter(|&x| x != u));
+                            *candidates.get(k as usize - 1).ok_or("FACE: too few candidates")?
+                        }
+                    };
+                    [v, u, w]
+                };
+                let [x, y, z] = tri;
+                let turned = if x <= y && x <= z { [x, y, z] } else if y <= z { [y, z, x] } else { [z, x, y] };
+                produce(turned, &mut faces, &mut edges, &mut nb, &mut next_index)?;
+            }
+            let copied = c.index((t - faces.len()) as u64)? as usize;
             if literals == 0 && copied == 0 {
                 return bad("FACE: empty run");
             }
             if copied > 0 {
-                let distance = c.index((faces.len() / 3) as u64)? as usize;
+                let distance = c.index(faces.len() as u64)? as usize;
                 if distance == 0 {
                     return bad("FACE: copy distance 0");
                 }
                 let offset = c.svarint()?;
-                for _ in 0..3 * copied {
-                    index = in_range(faces[faces.len() - 3 * distance].checked_add(offset).ok_or("FACE: overflow")?)?;
-                    faces.push(index);
+                for _ in 0..copied {
+                    let source = faces[faces.len() - distance];
+                    let mut tri = [0i64; 3];
+                    for (v, s) in tri.iter_mut().zip(source) {
+                        *v = s.checked_add(offset).ok_or("FACE: overflow")?;
+                    }
+                    produce(tri, &mut faces, &mut edges, &mut nb, &mut next_index)?;
                 }
             }
         }
-        c.finish("FACE")?;
-        triangles = faces.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
+        c.finish("FACE control")?;
+        ix.finish("FACE indices")?;
+        triangles = faces.iter().map(|t| t.map(|v| v as u32)).collect();
     }
 
     // §5 NODE: reference positions p_i, each default-profile q_i the prediction of §5.1 plus
