@@ -209,9 +209,9 @@ fn the_un_grid_is_finer_where_motion_is_smooth_against_eps() {
         let positions: Vec<f32> = (0..frames).flat_map(|f| seeds.iter().flat_map(|s| at(f, s)).collect::<Vec<_>>()).collect();
         crate::Scene { frames, nodes, positions: positions.into(), frame_rate: 30.0, ..Default::default() }
     };
-    // A slow swirl: a few millimetres a frame, curving.
+    // A swirl of neighbouring phases: 2 cm a frame, turning by 4 mm a frame², under ε.
     let smooth = scene_of(&mut |f, s| {
-        let a = 0.02 * f as f32 + 100.0 * (s[0] + s[1] + s[2]);
+        let a = 0.2 * f as f32 + 100.0 * (s[0] + s[1] + s[2]);
         [s[0] + 0.1 * a.cos(), s[1] + 0.1 * a.sin(), s[2]]
     });
     // Jumps of up to 5 ε a frame on every axis.

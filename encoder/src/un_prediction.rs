@@ -8,6 +8,9 @@
 //! itself where it is close enough), which removes most of the rounding noise from the
 //! residuals. Since snapping changes which predictor is cheapest, the choice snaps the track
 //! toward each of the few best candidates of a cheap proxy and keeps the cheapest result.
+//! The grid itself may be finer than rounding needs (it is in the header): where motion is
+//! smooth against ε, several grid points lie in each ε ball and snapping lands on the
+//! prediction more often. A sample of the UNs coded on a few steps decides it per scene.
 
 use crb_decoder::format::Predictor;
 use crb_decoder::tables::un_coding_order;
@@ -148,19 +151,22 @@ fn track_cost(predictor: Predictor, rigid_end: u32, own: &[i32], reference: &[i3
 /// 10 mm, 0.6–0.8 where motion is smooth against ε (sph_dragon −4 % at 50 mm, −12 % at 100 mm;
 /// fem_bunny −6 % at 10 mm). 0.9 was never the best there.
 const GRID_STEP_FRACTIONS: [f64; 4] = [1.0, 0.8, 0.7, 0.6];
-/// One chunk of UNs in this many is coded on every grid to choose among them. Whole chunks:
-/// a chunk's first UNs read references before it as rounded, not as stored, a bias toward
-/// coarse grids that smaller samples (a quarter chunk, every 16th) turned into wrong choices.
-const GRID_SAMPLE_EVERY: usize = 8;
+/// One chunk of UNs in this many (of the largest grid's coding order) is coded on each grid
+/// tried, the same UNs on every grid. Whole chunks: a chunk's first UNs read references
+/// before it as rounded, not as stored, a bias toward coarse grids that smaller samples (a
+/// quarter chunk) turned into wrong choices.
+const GRID_SAMPLE_EVERY: usize = 16;
+/// Candidates snapped per UN of the sample: the proxy's best alone, for half the cost.
+const GRID_SAMPLE_SNAPPED: usize = 1;
 
-/// A chunk's choices: predictor, reference and snapped cost of each UN.
-type ChunkChoice = Vec<(Predictor, u32, u64)>;
+/// A chunk's choices: predictor and reference of each UN.
+type ChunkChoice = Vec<(Predictor, u32)>;
 
 /// Chooses the UN grid, orders the UNs for coding and picks each one's predictor (default
 /// profile).
-/// - Grid: for each step of [`GRID_STEP_FRACTIONS`], every [`GRID_SAMPLE_EVERY`]th chunk of UNs
-///   (in that grid's coding order) is coded, and the grid whose snapped residuals cost least
-///   is kept.
+/// - Grid: for the steps of [`GRID_STEP_FRACTIONS`] in turn, a sample of the UNs
+///   ([`GRID_SAMPLE_EVERY`]) is coded, until a grid's residuals cost more by
+///   [`ResidualCounts::bits`] than the best so far; the best is kept.
 /// - Predictors: a proxy (the cost of the residuals before snapping) ranks the candidates, and
 ///   the few best are snapped and compared by the cost of what would be stored.
 ///
@@ -168,50 +174,62 @@ type ChunkChoice = Vec<(Predictor, u32, u64)>;
 /// at once. Returns the grid (the step in `ctx` is the largest, where the search starts).
 pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<(PositionGrid, Vec<CodedUn>)> {
     let chunk = (CHOICE_CHUNK_UN_FRAMES / ctx.frames.max(1)).max(CHOICE_CHUNK_MIN);
+    let on = Planning { ctx, rbs, tree, plans: &plans };
     let largest = ctx.un_grid;
-    let grids: Vec<(PositionGrid, Vec<usize>)> = GRID_STEP_FRACTIONS
-        .iter()
-        .map(|&fraction| {
-            let grid = PositionGrid { step: largest.step * fraction, ..largest };
-            Ok((grid, coding_order(ctx, &grid, &plans)?))
-        })
-        .collect::<crate::error::Result<_>>()?;
-    // The sampled chunks of every grid in one parallel pass, so no thread waits between grids.
-    let firsts: Vec<usize> = (0..plans.len()).step_by(chunk * GRID_SAMPLE_EVERY).collect();
-    let tasks: Vec<(usize, usize)> = (0..grids.len()).flat_map(|g| firsts.iter().map(move |&first| (g, first))).collect();
-    let mut sampled: Vec<Vec<(usize, ChunkChoice)>> = vec![Vec::new(); grids.len()];
-    let done: Vec<(usize, usize, ChunkChoice)> = tasks
-        .into_par_iter()
-        .map(|(g, first)| {
-            let (grid, order) = &grids[g];
-            Ok((g, first, choose_chunk(ctx, grid, rbs, tree, &plans, order, first..(first + chunk).min(order.len()))?))
-        })
-        .collect::<crate::error::Result<_>>()?;
-    for (g, first, choice) in done {
-        sampled[g].push((first, choice));
+    // The sample: every GRID_SAMPLE_EVERY-th chunk of the largest grid's coding order, the same
+    // UNs on every grid (each grid orders them its own way), so that the grids are compared on
+    // the same particles.
+    let mut in_sample = vec![false; plans.len()];
+    let base_order = coding_order(ctx, &largest, &plans)?;
+    for first in (0..base_order.len()).step_by(chunk * GRID_SAMPLE_EVERY) {
+        base_order[first..(first + chunk).min(base_order.len())].iter().for_each(|&u| in_sample[u] = true);
     }
-    let cost = |g: usize| sampled[g].iter().flat_map(|(_, c)| c.iter().map(|u| u.2)).sum::<u64>();
-    // The cheapest, the coarser of equals.
-    let best = (0..grids.len()).min_by_key(|&g| cost(g)).expect("a grid is tried");
-    let sampled = std::mem::take(&mut sampled[best]);
-    let (grid, order) = grids.into_iter().nth(best).expect("in range");
-    // The other chunks on the chosen grid; the sampled ones are done.
-    let mut chunks: Vec<(usize, ChunkChoice)> = (0..order.len())
+    // Finer and finer until a grid costs more than the best so far: on the shared datasets the
+    // cost falls to one minimum and rises after it, so a splashing fluid at 10 mm, best on the
+    // largest step, pays for two grids' samples instead of four.
+    let mut best: Option<(f64, PositionGrid)> = None;
+    for fraction in GRID_STEP_FRACTIONS {
+        let grid = PositionGrid { step: largest.step * fraction, ..largest };
+        let sample: Vec<usize> = coding_order(ctx, &grid, &plans)?.into_iter().filter(|&u| in_sample[u]).collect();
+        let counted: Vec<ResidualCounts> = (0..sample.len())
+            .step_by(chunk)
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|first| Ok(choose_chunk(on, &grid, &sample, first..(first + chunk).min(sample.len()), GRID_SAMPLE_SNAPPED)?.1))
+            .collect::<crate::error::Result<_>>()?;
+        let mut counts = ResidualCounts::default();
+        counted.iter().for_each(|c| counts.merge(c));
+        let cost = counts.bits();
+        if best.as_ref().is_some_and(|b| cost >= b.0) {
+            break;
+        }
+        best = Some((cost, grid));
+    }
+    let (_, grid) = best.expect("a grid is tried");
+    let order = coding_order(ctx, &grid, &plans)?;
+    let chunks: Vec<ChunkChoice> = (0..order.len())
         .step_by(chunk)
-        .filter(|first| first % (chunk * GRID_SAMPLE_EVERY) != 0)
         .collect::<Vec<_>>()
         .into_par_iter()
-        .map(|first| Ok((first, choose_chunk(ctx, &grid, rbs, tree, &plans, &order, first..(first + chunk).min(order.len()))?)))
+        .map(|first| Ok(choose_chunk(on, &grid, &order, first..(first + chunk).min(order.len()), SNAPPED_CANDIDATES)?.0))
         .collect::<crate::error::Result<_>>()?;
-    chunks.extend(sampled);
-    chunks.sort_unstable_by_key(|c| c.0);
     let mut plans: Vec<Option<UnPlan>> = plans.into_iter().map(Some).collect();
     let uns = order
         .iter()
-        .zip(chunks.into_iter().flat_map(|c| c.1))
-        .map(|(&u, (predictor, reference, _))| CodedUn { plan: plans[u].take().expect("each UN once"), predictor, reference })
+        .zip(chunks.into_iter().flatten())
+        .map(|(&u, (predictor, reference))| CodedUn { plan: plans[u].take().expect("each UN once"), predictor, reference })
         .collect();
     Ok((grid, uns))
+}
+
+/// What the predictor choice reads: the encoder state, the bodies and tree the rigid frames
+/// come from, and the UN plans (in node order).
+#[derive(Clone, Copy)]
+struct Planning<'a> {
+    ctx: &'a Context,
+    rbs: &'a [Body],
+    tree: &'a CrbTree,
+    plans: &'a [UnPlan],
 }
 
 /// Indices into `plans` (in node order) in the coding order on `grid` (SPEC §10): Morton order
@@ -222,9 +240,11 @@ fn coding_order(ctx: &Context, grid: &PositionGrid, plans: &[UnPlan]) -> crate::
     Ok(coding.iter().map(|n| nodes.binary_search(n).expect("the order permutes the UNs")).collect())
 }
 
-/// The predictor, reference and snapped cost of the UNs at `range` of the coding `order` (indices
-/// into `plans`), on `grid`.
-fn choose_chunk(ctx: &Context, grid: &PositionGrid, rbs: &[Body], tree: &CrbTree, plans: &[UnPlan], order: &[usize], range: std::ops::Range<usize>) -> crate::error::Result<Vec<(Predictor, u32, u64)>> {
+/// The predictor and reference of the UNs at `range` of the coding `order` (indices into the
+/// plans), on `grid`, snapping the proxy's `snapped_candidates` best of each, and the counts
+/// of the residuals stored.
+fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: std::ops::Range<usize>, snapped_candidates: usize) -> crate::error::Result<(ChunkChoice, ResidualCounts)> {
+    let Planning { ctx, rbs, tree, plans } = on;
     let (first, end) = (range.start, range.end);
     let lead = first.saturating_sub(REFERENCE_WINDOW);
     let rounded: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, grid, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
@@ -235,6 +255,7 @@ fn choose_chunk(ctx: &Context, grid: &PositionGrid, rbs: &[Body], tree: &CrbTree
     let mut stored = rounded.clone();
     let mut stored_velocities: Vec<Vec<i32>> = rounded.iter().map(|t| velocities(t)).collect();
     let mut chosen = Vec::with_capacity(end - first);
+    let mut counts = ResidualCounts::default();
     for pos in first..end {
         let plan = &plans[order[pos]];
         let own = &stored_velocities[pos - lead];
@@ -243,19 +264,69 @@ fn choose_chunk(ctx: &Context, grid: &PositionGrid, rbs: &[Body], tree: &CrbTree
         // The SNAPPED_CANDIDATES cheapest by proxy, cheapest first (the earlier of equals).
         let mut by_proxy: Vec<(u64, Predictor, usize)> = candidates.into_iter().map(|(p, r)| (track_cost(p, plan.rigid_end, own, &stored_velocities[r - lead]), p, r)).collect();
         by_proxy.sort_by_key(|c| c.0);
-        by_proxy.truncate(SNAPPED_CANDIDATES);
+        by_proxy.truncate(snapped_candidates);
         // The proxy's best few, tried as they will be stored: snapped toward each.
         let snapped = |&(_, p, r): &(u64, Predictor, usize)| {
             let mut track = rounded[pos - lead].clone();
             let reference = p.has_reference().then(|| stored[r - lead].as_slice());
             (snap_stored(SnapTarget { ctx, grid, node: plan.node }, p, &mut track, reference, plan.rigid_end as usize + 1, -1), p, r as u32, track)
         };
-        let (cost, predictor, reference, track) = by_proxy.iter().map(snapped).min_by_key(|c| c.0).expect("Order1 is always a candidate");
+        let (_, predictor, reference, track) = by_proxy.iter().map(snapped).min_by_key(|c| c.0).expect("Order1 is always a candidate");
+        let reference_track = if predictor.has_reference() { &stored[reference as usize - lead] } else { &track };
+        counts.add(predictor, &track, reference_track, plan.rigid_end as usize + 1);
         stored_velocities[pos - lead] = velocities(&track);
         stored[pos - lead] = track;
-        chosen.push((predictor, reference, cost));
+        chosen.push((predictor, reference));
     }
-    Ok(chosen)
+    Ok((chosen, counts))
+}
+
+/// Residuals counted by the class of the one before on the same track (SPEC §3.3.2's context,
+/// in four classes) and by value, for an estimate of their coded size that sees what
+/// [`residual_cost`] does not: an adaptive coder codes a zero in a run of zeros in well under
+/// a bit, which is most of what a finer UN grid gains.
+#[derive(Clone, Default)]
+struct ResidualCounts {
+    /// `[class][value + 8]`, values −8 ..= 8; index 17 counts larger magnitudes.
+    counts: [[u64; 18]; 4],
+    /// Bits of the larger magnitudes beyond their bin (twice their bit length).
+    escape_bits: u64,
+}
+
+impl ResidualCounts {
+    /// Counts the residuals of `track` from index `from` on under `predictor`.
+    fn add(&mut self, predictor: Predictor, track: &[[i32; 3]], reference: &[[i32; 3]], from: usize) {
+        for a in 0..3 {
+            let mut class = 0usize;
+            for i in from..track.len() {
+                let r = i64::from(track[i][a]) - predicted(predictor, i, a, track, reference);
+                let bin = if r.abs() <= 8 {
+                    (r + 8) as usize
+                } else {
+                    self.escape_bits += 2 * u64::from(64 - r.unsigned_abs().leading_zeros());
+                    17
+                };
+                self.counts[class][bin] += 1;
+                class = (64 - r.unsigned_abs().leading_zeros()).min(3) as usize;
+            }
+        }
+    }
+
+    fn merge(&mut self, other: &ResidualCounts) {
+        for (mine, theirs) in self.counts.iter_mut().zip(&other.counts) {
+            mine.iter_mut().zip(theirs).for_each(|(m, t)| *m += t);
+        }
+        self.escape_bits += other.escape_bits;
+    }
+
+    /// The counts' empirical entropy in bits, plus the escapes' extra bits.
+    fn bits(&self) -> f64 {
+        let entropy = |row: &[u64; 18]| {
+            let total: u64 = row.iter().sum();
+            row.iter().filter(|&&c| c > 0).map(|&c| c as f64 * (total as f64 / c as f64).log2()).sum::<f64>()
+        };
+        self.counts.iter().map(entropy).sum::<f64>() + self.escape_bits as f64
+    }
 }
 
 /// The stored grid positions of every UN over a range of frames, and at the two frames before
