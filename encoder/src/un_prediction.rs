@@ -156,6 +156,13 @@ const GRID_STEP_FRACTIONS: [f64; 4] = [1.0, 0.8, 0.7, 0.6];
 /// before it as rounded, not as stored, a bias toward coarse grids that smaller samples (a
 /// quarter chunk) turned into wrong choices.
 const GRID_SAMPLE_EVERY: usize = 16;
+/// The fewest chunks in the sample where there are that many.
+const GRID_SAMPLE_MIN_CHUNKS: usize = 4;
+/// A finer grid is tried only where at least this share of the sample's residuals are zero
+/// on the grid before: it pays through predictions that land within ε, and where fewer do,
+/// the extra steps of the nonzero ones cost more (sph_dragon at 10 and 20 mm, 57 % and 68 %
+/// zeros on the largest grid, against 78–88 % for the scenes that gain).
+const GRID_FINER_ZERO_SHARE: f64 = 0.7;
 /// Candidates snapped per UN of the sample: the proxy's best alone, for half the cost.
 const GRID_SAMPLE_SNAPPED: usize = 1;
 
@@ -166,7 +173,8 @@ type ChunkChoice = Vec<(Predictor, u32)>;
 /// profile).
 /// - Grid: for the steps of [`GRID_STEP_FRACTIONS`] in turn, a sample of the UNs
 ///   ([`GRID_SAMPLE_EVERY`]) is coded, until a grid's residuals cost more by
-///   [`ResidualCounts::bits`] than the best so far; the best is kept.
+///   [`ResidualCounts::bits`] than the best so far, or too few of them are zero to try a finer
+///   one ([`GRID_FINER_ZERO_SHARE`]); the best is kept.
 /// - Predictors: a proxy (the cost of the residuals before snapping) ranks the candidates, and
 ///   the few best are snapped and compared by the cost of what would be stored.
 ///
@@ -181,7 +189,8 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
     // the same particles.
     let mut in_sample = vec![false; plans.len()];
     let base_order = coding_order(ctx, &largest, &plans)?;
-    for first in (0..base_order.len()).step_by(chunk * GRID_SAMPLE_EVERY) {
+    let every = GRID_SAMPLE_EVERY.min(base_order.len().div_ceil(chunk) / GRID_SAMPLE_MIN_CHUNKS).max(1);
+    for first in (0..base_order.len()).step_by(chunk * every) {
         base_order[first..(first + chunk).min(base_order.len())].iter().for_each(|&u| in_sample[u] = true);
     }
     // Finer and finer until a grid costs more than the best so far: on the shared datasets the
@@ -195,7 +204,11 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
             .step_by(chunk)
             .collect::<Vec<_>>()
             .into_par_iter()
-            .map(|first| Ok(choose_chunk(on, &grid, &sample, first..(first + chunk).min(sample.len()), GRID_SAMPLE_SNAPPED)?.1))
+            .map(|first| {
+                let mut counts = ResidualCounts::default();
+                choose_chunk(on, &grid, &sample, first..(first + chunk).min(sample.len()), GRID_SAMPLE_SNAPPED, Some(&mut counts))?;
+                Ok(counts)
+            })
             .collect::<crate::error::Result<_>>()?;
         let mut counts = ResidualCounts::default();
         counted.iter().for_each(|c| counts.merge(c));
@@ -204,6 +217,9 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
             break;
         }
         best = Some((cost, grid));
+        if counts.zero_share() < GRID_FINER_ZERO_SHARE {
+            break;
+        }
     }
     let (_, grid) = best.expect("a grid is tried");
     let order = coding_order(ctx, &grid, &plans)?;
@@ -211,7 +227,7 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
         .step_by(chunk)
         .collect::<Vec<_>>()
         .into_par_iter()
-        .map(|first| Ok(choose_chunk(on, &grid, &order, first..(first + chunk).min(order.len()), SNAPPED_CANDIDATES)?.0))
+        .map(|first| choose_chunk(on, &grid, &order, first..(first + chunk).min(order.len()), SNAPPED_CANDIDATES, None))
         .collect::<crate::error::Result<_>>()?;
     let mut plans: Vec<Option<UnPlan>> = plans.into_iter().map(Some).collect();
     let uns = order
@@ -241,9 +257,9 @@ fn coding_order(ctx: &Context, grid: &PositionGrid, plans: &[UnPlan]) -> crate::
 }
 
 /// The predictor and reference of the UNs at `range` of the coding `order` (indices into the
-/// plans), on `grid`, snapping the proxy's `snapped_candidates` best of each, and the counts
-/// of the residuals stored.
-fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: std::ops::Range<usize>, snapped_candidates: usize) -> crate::error::Result<(ChunkChoice, ResidualCounts)> {
+/// plans), on `grid`, snapping the proxy's `snapped_candidates` best of each; the residuals
+/// stored are added to `counts` if given.
+fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: std::ops::Range<usize>, snapped_candidates: usize, mut counts: Option<&mut ResidualCounts>) -> crate::error::Result<ChunkChoice> {
     let Planning { ctx, rbs, tree, plans } = on;
     let (first, end) = (range.start, range.end);
     let lead = first.saturating_sub(REFERENCE_WINDOW);
@@ -255,7 +271,6 @@ fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: s
     let mut stored = rounded.clone();
     let mut stored_velocities: Vec<Vec<i32>> = rounded.iter().map(|t| velocities(t)).collect();
     let mut chosen = Vec::with_capacity(end - first);
-    let mut counts = ResidualCounts::default();
     for pos in first..end {
         let plan = &plans[order[pos]];
         let own = &stored_velocities[pos - lead];
@@ -272,13 +287,15 @@ fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: s
             (snap_stored(SnapTarget { ctx, grid, node: plan.node }, p, &mut track, reference, plan.rigid_end as usize + 1, -1), p, r as u32, track)
         };
         let (_, predictor, reference, track) = by_proxy.iter().map(snapped).min_by_key(|c| c.0).expect("Order1 is always a candidate");
-        let reference_track = if predictor.has_reference() { &stored[reference as usize - lead] } else { &track };
-        counts.add(predictor, &track, reference_track, plan.rigid_end as usize + 1);
+        if let Some(counts) = counts.as_deref_mut() {
+            let reference_track = if predictor.has_reference() { &stored[reference as usize - lead] } else { &track };
+            counts.add(predictor, &track, reference_track, plan.rigid_end as usize + 1);
+        }
         stored_velocities[pos - lead] = velocities(&track);
         stored[pos - lead] = track;
         chosen.push((predictor, reference));
     }
-    Ok((chosen, counts))
+    Ok(chosen)
 }
 
 /// Residuals counted by the class of the one before on the same track (SPEC §3.3.2's context,
@@ -317,6 +334,13 @@ impl ResidualCounts {
             mine.iter_mut().zip(theirs).for_each(|(m, t)| *m += t);
         }
         self.escape_bits += other.escape_bits;
+    }
+
+    /// The share of the residuals counted that are zero.
+    fn zero_share(&self) -> f64 {
+        let zeros: u64 = self.counts.iter().map(|row| row[8]).sum();
+        let all: u64 = self.counts.iter().flatten().sum();
+        zeros as f64 / all.max(1) as f64
     }
 
     /// The counts' empirical entropy in bits, plus the escapes' extra bits.

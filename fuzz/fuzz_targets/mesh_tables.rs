@@ -1,4 +1,4 @@
-//! Format 2.0's mesh tables past their checksums: the input is the `FACE` and `NODE` bodies of
+//! The mesh tables past their checksums: the input is the `FACE` and `NODE` bodies of
 //! a file, put into meshed_boxes (a default-profile vector with faces) with valid CRCs, so the
 //! fuzzer reaches the triangle runs (SPEC §7) and the node prediction through them (§5.1),
 //! which arbitrary bytes rarely do. Input: a little-endian u16 split, then the bytes; `FACE` is
