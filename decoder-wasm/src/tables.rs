@@ -161,11 +161,12 @@ pub fn parse_colors(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables
 pub fn parse_faces(body: &[u8], nodes: u32, budget: &mut Budget, t: &mut Tables) -> Result<()> {
     let mut r = Reader::new(body, "FACE section");
     let count = r.count(u64::from(nodes) * MAX_FACES_PER_NODE, "triangle count")? as usize;
-    let control_len = r.count(r.remaining() as u64, "FACE control length")? as usize;
-    let (mut control, mut indices) = {
-        let rest = r.bytes(r.remaining())?;
-        (Reader::new(&rest[..control_len], "FACE control"), Reader::new(&rest[control_len..], "FACE indices"))
+    let control_len = r.uvarint()?;
+    let rest = r.bytes(r.remaining())?;
+    let Some((control, indices)) = usize::try_from(control_len).ok().and_then(|n| rest.split_at_checked(n)) else {
+        return Err(Error::malformed(format!("FACE: a control part of {control_len} bytes, {} follow (SPEC §7)", rest.len())));
     };
+    let (mut control, mut indices) = (Reader::new(control, "FACE control"), Reader::new(indices, "FACE indices"));
     budget.reserve_items::<[u32; 3]>(count as u64)?;
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(count);
     if count > 0 {

@@ -121,7 +121,7 @@ fn face_copies_overlap_and_shift_their_source() {
 fn face_runs_that_reach_outside_are_errors() {
     let nodes = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap().header().nodes;
     let tri: &[i64] = &[0, 1, 1];
-    let cases: [(Vec<u8>, &str); 11] = [
+    let cases: [(Vec<u8>, &str); 12] = [
         (face_body(2, &[(tri, 1, 2, 0)]), "copy distance is 2, over the limit of 1"),
         (face_body(2, &[(tri, 1, 0, 0)]), "copy distance 0"),
         (face_body(2, &[(tri, 1, 1, i64::from(nodes) - 2)]), "outside"),
@@ -133,6 +133,8 @@ fn face_runs_that_reach_outside_are_errors() {
         (coded_face_body(2, &[2, 0xFF, 0x30, 0], &[0, 1, 1]), "while fewer edges are recent"),
         (coded_face_body(2, &[2, 0xFF, 0x05, 0], &[0, 1, 1]), "a neighbour of an edge with fewer"),
         (coded_face_body(1, &[1, 0xFF, 0], &[0, 1, 1, 7]), "FACE indices"),
+        // The control length counts bytes past the body (found by fuzzing mesh_tables).
+        ([&[1u8, 14][..], &[0; 13]].concat(), "a control part of 14 bytes, 13 follow"),
     ];
     for (raw, expected) in cases {
         let msg = malformed(&with_body("demo_small.crb", tag::FACE, &raw));
