@@ -188,7 +188,7 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
     // UNs on every grid (each grid orders them its own way), so that the grids are compared on
     // the same particles.
     let mut in_sample = vec![false; plans.len()];
-    let base_order = coding_order(ctx, &largest, &plans)?;
+    let mut base_order = coding_order(ctx, &largest, &plans)?;
     let every = GRID_SAMPLE_EVERY.min(base_order.len().div_ceil(chunk) / GRID_SAMPLE_MIN_CHUNKS).max(1);
     for first in (0..base_order.len()).step_by(chunk * every) {
         base_order[first..(first + chunk).min(base_order.len())].iter().for_each(|&u| in_sample[u] = true);
@@ -196,10 +196,11 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
     // Finer and finer until a grid costs more than the best so far: on the shared datasets the
     // cost falls to one minimum and rises after it, so a splashing fluid at 10 mm, best on the
     // largest step, pays for two grids' samples instead of four.
-    let mut best: Option<(f64, PositionGrid)> = None;
+    let mut best: Option<(f64, PositionGrid, Vec<usize>)> = None;
     for fraction in GRID_STEP_FRACTIONS {
         let grid = PositionGrid { step: largest.step * fraction, ..largest };
-        let sample: Vec<usize> = coding_order(ctx, &grid, &plans)?.into_iter().filter(|&u| in_sample[u]).collect();
+        let order = if grid == largest { std::mem::take(&mut base_order) } else { coding_order(ctx, &grid, &plans)? };
+        let sample: Vec<usize> = order.iter().copied().filter(|&u| in_sample[u]).collect();
         let counted: Vec<ResidualCounts> = (0..sample.len())
             .step_by(chunk)
             .collect::<Vec<_>>()
@@ -216,13 +217,13 @@ pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPla
         if best.as_ref().is_some_and(|b| cost >= b.0) {
             break;
         }
-        best = Some((cost, grid));
+        best = Some((cost, grid, order));
         if counts.zero_share() < GRID_FINER_ZERO_SHARE {
             break;
         }
     }
-    let (_, grid) = best.expect("a grid is tried");
-    let order = coding_order(ctx, &grid, &plans)?;
+    // The chosen grid's coding order, made once above.
+    let (_, grid, order) = best.expect("a grid is tried");
     let chunks: Vec<ChunkChoice> = (0..order.len())
         .step_by(chunk)
         .collect::<Vec<_>>()
