@@ -7,7 +7,7 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::format::{Predictor, Profile};
 use crate::header::Header;
 use crate::limits::Budget;
-use crate::range_coder::{context_class, BlockModels, RangeDecoder};
+use crate::range_coder::{BlockModels, Previous, RangeDecoder, ResidualContext};
 use crate::tables::Tables;
 use crate::transform::{Affine, QuantTransform};
 
@@ -34,37 +34,32 @@ pub struct FrameData {
     next_crb: usize,
 }
 
-/// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`.
-/// `own(g)` and `reference(g)` give the grid positions of the node and of its reference node
-/// at frame `g ≥ f - 2` (frame −1 is the reference position; see [`grid_position_at`]).
+/// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`, and the
+/// motion it predicts (the prediction less the position at `f - 1`), a context of the
+/// residual's coding (§11). `own(g)` and `reference(g)` give the grid positions of the node
+/// and of its reference node at frame `g ≥ f - 2` (frame −1 is the reference position; see
+/// [`grid_position_at`]).
 #[inline]
 pub fn predict_position(
     predictor: Predictor,
     f: u32,
     own: impl Fn(i64) -> Result<[i64; 3]>,
     reference: impl Fn(i64) -> Result<[i64; 3]>,
-) -> Result<[i64; 3]> {
+) -> Result<([i64; 3], [i64; 3])> {
     let f = i64::from(f);
     let p1 = own(f - 1)?;
-    let mut out = p1;
-    match predictor {
-        Predictor::RawFloat | Predictor::Order1 => {}
-        Predictor::Order2 => {
-            if f >= 1 {
-                let p2 = own(f - 2)?;
-                for a in 0..3 {
-                    out[a] = 2 * p1[a] - p2[a];
-                }
-            }
+    let motion = match predictor {
+        Predictor::Order2 if f >= 1 => {
+            let p2 = own(f - 2)?;
+            std::array::from_fn(|a| p1[a] - p2[a])
         }
         Predictor::NeighborVelocity => {
             let (r0, r1) = (reference(f)?, reference(f - 1)?);
-            for a in 0..3 {
-                out[a] = p1[a] + r0[a] - r1[a];
-            }
+            std::array::from_fn(|a| r0[a] - r1[a])
         }
-    }
-    Ok(out)
+        Predictor::RawFloat | Predictor::Order1 | Predictor::Order2 => [0; 3],
+    };
+    Ok((std::array::from_fn(|a| p1[a] + motion[a]), motion))
 }
 
 /// SPEC §10.1: the grid position of UN `u` at frame `g ≥ -1`: stored from its rigid end on,
@@ -105,16 +100,18 @@ pub fn lineage_quant(t: &Tables, d: &FrameData, mut c: usize, g: u32) -> QuantTr
 }
 
 /// SPEC §11.2: second-order prediction of CRB `c`'s grid transform at frame `f ≥ 1`, in
-/// [`QuantTransform::components`] order.
-pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> [i64; QuantTransform::COMPONENTS] {
+/// [`QuantTransform::components`] order, and the motion it predicts from `f - 1` (§11).
+pub fn predict_transform(t: &Tables, d: &FrameData, c: usize, f: u32) -> ([i64; QuantTransform::COMPONENTS], [i64; QuantTransform::COMPONENTS]) {
     let flat = |q: QuantTransform| q.components().map(i64::from);
     let p1 = flat(lineage_quant(t, d, c, f - 1));
-    if f < 2 {
-        return p1;
-    }
-    let p2 = flat(lineage_quant(t, d, c, f - 2));
-    // Components fit i32, so this cannot overflow i64.
-    std::array::from_fn(|k| 2 * p1[k] - p2[k])
+    let motion = if f < 2 {
+        [0; QuantTransform::COMPONENTS]
+    } else {
+        let p2 = flat(lineage_quant(t, d, c, f - 2));
+        // Components fit i32, so this cannot overflow i64.
+        std::array::from_fn(|k| p1[k] - p2[k])
+    };
+    (std::array::from_fn(|k| p1[k] + motion[k]), motion)
 }
 
 /// Prediction + residual as the i32 the spec requires; `what` names the value and its section.
@@ -229,12 +226,12 @@ impl FrameData {
             Profile::Default => {
                 let (dec, models) = coded.expect("the default profile is range coded");
                 budget.reserve_items::<QuantTransform>(1)?;
-                let pred = predict_transform(t, self, c, f);
+                let (pred, motion) = predict_transform(t, self, c, f);
                 let mut v = [0i32; QuantTransform::COMPONENTS];
                 for k in 0..QuantTransform::COMPONENTS {
                     let prev = &mut models.prev_transform[c][k];
-                    let res = dec.residual(&mut models.transform[k], context_class(*prev))?;
-                    *prev = res;
+                    let res = dec.residual(&mut models.transform[k], ResidualContext::new(*prev, motion[k]))?;
+                    *prev = Previous::of(res);
                     v[k] = to_i32(pred[k] + res, "transform component (SPEC §11.2)")?;
                 }
                 let q = QuantTransform::from_components(v);
@@ -272,7 +269,7 @@ impl FrameData {
             // the rigid ends those are all in the rings, and only the frames just after a
             // rigid end need the general lookup.
             let in_rings = f > un.rigid_end + 1 && (!un.predictor.has_reference() || f > t.uns[reference].rigid_end);
-            let pred = if in_rings {
+            let (pred, motion) = if in_rings {
                 let ring = |v: usize, g: i64| {
                     let q = self.recent[v * 3 + (g % 3) as usize];
                     Ok([i64::from(q[0]), i64::from(q[1]), i64::from(q[2])])
@@ -285,8 +282,8 @@ impl FrameData {
             let (position, prev) = (&mut models.position[first_model..first_model + 3], &mut models.prev_position[u]);
             let mut q = [0i32; 3];
             for a in 0..3 {
-                let res = dec.residual(&mut position[a], context_class(prev[a]))?;
-                prev[a] = res;
+                let res = dec.residual(&mut position[a], ResidualContext::new(prev[a], motion[a]))?;
+                prev[a] = Previous::of(res);
                 q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
             }
             self.recent[u * 3 + (f % 3) as usize] = q;

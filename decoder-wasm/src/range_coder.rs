@@ -4,9 +4,10 @@
 //! 11-bit probabilities adapted by 1/32 of the error after each bit. A residual is binarised
 //! as zero flag, sign, bit length in unary, then the bits below the leading one, each with its
 //! own adaptive probability; every probability lives in a context chosen by the caller from
-//! what both sides already know (the size of the same track's previous residual), so calm and
-//! busy trajectories get separate statistics. Deflate's static Huffman codes cannot adapt that
-//! way; on particle data this saves about a quarter of the bytes.
+//! what both sides already know (the size of the same track's previous residual and the motion
+//! of its prediction, and for the sign their signs), so calm and busy trajectories get
+//! separate statistics. Deflate's static Huffman codes cannot adapt that way; on particle data
+//! this saves about a quarter of the bytes.
 
 use crate::error::{Error, Result};
 use crate::format::POSITION_MODELS;
@@ -22,8 +23,9 @@ const MOVE_BITS: u32 = 5;
 const TOP: u32 = 1 << 24;
 /// Longest bit length of a residual magnitude (magnitudes below 2^40).
 pub const MAX_MAGNITUDE_BITS: usize = 40;
-/// Context classes per residual track: the bit length of the previous residual, capped.
-pub const CONTEXT_CLASSES: usize = 12;
+/// Context classes of a residual (SPEC §3.3.2): 4 of the previous residual on the same track,
+/// times 5 of the motion its prediction makes.
+pub const CONTEXT_CLASSES: usize = 20;
 
 /// The adaptive models of one frame block (SPEC §11): one per transform component and one
 /// per UN axis, each with the previous residual of every track for its context.
@@ -35,9 +37,9 @@ pub struct BlockModels {
     /// predictors have different spreads.
     pub position: [ResidualModel; POSITION_MODELS],
     /// Previous residual of each CRB's components in this block (0 before any).
-    pub prev_transform: Vec<[i64; QuantTransform::COMPONENTS]>,
+    pub prev_transform: Vec<[Previous; QuantTransform::COMPONENTS]>,
     /// Previous residual of each UN's axes in this block (0 before any).
-    pub prev_position: Vec<[i64; 3]>,
+    pub prev_position: Vec<[Previous; 3]>,
 }
 
 impl BlockModels {
@@ -46,8 +48,8 @@ impl BlockModels {
         BlockModels {
             transform: std::array::from_fn(|_| ResidualModel::new()),
             position: std::array::from_fn(|_| ResidualModel::new()),
-            prev_transform: vec![[0; QuantTransform::COMPONENTS]; crbs],
-            prev_position: vec![[0; 3]; uns],
+            prev_transform: vec![[Previous::NONE; QuantTransform::COMPONENTS]; crbs],
+            prev_position: vec![[Previous::NONE; 3]; uns],
         }
     }
 
@@ -55,33 +57,111 @@ impl BlockModels {
     /// memory budget.
     pub fn heap_bytes(crbs: u64, uns: u64) -> u64 {
         use std::mem::size_of;
-        (QuantTransform::COMPONENTS + POSITION_MODELS) as u64 * ResidualModel::HEAP_BYTES + crbs * size_of::<[i64; QuantTransform::COMPONENTS]>() as u64 + uns * size_of::<[i64; 3]>() as u64
+        (QuantTransform::COMPONENTS + POSITION_MODELS) as u64 * ResidualModel::HEAP_BYTES + crbs * size_of::<[Previous; QuantTransform::COMPONENTS]>() as u64 + uns * size_of::<[Previous; 3]>() as u64
     }
 }
 
 /// Adaptive probabilities for one kind of residual (SPEC §3.3.2).
 #[derive(Clone, Debug)]
 pub struct ResidualModel {
-    /// Per context class: zero flag, sign, unary length bits, then mantissa bits per length.
+    /// The zero flag of every context class (the one decision of every residual, so kept
+    /// together); per class its signs, unary length bits and the mantissa bits of the short
+    /// lengths; then the mantissa bits of the long lengths, shared.
     probs: Vec<u16>,
 }
 
-/// Probabilities per context class.
-const PER_CLASS: usize = 2 + (MAX_MAGNITUDE_BITS + 1) + MAX_MAGNITUDE_BITS * MAX_MAGNITUDE_BITS;
+/// Sign probabilities per context class: by the signs of the previous residual and of the
+/// motion.
+const SIGN_CONTEXTS: usize = 9;
+/// Bit lengths whose mantissa bits have probabilities in each class; longer ones share theirs.
+const SHORT_LENGTHS: usize = 8;
+/// Offsets in a class: sign, unary length, mantissa.
+const SIGN_AT: usize = 0;
+const UNARY_AT: usize = SIGN_AT + SIGN_CONTEXTS;
+const MANTISSA_AT: usize = UNARY_AT + MAX_MAGNITUDE_BITS + 1;
+/// Probabilities per context class after its zero flag: 1 + 2 + … + 7 mantissa bits for
+/// lengths 2 ..= 8.
+const PER_CLASS: usize = MANTISSA_AT + SHORT_LENGTHS * (SHORT_LENGTHS - 1) / 2;
+/// Where the classes start, after the zero flags.
+const CLASSES_AT: usize = CONTEXT_CLASSES;
+/// Where the shared mantissas start.
+const LONG_AT: usize = CLASSES_AT + CONTEXT_CLASSES * PER_CLASS;
+/// The shared mantissa probabilities of lengths 9 ..= 40.
+const LONG_MANTISSAS: usize = (MAX_MAGNITUDE_BITS - SHORT_LENGTHS) * MAX_MAGNITUDE_BITS;
 
-/// The context class of a residual track whose previous residual was `prev`.
-#[inline]
-pub fn context_class(prev: i64) -> usize {
-    ((64 - prev.unsigned_abs().leading_zeros()) as usize).min(CONTEXT_CLASSES - 1)
+/// Bit length of `|v|`, at most `cap`.
+#[inline(always)]
+fn capped_bit_length(v: i64, cap: usize) -> usize {
+    ((64 - v.unsigned_abs().leading_zeros()) as usize).min(cap)
+}
+
+/// What a track's previous residual gives the context of the next (SPEC §3.3.2): its capped
+/// bit length and its sign, all a track keeps between residuals.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Previous(u8);
+
+impl Previous {
+    /// Before the first residual of a track in a block: as after a zero (sign 0 is 1 << 2).
+    pub const NONE: Previous = Previous(1 << 2);
+
+    /// After residual `r`.
+    #[inline(always)]
+    pub fn of(r: i64) -> Previous {
+        Previous(capped_bit_length(r, 3) as u8 | ((r.signum() + 1) as u8) << 2)
+    }
+}
+
+/// Where a residual is coded (SPEC §3.3.2): its context class and sign context.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ResidualContext {
+    class: usize,
+    sign: usize,
+}
+
+impl ResidualContext {
+    /// The context of a residual of a track whose previous residual was `prev`, where the
+    /// prediction moves the value by `motion` from the frame before (0 where it is not a
+    /// trajectory): how busy the track was, and how fast it goes, set the class (fewer classes
+    /// of `prev` than bit lengths: with the motion's, 12 of them learnt too slowly, +0.3–1.3 %
+    /// on fem_bunny and rigid_pile); the two signs set the sign's context.
+    #[inline(always)]
+    pub fn new(prev: Previous, motion: i64) -> ResidualContext {
+        let Previous(p) = prev;
+        ResidualContext { class: usize::from(p & 3) + 4 * capped_bit_length(motion, 4), sign: 3 * usize::from(p >> 2) + (motion.signum() + 1) as usize }
+    }
 }
 
 impl ResidualModel {
     /// Heap bytes [`ResidualModel::new`] allocates, for the memory budget.
-    pub const HEAP_BYTES: u64 = (CONTEXT_CLASSES * PER_CLASS * std::mem::size_of::<u16>()) as u64;
+    pub const HEAP_BYTES: u64 = ((LONG_AT + LONG_MANTISSAS) * std::mem::size_of::<u16>()) as u64;
 
     /// Every probability at one half.
     pub fn new() -> ResidualModel {
-        ResidualModel { probs: vec![PROB_INIT; CONTEXT_CLASSES * PER_CLASS] }
+        ResidualModel { probs: vec![PROB_INIT; LONG_AT + LONG_MANTISSAS] }
+    }
+
+    /// The zero flag of class `class`.
+    #[inline(always)]
+    fn zero(&mut self, class: usize) -> &mut u16 {
+        &mut self.probs[class]
+    }
+
+    /// The signs and unary length bits of class `class`.
+    #[inline(always)]
+    fn head(&mut self, class: usize) -> &mut [u16] {
+        &mut self.probs[CLASSES_AT + class * PER_CLASS..][..MANTISSA_AT]
+    }
+
+    /// The probabilities of the mantissa bits (below the leading one) of a magnitude of bit
+    /// length `len` in class `class`.
+    #[inline(always)]
+    fn mantissas(&mut self, class: usize, len: usize) -> &mut [u16] {
+        let at = if len <= SHORT_LENGTHS {
+            CLASSES_AT + class * PER_CLASS + MANTISSA_AT + (len - 1) * (len.max(2) - 2) / 2
+        } else {
+            LONG_AT + (len - SHORT_LENGTHS - 1) * MAX_MAGNITUDE_BITS
+        };
+        &mut self.probs[at..at + len - 1]
     }
 }
 
@@ -89,12 +169,6 @@ impl Default for ResidualModel {
     fn default() -> ResidualModel {
         ResidualModel::new()
     }
-}
-
-/// Index of the probability of mantissa bit `i` of a magnitude of bit length `len`.
-#[inline]
-fn mantissa_slot(base: usize, len: usize, i: usize) -> usize {
-    base + 2 + (MAX_MAGNITUDE_BITS + 1) + (len - 1) * MAX_MAGNITUDE_BITS + i
 }
 
 /// Range decoder over a byte slice. Reading past the end is an error, not a panic.
@@ -147,16 +221,15 @@ impl<'a> RangeDecoder<'a> {
         bit
     }
 
-    /// Decodes one residual in context class `class` of `model` (SPEC §3.3.2).
+    /// Decodes one residual in context `at` of `model` (SPEC §3.3.2).
     #[inline]
-    pub fn residual(&mut self, model: &mut ResidualModel, class: usize) -> Result<i64> {
-        let p = &mut model.probs[class * PER_CLASS..(class + 1) * PER_CLASS];
-        let (flags, rest) = p.split_at_mut(2);
-        let (unary, mantissas) = rest.split_at_mut(MAX_MAGNITUDE_BITS + 1);
-        let value = if !self.bit(&mut flags[0]) {
+    pub fn residual(&mut self, model: &mut ResidualModel, at: ResidualContext) -> Result<i64> {
+        let value = if !self.bit(model.zero(at.class)) {
             0
         } else {
-            let negative = self.bit(&mut flags[1]);
+            let head = model.head(at.class);
+            let negative = self.bit(&mut head[SIGN_AT + at.sign]);
+            let unary = &mut head[UNARY_AT..];
             let mut len = 1;
             while self.bit(&mut unary[len - 1]) {
                 len += 1;
@@ -165,7 +238,7 @@ impl<'a> RangeDecoder<'a> {
                 }
             }
             let mut magnitude: i64 = 1;
-            for prob in &mut mantissas[(len - 1) * MAX_MAGNITUDE_BITS..][..len - 1] {
+            for prob in model.mantissas(at.class, len) {
                 magnitude = (magnitude << 1) | i64::from(self.bit(prob));
             }
             if negative {
@@ -248,25 +321,23 @@ impl RangeEncoder {
         }
     }
 
-    /// Encodes one residual (|v| < 2^40) in context class `class` of `model`.
-    pub fn residual(&mut self, model: &mut ResidualModel, class: usize, v: i64) {
-        let base = class * PER_CLASS;
-        let p = &mut model.probs;
-        self.bit(&mut p[base], v != 0);
+    /// Encodes one residual (|v| < 2^40) in context `at` of `model`.
+    pub fn residual(&mut self, model: &mut ResidualModel, at: ResidualContext, v: i64) {
+        self.bit(model.zero(at.class), v != 0);
         if v == 0 {
             return;
         }
-        self.bit(&mut p[base + 1], v < 0);
+        let head = model.head(at.class);
+        self.bit(&mut head[SIGN_AT + at.sign], v < 0);
         let m = v.unsigned_abs();
         let len = (64 - m.leading_zeros()) as usize;
         assert!(len <= MAX_MAGNITUDE_BITS, "residual {v} is too large to code");
         for i in 1..len {
-            self.bit(&mut p[base + 2 + i - 1], true);
+            self.bit(&mut head[UNARY_AT + i - 1], true);
         }
-        self.bit(&mut p[base + 2 + len - 1], false);
-        for i in 0..len - 1 {
-            let b = (m >> (len - 2 - i)) & 1 == 1;
-            self.bit(&mut p[mantissa_slot(base, len, i)], b);
+        self.bit(&mut head[UNARY_AT + len - 1], false);
+        for (i, prob) in model.mantissas(at.class, len).iter_mut().enumerate() {
+            self.bit(prob, (m >> (len - 2 - i)) & 1 == 1);
         }
     }
 
@@ -284,21 +355,38 @@ mod tests {
     use super::*;
 
     #[test]
+    fn no_previous_residual_is_a_zero() {
+        assert_eq!(Previous::NONE, Previous::of(0));
+    }
+
+    #[test]
     fn residuals_round_trip_in_every_context() {
-        let values: Vec<i64> = (0..5000).map(|i| ((i * 7919) % 2001) as i64 - 1000).chain([0, 1, -1, (1 << 39) + 5, -(1 << 39) - 7, 1 << 20]).collect();
+        let values: Vec<i64> = (0..5000)
+            .map(|i| match i % 11 {
+                0 => 0,
+                1..=3 => (i / 77 % 7) as i64 - 3,
+                _ => ((i * 7919) % 2001) as i64 - 1000,
+            }).chain([0, 1, -1, (1 << 39) + 5, -(1 << 39) - 7, 1 << 20]).collect();
+        // Motions of every class and sign, so that every class and sign context is used.
+        let motion = |i: usize| [0i64, 1, -2, 5, -9, 100, -3000][i % 7];
+        let mut used = std::collections::HashSet::new();
         let mut enc = RangeEncoder::new();
         let mut model = ResidualModel::new();
         let mut prev = 0;
-        for &v in &values {
-            enc.residual(&mut model, context_class(prev), v);
+        for (i, &v) in values.iter().enumerate() {
+            let at = ResidualContext::new(Previous::of(prev), motion(i));
+            used.insert(at);
+            enc.residual(&mut model, at, v);
             prev = v;
         }
+        assert_eq!(used.iter().map(|c| c.class).collect::<std::collections::HashSet<_>>().len(), CONTEXT_CLASSES);
+        assert_eq!(used.iter().map(|c| c.sign).collect::<std::collections::HashSet<_>>().len(), SIGN_CONTEXTS);
         let bytes = enc.finish();
         let mut dec = RangeDecoder::new(&bytes).unwrap();
         let mut model = ResidualModel::new();
         let mut prev = 0;
-        for &v in &values {
-            let got = dec.residual(&mut model, context_class(prev)).unwrap();
+        for (i, &v) in values.iter().enumerate() {
+            let got = dec.residual(&mut model, ResidualContext::new(Previous::of(prev), motion(i))).unwrap();
             assert_eq!(got, v);
             prev = got;
         }
@@ -309,12 +397,12 @@ mod tests {
         let mut enc = RangeEncoder::new();
         let mut model = ResidualModel::new();
         for i in 0..1000 {
-            enc.residual(&mut model, 0, i * 31 - 500);
+            enc.residual(&mut model, ResidualContext::new(Previous::NONE, 0), i * 31 - 500);
         }
         let bytes = enc.finish();
         let mut dec = RangeDecoder::new(&bytes[..bytes.len() / 2]).unwrap();
         let mut model = ResidualModel::new();
-        let r: Result<Vec<i64>> = (0..1000).map(|_| dec.residual(&mut model, 0)).collect();
+        let r: Result<Vec<i64>> = (0..1000).map(|_| dec.residual(&mut model, ResidualContext::new(Previous::NONE, 0))).collect();
         assert!(r.is_err());
     }
 
@@ -323,7 +411,7 @@ mod tests {
         let mut enc = RangeEncoder::new();
         let mut model = ResidualModel::new();
         for i in 0..10000 {
-            enc.residual(&mut model, 0, if i % 10 == 0 { 1 } else { 0 });
+            enc.residual(&mut model, ResidualContext::new(Previous::NONE, 0), if i % 10 == 0 { 1 } else { 0 });
         }
         assert!(enc.finish().len() < 10000 / 8);
     }

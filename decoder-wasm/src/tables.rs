@@ -10,7 +10,7 @@ use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
 use crate::header::Header;
 use crate::limits::Budget;
 use crate::node_prediction::NodePredictor;
-use crate::range_coder::{context_class, RangeDecoder, ResidualModel};
+use crate::range_coder::{Previous, RangeDecoder, ResidualContext, ResidualModel};
 use crate::transform::PositionGrid;
 
 /// Marks a node that belongs to no rigid body (an unassigned node) in [`Tables::node_rb`].
@@ -479,7 +479,7 @@ fn parse_predictors(stream: &[u8], uns: &mut [Un]) -> Result<()> {
     let mut model = ResidualModel::new();
     let mut prev = 0;
     for (u, un) in uns.iter_mut().enumerate() {
-        let symbol = dec.residual(&mut model, context_class(prev))?;
+        let symbol = dec.residual(&mut model, ResidualContext::new(Previous::of(prev), 0))?;
         prev = symbol;
         let Some((predictor, distance)) = Predictor::from_symbol(symbol) else {
             return Err(Error::malformed(format!("UNOD: UN {u} has the negative predictor symbol {symbol} (SPEC §10)")));

@@ -8,7 +8,7 @@ use std::path::Path;
 use crb_decoder::bytes::{put_svarint, put_uvarint};
 use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, PREAMBLE_BYTES};
-use crb_decoder::range_coder::{context_class, RangeEncoder, ResidualModel};
+use crb_decoder::range_coder::{Previous, RangeEncoder, ResidualContext, ResidualModel};
 use crb_decoder::{CrbFile, ErrorKind};
 
 /// A file's sections as `(type, payload)`, in order.
@@ -80,7 +80,7 @@ fn coded_face_body(count: u64, control: &[u8], deltas: &[i64]) -> Vec<u8> {
     raw
 }
 
-/// A FACE body for demo_small: the triangle count, then runs of (literal triangles as explicit
+/// A FACE body: the triangle count, then runs of (literal triangles as explicit
 /// index deltas, copied triangles, and for a copy its distance and offset).
 fn face_body(count: u64, runs: &[(&[i64], u64, u64, i64)]) -> Vec<u8> {
     let (mut control, mut deltas) = (Vec::new(), Vec::new());
@@ -104,7 +104,8 @@ fn face_triangles_cross_recent_edges_to_a_new_neighbour_or_named_corner() {
     // without 3: (0 3 1); then across (1, 2), the eighth latest, to the explicit 4 (the index
     // part's 2 + the last explicit, 2): (2 1 4) turns to (1 4 2).
     let control = [4, 0xFF, 0x00, 0x02, 0x7F, 0];
-    let bytes = with_body("demo_small.crb", tag::FACE, &coded_face_body(4, &control, &[0, 1, 1, 2]));
+    // meshed_boxes has no UNs, so its FRAM decodes whatever NODE the new faces predict.
+    let bytes = with_body("meshed_boxes.crb", tag::FACE, &coded_face_body(4, &control, &[0, 1, 1, 2]));
     let file = CrbFile::parse(&bytes).unwrap();
     assert_eq!(file.faces(), Some(&[[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 4, 2]][..]));
 }
@@ -112,7 +113,7 @@ fn face_triangles_cross_recent_edges_to_a_new_neighbour_or_named_corner() {
 #[test]
 fn face_copies_overlap_and_shift_their_source() {
     // [0 1 2], then two copies of the triangle before, each plus one: a strip.
-    let bytes = with_body("demo_small.crb", tag::FACE, &face_body(3, &[(&[0, 1, 1], 2, 1, 1)]));
+    let bytes = with_body("meshed_boxes.crb", tag::FACE, &face_body(3, &[(&[0, 1, 1], 2, 1, 1)]));
     let file = CrbFile::parse(&bytes).unwrap();
     assert_eq!(file.faces(), Some(&[[0, 1, 2], [1, 2, 3], [2, 3, 4]][..]));
 }
@@ -158,7 +159,7 @@ fn un_predictor_symbols_out_of_range_are_errors() {
         let (mut enc, mut model, mut prev) = (RangeEncoder::new(), ResidualModel::new(), 0);
         for u in 0..uns {
             let s = if u == at { symbol } else { 0 };
-            enc.residual(&mut model, context_class(prev), s);
+            enc.residual(&mut model, ResidualContext::new(Previous::of(prev), 0), s);
             prev = s;
         }
         raw.extend_from_slice(&enc.finish());

@@ -8,7 +8,7 @@ use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
 use crb_decoder::node_prediction::NodePredictor;
-use crb_decoder::range_coder::{context_class, BlockModels, RangeEncoder, ResidualModel};
+use crb_decoder::range_coder::{BlockModels, Previous, RangeEncoder, ResidualContext, ResidualModel};
 use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
@@ -214,7 +214,7 @@ fn un_section(uns: &[CodedUn], profile: Profile, tables: &mut Tables) -> Vec<u8>
             Some((enc, model, prev)) => {
                 let distance = if un.predictor.has_reference() { u as u32 - 1 - un.reference } else { 0 };
                 let symbol = un.predictor.symbol(distance);
-                enc.residual(model, context_class(*prev), symbol);
+                enc.residual(model, ResidualContext::new(Previous::of(*prev), 0), symbol);
                 *prev = symbol;
             }
         }
@@ -249,13 +249,13 @@ fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, windo
                 match &mut coder {
                     None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
                     Some((enc, models)) => {
-                        let pred = predict_transform(tables, tracks, c, f);
+                        let (pred, motion) = predict_transform(tables, tracks, c, f);
                         let actual = tracks.crb_quant[c][k].components();
                         for i in 0..QuantTransform::COMPONENTS {
                             let res = i64::from(actual[i]) - pred[i];
                             let prev = &mut models.prev_transform[c][i];
-                            enc.residual(&mut models.transform[i], context_class(*prev), res);
-                            *prev = res;
+                            enc.residual(&mut models.transform[i], ResidualContext::new(*prev, motion[i]), res);
+                            *prev = Previous::of(res);
                         }
                     }
                 }
@@ -267,13 +267,13 @@ fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, windo
                 Some((enc, models)) => {
                     let window = window.expect("the default profile has UN tracks");
                     let at = |v: usize, g: i64| Ok(window.at(v, g).map(i64::from));
-                    let pred = predict_position(un.predictor, f, |g| at(u, g), |g| at(un.reference as usize, g)).expect("the window holds the frames a prediction reads");
+                    let (pred, motion) = predict_position(un.predictor, f, |g| at(u, g), |g| at(un.reference as usize, g)).expect("the window holds the frames a prediction reads");
                     let q = window.at(u, i64::from(f));
                     for a in 0..3 {
                         let res = i64::from(q[a]) - pred[a];
                         let prev = &mut models.prev_position[u][a];
-                        enc.residual(&mut models.position[un.predictor.position_model(a).expect("default-profile UNs are range coded")], context_class(*prev), res);
-                        *prev = res;
+                        enc.residual(&mut models.position[un.predictor.position_model(a).expect("default-profile UNs are range coded")], ResidualContext::new(*prev, motion[a]), res);
+                        *prev = Previous::of(res);
                     }
                 }
             }

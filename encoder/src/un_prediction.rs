@@ -618,7 +618,7 @@ mod cost_tests {
             for rigid_end in [0, 2] {
                 let mut expected = 0u64;
                 for f in rigid_end..19u32 {
-                    let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap();
+                    let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap().0;
                     for a in 0..3 {
                         expected += u64::from(residual_cost(i64::from(track[f as usize + 1][a]) - pred[a]));
                     }
@@ -627,7 +627,7 @@ mod cost_tests {
             }
             // The snapping loop's predictions, from frame 0 on.
             for f in 0..19u32 {
-                let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap();
+                let pred = predict_position(p, f, |g| at(&track, g), |g| at(&reference, g)).unwrap().0;
                 let snapping: [i64; 3] = std::array::from_fn(|a| predicted(p, f as usize + 1, a, &track, &reference));
                 assert_eq!(snapping, pred, "{p:?} at frame {f}");
             }

@@ -315,25 +315,27 @@ impl<'a> RangeDecoder<'a> {
     }
 }
 
-/// §3.3.2: a model, 12 context classes of `Z`, `S`, `U[0..41)`, `M[len][i]`; all at 1024.
+/// §3.3.2: a model, 20 context classes of `Z`, `S[0..9)`, `U[0..41)`, `M[len][i]` (len ≤ 8),
+/// and the shared `W[len][i]` (len 9..=40); all at 1024.
 struct Model {
-    z: [u16; 12],
-    s: [u16; 12],
-    u: [[u16; 41]; 12],
-    m: Vec<[[u16; 40]; 41]>, // m[class][len][i], len 1..=40 (index 0 unused)
+    z: [u16; 20],
+    s: [[u16; 9]; 20],
+    u: [[u16; 41]; 20],
+    m: Vec<[[u16; 8]; 9]>, // m[class][len][i], len 2..=8 (indices 0 and 1 unused)
+    w: [[u16; 40]; 41],    // w[len][i], len 9..=40
 }
 
 impl Model {
     fn new() -> Model {
-        Model { z: [1024; 12], s: [1024; 12], u: [[1024; 41]; 12], m: vec![[[1024; 40]; 41]; 12] }
+        Model { z: [1024; 20], s: [[1024; 9]; 20], u: [[1024; 41]; 20], m: vec![[[1024; 8]; 9]; 20], w: [[1024; 40]; 41] }
     }
 
-    /// §3.3.2 steps 1–5.
-    fn residual(&mut self, rc: &mut RangeDecoder<'_>, k: usize) -> Res<i64> {
+    /// §3.3.2 steps 1–5, in context `(k, s)`.
+    fn residual(&mut self, rc: &mut RangeDecoder<'_>, (k, s): (usize, usize)) -> Res<i64> {
         if rc.bit(&mut self.z[k])? == 0 {
             return Ok(0);
         }
-        let negative = rc.bit(&mut self.s[k])? == 1;
+        let negative = rc.bit(&mut self.s[k][s])? == 1;
         let mut len = 1;
         while rc.bit(&mut self.u[k][len - 1])? == 1 {
             len += 1;
@@ -343,16 +345,19 @@ impl Model {
         }
         let mut m: i64 = 1;
         for i in 0..len - 1 {
-            m = 2 * m + i64::from(rc.bit(&mut self.m[k][len][i])?);
+            let slot = if len <= 8 { &mut self.m[k][len][i] } else { &mut self.w[len][i] };
+            m = 2 * m + i64::from(rc.bit(slot)?);
         }
         Ok(if negative { -m } else { m })
     }
 }
 
-/// §3.3.2: the context class after previous residual `r`: `min(bitlength(|r|), 11)`.
-fn class(r: i64) -> usize {
-    let bitlength = 64 - r.unsigned_abs().leading_zeros() as usize;
-    bitlength.min(11)
+/// §3.3.2: the context after previous residual `r` with motion `d`: class
+/// `min(bitlength(|r|), 3) + 4 × min(bitlength(|d|), 4)`, sign context
+/// `3 (sgn r + 1) + (sgn d + 1)`.
+fn context(r: i64, d: i64) -> (usize, usize) {
+    let bitlength = |v: i64| 64 - v.unsigned_abs().leading_zeros() as usize;
+    (bitlength(r).min(3) + 4 * bitlength(d).min(4), (3 * (r.signum() + 1) + d.signum() + 1) as usize)
 }
 
 /// §9: one CRB record.
@@ -419,8 +424,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 5 {
-        return bad("major version is not 5");
+    if c.u16()? != 6 {
+        return bad("major version is not 6");
     }
     c.u16()?; // any minor
 
@@ -714,13 +719,13 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         }
         uns.push(Un { node, path, rigid_end, predictor, reference: 0 });
     }
-    // Default profile with UNs: one range-coded symbol per UN, in the class of the one before.
+    // Default profile with UNs: one range-coded symbol per UN, in the context of the one before.
     if !h.paper && !uns.is_empty() {
         let mut rc = RangeDecoder::new(&unod_body[c.at..])?;
         let mut model = Model::new();
         let mut prev = 0;
         for (u, un) in uns.iter_mut().enumerate() {
-            let s = model.residual(&mut rc, class(prev))?;
+            let s = model.residual(&mut rc, context(prev, 0))?;
             prev = s;
             match s {
                 0 | 1 => un.predictor = s as u8 + 1,
@@ -806,18 +811,19 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
                             affine[k][f] = Some(Affine { m, t: [v[3], v[7], v[11]] });
                         }
                         Some((rc, models, _, prev, _)) => {
+                            // §11.2: the motion L(f-1) - L(f-2), and the prediction L(f-1) + motion.
                             let l1 = lineage(&grid_tf, k, f - 1);
-                            let prediction: [i64; 7] = if f >= 2 {
+                            let motion: [i64; 7] = if f >= 2 {
                                 let l2 = lineage(&grid_tf, k, f - 2);
-                                [0, 1, 2, 3, 4, 5, 6].map(|i| 2 * l1[i] - l2[i])
+                                [0, 1, 2, 3, 4, 5, 6].map(|i| l1[i] - l2[i])
                             } else {
-                                l1
+                                [0; 7]
                             };
                             let mut value = [0i64; 7];
                             for i in 0..7 {
-                                let res = models[i].residual(rc, class(prev[k][i]))?;
+                                let res = models[i].residual(rc, context(prev[k][i], motion[i]))?;
                                 prev[k][i] = res;
-                                value[i] = fit_i32(prediction[i] + res, "transform component")?;
+                                value[i] = fit_i32(l1[i] + motion[i] + res, "transform component")?;
                             }
                             grid_tf[k][f] = Some(value);
                             affine[k][f] = Some(grid_affine(&h, value)?);
@@ -840,24 +846,25 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
                         let g = f as i64;
                         let own = |g| track(&stored_grid, &affine, u, g);
                         let p1 = own(g - 1)?;
-                        let prediction: [i64; 3] = match un.predictor {
-                            1 => p1,
+                        // §10.1: the motion of the predictor; the prediction is P(f-1) + motion.
+                        let motion: [i64; 3] = match un.predictor {
+                            1 => [0; 3],
                             2 if f >= 1 => {
                                 let p2 = own(g - 2)?;
-                                [0, 1, 2].map(|a| 2 * p1[a] - p2[a])
+                                [0, 1, 2].map(|a| p1[a] - p2[a])
                             }
-                            2 => p1,
+                            2 => [0; 3],
                             _ => {
                                 let (r0, r1) = (track(&stored_grid, &affine, un.reference, g)?, track(&stored_grid, &affine, un.reference, g - 1)?);
-                                [0, 1, 2].map(|a| p1[a] + r0[a] - r1[a])
+                                [0, 1, 2].map(|a| r0[a] - r1[a])
                             }
                         };
                         let mut value = [0i64; 3];
                         for a in 0..3 {
                             let model = 3 * (un.predictor as usize - 1) + a;
-                            let res = models[model].residual(rc, class(prev[u][a]))?;
+                            let res = models[model].residual(rc, context(prev[u][a], motion[a]))?;
                             prev[u][a] = res;
-                            value[a] = fit_i32(prediction[a] + res, "UN grid coordinate")?;
+                            value[a] = fit_i32(p1[a] + motion[a] + res, "UN grid coordinate")?;
                         }
                         stored_grid[u][f] = Some(value);
                     }
