@@ -1,7 +1,9 @@
 #!/usr/bin/env node
 // Browser benchmarks, headless Debian chromium: prints the figures as text and JSON.
 //   1. WASM decode: node-frames per second reconstructing every frame with frameInto, single
-//      threaded (web-viewer/bench.html), on a file given by --file (default: the bench fixture).
+//      threaded (web-viewer/bench.html), on a file given by --file (default: the bench fixture);
+//      the parse of the whole file, and the decoding time until its first block of frames is
+//      ready when it is streamed in.
 //   2. Time from navigation to the first rendered frame of the demo scene served on localhost
 //      (median of --runs fresh page loads, default 9; performance.now() at the first render
 //      that showed a decoded frame, which is measured from navigation start), with the median
@@ -10,7 +12,8 @@
 //      200,000-node scene: while playing (draws per second, and distinct file frames shown per
 //      second: at most the file's 30), and while the camera turns (a draw every animation frame).
 //   4. The package's size: web-viewer/dist's .js and .wasm, gzipped (-9).
-// Usage: node tests/web/bench.mjs [--data DIR] [--file NAME.crb] [--runs N] [--baseline DIR]
+// Usage: node tests/web/bench.mjs [--data DIR] [--file NAME.crb] [--runs N] [--baseline DIR] [--decode-only]
+//   --decode-only: part 1 alone.
 // Needs the fixtures (tests/web/fixtures.mjs makes them), web-viewer/pkg and web-viewer/dist.
 import fs from 'node:fs';
 import path from 'node:path';
@@ -25,7 +28,39 @@ const opt = ( name, def ) => ( args.includes( name ) ? args[ args.indexOf( name 
 const dataDir = await ensureFixtures( { bench: true, dir: opt( '--data', undefined ) } );
 const file = opt( '--file', 'bench.crb' );
 const runs = Number( opt( '--runs', 9 ) );
+const decodeOnly = args.includes( '--decode-only' );
 const median = ( values ) => [ ...values ].sort( ( a, b ) => a - b )[ values.length >> 1 ];
+
+/** Part 1's lines. */
+function printDecode( r, warmedUp ) {
+
+	console.log( `WASM decode (${r.file}: ${r.nodes} nodes × ${r.frames} frames, ${r.rbCount} RBs, ${r.unCount} UNs, ${r.bytes} bytes)` );
+	console.log( `  frameInto, all frames:      ${( r.nodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s (${r.msPerFrame.toFixed( 3 )} ms/frame, target ≥ 150 M)` );
+	console.log( `  parse (whole file):         ${r.parseMs.toFixed( 1 )} ms (${r.parseMBps.toFixed( 1 )} MB/s)` );
+	if ( r.firstBlock ) {
+
+		console.log( `  first block, streamed:      ${r.firstBlock.ms.toFixed( 1 )} ms to its ${r.firstBlock.frames} frames in a fresh page (${r.firstBlock.bytes} bytes pushed in 64 KiB pieces; target ≤ 100 ms)` );
+		console.log( `    after CrbDecoder.warmUp:  ${warmedUp.firstBlock.ms.toFixed( 1 )} ms (warm-up ${warmedUp.warmUpMs.toFixed( 1 )} ms, 250 ms before the bytes); hot: ${r.firstBlockWarm.ms.toFixed( 1 )} ms` );
+
+	}
+
+	console.log( `  parse + every frame once:   ${( r.allFramesIncludingParseNodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s` );
+	console.log( `  GPU-path data per frame:    ${r.gpuPathMsPerFrame.toFixed( 4 )} ms (RB transforms + UN positions)` );
+
+}
+
+/** web-viewer/bench.html's result for `file`, in a page of its own. */
+async function decodeBench( browser, url, file, query = '' ) {
+
+	const page = await browser.newPage();
+	await page.goto( `${url}bench.html?file=data/${file}${query}` );
+	await page.waitForFunction( () => window.__benchResult, null, { timeout: 120000 } );
+	const r = await page.evaluate( () => window.__benchResult );
+	await page.close();
+	if ( r.error ) throw new Error( `${file}: ${r.error}` );
+	return r;
+
+}
 
 /** Draws per second and distinct frames per second over `ms`, playing; then turning the camera. */
 async function frameRates( browser, url, file, ms = 4000 ) {
@@ -78,12 +113,19 @@ const { server, url } = await startServer( { port: 0, dataDir } );
 const browser = await chromium.launch( launchOptions );
 try {
 
-	const page = await browser.newPage();
-	await page.goto( `${url}bench.html?file=data/${file}` );
-	await page.waitForFunction( () => window.__benchResult, null, { timeout: 120000 } );
-	const r = await page.evaluate( () => window.__benchResult );
-	if ( r.error ) throw new Error( r.error );
-	await page.close();
+	const r = await decodeBench( browser, url, file );
+	// A fresh page, so that its first block is decoded after a warm-up only.
+	const warmedUp = await decodeBench( browser, url, file, '&warmUp=1&ms=200' );
+
+	printDecode( r, warmedUp );
+	if ( decodeOnly ) {
+
+		console.log( JSON.stringify( { wasmDecode: r, wasmDecodeAfterWarmUp: warmedUp } ) );
+		await browser.close();
+		server.close();
+		process.exit( 0 );
+
+	}
 
 	// With --baseline DIR (a checkout of an earlier commit, its web-viewer built), its viewer is
 	// served too and the loads alternate between the two: on a shared machine only figures
@@ -137,11 +179,6 @@ try {
 	} );
 	const pkg = { files, bytes: files.reduce( ( n, f ) => n + f.bytes, 0 ), gzip: files.reduce( ( n, f ) => n + f.gzip, 0 ) };
 	const ffMedian = median( firstFrame );
-	console.log( `WASM decode (${r.file}: ${r.nodes} nodes × ${r.frames} frames, ${r.rbCount} RBs, ${r.unCount} UNs, ${r.bytes} bytes)` );
-	console.log( `  frameInto, all frames:      ${( r.nodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s (${r.msPerFrame.toFixed( 3 )} ms/frame, target ≥ 150 M)` );
-	console.log( `  parse (whole file):         ${r.parseMs.toFixed( 1 )} ms (${r.parseMBps.toFixed( 1 )} MB/s)` );
-	console.log( `  parse + every frame once:   ${( r.allFramesIncludingParseNodeFramesPerSecond / 1e6 ).toFixed( 1 )} M node-frames/s` );
-	console.log( `  GPU-path data per frame:    ${r.gpuPathMsPerFrame.toFixed( 4 )} ms (RB transforms + UN positions)` );
 	console.log( `First rendered frame, demo scene on localhost: median ${ffMedian.toFixed( 0 )} ms over ${runs} loads (${[ ...firstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )}; target < 500 ms)` );
 	if ( base ) console.log( `  baseline (${baseline}), loads alternating with those: median ${median( baseFirstFrame ).toFixed( 0 )} ms (${[ ...baseFirstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )})` );
 	console.log( '  median time of each step (ms from navigation):' );
@@ -153,7 +190,7 @@ try {
 	}
 
 	console.log( `Package (web-viewer/dist): ${pkg.bytes} bytes of .js and .wasm, ${pkg.gzip} gzipped (${files.map( ( f ) => `${f.file} ${f.gzip}` ).join( ', ' )})` );
-	console.log( JSON.stringify( { wasmDecode: r, firstFrameMs: { median: ffMedian, runs: firstFrame, steps: Object.fromEntries( stepMedians ), baseline: base ? { dir: baseline, median: median( baseFirstFrame ), runs: baseFirstFrame } : null }, frameRates: { demo: demoRates, scene200k: bigRates }, package: pkg } ) );
+	console.log( JSON.stringify( { wasmDecode: r, wasmDecodeAfterWarmUp: warmedUp, firstFrameMs: { median: ffMedian, runs: firstFrame, steps: Object.fromEntries( stepMedians ), baseline: base ? { dir: baseline, median: median( baseFirstFrame ), runs: baseFirstFrame } : null }, frameRates: { demo: demoRates, scene200k: bigRates }, package: pkg } ) );
 
 } finally {
 

@@ -2,7 +2,7 @@
 // bit-identical frames to the native decoder, the same result however a stream is split,
 // every prefix of a file refused with a decoder error (never a trap or an exception of
 // another kind), trailing bytes refused, and the GPU-path data (RB transforms + UN positions)
-// rebuilding exactly the frames that frameInto gives.
+// rebuilding exactly the frames that frameInto gives; the warm-up decodes its built-in file.
 import { test, expect } from '@playwright/test';
 import fs from 'node:fs';
 import path from 'node:path';
@@ -288,5 +288,27 @@ test( 'the format test vectors decode in the browser to their golden CRC-32s (fo
 		expect( got, name ).toBe( crc );
 
 	}
+
+} );
+
+test( 'CrbDecoder.warmUp decodes its built-in file (the demo_small vector) and leaves the decoder usable', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	await openDecoderPage( page );
+	const vector = fs.readFileSync( path.join( path.dirname( DEFAULT_DIR ), '..', 'format-spec', 'vectors', 'demo_small.crb' ) );
+	const got = await page.evaluate( async ( b64 ) => {
+
+		const { default: builtIn } = await import( '/pkg/crb_warmup.js' );
+		const ms = window.CrbDecoder.warmUp( 3 );
+		const dec = window.CrbDecoder.fromBytes( Uint8Array.from( atob( b64 ), ( c ) => c.charCodeAt( 0 ) ) );
+		const frames = dec.header.frames;
+		dec.dispose();
+		return { ms, frames, builtIn: Array.from( builtIn ) };
+
+	}, vector.toString( 'base64' ) );
+	expect( got.builtIn ).toEqual( Array.from( vector ) );
+	expect( got.ms ).toBeGreaterThan( 0 );
+	expect( got.frames ).toBeGreaterThan( 0 );
+	errors.check();
 
 } );

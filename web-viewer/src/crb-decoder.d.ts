@@ -42,6 +42,8 @@ export class CrbDecoder {
 	static stream(options?: { maxMemoryBytes?: number }): CrbDecoder;
 	/** Opens a complete file; throws on a malformed, corrupt or truncated one. */
 	static fromBytes(bytes: Uint8Array): CrbDecoder;
+	/** Decodes a small built-in file `runs` times (default 1) so the browser optimises the decoder before a real file arrives; returns the milliseconds spent. */
+	static warmUp(runs?: number): number;
 
 	/** Feeds the next chunk. Chainable; throws on malformed data. */
 	push(chunk: Uint8Array): this;

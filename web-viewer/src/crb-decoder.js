@@ -22,6 +22,7 @@
  * Memory: the decoder charges every table to a budget, 2 GiB unless `maxMemoryBytes` is given.
  */
 import initWasm, { CrbDecoder as WasmHandle } from '../pkg/crb_decoder.js';
+import WARM_UP_FILE from '../pkg/crb_warmup.js';
 
 /** Smallest module using a SIMD instruction (v128.const + i8x16.popcnt), as wasm-feature-detect. */
 const SIMD_PROBE = new Uint8Array([
@@ -100,6 +101,35 @@ class CrbDecoder {
 			throw decoderError( e );
 
 		}
+
+	}
+
+	/**
+	 * Decodes a small built-in file (4 KB) `runs` times, every frame, so that the browser
+	 * optimises the decoder's code before a real file arrives; call it while the file is on its
+	 * way. V8 runs a wasm function in a baseline tier until it has run enough, and one call
+	 * decodes a whole block of frames, so a file's first block would otherwise decode
+	 * unoptimised: sph_dragon's at 10 mm (46,076 particles × 16 frames) took 160–240 ms in a
+	 * fresh page of headless Chromium, 67–106 ms after 20 runs of this. The optimised code is
+	 * compiled in the background, so the gain comes a little after the call (BENCHMARKS.md).
+	 * About 2–4 ms a run.
+	 * @param {number} [runs]
+	 * @returns {number} milliseconds spent
+	 */
+	static warmUp( runs = 1 ) {
+
+		CrbDecoder._checkReady();
+		const t = performance.now();
+		for ( let i = 0; i < runs; i ++ ) {
+
+			const dec = CrbDecoder.fromBytes( WARM_UP_FILE );
+			const out = new Float32Array( dec.header.nodes * 3 );
+			for ( let f = 0; f < dec.header.frames; f ++ ) dec.frameInto( f, out );
+			dec.dispose();
+
+		}
+
+		return performance.now() - t;
 
 	}
 

@@ -30,6 +30,8 @@ import { CrbNormals } from './crb-normals.js';
 
 /** Bytes pushed into the decoder at a time. */
 const PUSH_SLICE_BYTES = 16 * 1024;
+/** Most warm-up decodes while the first bytes are awaited (CrbDecoder.warmUp; 40–90 ms). */
+const WARM_UP_RUNS = 20;
 
 /** Resolves after the messages already queued for this worker have been handled. */
 const yieldChannel = new MessageChannel();
@@ -95,6 +97,8 @@ class DecoderWorker {
 		this._prefetch = msg.prefetch;
 		await CrbDecoder.ready( await this._module );
 		this._timing.wasmReady = now();
+		let bytesIn = false;
+		this._warmUp( () => bytesIn );
 		this._decoder = CrbDecoder.stream();
 		let stream, total = null;
 		if ( msg.blob ) {
@@ -131,6 +135,7 @@ class DecoderWorker {
 			for ( ;; ) {
 
 				const { done, value } = await reader.read();
+				bytesIn = true;
 				if ( done ) break;
 				if ( loaded === 0 ) this._timing.firstBytes = now();
 				// Pushed in slices, so the header (and each block) is announced as soon as it is
@@ -171,6 +176,32 @@ class DecoderWorker {
 		if ( ! headerSent ) this._sendHeader();
 		this._sendFramesReady();
 		this._post( { type: 'complete', bytes: loaded } );
+
+	}
+
+	/**
+	 * Warms the decoder's code up (CrbDecoder.warmUp) in the time before the file's first bytes
+	 * come, one decode at a time, and stops when they do (`arrived()`): the load waits for one
+	 * decode (2–4 ms) at most.
+	 */
+	async _warmUp( arrived ) {
+
+		for ( let i = 0; i < WARM_UP_RUNS && ! arrived(); i ++ ) {
+
+			try {
+
+				CrbDecoder.warmUp();
+
+			} catch ( e ) {
+
+				console.warn( e );
+				return;
+
+			}
+
+			await yieldToMessages();
+
+		}
 
 	}
 
