@@ -8,11 +8,14 @@
 //      (median of --runs fresh page loads, default 9; performance.now() at the first render
 //      that showed a decoded frame, which is measured from navigation start), with the median
 //      of each step of the load (performance marks of the page and the worker).
+//      --first-frame-file NAME.crb loads another file; --delay MS holds its response that long,
+//      as a network would (the decoder's worker warms up meanwhile).
 //   3. Frames per second on the viewer page (1280×720, devicePixelRatio 1), for the demo and a
 //      200,000-node scene: while playing (draws per second, and distinct file frames shown per
 //      second: at most the file's 30), and while the camera turns (a draw every animation frame).
 //   4. The package's size: web-viewer/dist's .js and .wasm, gzipped (-9).
 // Usage: node tests/web/bench.mjs [--data DIR] [--file NAME.crb] [--runs N] [--baseline DIR] [--decode-only]
+//                                 [--first-frame-file NAME.crb] [--delay MS]
 //   --decode-only: part 1 alone.
 // Needs the fixtures (tests/web/fixtures.mjs makes them), web-viewer/pkg and web-viewer/dist.
 import fs from 'node:fs';
@@ -29,6 +32,8 @@ const dataDir = await ensureFixtures( { bench: true, dir: opt( '--data', undefin
 const file = opt( '--file', 'bench.crb' );
 const runs = Number( opt( '--runs', 9 ) );
 const decodeOnly = args.includes( '--decode-only' );
+const firstFrameFile = opt( '--first-frame-file', 'demo.crb' );
+const delayMs = Number( opt( '--delay', 0 ) );
 const median = ( values ) => [ ...values ].sort( ( a, b ) => a - b )[ values.length >> 1 ];
 
 /** Part 1's lines. */
@@ -136,8 +141,14 @@ try {
 
 		const context = await browser.newContext( { viewport: { width: 1280, height: 720 } } );
 		const p = await context.newPage();
-		await p.goto( `${at}?file=data/demo.crb` );
-		await p.waitForFunction( () => window.__crbViewer && window.__crbViewer.firstFrameMs !== null, null, { timeout: 30000 } );
+		if ( delayMs > 0 ) await p.route( `**/data/${firstFrameFile}`, async ( route ) => {
+
+			await new Promise( ( resolve ) => setTimeout( resolve, delayMs ) );
+			await route.continue();
+
+		} );
+		await p.goto( `${at}?file=data/${firstFrameFile}` );
+		await p.waitForFunction( () => window.__crbViewer && window.__crbViewer.firstFrameMs !== null, null, { timeout: 60000 } );
 		const r = await p.evaluate( () => {
 
 			const v = window.__crbViewer;
@@ -179,7 +190,7 @@ try {
 	} );
 	const pkg = { files, bytes: files.reduce( ( n, f ) => n + f.bytes, 0 ), gzip: files.reduce( ( n, f ) => n + f.gzip, 0 ) };
 	const ffMedian = median( firstFrame );
-	console.log( `First rendered frame, demo scene on localhost: median ${ffMedian.toFixed( 0 )} ms over ${runs} loads (${[ ...firstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )}; target < 500 ms)` );
+	console.log( `First rendered frame, ${firstFrameFile} on localhost${delayMs ? `, its response held ${delayMs} ms` : ''}: median ${ffMedian.toFixed( 0 )} ms over ${runs} loads (${[ ...firstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )}; target < 500 ms)` );
 	if ( base ) console.log( `  baseline (${baseline}), loads alternating with those: median ${median( baseFirstFrame ).toFixed( 0 )} ms (${[ ...baseFirstFrame ].sort( ( a, b ) => a - b ).map( ( v ) => v.toFixed( 0 ) ).join( ', ' )})` );
 	console.log( '  median time of each step (ms from navigation):' );
 	for ( const [ k, t ] of stepMedians ) console.log( `    ${k.padEnd( 26 )} ${t.toFixed( 0 )}` );

@@ -1,5 +1,5 @@
 // The viewer in headless chromium: playback, bit-exact frames, pictures, colour modes,
-// streaming, the ways to open a file, and damaged files.
+// streaming, the decoder's warm-up, the ways to open a file, and damaged files.
 import { test, expect } from '@playwright/test';
 import fs from 'node:fs';
 import path from 'node:path';
@@ -76,6 +76,34 @@ for ( const pathMode of [ 'gpu', 'cpu' ] ) {
 	} );
 
 }
+
+test( 'a file slow to come: the worker warms the decoder up meanwhile, and the frames are still bit-identical', async ( { page } ) => {
+
+	const errors = watchErrors( page );
+	// Held long enough for the worker to be ready well before the bytes, even on a loaded machine.
+	await page.route( '**/data/demo.crb', async ( route ) => {
+
+		await new Promise( ( resolve ) => setTimeout( resolve, 3000 ) );
+		await route.continue();
+
+	} );
+	await openViewer( page, 'demo.crb', '&autoplay=0' );
+	await waitState( page, ( s ) => s.complete && s.frame >= 0 );
+	const timing = await page.evaluate( () => window.__crbViewer.loader.timing );
+	expect( timing.warmUpStart, 'the warm-up started after the module was ready' ).toBeGreaterThanOrEqual( timing.wasmReady );
+	expect( timing.warmUpEnd, 'and stopped by the time the bytes came' ).toBeLessThanOrEqual( timing.firstBytes );
+	const nat = nativeOf( 'demo' );
+	for ( const f of [ 5, nat.frames - 1 ] ) {
+
+		await scrubTo( page, f );
+		await waitFrameShown( page, f );
+		expect( firstMismatch( await pagePositions( page ), nativeFrame( nat, f ) ), `frame ${f}: first differing float` ).toBe( - 1 );
+
+	}
+
+	errors.check();
+
+} );
 
 test( 'screenshots are not blank and differ between distant frames', async ( { page } ) => {
 

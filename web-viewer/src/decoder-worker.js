@@ -32,6 +32,11 @@ import { CrbNormals } from './crb-normals.js';
 const PUSH_SLICE_BYTES = 16 * 1024;
 /** Most warm-up decodes while the first bytes are awaited (CrbDecoder.warmUp; 40–90 ms). */
 const WARM_UP_RUNS = 20;
+/**
+ * How long the worker waits for the first bytes before it warms up: bytes that come sooner are
+ * local or cached, and a small file then loaded 43–78 ms later with a warm-up than without.
+ */
+const WARM_UP_AFTER_MS = 30;
 
 /** Resolves after the messages already queued for this worker have been handled. */
 const yieldChannel = new MessageChannel();
@@ -181,13 +186,16 @@ class DecoderWorker {
 
 	/**
 	 * Warms the decoder's code up (CrbDecoder.warmUp) in the time before the file's first bytes
-	 * come, one decode at a time, and stops when they do (`arrived()`): the load waits for one
-	 * decode (2–4 ms) at most.
+	 * come, if they are not there within WARM_UP_AFTER_MS: one decode at a time, stopping when
+	 * they come (`arrived()`), so the load waits for one decode (2–4 ms) at most.
 	 */
 	async _warmUp( arrived ) {
 
+		await new Promise( ( resolve ) => setTimeout( resolve, WARM_UP_AFTER_MS ) );
+		const now = () => performance.timeOrigin + performance.now();
 		for ( let i = 0; i < WARM_UP_RUNS && ! arrived(); i ++ ) {
 
+			if ( i === 0 ) this._timing.warmUpStart = now();
 			try {
 
 				CrbDecoder.warmUp();
@@ -199,6 +207,7 @@ class DecoderWorker {
 
 			}
 
+			this._timing.warmUpEnd = now();
 			await yieldToMessages();
 
 		}
