@@ -118,7 +118,6 @@ class CrbDecoder {
 	 */
 	static warmUp( runs = 1 ) {
 
-		CrbDecoder._checkReady();
 		const t = performance.now();
 		for ( let i = 0; i < runs; i ++ ) {
 

@@ -38,6 +38,9 @@ const WARM_UP_RUNS = 20;
  */
 const WARM_UP_AFTER_MS = 30;
 
+/** Now, in ms since the epoch: the load's timing, comparable with the page's clock. */
+const epochNow = () => performance.timeOrigin + performance.now();
+
 /** Resolves after the messages already queued for this worker have been handled. */
 const yieldChannel = new MessageChannel();
 const yieldWaiters = [];
@@ -97,11 +100,10 @@ class DecoderWorker {
 	async _open( msg ) {
 
 		// Absolute times (ms since the epoch) of the load's steps, sent with the header.
-		const now = () => performance.timeOrigin + performance.now();
-		this._timing = { workerStart: performance.timeOrigin, open: now() };
+		this._timing = { workerStart: performance.timeOrigin, open: epochNow() };
 		this._prefetch = msg.prefetch;
 		await CrbDecoder.ready( await this._module );
-		this._timing.wasmReady = now();
+		this._timing.wasmReady = epochNow();
 		let bytesIn = false;
 		this._warmUp( () => bytesIn );
 		this._decoder = CrbDecoder.stream();
@@ -142,7 +144,7 @@ class DecoderWorker {
 				const { done, value } = await reader.read();
 				bytesIn = true;
 				if ( done ) break;
-				if ( loaded === 0 ) this._timing.firstBytes = now();
+				if ( loaded === 0 ) this._timing.firstBytes = epochNow();
 				// Pushed in slices, so the header (and each block) is announced as soon as it is
 				// in, not after the rest of a large network chunk; after each slice, pending frame
 				// requests get their turn (playback starts while the download goes on).
@@ -153,7 +155,7 @@ class DecoderWorker {
 					this._decoder.push( slice );
 					if ( ! headerSent && this._decoder.hasHeader ) {
 
-						this._timing.header = now();
+						this._timing.header = epochNow();
 						this._sendHeader();
 						headerSent = true;
 
@@ -192,10 +194,9 @@ class DecoderWorker {
 	async _warmUp( arrived ) {
 
 		await new Promise( ( resolve ) => setTimeout( resolve, WARM_UP_AFTER_MS ) );
-		const now = () => performance.timeOrigin + performance.now();
 		for ( let i = 0; i < WARM_UP_RUNS && ! arrived(); i ++ ) {
 
-			if ( i === 0 ) this._timing.warmUpStart = now();
+			if ( i === 0 ) this._timing.warmUpStart = epochNow();
 			try {
 
 				CrbDecoder.warmUp();
@@ -207,7 +208,7 @@ class DecoderWorker {
 
 			}
 
-			this._timing.warmUpEnd = now();
+			this._timing.warmUpEnd = epochNow();
 			await yieldToMessages();
 
 		}
