@@ -56,9 +56,13 @@ struct EncodeArgs {
     /// Cells per axis of the SRB-combination grid.
     #[arg(long, default_value_t = crb_encoder::srb_combination::DEFAULT_GRID)]
     grid: usize,
-    /// Frames per streamed block.
+    /// Frames of the longest streamed block.
     #[arg(long, default_value_t = crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES)]
     block_frames: u32,
+    /// Frames of the first streamed block; the blocks after it double up to --block-frames
+    /// (a short first block shows sooner; set it to --block-frames for equal blocks).
+    #[arg(long, default_value_t = crb_encoder::pipeline::DEFAULT_FIRST_BLOCK_FRAMES)]
+    first_block_frames: u32,
     /// Unit name stored in the file (UTF-8, at most 32 bytes).
     #[arg(long, default_value = "m")]
     units: String,
@@ -377,6 +381,7 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
         leaf_size: args.leaf_size,
         grid: args.grid,
         block_frames: args.block_frames,
+        first_block_frames: args.first_block_frames,
         units: args.units.clone(),
         on_stage,
         backend: match args.backend {

@@ -7,7 +7,7 @@
 /// transfers and truncated downloads early.
 pub const SIGNATURE: [u8; 8] = [0x89, b'C', b'R', b'B', 0x0D, 0x0A, 0x1A, 0x0A];
 /// Major version this decoder reads (SPEC §2). A different major is refused.
-pub const VERSION_MAJOR: u16 = 6;
+pub const VERSION_MAJOR: u16 = 7;
 /// Minor version this crate writes. Readers accept any minor of their major.
 pub const VERSION_MINOR: u16 = 0;
 

@@ -164,8 +164,9 @@ impl FrameData {
             return Err(Error::malformed(format!("FRAM: block starts at frame {first}, expected {} (SPEC §11)", self.frames_ready)));
         }
         let count = r.count(u64::from(h.frames), "block frame count")?;
-        if count != h.block_frames.min(h.frames - first) {
-            return Err(Error::malformed(format!("FRAM: block of {count} frames, expected {} (SPEC §11)", h.block_frames.min(h.frames - first))));
+        let longest = h.block_frames.min(h.frames - first);
+        if count == 0 || count > longest {
+            return Err(Error::malformed(format!("FRAM: block of {count} frames, expected 1 to {longest} (SPEC §11)")));
         }
         // Default profile: the rest of the body is one range-coded stream (SPEC §11, §3.3).
         let model_bytes = BlockModels::heap_bytes(t.crbs.len() as u64, t.uns.len() as u64);

@@ -119,6 +119,51 @@ fn fix_crc(bytes: &mut [u8], at: usize) {
     bytes[at + 8 + len..at + 12 + len].copy_from_slice(&crc.to_le_bytes());
 }
 
+/// Offsets of the sections of `b` with their types, in order.
+fn sections(b: &[u8]) -> Vec<(usize, [u8; 4])> {
+    let mut out = Vec::new();
+    let mut at = 12;
+    while at + 12 <= b.len() {
+        let len = u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
+        out.push((at, b[at + 4..at + 8].try_into().unwrap()));
+        at += 12 + len;
+    }
+    out
+}
+
+#[test]
+fn blocks_may_be_shorter_than_block_frames_but_not_longer_or_empty() {
+    let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();
+    let fram: Vec<usize> = sections(&bytes).into_iter().filter(|(_, t)| t == b"FRAM").map(|(at, _)| at).collect();
+    // Stored bodies (SPEC §3.1): codec 0, raw length, then the block's first frame and count.
+    let count_at = |at: usize| {
+        assert_eq!(bytes[at + 8], 0, "FRAM bodies are stored");
+        let mut p = at + 9;
+        for _ in 0..2 {
+            while bytes[p] & 0x80 != 0 {
+                p += 1;
+            }
+            p += 1;
+        }
+        p
+    };
+    // The vector ramps up to its 8-frame blocks (SPEC §15).
+    assert_eq!(fram.iter().map(|&at| bytes[count_at(at)]).collect::<Vec<_>>(), [1, 2, 4, 8, 8, 1]);
+    // block_frames, HEAD's last field, made 4: the first 8-frame block is too long.
+    let mut b = bytes.clone();
+    let head_len = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
+    b[12 + 8 + head_len - 4..12 + 8 + head_len].copy_from_slice(&4u32.to_le_bytes());
+    fix_crc(&mut b, 12);
+    let err = CrbFile::parse(&b).unwrap_err().to_string();
+    assert!(err.contains("FRAM: block of 8 frames, expected 1 to 4"), "{err}");
+    // A first block of no frames.
+    let mut b = bytes.clone();
+    b[count_at(fram[0])] = 0;
+    fix_crc(&mut b, fram[0]);
+    let err = CrbFile::parse(&b).unwrap_err().to_string();
+    assert!(err.contains("FRAM: block of 0 frames, expected 1 to 8"), "{err}");
+}
+
 #[test]
 fn header_claiming_huge_counts_is_rejected_without_allocating() {
     let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();

@@ -89,6 +89,16 @@ mod tests {
     }
 
     #[test]
+    fn a_first_block_longer_than_the_longest_is_an_invalid_option() {
+        let opts = EncodeOptions { block_frames: 4, first_block_frames: 8, ..Default::default() };
+        let (m, e) = message(&scene(), &opts);
+        assert!(matches!(e, EncodeError::InvalidOptions(_)), "{m}");
+        assert_eq!(m, "the first block (8 frames) cannot be longer than the longest block (4 frames)");
+        assert_eq!(message(&scene(), &EncodeOptions { first_block_frames: 0, ..Default::default() }).0, "blocks must hold at least one frame");
+        assert!(encode(&scene(), &EncodeOptions { block_frames: 4, first_block_frames: 4, ..Default::default() }).is_ok());
+    }
+
+    #[test]
     fn nan_and_infinite_positions_are_an_invalid_scene_naming_frame_and_node() {
         for v in [f32::NAN, f32::INFINITY] {
             let mut s = scene();

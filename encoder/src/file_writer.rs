@@ -12,6 +12,8 @@ use crb_decoder::range_coder::{BlockModels, Previous, RangeEncoder, ResidualCont
 use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
 use crate::context::Context;
@@ -35,8 +37,10 @@ pub struct FileParts<'a> {
     pub tree: &'a CrbTree,
     /// Unassigned nodes in coding order.
     pub uns: &'a [CodedUn],
-    /// Frames per `FRAM` block.
+    /// Frames of the longest `FRAM` block (the header's `block_frames`).
     pub block_frames: u32,
+    /// The frames of each `FRAM` block, in order (from [`block_layout`]).
+    pub blocks: &'a [Range<u32>],
     /// Name of the scene unit.
     pub units: &'a str,
     /// The bound promised in the header (the requested ε).
@@ -56,6 +60,23 @@ fn put_f32s(out: &mut Vec<u8>, values: &[f32]) {
     for v in values {
         out.extend_from_slice(&v.to_le_bytes());
     }
+}
+
+/// The frames of each `FRAM` block: `first` frames, then each block twice the one before, up
+/// to `longest` (SPEC §11 lets every block be as short as the encoder likes). A short first
+/// block is ready to show soon after its bytes arrive, and since each block is at most twice
+/// the frames before it, it decodes while they play. Each block starts with fresh models,
+/// which costs about 0.1 % of a 16-frame file for the ramp.
+pub fn block_layout(frames: u32, first: u32, longest: u32) -> Vec<Range<u32>> {
+    let mut blocks = Vec::new();
+    let (mut start, mut len) = (0, first.clamp(1, longest.max(1)));
+    while start < frames {
+        let end = frames.min(start + len);
+        blocks.push(start..end);
+        start = end;
+        len = longest.min(len.saturating_mul(2));
+    }
+    blocks
 }
 
 /// Serialises the file: signature, HEAD, the static tables, the FRAM blocks, END_.
@@ -96,18 +117,16 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate:
     // a time in parallel, each group from one window of UN tracks, so the tracks of all frames
     // are never held at once.
     let snapper = (ctx.profile == Profile::Default).then(|| TrackSnapper::new(ctx, parts.rbs, parts.tree, parts.uns));
-    let blocks: Vec<u32> = (0..(ctx.frames as u32).div_ceil(parts.block_frames)).collect();
     let group = rayon::current_num_threads().min((WINDOW_FRAMES / parts.block_frames).max(1) as usize);
     let mut window: Option<TrackWindow> = None;
-    for group in blocks.chunks(group) {
+    for group in parts.blocks.chunks(group) {
         if let Some(snapper) = &snapper {
-            let frames = group[0] * parts.block_frames..((group[group.len() - 1] + 1) * parts.block_frames).min(ctx.frames as u32);
-            window = Some(snapper.window(window.take(), frames)?);
+            window = Some(snapper.window(window.take(), group[0].start..group[group.len() - 1].end)?);
         }
         let coded: Vec<Vec<u8>> = group
             .par_iter()
-            .map(|&b| {
-                let block = frame_block(parts, &tables, &tracks, window.as_ref(), b);
+            .map(|frames| {
+                let block = frame_block(parts, &tables, &tracks, window.as_ref(), frames.clone());
                 on_block();
                 block
             })
@@ -228,18 +247,16 @@ fn un_section(uns: &[CodedUn], profile: Profile, tables: &mut Tables) -> Vec<u8>
     raw
 }
 
-/// FRAM block `b` (SPEC §11): per frame, the live CRBs' transforms, then the stored UN
+/// The FRAM block of `frames` (SPEC §11): per frame, the live CRBs' transforms, then the stored UN
 /// positions; raw floats (paper) or residuals against the decoder's predictions in one
 /// range-coded stream with fresh models (default, SPEC §11 and §3.3).
-fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, window: Option<&TrackWindow>, b: u32) -> Vec<u8> {
+fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, window: Option<&TrackWindow>, frames: Range<u32>) -> Vec<u8> {
     let ctx = parts.ctx;
-    let first = b * parts.block_frames;
-    let count = parts.block_frames.min(ctx.frames as u32 - first);
     let mut raw = Vec::new();
-    put_uvarint(&mut raw, u64::from(first));
-    put_uvarint(&mut raw, u64::from(count));
+    put_uvarint(&mut raw, u64::from(frames.start));
+    put_uvarint(&mut raw, u64::from(frames.len() as u32));
     let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
-    for f in first..first + count {
+    for f in frames {
         if f >= 1 {
             for (c, crb) in tables.crbs.iter().enumerate() {
                 if crb.ts > f || crb.te < f {

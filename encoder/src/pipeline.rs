@@ -12,7 +12,7 @@ use serde::Serialize;
 use crate::backend::{Backend, BackendChoice};
 use crate::context::Context;
 use crate::error::EncodeError;
-use crate::file_writer::{node_section, write_file, FileParts};
+use crate::file_writer::{block_layout, node_section, write_file, FileParts};
 use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
 use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
@@ -23,8 +23,13 @@ use crate::verify::{measure_reporting, ErrorStats};
 use crate::{crb_generation, face_coding, heap, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
-/// second of data, large enough that deflate has material to work with.
+/// second of data, large enough that the block's fresh models learn the residuals.
 pub const DEFAULT_BLOCK_FRAMES: u32 = 16;
+
+/// Default frames of the first `FRAM` block. The blocks after it double up to
+/// [`EncodeOptions::block_frames`], so a viewer shows frame 0 after decoding one frame, and each
+/// block decodes in less time than the frames before it take to play.
+pub const DEFAULT_FIRST_BLOCK_FRAMES: u32 = 1;
 
 /// Called with the name of a stage and the fraction of it done: 0 as it starts, then, for the
 /// stages that run long (SRB construction, entropy coding, verification), after each further
@@ -43,8 +48,11 @@ pub struct EncodeOptions {
     pub leaf_size: usize,
     /// Cells per axis of the SRB-combination grid.
     pub grid: usize,
-    /// Frames per `FRAM` block.
+    /// Frames of the longest `FRAM` block.
     pub block_frames: u32,
+    /// Frames of the first `FRAM` block; each block after it is twice as long as the one before,
+    /// up to `block_frames` (see [`crate::file_writer::block_layout`]).
+    pub first_block_frames: u32,
     /// Name of the scene unit written to the header.
     pub units: String,
     /// Called as each stage starts and as long stages progress.
@@ -70,6 +78,7 @@ impl Default for EncodeOptions {
             leaf_size: DEFAULT_LEAF_SIZE,
             grid: DEFAULT_GRID,
             block_frames: DEFAULT_BLOCK_FRAMES,
+            first_block_frames: DEFAULT_FIRST_BLOCK_FRAMES,
             units: "m".to_string(),
             on_stage: None,
             backend: BackendChoice::default(),
@@ -176,8 +185,11 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
     if !(opts.eps > 0.0 && opts.eps.is_finite()) {
         return invalid_option(format!("the error bound must be a positive number, not {}", opts.eps));
     }
-    if opts.block_frames == 0 {
+    if opts.block_frames == 0 || opts.first_block_frames == 0 {
         return invalid_option("blocks must hold at least one frame".into());
+    }
+    if opts.first_block_frames > opts.block_frames {
+        return invalid_option(format!("the first block ({} frames) cannot be longer than the longest block ({} frames)", opts.first_block_frames, opts.block_frames));
     }
     if opts.units.len() > MAX_UNITS_BYTES {
         return invalid_option(format!("the unit name is {} bytes long; the format stores at most {MAX_UNITS_BYTES}", opts.units.len()));
@@ -232,9 +244,9 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         }
     }
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
-    let blocks = (scene.frames as u32).div_ceil(opts.block_frames.max(1)) as usize;
-    let coded = clock.steps(blocks);
-    let parts = FileParts { ctx: &ctx, scene, faces: faces.as_ref(), rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, units: &opts.units, eps: opts.eps };
+    let blocks = block_layout(scene.frames as u32, opts.first_block_frames, opts.block_frames);
+    let coded = clock.steps(blocks.len());
+    let parts = FileParts { ctx: &ctx, scene, faces: faces.as_ref(), rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, blocks: &blocks, units: &opts.units, eps: opts.eps };
     let bytes = write_file(&parts, &|| coded.step())?;
     clock.next();
     // Verification decodes every stored position: free the encoder's working state (the

@@ -168,6 +168,20 @@ fn reference_positions_spend_the_rigid_fit_slack_only_where_node_gets_smaller() 
 }
 
 #[test]
+fn blocks_double_from_the_first_up_to_the_longest() {
+    use crate::file_writer::block_layout;
+    let lengths = |frames, first, longest| block_layout(frames, first, longest).iter().map(|b| b.len()).collect::<Vec<_>>();
+    assert_eq!(lengths(40, 1, 16), [1, 2, 4, 8, 16, 9]);
+    assert_eq!(lengths(20, 3, 4), [3, 4, 4, 4, 4, 1]);
+    assert_eq!(lengths(5, 16, 16), [5]);
+    assert_eq!(lengths(1, 1, 1), [1]);
+    // Consecutive, from frame 0 to the last.
+    let blocks = block_layout(81, 1, 16);
+    assert_eq!((blocks[0].start, blocks[blocks.len() - 1].end), (0, 81));
+    assert!(blocks.windows(2).all(|w| w[0].end == w[1].start));
+}
+
+#[test]
 fn un_tracks_code_the_same_whatever_their_window() {
     // The stored UN tracks are made a window of blocks at a time, as many blocks as there are
     // threads: one thread makes a window per block, three a window per three blocks.

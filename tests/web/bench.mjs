@@ -44,7 +44,7 @@ function printDecode( r, warmedUp ) {
 	console.log( `  parse (whole file):         ${r.parseMs.toFixed( 1 )} ms (${r.parseMBps.toFixed( 1 )} MB/s)` );
 	if ( r.firstBlock ) {
 
-		console.log( `  first block, streamed:      ${r.firstBlock.ms.toFixed( 1 )} ms to its ${r.firstBlock.frames} frames in a fresh page (${r.firstBlock.bytes} bytes pushed in 64 KiB pieces; target ≤ 100 ms)` );
+		console.log( `  first block, streamed:      ${r.firstBlock.ms.toFixed( 1 )} ms to its ${r.firstBlock.frames} frames in a fresh page (${r.firstBlock.bytes} bytes pushed in 16 KiB pieces; target ≤ 100 ms)` );
 		console.log( `    after CrbDecoder.warmUp:  ${warmedUp.firstBlock.ms.toFixed( 1 )} ms (warm-up ${warmedUp.warmUpMs.toFixed( 1 )} ms, 250 ms before the bytes); hot: ${r.firstBlockWarm.ms.toFixed( 1 )} ms` );
 
 	}

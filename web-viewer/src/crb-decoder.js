@@ -108,9 +108,10 @@ class CrbDecoder {
 	 * Decodes a small built-in file (4 KB) `runs` times, every frame, so that the browser
 	 * optimises the decoder's code before a real file arrives; call it while the file is on its
 	 * way. V8 runs a wasm function in a baseline tier until it has run enough, and one call
-	 * decodes a whole block of frames, so a file's first block would otherwise decode
-	 * unoptimised: sph_dragon's at 10 mm (46,076 particles × 16 frames) took 160–240 ms in a
-	 * fresh page of headless Chromium, 67–106 ms after 20 runs of this. The optimised code is
+	 * decodes a whole block of frames, so a file's first blocks would otherwise decode
+	 * unoptimised: a 16-frame block of sph_dragon at 10 mm (46,076 particles) took 160–240 ms
+	 * in a fresh page of headless Chromium, 67–106 ms after 20 runs of this. (Files start with
+	 * a one-frame block, so frame 0 shows early either way.) The optimised code is
 	 * compiled in the background, so the gain comes a little after the call (BENCHMARKS.md).
 	 * About 2–4 ms a run.
 	 * @param {number} [runs]

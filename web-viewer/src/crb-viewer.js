@@ -15,8 +15,9 @@
  *     viewer.update( now );                     // once per animation frame (renders)
  *     viewer.dispose();                         // frees the WebGL context too
  *
- * Playback starts when the first frame block has arrived: the clock never runs past the
- * frames decoded so far (it waits while the rest streams in). The camera frames the first
+ * Playback starts when the first frame block (one frame, in files from `crb encode`) has
+ * arrived: the clock never runs past the frames decoded so far (it waits while the rest
+ * streams in). The camera frames the first
  * frame's content when it arrives (not the whole animation's box: a walking figure fills the
  * view), and with `setFollow( true )` keeps the content's centre where it is on screen.
  */

@@ -424,8 +424,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 6 {
-        return bad("major version is not 6");
+    if c.u16()? != 7 {
+        return bad("major version is not 7");
     }
     c.u16()?; // any minor
 
@@ -474,10 +474,13 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         expected.push(b"COLR");
     }
     expected.extend([b"RBOD", b"CRBT", b"UNOD"]);
-    let blocks = h.frames.div_ceil(h.block_frames);
-    expected.extend(std::iter::repeat_n(b"FRAM", blocks));
-    if sections.len() != expected.len() || sections.iter().zip(&expected).any(|((t, _), e)| t != *e) {
+    // Then FRAM blocks until they cover every frame (checked as they are read).
+    if sections.len() < expected.len() || sections.iter().zip(&expected).any(|((t, _), e)| t != *e) {
         return bad("critical sections out of order or missing");
+    }
+    let blocks = sections.len() - expected.len();
+    if sections[expected.len()..].iter().any(|(t, _)| t != b"FRAM") {
+        return bad("a critical section after the FRAM blocks");
     }
     let mut bodies = sections[1..].iter().map(|(tag, p)| body(p).map(|b| (*tag, b)));
     let mut next = |want: &[u8; 4]| -> Res<Vec<u8>> {
@@ -776,14 +779,16 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         }
     };
 
-    for block in 0..blocks {
+    let mut next_first = 0;
+    for _ in 0..blocks {
         let fram_body = next(b"FRAM")?;
         let mut c = Cursor::new(&fram_body);
         let first = c.varint()? as usize;
         let count = c.varint()? as usize;
-        if first != block * h.block_frames || count != h.block_frames.min(f_count - first) {
+        if first != next_first || count == 0 || count > h.block_frames.min(f_count - first) {
             return bad("FRAM: wrong first frame or count");
         }
+        next_first = first + count;
         // Default profile: fresh models and previous residuals for the block.
         let mut coded = if h.paper {
             None
@@ -874,6 +879,9 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
         if h.paper {
             c.finish("FRAM")?;
         }
+    }
+    if next_first != f_count {
+        return bad("FRAM blocks end before the last frame");
     }
 
     // §13: reconstruct every frame.
