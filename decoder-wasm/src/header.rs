@@ -43,7 +43,7 @@ pub struct Header {
     pub crb_count: u32,
     /// Number of unassigned nodes.
     pub un_count: u32,
-    /// Frames per `FRAM` block (the last block may be shorter).
+    /// The most frames a `FRAM` block holds (blocks may be shorter, SPEC §11).
     pub block_frames: u32,
     /// Bit set of [`flags`].
     pub flags: u8,

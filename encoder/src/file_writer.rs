@@ -65,8 +65,8 @@ fn put_f32s(out: &mut Vec<u8>, values: &[f32]) {
 /// The frames of each `FRAM` block: `first` frames, then each block twice the one before, up
 /// to `longest` (SPEC §11 lets every block be as short as the encoder likes). A short first
 /// block is ready to show soon after its bytes arrive, and since each block is at most twice
-/// the frames before it, it decodes while they play. Each block starts with fresh models,
-/// which costs about 0.1 % of a 16-frame file for the ramp.
+/// the frames before it, it can decode while they play. Each block starts with fresh models:
+/// the ramp costs 0.01–0.4 % of the file on the shared datasets (BENCHMARKS.md).
 pub fn block_layout(frames: u32, first: u32, longest: u32) -> Vec<Range<u32>> {
     let mut blocks = Vec::new();
     let (mut start, mut len) = (0, first.clamp(1, longest.max(1)));

@@ -2,8 +2,8 @@
 // Browser benchmarks, headless Debian chromium: prints the figures as text and JSON.
 //   1. WASM decode: node-frames per second reconstructing every frame with frameInto, single
 //      threaded (web-viewer/bench.html), on a file given by --file (default: the bench fixture);
-//      the parse of the whole file, and the decoding time until its first block of frames is
-//      ready when it is streamed in.
+//      the parse of the whole file, and, streamed in, the decoding time of the tables and then
+//      of the first block of frames once its bytes are in.
 //   2. Time from navigation to the first rendered frame of the demo scene served on localhost
 //      (median of --runs fresh page loads, default 9; performance.now() at the first render
 //      that showed a decoded frame, which is measured from navigation start), with the median
@@ -44,8 +44,9 @@ function printDecode( r, warmedUp ) {
 	console.log( `  parse (whole file):         ${r.parseMs.toFixed( 1 )} ms (${r.parseMBps.toFixed( 1 )} MB/s)` );
 	if ( r.firstBlock ) {
 
-		console.log( `  first block, streamed:      ${r.firstBlock.ms.toFixed( 1 )} ms to its ${r.firstBlock.frames} frames in a fresh page (${r.firstBlock.bytes} bytes pushed in 16 KiB pieces; target ≤ 100 ms)` );
-		console.log( `    after CrbDecoder.warmUp:  ${warmedUp.firstBlock.ms.toFixed( 1 )} ms (warm-up ${warmedUp.warmUpMs.toFixed( 1 )} ms, 250 ms before the bytes); hot: ${r.firstBlockWarm.ms.toFixed( 1 )} ms` );
+		const both = ( b ) => `${b.ms.toFixed( 1 )} ms (the tables before it ${b.tablesMs.toFixed( 1 )} ms)`;
+		console.log( `  first block, streamed:      ${both( r.firstBlock )} in a fresh page: ${r.firstBlock.frames} frame${r.firstBlock.frames === 1 ? '' : 's'}, ${r.firstBlock.bytes} bytes, pushed in 16 KiB pieces once they are in; target ≤ 100 ms` );
+		console.log( `    after CrbDecoder.warmUp:  ${both( warmedUp.firstBlock )} (warm-up ${warmedUp.warmUpMs.toFixed( 1 )} ms, 250 ms before the bytes); hot: ${both( r.firstBlockWarm )}` );
 
 	}
 

@@ -176,6 +176,23 @@ class DecoderWorker {
 
 			reader.cancel().catch( () => {} );
 			this._failed = e;
+			// The frames decoded before the damage still play, even when they came in the
+			// same slice as the damage (a short first block often does).
+			if ( this._decoder.hasHeader ) {
+
+				try {
+
+					if ( ! headerSent ) this._sendHeader();
+					this._sendFramesReady();
+
+				} catch {
+
+					// The first error is the one to report.
+
+				}
+
+			}
+
 			throw e;
 
 		}
