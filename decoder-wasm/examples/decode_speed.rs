@@ -1,24 +1,35 @@
 //! Decode speed of `.crb` files: parse (every block) and reconstruction of every frame,
-//! single-threaded, median of five runs; and, streamed in 16 KiB pieces, the time until the
-//! tables before the first block are in and until the first block's frames are ready.
+//! single-threaded, median of five runs; and, streamed in 16 KiB pieces, the tables before the
+//! first block and then the first block once its bytes are in, each timed.
 //! `cargo run --release -p crb-decoder --example decode_speed -- FILE.crb ...`
+use std::ops::Range;
 use std::time::Instant;
 
-/// Milliseconds until the tables are in, and until the first block is decoded.
-fn first_block_ms(bytes: &[u8]) -> (f64, f64) {
-    let mut stream = crb_decoder::StreamDecoder::new(crb_decoder::Limits::default());
-    let t = Instant::now();
-    let mut tables = None;
-    for piece in bytes.chunks(16 << 10) {
-        stream.push(piece).expect("a valid file");
-        let ms = t.elapsed().as_secs_f64() * 1e3;
-        match stream.file() {
-            Some(f) if f.frames_ready() > 0 => return (tables.unwrap_or(ms), ms),
-            Some(_) => tables = tables.or(Some(ms)),
-            None => {}
+use crb_decoder::container::next_section;
+use crb_decoder::format::{tag, PREAMBLE_BYTES};
+
+/// The bytes of the first `FRAM` section.
+fn first_block(bytes: &[u8]) -> Range<usize> {
+    let mut at = PREAMBLE_BYTES;
+    loop {
+        let (section, len) = next_section(&bytes[at..]).expect("a valid file").expect("a FRAM section");
+        if section.tag == tag::FRAM {
+            return at..at + len;
         }
+        at += len;
     }
-    panic!("no frame block in the file")
+}
+
+/// Milliseconds to push the tables (everything before `block`), then `block`, in 16 KiB pieces.
+fn first_block_ms(bytes: &[u8], block: &Range<usize>) -> (f64, f64) {
+    let mut stream = crb_decoder::StreamDecoder::new(crb_decoder::Limits::default());
+    let mut push = |part: &[u8]| {
+        let t = Instant::now();
+        part.chunks(16 << 10).for_each(|piece| stream.push(piece).expect("a valid file"));
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let tables = push(&bytes[..block.start]);
+    (tables, push(&bytes[block.clone()]))
 }
 
 fn main() {
@@ -44,10 +55,11 @@ fn main() {
             v.sort_by(f64::total_cmp);
             v[v.len() / 2]
         };
-        let (mut tables, mut first): (Vec<f64>, Vec<f64>) = (0..5).map(|_| first_block_ms(&bytes)).unzip();
+        let block = first_block(&bytes);
+        let (mut tables, mut first): (Vec<f64>, Vec<f64>) = (0..5).map(|_| first_block_ms(&bytes, &block)).unzip();
         let (p, r) = (median(&mut parse), median(&mut frames));
         let nf = f64::from(h.frames) * f64::from(h.nodes);
         println!("{path}: {} bytes, parse {:.1} ms, frames {:.1} ms, {:.0} M node-frames/s end to end", bytes.len(), p * 1e3, r * 1e3, nf / (p + r) / 1e6);
-        println!("  streamed: tables {:.1} ms, first block {:.1} ms", median(&mut tables), median(&mut first));
+        println!("  streamed: tables {:.1} ms, then the first block ({} bytes) {:.1} ms", median(&mut tables), block.len(), median(&mut first));
     }
 }

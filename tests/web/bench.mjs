@@ -24,7 +24,7 @@ import zlib from 'node:zlib';
 import { chromium } from 'playwright-core';
 import { launchOptions } from './chromium.mjs';
 import { startServer } from '../../web-viewer/server.mjs';
-import { ROOT, ensureFixtures } from './fixtures.mjs';
+import { ROOT, ensureFixtures, sections } from './fixtures.mjs';
 
 const args = process.argv.slice( 2 );
 const opt = ( name, def ) => ( args.includes( name ) ? args[ args.indexOf( name ) + 1 ] : def );
@@ -58,8 +58,9 @@ function printDecode( r, warmedUp ) {
 /** web-viewer/bench.html's result for `file`, in a page of its own. */
 async function decodeBench( browser, url, file, query = '' ) {
 
+	const fram = sections( fs.readFileSync( path.join( dataDir, file ) ) ).find( ( s ) => s.tag === 'FRAM' );
 	const page = await browser.newPage();
-	await page.goto( `${url}bench.html?file=data/${file}${query}` );
+	await page.goto( `${url}bench.html?file=data/${file}${query}${fram ? `&firstBlock=${fram.start}-${fram.end}` : ''}` );
 	await page.waitForFunction( () => window.__benchResult, null, { timeout: 120000 } );
 	const r = await page.evaluate( () => window.__benchResult );
 	await page.close();

@@ -137,6 +137,20 @@ class DecoderWorker {
 		let loaded = 0;
 		this._post( { type: 'progress', loaded, total } );
 		let headerSent = false;
+		// The header once it is in, then the frames newly ready.
+		const announce = () => {
+
+			if ( ! headerSent && this._decoder.hasHeader ) {
+
+				this._timing.header = epochNow();
+				this._sendHeader();
+				headerSent = true;
+
+			}
+
+			this._sendFramesReady();
+
+		};
 		try {
 
 			for ( ;; ) {
@@ -153,15 +167,7 @@ class DecoderWorker {
 					const slice = value.subarray( at, Math.min( value.byteLength, at + PUSH_SLICE_BYTES ) );
 					loaded += slice.byteLength;
 					this._decoder.push( slice );
-					if ( ! headerSent && this._decoder.hasHeader ) {
-
-						this._timing.header = epochNow();
-						this._sendHeader();
-						headerSent = true;
-
-					}
-
-					this._sendFramesReady();
+					announce();
 					if ( headerSent ) await yieldToMessages();
 
 				}
@@ -178,18 +184,13 @@ class DecoderWorker {
 			this._failed = e;
 			// The frames decoded before the damage still play, even when they came in the
 			// same slice as the damage (a short first block often does).
-			if ( this._decoder.hasHeader ) {
+			try {
 
-				try {
+				announce();
 
-					if ( ! headerSent ) this._sendHeader();
-					this._sendFramesReady();
+			} catch {
 
-				} catch {
-
-					// The first error is the one to report.
-
-				}
+				// The first error is the one to report.
 
 			}
 
@@ -197,8 +198,7 @@ class DecoderWorker {
 
 		}
 
-		if ( ! headerSent ) this._sendHeader();
-		this._sendFramesReady();
+		announce();
 		this._post( { type: 'complete', bytes: loaded } );
 
 	}
