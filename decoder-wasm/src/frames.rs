@@ -281,12 +281,16 @@ impl FrameData {
             };
             let first_model = un.predictor.position_model(0).expect("parse_uns allows only range-coded predictors here");
             let (position, prev) = (&mut models.position[first_model..first_model + 3], &mut models.prev_position[u]);
-            let mut q = [0i32; 3];
+            let mut q = [0i64; 3];
             for a in 0..3 {
-                let res = dec.residual(&mut position[a], ResidualContext::new(prev[a], motion[a]))?;
+                let res = dec.residual_unchecked(&mut position[a], ResidualContext::new(prev[a], motion[a]));
                 prev[a] = Previous::of(res);
-                q[a] = to_i32(pred[a] + res, "UN grid position (SPEC §10.1)")?;
+                q[a] = pred[a] + res;
             }
+            // One check for the three: the stream first, then the sums.
+            dec.check()?;
+            let what = "UN grid position (SPEC §10.1)";
+            let q = [to_i32(q[0], what)?, to_i32(q[1], what)?, to_i32(q[2], what)?];
             self.recent[u * 3 + (f % 3) as usize] = q;
             self.un_stored.push(h.un_grid.position(q));
         }

@@ -177,9 +177,11 @@ pub struct RangeDecoder<'a> {
     pos: usize,
     range: u32,
     code: u32,
-    /// Whether a bit needed a byte past the end. Bits then read zero bytes, and the residual
-    /// they belong to fails, so the hot path has no error branch of its own.
+    /// Whether a bit needed a byte past the end. Bits then read zero bytes, and
+    /// [`RangeDecoder::check`] fails, so the hot path has no error branch of its own.
     overrun: bool,
+    /// Whether a residual's unary length ran past [`MAX_MAGNITUDE_BITS`] before any overrun.
+    too_long: bool,
 }
 
 impl<'a> RangeDecoder<'a> {
@@ -192,7 +194,7 @@ impl<'a> RangeDecoder<'a> {
             return Err(Error::malformed("range-coded stream does not start with a zero byte (SPEC §3.3.1)"));
         }
         let code = u32::from_be_bytes([data[1], data[2], data[3], data[4]]);
-        Ok(RangeDecoder { data, pos: 5, range: u32::MAX, code, overrun: false })
+        Ok(RangeDecoder { data, pos: 5, range: u32::MAX, code, overrun: false, too_long: false })
     }
 
     #[inline(always)]
@@ -224,45 +226,74 @@ impl<'a> RangeDecoder<'a> {
     /// Decodes one residual in context `at` of `model` (SPEC §3.3.2).
     #[inline]
     pub fn residual(&mut self, model: &mut ResidualModel, at: ResidualContext) -> Result<i64> {
-        let value = if !self.bit(model.zero(at.class)) {
-            0
-        } else {
-            let head = model.head(at.class);
-            let negative = self.bit(&mut head[SIGN_AT + at.sign]);
-            let unary = &mut head[UNARY_AT..];
-            let mut len = 1;
-            while self.bit(&mut unary[len - 1]) {
-                len += 1;
-                if len > MAX_MAGNITUDE_BITS {
-                    return Err(if self.overrun { ran_out() } else { Error::malformed("residual longer than 40 bits (SPEC §3.3.2)") });
-                }
-            }
-            let mut magnitude: i64 = 1;
-            for prob in model.mantissas(at.class, len) {
-                magnitude = (magnitude << 1) | i64::from(self.bit(prob));
-            }
-            if negative {
-                -magnitude
-            } else {
-                magnitude
-            }
-        };
-        if self.overrun {
-            return Err(ran_out());
-        }
+        let value = self.residual_unchecked(model, at);
+        self.check()?;
         Ok(value)
+    }
+
+    /// [`RangeDecoder::residual`] without its check: a stream that ends early or holds a
+    /// residual longer than 40 bits gives some value and marks the decoder, and the caller
+    /// calls [`RangeDecoder::check`] once for a run of residuals. The zero flag, most
+    /// residuals' only decision, is decoded inline.
+    #[inline(always)]
+    pub fn residual_unchecked(&mut self, model: &mut ResidualModel, at: ResidualContext) -> i64 {
+        if self.bit(model.zero(at.class)) {
+            self.nonzero(model, at)
+        } else {
+            0
+        }
+    }
+
+    /// The rest of a residual whose zero flag said it is not zero.
+    #[inline(never)]
+    fn nonzero(&mut self, model: &mut ResidualModel, at: ResidualContext) -> i64 {
+        let head = model.head(at.class);
+        let negative = self.bit(&mut head[SIGN_AT + at.sign]);
+        let unary = &mut head[UNARY_AT..];
+        let mut len = 1;
+        while self.bit(&mut unary[len - 1]) {
+            len += 1;
+            if len > MAX_MAGNITUDE_BITS {
+                // The first failure names the error: an overrun before this one stands.
+                self.too_long |= !self.overrun;
+                return 0;
+            }
+        }
+        let mut magnitude: i64 = 1;
+        for prob in model.mantissas(at.class, len) {
+            magnitude = (magnitude << 1) | i64::from(self.bit(prob));
+        }
+        if negative {
+            -magnitude
+        } else {
+            magnitude
+        }
+    }
+
+    /// Fails if a residual decoded so far was longer than 40 bits or needed bytes past the end
+    /// of the stream, naming whichever came first.
+    #[inline(always)]
+    pub fn check(&self) -> Result<()> {
+        if self.too_long | self.overrun {
+            return Err(self.failure());
+        }
+        Ok(())
+    }
+
+    /// The error [`RangeDecoder::check`] returns.
+    #[cold]
+    fn failure(&self) -> Error {
+        if self.too_long {
+            Error::malformed("residual longer than 40 bits (SPEC §3.3.2)")
+        } else {
+            Error::truncated("range-coded stream ends early (SPEC §3.3.1)")
+        }
     }
 
     /// Bytes consumed so far.
     pub fn position(&self) -> usize {
         self.pos
     }
-}
-
-/// The error of a stream that ends before its last residual.
-#[cold]
-fn ran_out() -> Error {
-    Error::truncated("range-coded stream ends early (SPEC §3.3.1)")
 }
 
 /// Range encoder (the encoder's half of [`RangeDecoder`]).
@@ -404,6 +435,24 @@ mod tests {
         let mut model = ResidualModel::new();
         let r: Result<Vec<i64>> = (0..1000).map(|_| dec.residual(&mut model, ResidualContext::new(Previous::NONE, 0))).collect();
         assert!(r.is_err());
+    }
+
+    #[test]
+    fn residual_past_40_bits_is_malformed_when_checked() {
+        // A code of all ones decodes every bit as 1: the zero flag, the sign and an unending
+        // unary length.
+        let bytes = [0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF];
+        let mut dec = RangeDecoder::new(&bytes).unwrap();
+        let err = dec.residual(&mut ResidualModel::new(), ResidualContext::new(Previous::NONE, 0)).unwrap_err();
+        assert_eq!(err.kind(), &crate::error::ErrorKind::Malformed("residual longer than 40 bits (SPEC §3.3.2)".into()));
+        // Unchecked, the failure waits for `check`, and an overrun after it does not rename it.
+        let mut dec = RangeDecoder::new(&bytes).unwrap();
+        let mut model = ResidualModel::new();
+        for _ in 0..50 {
+            dec.residual_unchecked(&mut model, ResidualContext::new(Previous::NONE, 0));
+        }
+        assert!(dec.overrun);
+        assert_eq!(dec.check().unwrap_err().kind(), err.kind());
     }
 
     #[test]
