@@ -1,0 +1,91 @@
+//! The adaptive binary range decoder alone (SPEC §3.3), with no frame loop around it: how fast
+//! `RangeDecoder::residual_unchecked` decodes residuals whose contexts cost nothing to find.
+//! Three synthetic streams of 11.2 M residuals (sph_dragon's count) in three models, as a UN's
+//! axes are: all zeros, the easiest input there is (one decision a residual, every branch
+//! predicted), which bounds this format's decode speed on any file from above; and random
+//! streams with about the decisions per residual of sph_dragon at 100 mm (1.3) and 10 mm (2.1),
+//! which mispredict more than real files, whose zeros come in runs.
+//! `cargo run --release -p crb-decoder --example coder_floor`
+use std::time::Instant;
+
+use crb_decoder::range_coder::{Previous, RangeDecoder, RangeEncoder, ResidualContext, ResidualModel};
+
+/// Residuals: zero with probability `zero`, else ± a magnitude of 1 + a geometric number of
+/// further bits (each with probability `grow`), from a fixed xorshift seed.
+fn residuals(n: usize, zero: f64, grow: f64) -> Vec<i64> {
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| {
+            if next() < zero {
+                return 0;
+            }
+            let mut len = 1;
+            while len < 20 && next() < grow {
+                len += 1;
+            }
+            let magnitude = (1i64 << (len - 1)) | ((next() * (1u64 << (len - 1)) as f64) as i64);
+            if next() < 0.5 {
+                -magnitude
+            } else {
+                magnitude
+            }
+        })
+        .collect()
+}
+
+/// Binary decisions of one residual: the zero flag, then sign, unary length and mantissa.
+fn decisions(v: i64) -> usize {
+    let len = (64 - v.unsigned_abs().leading_zeros()) as usize;
+    if len == 0 {
+        1
+    } else {
+        2 * len + 1
+    }
+}
+
+fn main() {
+    let n = 11_200_000;
+    for (name, zero, grow) in [("all zero", 1.0, 0.0), ("like 100 mm", 0.91, 0.3), ("like 10 mm", 0.70, 0.45)] {
+        let values = residuals(n, zero, grow);
+        let per = values.iter().map(|&v| decisions(v)).sum::<usize>() as f64 / n as f64;
+        let mut enc = RangeEncoder::new();
+        let mut models: [ResidualModel; 3] = Default::default();
+        let mut prev = [Previous::NONE; 3];
+        for (i, &v) in values.iter().enumerate() {
+            enc.residual(&mut models[i % 3], ResidualContext::new(prev[i % 3], 0), v);
+            prev[i % 3] = Previous::of(v);
+        }
+        let bytes = enc.finish();
+        let mut times = Vec::new();
+        for _ in 0..5 {
+            let t = Instant::now();
+            let mut dec = RangeDecoder::new(&bytes).expect("a stream");
+            let mut models: [ResidualModel; 3] = Default::default();
+            let mut prev = [Previous::NONE; 3];
+            let mut sum = 0i64;
+            for i in 0..n {
+                let v = dec.residual_unchecked(&mut models[i % 3], ResidualContext::new(prev[i % 3], 0));
+                prev[i % 3] = Previous::of(v);
+                sum = sum.wrapping_add(v);
+            }
+            dec.check().expect("the stream decodes");
+            assert_eq!(sum, values.iter().sum::<i64>());
+            times.push(t.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let t = times[2];
+        println!(
+            "{name}: {per:.2} decisions a residual, {} bytes; decoded in {:.1} ms (median of 5), {:.2} ns a residual: at most {:.0} M node-frames/s for three residuals a node-frame",
+            bytes.len(),
+            t * 1e3,
+            t * 1e9 / n as f64,
+            n as f64 / 3.0 / t / 1e6
+        );
+    }
+}
