@@ -194,9 +194,14 @@ pub struct CreateQuery {
     eps_rel: Option<f64>,
     /// Encoder profile (default `default`).
     profile: Option<ProfileName>,
-    /// Frames per streamed block (default 16).
+    /// Frames per streamed block (default 16): the longest a block may be.
     #[param(minimum = 1)]
     block_frames: Option<u32>,
+    /// Frames of the first streamed block (default 1, at most `block_frames`); the blocks
+    /// after it double up to `block_frames`. A short first block lets a player show frame 0
+    /// sooner; `first_block_frames` = `block_frames` makes every block as long.
+    #[param(minimum = 1)]
+    first_block_frames: Option<u32>,
     /// Hardware for the heavy stages (default `auto`).
     backend: Option<BackendName>,
 }
@@ -213,12 +218,20 @@ impl CreateQuery {
         if self.block_frames == Some(0) {
             return bad("block_frames must be at least 1");
         }
+        if self.first_block_frames == Some(0) {
+            return bad("first_block_frames must be at least 1");
+        }
+        let longest = self.block_frames.unwrap_or(crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES);
+        if let Some(first) = self.first_block_frames.filter(|&first| first > longest) {
+            return bad(&format!("first_block_frames ({first}) cannot be more than block_frames ({longest})"));
+        }
         Ok(JobParams {
             format: self.format,
             eps: self.eps,
             eps_rel: self.eps_rel,
             profile: self.profile.unwrap_or_default(),
             block_frames: self.block_frames,
+            first_block_frames: self.first_block_frames,
             backend: self.backend.unwrap_or_default(),
         })
     }

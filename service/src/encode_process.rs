@@ -163,6 +163,7 @@ fn encode(job: &EncodeJob) -> Result<JobReport, Failure> {
             ProfileName::Paper => Profile::Paper,
         },
         block_frames: p.block_frames.unwrap_or(crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES),
+        first_block_frames: p.first_block_frames.unwrap_or(crb_encoder::pipeline::DEFAULT_FIRST_BLOCK_FRAMES),
         backend: match p.backend {
             BackendName::Cpu => BackendChoice::Cpu,
             BackendName::Gpu => BackendChoice::Gpu,

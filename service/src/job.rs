@@ -139,6 +139,10 @@ pub struct JobParams {
     pub profile: ProfileName,
     /// Frames per streamed block (the encoder's default when absent).
     pub block_frames: Option<u32>,
+    /// Frames of the first block (the encoder's default when absent; absent in jobs queued
+    /// before the option existed).
+    #[serde(default)]
+    pub first_block_frames: Option<u32>,
     /// Hardware for the heavy stages.
     pub backend: BackendName,
 }
@@ -218,6 +222,8 @@ pub struct JobView {
     pub profile: ProfileName,
     /// Frames per block, when given.
     pub block_frames: Option<u32>,
+    /// Frames of the first block, when given.
+    pub first_block_frames: Option<u32>,
     /// Requested hardware.
     pub backend: BackendName,
     /// While running: starting, reading, the encoder's stages (srb_construction … verification), writing.
@@ -255,6 +261,7 @@ impl From<&JobRecord> for JobView {
             eps_rel: r.params.eps_rel,
             profile: r.params.profile,
             block_frames: r.params.block_frames,
+            first_block_frames: r.params.first_block_frames,
             backend: r.params.backend,
             stage: if running { r.stage.clone() } else { None },
             percent: if running { Some(r.percent.unwrap_or(0.0)) } else { None },

@@ -384,7 +384,7 @@ mod tests {
     use crate::job::{BackendName, ProfileName, SceneFormat};
 
     fn params() -> JobParams {
-        JobParams { format: SceneFormat::Npy, eps: Some(0.01), eps_rel: None, profile: ProfileName::Default, block_frames: None, backend: BackendName::Cpu }
+        JobParams { format: SceneFormat::Npy, eps: Some(0.01), eps_rel: None, profile: ProfileName::Default, block_frames: None, first_block_frames: None, backend: BackendName::Cpu }
     }
 
     async fn queue(dir: &tempfile::TempDir) -> Queue {

@@ -10,6 +10,7 @@ import re
 import socket
 import time
 import zipfile
+import zlib
 from datetime import datetime
 
 import httpx
@@ -40,7 +41,8 @@ RFC3339 = re.compile(
     r"^\d{4}-\d{2}-\d{2}[Tt]\d{2}:\d{2}:\d{2}(\.\d+)?([Zz]|[+-]\d{2}:\d{2})$"
 )
 JOB_KEYS = {
-    "id", "state", "format", "eps", "eps_rel", "profile", "block_frames", "backend", "stage",
+    "id", "state", "format", "eps", "eps_rel", "profile", "block_frames", "first_block_frames",
+    "backend", "stage",
     "percent", "attempts", "max_attempts", "created_at", "started_at", "finished_at",
     "upload_bytes", "report", "error", "result_url",
 }
@@ -70,6 +72,7 @@ def check_job(job: dict, **expect) -> dict:
     assert (job["eps"] is None) != (job["eps_rel"] is None), job
     assert job["profile"] in ("default", "paper"), job
     assert job["block_frames"] is None or isinstance(job["block_frames"], int), job
+    assert job["first_block_frames"] is None or isinstance(job["first_block_frames"], int), job
     assert job["backend"] in ("cpu", "gpu", "auto"), job
     assert job["stage"] is None or job["stage"] in STAGES, f"stage {job['stage']!r} in {job}"
     assert job["percent"] is None or (is_num(job["percent"]) and 0 <= job["percent"] <= 100), job
@@ -283,17 +286,65 @@ def test_post_zip_of_obj_frames(start_server, tiny, tmp_path):
     assert_verifies(s.result(job["id"]), path, 0.01, tmp_path)
 
 
+def frame_blocks(crb: bytes) -> list[tuple[int, int]]:
+    """(first frame, frame count) of each FRAM section. SPEC §3: a 12-byte preamble, then
+    sections of a u32 length, a 4-byte type, the payload and a CRC; §3.1: a body is a codec
+    byte (0 stored, 1 raw deflate), the varint decoded length, the data; §11: a FRAM body
+    starts with its first frame and frame count, varints (unsigned LEB128)."""
+    def varint(data: bytes, at: int) -> tuple[int, int]:
+        value = shift = 0
+        while True:
+            byte = data[at]
+            value |= (byte & 0x7F) << shift
+            at, shift = at + 1, shift + 7
+            if byte < 0x80:
+                return value, at
+    blocks, at = [], 12
+    while at + 8 <= len(crb):
+        length = int.from_bytes(crb[at:at + 4], "little")
+        if crb[at + 4:at + 8] == b"FRAM":
+            payload = crb[at + 8:at + 8 + length]
+            data = payload[varint(payload, 1)[1]:]
+            if payload[0] == 1:
+                data = zlib.decompressobj(-15).decompress(data)
+            first, after = varint(data, 0)
+            blocks.append((first, varint(data, after)[0]))
+        at += 12 + length
+    return blocks
+
+
 def test_post_options_are_echoed_and_used(start_server, tiny, tmp_path):
     path, body, arr = tiny
     s = start_server("--workers", "1")
     job = check_job(
         s.submit(body, "npy", eps=0.01, profile="paper", block_frames=2, backend="cpu"),
-        profile="paper", block_frames=2, backend="cpu", eps=0.01,
+        profile="paper", block_frames=2, first_block_frames=None, backend="cpu", eps=0.01,
     )
     done = check_job(s.wait(job["id"]), state="done", profile="paper", block_frames=2,
                      backend="cpu")
     assert_verifies(s.result(job["id"]), path, 0.01, tmp_path)
     assert done["report"]["frames"] == arr.shape[0]
+
+
+def test_post_block_options_shape_the_blocks(start_server, tmp_path):
+    arr = small_scene(frames=12)
+    path = tmp_path / "twelve.npy"
+    np.save(path, arr)
+    s = start_server("--workers", "1")
+    cases = [  # (query, the FRAM blocks' frame counts)
+        ({}, [1, 2, 4, 5]),
+        ({"block_frames": 4, "first_block_frames": 2}, [2, 4, 4, 2]),
+        ({"block_frames": 3, "first_block_frames": 3}, [3, 3, 3, 3]),
+    ]
+    for query, counts in cases:
+        job = check_job(s.submit(path.read_bytes(), "npy", eps=0.01, backend="cpu", **query),
+                        first_block_frames=query.get("first_block_frames"))
+        check_job(s.wait(job["id"]), state="done")
+        crb = s.result(job["id"])
+        assert_verifies(crb, path, 0.01, tmp_path)
+        blocks = frame_blocks(crb)
+        assert [count for _, count in blocks] == counts, (query, blocks)
+        assert [first for first, _ in blocks] == [sum(counts[:i]) for i in range(len(counts))]
 
 
 def test_post_eps_rel(start_server, tiny, tmp_path):
@@ -444,6 +495,9 @@ def test_delete_running_job_cancels_it(start_server, slow_scene, tiny, tmp_path)
         {"format": "npy", "eps": 0.01, "profile": "fast"},
         {"format": "npy", "eps": 0.01, "backend": "tpu"},
         {"format": "npy", "eps": 0.01, "block_frames": "x"},
+        {"format": "npy", "eps": 0.01, "first_block_frames": 0},
+        {"format": "npy", "eps": 0.01, "first_block_frames": 17},
+        {"format": "npy", "eps": 0.01, "block_frames": 4, "first_block_frames": 8},
     ],
     ids=lambda p: "&".join(f"{k}={v}" for k, v in p.items()),
 )
