@@ -91,6 +91,8 @@ def encode(
     progress: Optional[Callable[[str, float], object]] = None,
     *,
     frame_rate: float = 30.0,
+    block_frames: int = 16,
+    first_block_frames: int = 1,
 ) -> bytes:
     """Encodes ``positions`` to ``.crb`` bytes; every decoded node is within ``eps`` of its
     input at every frame (the encoder decodes its output to check before returning it).
@@ -103,7 +105,9 @@ def encode(
     comparisons). ``progress(stage, percent)`` is called as each of ``STAGES`` starts (percent
     done before it), then with ``("done", 100.0)``. Encoding runs on the CPU with the GIL
     released, so other threads run meanwhile; Ctrl-C or an exception from ``progress`` ends
-    the call at once.
+    the call at once. ``block_frames`` is the longest streamed block of frames (default 16)
+    and ``first_block_frames`` the first (default 1, at most ``block_frames``); the blocks
+    between double. A one-frame first block lets a player show frame 0 soonest.
 
     Raises ``crb.InputError`` (a ``ValueError``) for bad arrays or options, and
     ``crb.EpsilonTooSmallError`` when float32 cannot resolve ``eps`` (see its ``min_eps``).
@@ -119,6 +123,8 @@ def encode_report(
     progress: Optional[Callable[[str, float], object]] = None,
     *,
     frame_rate: float = 30.0,
+    block_frames: int = 16,
+    first_block_frames: int = 1,
 ) -> tuple[bytes, EncodeReport]:
     """Encodes like ``encode`` and returns ``(data, report)``: the ``.crb`` bytes and what the
     encode did."""

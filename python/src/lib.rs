@@ -303,7 +303,7 @@ impl EncodeReport {
 /// Encodes like `encode` and returns `(data, report)`: the `.crb` bytes and an `EncodeReport`
 /// (counts, size, compression factor, the error measured by decoding `data`, seconds).
 #[pyfunction]
-#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0))]
+#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0, block_frames=16, first_block_frames=1))]
 #[allow(clippy::too_many_arguments)]
 fn encode_report<'py>(
     py: Python<'py>,
@@ -315,8 +315,14 @@ fn encode_report<'py>(
     profile: &str,
     progress: Option<Bound<'py, PyAny>>,
     frame_rate: f32,
+    block_frames: i64,
+    first_block_frames: i64,
 ) -> PyResult<(Bound<'py, PyBytes>, EncodeReport)> {
     let bad = |message: String| input_error(py, message);
+    // Taken as i64 so that a negative count is an InputError naming the option, not pyo3's
+    // OverflowError; the encoder checks the rest (zero, a first block longer than the longest).
+    let frames_option = |value: i64, name: &str| u32::try_from(value).map_err(|_| bad(format!("{name} must be a frame count from 1 to {}, not {value}", u32::MAX)));
+    let (block_frames, first_block_frames) = (frames_option(block_frames, "block_frames")?, frames_option(first_block_frames, "first_block_frames")?);
     let profile = [Profile::Default, Profile::Paper]
         .into_iter()
         .find(|p| p.name() == profile)
@@ -335,7 +341,7 @@ fn encode_report<'py>(
         _ => return Err(bad("give exactly one of eps (scene units) and eps_rel (a fraction of the bounding-box diagonal)".into())),
     };
     let progress = progress.map(|p| Arc::new(Progress { callback: p.unbind(), failure: Mutex::new(None), abandoned: AtomicBool::new(false) }));
-    let opts = EncodeOptions { eps, profile, ..EncodeOptions::default() };
+    let opts = EncodeOptions { eps, profile, block_frames, first_block_frames, ..EncodeOptions::default() };
     let Encoded { bytes, report: r } = run_encode(py, scene, opts, progress)?;
     let report = EncodeReport {
         nodes: r.nodes,
@@ -367,11 +373,14 @@ fn encode_report<'py>(
 /// `progress(stage, percent)` is called as each of `crb.STAGES` starts (percent done before
 /// it), then with ("done", 100.0). Encoding runs on the CPU with the GIL released, so other
 /// threads run meanwhile; Ctrl-C or an exception from `progress` ends the call at once.
+/// `block_frames` is the longest streamed block of frames (default 16) and
+/// `first_block_frames` the first (default 1, at most `block_frames`); the blocks between
+/// double. A one-frame first block lets a player show frame 0 soonest.
 ///
 /// Raises `crb.InputError` (a `ValueError`) for bad arrays or options,
 /// `crb.EpsilonTooSmallError` when float32 cannot resolve `eps` (see its `min_eps`).
 #[pyfunction]
-#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0))]
+#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0, block_frames=16, first_block_frames=1))]
 #[allow(clippy::too_many_arguments)]
 fn encode<'py>(
     py: Python<'py>,
@@ -383,8 +392,10 @@ fn encode<'py>(
     profile: &str,
     progress: Option<Bound<'py, PyAny>>,
     frame_rate: f32,
+    block_frames: i64,
+    first_block_frames: i64,
 ) -> PyResult<Bound<'py, PyBytes>> {
-    Ok(encode_report(py, positions, eps, eps_rel, faces, colors, profile, progress, frame_rate)?.0)
+    Ok(encode_report(py, positions, eps, eps_rel, faces, colors, profile, progress, frame_rate, block_frames, first_block_frames)?.0)
 }
 
 /// Parses a whole `.crb` file with the GIL released. Safe for untrusted bytes: a bad file is a

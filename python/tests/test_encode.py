@@ -80,6 +80,19 @@ def test_paper_profile_round_trips(bunny: np.ndarray) -> None:
     assert max_error(crb.decode(data), bunny) <= 0.01
 
 
+def test_block_options_set_the_streamed_blocks(bunny: np.ndarray) -> None:
+    # fem_bunny's 381 frames: blocks of 1, 2, 4, 8, 16, 16, … by default; 1, 2, 4, 4, … with
+    # block_frames=4; 4, 4, … with both at 4. Ignoring either option would repeat a file. The
+    # first assertion holds the documented defaults (16, 1).
+    default = crb.encode(bunny, eps=0.01)
+    assert default == crb.encode(bunny, eps=0.01, block_frames=16, first_block_frames=1)
+    ramp = crb.encode(bunny, eps=0.01, block_frames=4)
+    equal = crb.encode(bunny, eps=0.01, block_frames=4, first_block_frames=4)
+    assert len({default, ramp, equal}) == 3
+    for data in (ramp, equal):
+        assert max_error(crb.decode(data), bunny) <= 0.01
+
+
 def test_progress_is_called_with_every_stage_in_order(bunny: np.ndarray) -> None:
     calls: list[tuple[str, float]] = []
     crb.encode(bunny, eps=0.01, progress=lambda stage, percent: calls.append((stage, percent)))
