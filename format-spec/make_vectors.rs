@@ -31,13 +31,17 @@ fn main() {
     std::fs::create_dir_all(&dir).unwrap();
     let demo = demo_scene();
     let small = demo.subset(0..24, &(0..demo.nodes).step_by(10).collect::<Vec<_>>());
+    // demo_small's UNs in three groups (SPEC §10), which the encoder would not choose for so
+    // few, so that the vector holds several group streams per block.
     let vectors = [
-        ("two_boxes", two_boxes(), Profile::Default, 0.002, 4),
-        ("meshed_boxes", meshed_boxes(), Profile::Default, 0.002, 4),
-        ("demo_small", small.clone(), Profile::Default, 0.01, 8), ("demo_small_paper", small, Profile::Paper, 0.01, 8)];
+        ("two_boxes", two_boxes(), Profile::Default, 0.002, 4, None),
+        ("meshed_boxes", meshed_boxes(), Profile::Default, 0.002, 4, None),
+        ("demo_small", small.clone(), Profile::Default, 0.01, 8, Some(3)),
+        ("demo_small_paper", small, Profile::Paper, 0.01, 8, None),
+    ];
     let mut checksums = String::new();
-    for (name, scene, profile, eps, block_frames) in vectors {
-        let out = encode(&scene, &EncodeOptions { eps, profile, block_frames, ..Default::default() }).unwrap();
+    for (name, scene, profile, eps, block_frames, un_groups) in vectors {
+        let out = encode(&scene, &EncodeOptions { eps, profile, block_frames, un_groups, ..Default::default() }).unwrap();
         std::fs::write(dir.join(format!("{name}.crb")), &out.bytes).unwrap();
         let file = crb_decoder::CrbFile::parse(&out.bytes).unwrap();
         let npy = dir.join(format!("{name}.positions.npy"));

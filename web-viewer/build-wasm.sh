@@ -33,7 +33,7 @@ fi
 # runs it (Chrome 91, Firefox 89, Safari 16.4). wasm has no fused multiply-add outside
 # relaxed-simd, so results stay bit-identical to the native decoder.
 RUSTFLAGS="-C target-feature=+simd128${RUSTFLAGS:+ $RUSTFLAGS}" \
-  cargo rustc --locked -p crb-decoder --lib --target wasm32-unknown-unknown --profile wasm-release \
+  cargo rustc --locked -p crb-decoder --lib --no-default-features --target wasm32-unknown-unknown --profile wasm-release \
   --target-dir "$TARGET_DIR" --crate-type cdylib
 
 RAW="$TARGET_DIR/wasm32-unknown-unknown/wasm-release/crb_decoder.wasm"

@@ -394,6 +394,7 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
             LowMemoryArg::Off => Some(false),
             LowMemoryArg::Auto => None,
         },
+        ..EncodeOptions::default()
     };
     let start = Instant::now();
     let result = encode(scene, &opts);

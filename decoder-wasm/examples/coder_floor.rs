@@ -4,11 +4,14 @@
 //! axes are: all zeros, the easiest input there is (one decision a residual, every branch
 //! predicted), which bounds this format's decode speed on any file from above; and random
 //! streams with about the decisions per residual of sph_dragon at 100 mm (1.3) and 10 mm (2.1),
-//! which mispredict more than real files, whose zeros come in runs.
+//! which mispredict more than real files, whose zeros come in runs. Each stream is decoded
+//! twice: as single residuals (format 7's three zero flags a node-frame), and as a UN's triples
+//! with `RangeDecoder::un_residuals_unchecked` (format 8, SPEC §3.3.3: one decision when all
+//! three are zero).
 //! `cargo run --release -p crb-decoder --example coder_floor`
 use std::time::Instant;
 
-use crb_decoder::range_coder::{Previous, RangeDecoder, RangeEncoder, ResidualContext, ResidualModel};
+use crb_decoder::range_coder::{Previous, RangeDecoder, RangeEncoder, ResidualContext, ResidualModel, UnModels};
 
 /// Residuals: zero with probability `zero`, else ± a magnitude of 1 + a geometric number of
 /// further bits (each with probability `grow`), from a fixed xorshift seed.
@@ -39,6 +42,29 @@ fn residuals(n: usize, zero: f64, grow: f64) -> Vec<i64> {
         .collect()
 }
 
+/// Binary decisions of one UN triple in format 8 (SPEC §3.3.3): the joint flag, then the flags
+/// not implied, then each nonzero residual's sign, unary length and mantissa.
+fn triple_decisions(v: &[i64]) -> usize {
+    if v.iter().all(|&r| r == 0) {
+        return 1;
+    }
+    let flags = if v[0] == 0 && v[1] == 0 { 2 } else { 3 };
+    1 + flags + v.iter().filter(|&&r| r != 0).map(|&r| decisions(r) - 1).sum::<usize>()
+}
+
+/// Median of five timed runs of `decode`, seconds.
+fn median_of_five(mut decode: impl FnMut()) -> f64 {
+    let mut times: Vec<f64> = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            decode();
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[2]
+}
+
 /// Binary decisions of one residual: the zero flag, then sign, unary length and mantissa.
 fn decisions(v: i64) -> usize {
     let len = (64 - v.unsigned_abs().leading_zeros()) as usize;
@@ -62,9 +88,7 @@ fn main() {
             prev[i % 3] = Previous::of(v);
         }
         let bytes = enc.finish();
-        let mut times = Vec::new();
-        for _ in 0..5 {
-            let t = Instant::now();
+        let t = median_of_five(|| {
             let mut dec = RangeDecoder::new(&bytes).expect("a stream");
             let mut models: [ResidualModel; 3] = Default::default();
             let mut prev = [Previous::NONE; 3];
@@ -76,16 +100,40 @@ fn main() {
             }
             dec.check().expect("the stream decodes");
             assert_eq!(sum, values.iter().sum::<i64>());
-            times.push(t.elapsed().as_secs_f64());
-        }
-        times.sort_by(f64::total_cmp);
-        let t = times[2];
+        });
         println!(
-            "{name}: {per:.2} decisions a residual, {} bytes; decoded in {:.1} ms (median of 5), {:.2} ns a residual: at most {:.0} M node-frames/s for three residuals a node-frame",
+            "{name}, single residuals: {per:.2} decisions a residual, {} bytes; decoded in {:.1} ms (median of 5), {:.2} ns a residual: at most {:.0} M node-frames/s",
             bytes.len(),
             t * 1e3,
             t * 1e9 / n as f64,
             n as f64 / 3.0 / t / 1e6
+        );
+        // The same values as triples of one UN track in a group of 1024.
+        let triples = n / 3;
+        let per = values.chunks_exact(3).map(triple_decisions).sum::<usize>() as f64 / triples as f64;
+        let mut enc = RangeEncoder::new();
+        let mut models = UnModels::new(1024);
+        for (i, v) in values.chunks_exact(3).enumerate() {
+            enc.un_residuals(&mut models, 0, i % 1024, [0; 3], [v[0], v[1], v[2]]);
+        }
+        let bytes = enc.finish();
+        let t = median_of_five(|| {
+            let mut dec = RangeDecoder::new(&bytes).expect("a stream");
+            let mut models = UnModels::new(1024);
+            let mut sum = 0i64;
+            for i in 0..triples {
+                let v = dec.un_residuals_unchecked(&mut models, 0, i % 1024, [0; 3]);
+                sum = sum.wrapping_add(v[0] + v[1] + v[2]);
+            }
+            dec.check().expect("the stream decodes");
+            assert_eq!(sum, values[..triples * 3].iter().sum::<i64>());
+        });
+        println!(
+            "{name}, UN triples: {per:.2} decisions a node-frame, {} bytes; decoded in {:.1} ms (median of 5), {:.2} ns a node-frame: at most {:.0} M node-frames/s",
+            bytes.len(),
+            t * 1e3,
+            t * 1e9 / triples as f64,
+            triples as f64 / t / 1e6
         );
     }
 }

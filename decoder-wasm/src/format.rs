@@ -7,7 +7,7 @@
 /// transfers and truncated downloads early.
 pub const SIGNATURE: [u8; 8] = [0x89, b'C', b'R', b'B', 0x0D, 0x0A, 0x1A, 0x0A];
 /// Major version this decoder reads (SPEC §2). A different major is refused.
-pub const VERSION_MAJOR: u16 = 7;
+pub const VERSION_MAJOR: u16 = 8;
 /// Minor version this crate writes. Readers accept any minor of their major.
 pub const VERSION_MINOR: u16 = 0;
 
@@ -142,6 +142,24 @@ impl Predictor {
 /// Position models per frame block (SPEC §11): three axes for each range-coded predictor.
 pub const POSITION_MODELS: usize = 3 * 3;
 
+/// Most UN groups a file may have (SPEC §10): each group's positions are one range-coded
+/// stream per frame block, decoded independently of the others (in parallel where there are
+/// threads).
+pub const MAX_UN_GROUPS: u32 = 64;
+
+/// The UNs (coding-order indices) of group `g` of `groups` over `uns` UNs (SPEC §10):
+/// `⌊g U / S⌋ .. ⌊(g + 1) U / S⌋`.
+pub fn un_group_range(uns: usize, groups: u32, g: u32) -> std::ops::Range<usize> {
+    let at = |g: u32| (uns as u64 * u64::from(g) / u64::from(groups.max(1))) as usize;
+    at(g)..at(g + 1)
+}
+
+/// The group of UN `u` (a coding-order index below `uns`) among `groups` groups (SPEC §10):
+/// the last whose [`un_group_range`] starts at or before it.
+pub fn un_group_of(uns: usize, groups: u32, u: usize) -> u32 {
+    ((u as u64 + 1) * u64::from(groups.max(1))).saturating_sub(1).checked_div(uns as u64).unwrap_or(0) as u32
+}
+
 /// Longest unit string in the header, in bytes (SPEC §4).
 pub const MAX_UNITS_BYTES: usize = 32;
 
@@ -156,5 +174,22 @@ mod tests {
         }
         assert_eq!(Predictor::from_symbol(-1), None);
         assert_eq!(Predictor::from_symbol(i64::MIN), None);
+    }
+
+    #[test]
+    fn un_groups_partition_the_uns() {
+        for (uns, groups) in [(1, 1), (10, 3), (7, 7), (1000, 64), (5, 1), (100_003, 8)] {
+            let mut next = 0;
+            for g in 0..groups {
+                let r = un_group_range(uns, groups, g);
+                assert_eq!(r.start, next, "{uns} UNs in {groups}: group {g} starts where the one before ends");
+                assert!(!r.is_empty(), "{uns} UNs in {groups}: group {g} is empty");
+                for u in r.clone() {
+                    assert_eq!(un_group_of(uns, groups, u), g, "{uns} UNs in {groups}: UN {u}");
+                }
+                next = r.end;
+            }
+            assert_eq!(next, uns);
+        }
     }
 }

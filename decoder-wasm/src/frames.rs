@@ -1,13 +1,18 @@
 //! Frame blocks (SPEC §11): per frame, the transforms of the live CRBs, then the stored
 //! positions of the unassigned nodes, each as a residual against a prediction that only
-//! looks back in time, so blocks decode in order as they stream in.
+//! looks back in time, so blocks decode in order as they stream in. In the default profile a
+//! block holds the transforms in one range-coded stream and the UN positions in one stream
+//! per UN group; groups depend on nothing but the transforms and themselves, so they decode
+//! in parallel (rayon, with the `parallel` feature).
+
+use std::ops::Range;
 
 use crate::bytes::Reader;
 use crate::error::{Error, ErrorKind, Result};
 use crate::format::{Predictor, Profile};
 use crate::header::Header;
 use crate::limits::Budget;
-use crate::range_coder::{BlockModels, Previous, RangeDecoder, ResidualContext};
+use crate::range_coder::{Previous, RangeDecoder, ResidualContext, TransformModels, UnModels};
 use crate::tables::Tables;
 use crate::transform::{Affine, QuantTransform};
 
@@ -18,20 +23,29 @@ pub struct FrameData {
     pub crb_affine: Vec<Vec<Affine>>,
     /// Per CRB, the same transforms on their integer grid (default profile).
     pub crb_quant: Vec<Vec<QuantTransform>>,
-    /// Stored UN positions, frame by frame: at frame `f`, the UNs with `rigid_end ≤ f` in
-    /// coding order, from index `un_frame_start[f]`.
-    pub un_stored: Vec<[f32; 3]>,
-    /// Start of each decoded frame's positions in `un_stored`, plus one entry past the end.
-    pub un_frame_start: Vec<usize>,
-    /// Grid positions of each UN at its last three stored frames, slot `g mod 3` (default
-    /// profile): all the history the predictors read.
-    recent: Vec<[i32; 3]>,
+    /// Stored UN positions, one entry per UN group (SPEC §10; one group in the paper profile).
+    pub groups: Vec<GroupFrames>,
     /// Frames `0..frames_ready` can be reconstructed.
     pub frames_ready: u32,
     /// CRBs live at the last decoded frame, in index order.
     live: Vec<u32>,
     /// First CRB (in start order) not yet live.
     next_crb: usize,
+}
+
+/// The stored positions of one UN group.
+#[derive(Clone, Debug, Default)]
+pub struct GroupFrames {
+    /// The group's UNs, as coding-order indices.
+    pub uns: Range<usize>,
+    /// Stored positions, frame by frame: at frame `f`, the group's UNs with `rigid_end ≤ f`
+    /// in coding order, from index `frame_start[f]`.
+    pub stored: Vec<[f32; 3]>,
+    /// Start of each decoded frame's positions in `stored`, plus one entry past the end.
+    pub frame_start: Vec<usize>,
+    /// Grid positions of each of the group's UNs at its last three stored frames, slot
+    /// `g mod 3` (default profile): all the history the predictors read.
+    recent: Vec<[i32; 3]>,
 }
 
 /// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`, and the
@@ -62,26 +76,27 @@ pub fn predict_position(
     Ok((std::array::from_fn(|a| p1[a] + motion[a]), motion))
 }
 
-/// SPEC §10.1: the grid position of UN `u` at frame `g ≥ -1`: stored from its rigid end on,
-/// the rounded rigid reconstruction before it, the rounded reference position at −1.
+/// SPEC §10.1: the grid position of UN `u` (of the group holding `recent`, whose first UN is
+/// `first`) at frame `g ≥ -1`: stored from its rigid end on, the rounded rigid reconstruction
+/// before it, the rounded reference position at −1.
 #[inline(always)]
-pub fn grid_position_at(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
+fn grid_position_at(h: &Header, t: &Tables, crb_affine: &[Vec<Affine>], recent: &[[i32; 3]], first: usize, u: usize, g: i64) -> Result<[i64; 3]> {
     if g >= i64::from(t.uns[u].rigid_end) {
         // Predictors look back at most two frames, which the ring still holds.
-        return Ok(d.recent[u * 3 + (g % 3) as usize].map(i64::from));
+        return Ok(recent[(u - first) * 3 + (g % 3) as usize].map(i64::from));
     }
-    rigid_grid_position(h, t, d, u, g)
+    rigid_grid_position(h, t, crb_affine, u, g)
 }
 
 /// [`grid_position_at`] before the UN's rigid end: a few times per UN, so kept out of the loop.
 #[cold]
 #[inline(never)]
-fn rigid_grid_position(h: &Header, t: &Tables, d: &FrameData, u: usize, g: i64) -> Result<[i64; 3]> {
+fn rigid_grid_position(h: &Header, t: &Tables, crb_affine: &[Vec<Affine>], u: usize, g: i64) -> Result<[i64; 3]> {
     let n = t.uns[u].node as usize;
     let p = [t.reference[n * 3], t.reference[n * 3 + 1], t.reference[n * 3 + 2]];
     let x = if g >= 0 {
         let c = t.un_crb_at(u, g as u32) as usize;
-        d.crb_affine[c][(g as u32 - t.crbs[c].ts) as usize].apply(p)
+        crb_affine[c][(g as u32 - t.crbs[c].ts) as usize].apply(p)
     } else {
         p
     };
@@ -133,20 +148,20 @@ impl FrameData {
         if h.profile == Profile::Default {
             budget.reserve_items::<[[i32; 3]; 3]>(t.uns.len() as u64)?;
         }
-        // Every stored position the file holds, allocated once: no growth, no slack.
-        let stored: u64 = t.uns.iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
-        budget.reserve_items::<[f32; 3]>(stored)?;
-        let mut un_stored = Vec::new();
-        let over = || Error::from(ErrorKind::LimitExceeded { needed: stored.saturating_mul(std::mem::size_of::<[f32; 3]>() as u64), limit: usize::MAX as u64 });
-        un_stored.try_reserve_exact(usize::try_from(stored).map_err(|_| over())?).map_err(|_| over())?;
-        let mut d = FrameData {
-            crb_affine: vec![Vec::new(); t.crbs.len()],
-            crb_quant: vec![Vec::new(); t.crbs.len()],
-            un_stored,
-            un_frame_start: vec![0],
-            recent: if h.profile == Profile::Default { vec![[0; 3]; t.uns.len() * 3] } else { Vec::new() },
-            ..FrameData::default()
-        };
+        budget.reserve_items::<GroupFrames>(u64::from(t.un_groups))?;
+        let mut groups = Vec::with_capacity(t.un_groups as usize);
+        for g in 0..t.un_groups {
+            let uns = t.un_group(g);
+            // Every stored position the file holds, allocated once: no growth, no slack.
+            let stored: u64 = t.uns[uns.clone()].iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
+            budget.reserve_items::<[f32; 3]>(stored)?;
+            let over = || Error::from(ErrorKind::LimitExceeded { needed: stored.saturating_mul(std::mem::size_of::<[f32; 3]>() as u64), limit: usize::MAX as u64 });
+            let mut positions = Vec::new();
+            positions.try_reserve_exact(usize::try_from(stored).map_err(|_| over())?).map_err(|_| over())?;
+            let recent = if h.profile == Profile::Default { vec![[0; 3]; uns.len() * 3] } else { Vec::new() };
+            groups.push(GroupFrames { uns, stored: positions, frame_start: vec![0], recent });
+        }
+        let mut d = FrameData { crb_affine: vec![Vec::new(); t.crbs.len()], crb_quant: vec![Vec::new(); t.crbs.len()], groups, ..FrameData::default() };
         for (c, crb) in t.crbs.iter().enumerate() {
             if crb.parent.is_none() {
                 d.crb_affine[c].push(Affine::IDENTITY);
@@ -168,69 +183,98 @@ impl FrameData {
         if count == 0 || count > longest {
             return Err(Error::malformed(format!("FRAM: block of {count} frames, expected 1 to {longest} (SPEC §11)")));
         }
-        // Default profile: the rest of the body is one range-coded stream (SPEC §11, §3.3).
-        let model_bytes = BlockModels::heap_bytes(t.crbs.len() as u64, t.uns.len() as u64);
-        let mut coded = match h.profile {
-            Profile::Default => {
-                budget.reserve(model_bytes)?;
-                Some((RangeDecoder::new(&body[r.position()..])?, BlockModels::new(t.crbs.len(), t.uns.len())))
-            }
-            Profile::Paper => None,
-        };
-        for f in first..first + count {
+        let frames = first..first + count;
+        // Each decoded frame adds one entry to every group's frame starts.
+        budget.reserve_items::<usize>(u64::from(count) * u64::from(t.un_groups))?;
+        match h.profile {
+            Profile::Paper => self.parse_paper_block(&mut r, t, budget, frames),
+            Profile::Default => self.parse_coded_block(&mut r, h, t, budget, frames),
+        }
+    }
+
+    /// SPEC §11.1: per frame, raw float transforms, then raw float positions.
+    fn parse_paper_block(&mut self, r: &mut Reader<'_>, t: &Tables, budget: &mut Budget, frames: Range<u32>) -> Result<()> {
+        for f in frames {
             self.advance_live(t, f);
             if f >= 1 {
-                for i in 0..self.live.len() {
-                    let c = self.live[i] as usize;
-                    self.read_transform(&mut r, coded.as_mut(), h, t, budget, c, f)?;
+                budget.reserve_items::<Affine>(self.live.len() as u64)?;
+                for &c in &self.live {
+                    let mut rows = [0f32; 12];
+                    for v in &mut rows {
+                        *v = r.f32()?;
+                        if !v.is_finite() {
+                            return Err(Error::malformed(format!("FRAM: CRB {c} transform at frame {f} is not finite (SPEC §11.1)")));
+                        }
+                    }
+                    self.crb_affine[c as usize].push(Affine::from_rows(&rows));
                 }
             }
-            self.read_positions(&mut r, coded.as_mut(), h, t, f)?;
-            budget.reserve_items::<usize>(1)?;
-            self.un_frame_start.push(self.un_stored.len());
+            for group in &mut self.groups {
+                for u in group.uns.clone().filter(|&u| t.uns[u].rigid_end <= f) {
+                    let p = [r.f32()?, r.f32()?, r.f32()?];
+                    if !p.iter().all(|v| v.is_finite()) {
+                        return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.1)")));
+                    }
+                    group.stored.push(p);
+                }
+                group.frame_start.push(group.stored.len());
+            }
             self.frames_ready = f + 1;
         }
-        match coded {
-            // The decoder already failed on any read past the end; bytes left over are the
-            // coder's flush padding (SPEC §11).
-            Some(_) => {
-                budget.release(model_bytes);
-                Ok(())
-            }
-            None => r.finish(),
-        }
+        r.finish()
     }
 
-    /// Updates the live CRB list for frame `f` (CRBs are stored in start order).
-    fn advance_live(&mut self, t: &Tables, f: u32) {
-        self.live.retain(|&c| t.crbs[c as usize].te >= f);
-        while self.next_crb < t.crbs.len() && t.crbs[self.next_crb].ts == f {
-            self.live.push(self.next_crb as u32);
-            self.next_crb += 1;
+    /// SPEC §11: the stream lengths, the transform stream, then one stream per UN group.
+    fn parse_coded_block(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, frames: Range<u32>) -> Result<()> {
+        let mut lengths = Vec::with_capacity(t.un_groups as usize + 1);
+        for _ in 0..=t.un_groups {
+            lengths.push(r.count(r.remaining() as u64, "stream length")? as usize);
         }
+        let mut streams = Vec::with_capacity(lengths.len());
+        for &len in &lengths {
+            streams.push(r.bytes(len)?);
+        }
+        r.finish()?;
+        let transforms = TransformModels::heap_bytes(t.crbs.len() as u64);
+        budget.reserve(transforms)?;
+        self.parse_transforms(streams[0], h, t, budget, frames.clone())?;
+        budget.release(transforms);
+        let models: u64 = self.groups.iter().map(|g| UnModels::heap_bytes(g.uns.len() as u64)).sum();
+        budget.reserve(models)?;
+        let crb_affine = &self.crb_affine;
+        let decode = |(group, stream): (&mut GroupFrames, &&[u8])| group.parse_stream(stream, h, t, crb_affine, frames.clone());
+        #[cfg(feature = "parallel")]
+        {
+            use rayon::prelude::*;
+            self.groups.par_iter_mut().zip(&streams[1..]).try_for_each(decode)?;
+        }
+        #[cfg(not(feature = "parallel"))]
+        self.groups.iter_mut().zip(&streams[1..]).try_for_each(decode)?;
+        budget.release(models);
+        self.frames_ready = frames.end;
+        Ok(())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn read_transform(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, budget: &mut Budget, c: usize, f: u32) -> Result<()> {
-        budget.reserve_items::<Affine>(1)?;
-        let affine = match h.profile {
-            Profile::Paper => {
-                let mut rows = [0f32; 12];
-                for v in &mut rows {
-                    *v = r.f32()?;
-                    if !v.is_finite() {
-                        return Err(Error::malformed(format!("FRAM: CRB {c} transform at frame {f} is not finite (SPEC §11.1)")));
-                    }
-                }
-                Affine::from_rows(&rows)
+    /// SPEC §11.2: the transforms of the CRBs live at each frame `f ≥ 1` of the block, from
+    /// the block's transform stream.
+    fn parse_transforms(&mut self, stream: &[u8], h: &Header, t: &Tables, budget: &mut Budget, frames: Range<u32>) -> Result<()> {
+        let mut coded: Option<(RangeDecoder<'_>, TransformModels)> = None;
+        for f in frames {
+            self.advance_live(t, f);
+            if f == 0 || self.live.is_empty() {
+                continue;
             }
-            Profile::Default => {
-                let (dec, models) = coded.expect("the default profile is range coded");
-                budget.reserve_items::<QuantTransform>(1)?;
+            budget.reserve_items::<(Affine, QuantTransform)>(self.live.len() as u64)?;
+            if coded.is_none() {
+                coded = Some((RangeDecoder::new(stream)?, TransformModels::new(t.crbs.len())));
+            }
+            let (dec, models) = coded.as_mut().expect("made above");
+            for i in 0..self.live.len() {
+                let c = self.live[i] as usize;
                 let (pred, motion) = predict_transform(t, self, c, f);
                 let mut v = [0i32; QuantTransform::COMPONENTS];
                 for k in 0..QuantTransform::COMPONENTS {
-                    let prev = &mut models.prev_transform[c][k];
+                    let prev = &mut models.prev[c][k];
                     let res = dec.residual(&mut models.transform[k], ResidualContext::new(*prev, motion[k]))?;
                     *prev = Previous::of(res);
                     v[k] = to_i32(pred[k] + res, "transform component (SPEC §11.2)")?;
@@ -241,59 +285,73 @@ impl FrameData {
                     .affine(&q)
                     .ok_or_else(|| Error::malformed(format!("FRAM: CRB {c} has a zero rotation at frame {f} (SPEC §11.2)")))?;
                 self.crb_quant[c].push(q);
-                affine
+                self.crb_affine[c].push(affine);
             }
-        };
-        self.crb_affine[c].push(affine);
-        Ok(())
+        }
+        no_stray_stream(coded.is_some(), stream, "transform")
     }
 
-    /// Reads the stored positions of frame `f`: the UNs with `rigid_end ≤ f`, in coding order.
-    fn read_positions(&mut self, r: &mut Reader<'_>, coded: Option<&mut (RangeDecoder<'_>, BlockModels)>, h: &Header, t: &Tables, f: u32) -> Result<()> {
-        let Some((dec, models)) = coded else {
-            for u in (0..t.uns.len()).filter(|&u| t.uns[u].rigid_end <= f) {
-                let p = [r.f32()?, r.f32()?, r.f32()?];
-                if !p.iter().all(|v| v.is_finite()) {
-                    return Err(Error::malformed(format!("FRAM: UN {u} position at frame {f} is not finite (SPEC §11.1)")));
-                }
-                self.un_stored.push(p);
-            }
-            return Ok(());
-        };
-        for u in 0..t.uns.len() {
-            let un = &t.uns[u];
-            if un.rigid_end > f {
-                continue;
-            }
-            let reference = un.reference as usize;
-            // Predictions read the UN at f - 1 and f - 2 and its reference at f and f - 1: past
-            // the rigid ends those are all in the rings, and only the frames just after a
-            // rigid end need the general lookup.
-            let in_rings = f > un.rigid_end + 1 && (!un.predictor.has_reference() || f > t.uns[reference].rigid_end);
-            let (pred, motion) = if in_rings {
-                let ring = |v: usize, g: i64| {
-                    let q = self.recent[v * 3 + (g % 3) as usize];
-                    Ok([i64::from(q[0]), i64::from(q[1]), i64::from(q[2])])
-                };
-                predict_position(un.predictor, f, |g| ring(u, g), |g| ring(reference, g))?
-            } else {
-                predict_position(un.predictor, f, |g| grid_position_at(h, t, self, u, g), |g| grid_position_at(h, t, self, reference, g))?
-            };
-            let first_model = un.predictor.position_model(0).expect("parse_uns allows only range-coded predictors here");
-            let (position, prev) = (&mut models.position[first_model..first_model + 3], &mut models.prev_position[u]);
-            let mut q = [0i64; 3];
-            for a in 0..3 {
-                let res = dec.residual_unchecked(&mut position[a], ResidualContext::new(prev[a], motion[a]));
-                prev[a] = Previous::of(res);
-                q[a] = pred[a] + res;
-            }
-            // One check for the three: the stream first, then the sums.
-            dec.check()?;
-            let what = "UN grid position (SPEC §10.1)";
-            let q = [to_i32(q[0], what)?, to_i32(q[1], what)?, to_i32(q[2], what)?];
-            self.recent[u * 3 + (f % 3) as usize] = q;
-            self.un_stored.push(h.un_grid.position(q));
+    /// Updates the live CRB list for frame `f` (CRBs are stored in start order).
+    fn advance_live(&mut self, t: &Tables, f: u32) {
+        self.live.retain(|&c| t.crbs[c as usize].te >= f);
+        while self.next_crb < t.crbs.len() && t.crbs[self.next_crb].ts == f {
+            self.live.push(self.next_crb as u32);
+            self.next_crb += 1;
         }
-        Ok(())
+    }
+}
+
+/// SPEC §11: a stream that holds no value is empty.
+fn no_stray_stream(used: bool, stream: &[u8], what: &str) -> Result<()> {
+    if !used && !stream.is_empty() {
+        return Err(Error::malformed(format!("FRAM: the {what} stream holds {} bytes but no value (SPEC §11)", stream.len())));
+    }
+    Ok(())
+}
+
+impl GroupFrames {
+    /// SPEC §11.3: the stored positions of the group's UNs at `frames`, from the group's
+    /// stream of the block; `crb_affine` holds the transforms of every frame of the block.
+    fn parse_stream(&mut self, stream: &[u8], h: &Header, t: &Tables, crb_affine: &[Vec<Affine>], frames: Range<u32>) -> Result<()> {
+        let first = self.uns.start;
+        let mut coded: Option<(RangeDecoder<'_>, UnModels)> = None;
+        for f in frames {
+            for u in self.uns.clone() {
+                let un = &t.uns[u];
+                if un.rigid_end > f {
+                    continue;
+                }
+                if coded.is_none() {
+                    coded = Some((RangeDecoder::new(stream)?, UnModels::new(self.uns.len())));
+                }
+                let (dec, models) = coded.as_mut().expect("made above");
+                let reference = un.reference as usize;
+                // Predictions read the UN at f - 1 and f - 2 and its reference at f and f - 1: past
+                // the rigid ends those are all in the rings, and only the frames just after a
+                // rigid end need the general lookup.
+                let in_rings = f > un.rigid_end + 1 && (!un.predictor.has_reference() || f > t.uns[reference].rigid_end);
+                let recent = &self.recent;
+                let (pred, motion) = if in_rings {
+                    let ring = |v: usize, g: i64| {
+                        let q = recent[(v - first) * 3 + (g % 3) as usize];
+                        Ok([i64::from(q[0]), i64::from(q[1]), i64::from(q[2])])
+                    };
+                    predict_position(un.predictor, f, |g| ring(u, g), |g| ring(reference, g))?
+                } else {
+                    let at = |v: usize, g: i64| grid_position_at(h, t, crb_affine, recent, first, v, g);
+                    predict_position(un.predictor, f, |g| at(u, g), |g| at(reference, g))?
+                };
+                let model = un.predictor.position_model(0).expect("parse_uns allows only range-coded predictors here");
+                let res = dec.un_residuals_unchecked(models, model, u - first, motion);
+                // One check for the three: the stream first, then the sums.
+                dec.check()?;
+                let what = "UN grid position (SPEC §10.1)";
+                let q = [to_i32(pred[0] + res[0], what)?, to_i32(pred[1] + res[1], what)?, to_i32(pred[2] + res[2], what)?];
+                self.recent[(u - first) * 3 + (f % 3) as usize] = q;
+                self.stored.push(h.un_grid.position(q));
+            }
+            self.frame_start.push(self.stored.len());
+        }
+        no_stray_stream(coded.is_some(), stream, "UN group")
     }
 }

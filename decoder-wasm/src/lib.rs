@@ -419,14 +419,17 @@ impl CrbFile {
     /// Calls `visit(u, position)` for every unassigned node at decoded frame `f`, in coding
     /// order. Stored positions are read in sequence, so this is O(UNs).
     fn for_un_positions(&self, f: u32, mut visit: impl FnMut(usize, [f32; 3])) {
-        let mut k = self.frames.un_frame_start[f as usize];
-        for (u, un) in self.tables.uns.iter().enumerate() {
-            if f >= un.rigid_end {
-                visit(u, self.frames.un_stored[k]);
-                k += 1;
-            } else {
-                let c = self.tables.un_crb_at(u, f) as usize;
-                visit(u, self.frames.crb_affine[c][(f - self.tables.crbs[c].ts) as usize].apply(self.reference(un.node as usize)));
+        for group in &self.frames.groups {
+            let mut k = group.frame_start[f as usize];
+            for u in group.uns.clone() {
+                let un = &self.tables.uns[u];
+                if f >= un.rigid_end {
+                    visit(u, group.stored[k]);
+                    k += 1;
+                } else {
+                    let c = self.tables.un_crb_at(u, f) as usize;
+                    visit(u, self.frames.crb_affine[c][(f - self.tables.crbs[c].ts) as usize].apply(self.reference(un.node as usize)));
+                }
             }
         }
     }

@@ -27,37 +27,96 @@ pub const MAX_MAGNITUDE_BITS: usize = 40;
 /// times 5 of the motion its prediction makes.
 pub const CONTEXT_CLASSES: usize = 20;
 
-/// The adaptive models of one frame block (SPEC §11): one per transform component and one
-/// per UN axis, each with the previous residual of every track for its context.
+/// The transform models of one frame block (SPEC §11.2): one per transform component, with
+/// the previous residual of every CRB's components for their contexts.
 #[derive(Clone, Debug)]
-pub struct BlockModels {
+pub struct TransformModels {
     /// Transform components, in [`QuantTransform::components`] order.
     pub transform: [ResidualModel; QuantTransform::COMPONENTS],
-    /// UN position axes, indexed by [`crate::format::Predictor::position_model`]: residuals of different
-    /// predictors have different spreads.
-    pub position: [ResidualModel; POSITION_MODELS],
     /// Previous residual of each CRB's components in this block (0 before any).
-    pub prev_transform: Vec<[Previous; QuantTransform::COMPONENTS]>,
-    /// Previous residual of each UN's axes in this block (0 before any).
-    pub prev_position: Vec<[Previous; 3]>,
+    pub prev: Vec<[Previous; QuantTransform::COMPONENTS]>,
 }
 
-impl BlockModels {
-    /// Fresh models for a block of a file with `crbs` CRBs and `uns` UNs.
-    pub fn new(crbs: usize, uns: usize) -> BlockModels {
-        BlockModels {
-            transform: std::array::from_fn(|_| ResidualModel::new()),
-            position: std::array::from_fn(|_| ResidualModel::new()),
-            prev_transform: vec![[Previous::NONE; QuantTransform::COMPONENTS]; crbs],
-            prev_position: vec![[Previous::NONE; 3]; uns],
-        }
+impl TransformModels {
+    /// Fresh models for a block of a file with `crbs` CRBs.
+    pub fn new(crbs: usize) -> TransformModels {
+        TransformModels { transform: std::array::from_fn(|_| ResidualModel::new()), prev: vec![[Previous::NONE; QuantTransform::COMPONENTS]; crbs] }
     }
 
-    /// Heap bytes [`BlockModels::new`] allocates for `crbs` CRBs and `uns` UNs, for the
-    /// memory budget.
-    pub fn heap_bytes(crbs: u64, uns: u64) -> u64 {
-        use std::mem::size_of;
-        (QuantTransform::COMPONENTS + POSITION_MODELS) as u64 * ResidualModel::HEAP_BYTES + crbs * size_of::<[Previous; QuantTransform::COMPONENTS]>() as u64 + uns * size_of::<[Previous; 3]>() as u64
+    /// Heap bytes [`TransformModels::new`] allocates for `crbs` CRBs, for the memory budget.
+    pub fn heap_bytes(crbs: u64) -> u64 {
+        QuantTransform::COMPONENTS as u64 * ResidualModel::HEAP_BYTES + crbs * std::mem::size_of::<[Previous; QuantTransform::COMPONENTS]>() as u64
+    }
+}
+
+/// The models of one UN group's stream in a frame block (SPEC §11.3): a model per predictor
+/// and axis, and the previous residual of every UN of the group for their contexts.
+#[derive(Clone, Debug)]
+pub struct UnModels {
+    /// UN position axes, indexed by [`crate::format::Predictor::position_model`]: residuals of
+    /// different predictors have different spreads.
+    pub position: [ResidualModel; POSITION_MODELS],
+    /// Previous residual of each UN's axes in this block (0 before any), by index in the group.
+    pub prev: Vec<[Previous; 3]>,
+}
+
+impl UnModels {
+    /// Fresh models for a group of `uns` UNs.
+    pub fn new(uns: usize) -> UnModels {
+        UnModels { position: std::array::from_fn(|_| ResidualModel::new()), prev: vec![[Previous::NONE; 3]; uns] }
+    }
+
+    /// Heap bytes [`UnModels::new`] allocates for `uns` UNs, for the memory budget.
+    pub fn heap_bytes(uns: u64) -> u64 {
+        POSITION_MODELS as u64 * ResidualModel::HEAP_BYTES + uns * std::mem::size_of::<[Previous; 3]>() as u64
+    }
+}
+
+/// The range adaptive probabilities stay in (SPEC §3.3.1): 31 ..= 2017. A computed
+/// probability is held to it too, so that one renormalisation after a bit still leaves the
+/// range at least 2^24, as the decoder assumes.
+const PROB_MIN: u32 = 31;
+const PROB_MAX: u32 = (1 << PROB_BITS) - 31;
+
+/// SPEC §3.3.3: the probability (of a zero bit, in units of 2^-11) that two events of
+/// probabilities `p` and `q` both happen, as if independent; at least [`PROB_MIN`].
+#[inline(always)]
+fn both(p: u32, q: u32) -> u32 {
+    ((p * q) >> PROB_BITS).max(PROB_MIN)
+}
+
+/// SPEC §3.3.3: the probability of an event of probability `p`, given that the event `all`
+/// (of probability `all`, which implies it) did not happen: `(p − all) / (1 − all)`, within
+/// [`PROB_MIN`] ..= [`PROB_MAX`].
+#[inline(always)]
+fn unless(p: u32, all: u32) -> u32 {
+    ((p.saturating_sub(all) << PROB_BITS) / ((1 << PROB_BITS) - all.min(PROB_MAX))).clamp(PROB_MIN, PROB_MAX)
+}
+
+/// An adaptive probability moved toward the bit it just coded (SPEC §3.3.1).
+#[inline(always)]
+fn adapt(prob: &mut u16, bit: bool) {
+    let p = *prob;
+    *prob = if bit { p - (p >> MOVE_BITS) } else { p + (((1 << PROB_BITS) - p) >> MOVE_BITS) };
+}
+
+/// The three zero flags of a UN's residuals at one frame, borrowed from its axes' models in
+/// their context classes (SPEC §3.3.3).
+struct ZeroFlags<'m> {
+    x: &'m mut u16,
+    y: &'m mut u16,
+    z: &'m mut u16,
+}
+
+impl<'m> ZeroFlags<'m> {
+    fn of(models: &'m mut [ResidualModel], at: &[ResidualContext; 3]) -> ZeroFlags<'m> {
+        let [x, y, z] = models else { unreachable!("three axes") };
+        ZeroFlags { x: x.zero(at[0].class), y: y.zero(at[1].class), z: z.zero(at[2].class) }
+    }
+
+    /// The probability that all three residuals are zero.
+    fn all(&self) -> u32 {
+        both(both(u32::from(*self.x), u32::from(*self.y)), u32::from(*self.z))
     }
 }
 
@@ -244,6 +303,56 @@ impl<'a> RangeDecoder<'a> {
         }
     }
 
+    /// A bit with the fixed probability `p` (31 ..= 2017) of a zero, which nothing adapts.
+    #[inline(always)]
+    fn fixed_bit(&mut self, p: u32) -> bool {
+        let mut prob = p as u16;
+        self.bit(&mut prob)
+    }
+
+    /// The three residuals of a UN at one frame (SPEC §3.3.3), unchecked as
+    /// [`RangeDecoder::residual_unchecked`]. The three zero flags are decoded as one decision
+    /// when all three are zero, the common case, with the probability their models give that
+    /// outcome, then as far as needed given that they are not; each flag's model adapts to its
+    /// own bit as if it had been coded alone. `model` is the predictor's first position model,
+    /// `k` the UN's index in its group.
+    #[inline(always)]
+    pub fn un_residuals_unchecked(&mut self, models: &mut UnModels, model: usize, k: usize, motion: [i64; 3]) -> [i64; 3] {
+        let prev = &mut models.prev[k];
+        let at: [ResidualContext; 3] = std::array::from_fn(|a| ResidualContext::new(prev[a], motion[a]));
+        let axes = &mut models.position[model..model + 3];
+        let zero = ZeroFlags::of(axes, &at);
+        let all = zero.all();
+        if !self.fixed_bit(all) {
+            adapt(zero.x, false);
+            adapt(zero.y, false);
+            adapt(zero.z, false);
+            *prev = [Previous::NONE; 3];
+            return [0; 3];
+        }
+        let (px, py, pz) = (u32::from(*zero.x), u32::from(*zero.y), u32::from(*zero.z));
+        let x_set = self.fixed_bit(unless(px, all));
+        adapt(zero.x, x_set);
+        let y_set = if x_set {
+            self.bit(zero.y)
+        } else {
+            let y_set = self.fixed_bit(unless(py, both(py, pz)));
+            adapt(zero.y, y_set);
+            y_set
+        };
+        // Not all zero: with x and y zero, z is not.
+        let z_set = if x_set || y_set { self.bit(zero.z) } else { true };
+        if !(x_set || y_set) {
+            adapt(zero.z, true);
+        }
+        let [mx, my, mz] = axes else { unreachable!("three axes") };
+        let x = if x_set { self.nonzero(mx, at[0]) } else { 0 };
+        let y = if y_set { self.nonzero(my, at[1]) } else { 0 };
+        let z = if z_set { self.nonzero(mz, at[2]) } else { 0 };
+        *prev = [Previous::of(x), Previous::of(y), Previous::of(z)];
+        [x, y, z]
+    }
+
     /// The rest of a residual whose zero flag said it is not zero.
     #[inline(never)]
     fn nonzero(&mut self, model: &mut ResidualModel, at: ResidualContext) -> i64 {
@@ -355,9 +464,54 @@ impl RangeEncoder {
     /// Encodes one residual (|v| < 2^40) in context `at` of `model`.
     pub fn residual(&mut self, model: &mut ResidualModel, at: ResidualContext, v: i64) {
         self.bit(model.zero(at.class), v != 0);
-        if v == 0 {
+        if v != 0 {
+            self.nonzero(model, at, v);
+        }
+    }
+
+    /// The three residuals of a UN at one frame (SPEC §3.3.3), the encoder's half of
+    /// [`RangeDecoder::un_residuals_unchecked`].
+    pub fn un_residuals(&mut self, models: &mut UnModels, model: usize, k: usize, motion: [i64; 3], v: [i64; 3]) {
+        let prev = &mut models.prev[k];
+        let at: [ResidualContext; 3] = std::array::from_fn(|a| ResidualContext::new(prev[a], motion[a]));
+        *prev = v.map(Previous::of);
+        let axes = &mut models.position[model..model + 3];
+        let zero = ZeroFlags::of(axes, &at);
+        let all = zero.all();
+        let set = v.map(|r| r != 0);
+        self.fixed_bit(all, set != [false; 3]);
+        let (px, py, pz) = (u32::from(*zero.x), u32::from(*zero.y), u32::from(*zero.z));
+        adapt(zero.x, set[0]);
+        adapt(zero.y, set[1]);
+        adapt(zero.z, set[2]);
+        if set == [false; 3] {
             return;
         }
+        self.fixed_bit(unless(px, all), set[0]);
+        if set[0] {
+            let mut p = py as u16;
+            self.bit(&mut p, set[1]);
+            self.bit(&mut (pz as u16), set[2]);
+        } else {
+            self.fixed_bit(unless(py, both(py, pz)), set[1]);
+            if set[1] {
+                self.bit(&mut (pz as u16), set[2]);
+            }
+        }
+        for ((model, at), r) in axes.iter_mut().zip(at).zip(v) {
+            if r != 0 {
+                self.nonzero(model, at, r);
+            }
+        }
+    }
+
+    /// A bit with the fixed probability `p` (31 ..= 2017) of a zero, which nothing adapts.
+    fn fixed_bit(&mut self, p: u32, bit: bool) {
+        self.bit(&mut (p as u16), bit);
+    }
+
+    /// A residual after its zero flag: sign, unary length, mantissa.
+    fn nonzero(&mut self, model: &mut ResidualModel, at: ResidualContext, v: i64) {
         let head = model.head(at.class);
         self.bit(&mut head[SIGN_AT + at.sign], v < 0);
         let m = v.unsigned_abs();
@@ -421,6 +575,38 @@ mod tests {
             assert_eq!(got, v);
             prev = got;
         }
+    }
+
+    #[test]
+    fn un_residuals_round_trip() {
+        // Triples with every zero pattern, over UNs of every predictor, with motions.
+        // Long runs of zeros (probabilities at their extremes), then large values.
+        let triple = |i: i64| {
+            let v = |k: i64| if (i >> k) & 1 == 1 { ((i * 7 + k * 13) % 21 - 10) << (i % 17) } else { 0 };
+            let t = [v(0), v(1), v(2)];
+            match (i / 400) % 3 {
+                0 => [0; 3],
+                // Every axis nonzero for long: each zero flag's probability at its floor.
+                1 => [i % 9 + 1, -(i % 7) - 1, i % 5 + 1],
+                _ if i % 5 == 0 => [0; 3],
+                _ => t,
+            }
+        };
+        let motion = |i: i64| [i % 3 - 1, (i * 5) % 7 - 3, 0];
+        let mut enc = RangeEncoder::new();
+        let mut models = UnModels::new(4);
+        for i in 0..6000 {
+            let k = (i % 4) as usize;
+            enc.un_residuals(&mut models, 3 * (k % 3), k, motion(i), triple(i));
+        }
+        let bytes = enc.finish();
+        let mut dec = RangeDecoder::new(&bytes).unwrap();
+        let mut models = UnModels::new(4);
+        for i in 0..6000 {
+            let k = (i % 4) as usize;
+            assert_eq!(dec.un_residuals_unchecked(&mut models, 3 * (k % 3), k, motion(i)), triple(i), "triple {i}");
+        }
+        dec.check().unwrap();
     }
 
     #[test]

@@ -6,7 +6,7 @@ use std::ops::Range;
 use crate::bytes::Reader;
 use crate::error::{Error, Result};
 use crate::face_connectivity::{canonical, FaceState, EXPLICIT_CORNER, EXPLICIT_TRIANGLE, NEXT_CORNER};
-use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE};
+use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE, MAX_UN_GROUPS};
 use crate::header::Header;
 use crate::limits::Budget;
 use crate::node_prediction::NodePredictor;
@@ -67,6 +67,8 @@ pub struct Tables {
     pub uns: Vec<Un>,
     /// CRB paths of all UNs.
     pub un_paths: Vec<u32>,
+    /// UN groups (SPEC §10): 1 in the paper profile and without UNs.
+    pub un_groups: u32,
 }
 
 impl Tables {
@@ -86,6 +88,11 @@ impl Tables {
     pub fn un_path(&self, u: usize) -> &[u32] {
         let r = &self.uns[u].path;
         &self.un_paths[r.start as usize..r.end as usize]
+    }
+
+    /// The UNs of group `g` (SPEC §10), as coding-order indices.
+    pub fn un_group(&self, g: u32) -> Range<usize> {
+        crate::format::un_group_range(self.uns.len(), self.un_groups, g)
     }
 
     /// The CRB on UN `u`'s path that is live at frame `f` (which must be `< rigid_end`).
@@ -420,6 +427,14 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
     let nodes: Vec<u32> = (0..h.nodes).filter(|&n| t.node_rb[n as usize] == NO_RB).collect();
     let order = un_coding_order(h.profile, &h.un_grid, &t.reference, &nodes)
         .ok_or_else(|| Error::malformed("UNOD: a UN's reference position is outside the UN grid (SPEC §10)"))?;
+    // Default profile: the UN groups first (SPEC §10).
+    t.un_groups = 1;
+    if h.profile == Profile::Default && un_count > 0 {
+        t.un_groups = r.count(u64::from(MAX_UN_GROUPS.min(h.un_count)), "UN group count")?;
+        if t.un_groups == 0 {
+            return Err(Error::malformed("UNOD: zero UN groups (SPEC §10)"));
+        }
+    }
     t.uns = Vec::with_capacity(un_count);
     for (u, &n) in order.iter().enumerate() {
         let len = r.count(u64::from(h.crb_count), "CRB path length")?;
@@ -464,7 +479,7 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
     match h.profile {
         Profile::Default if un_count > 0 => {
             budget.reserve(ResidualModel::HEAP_BYTES)?;
-            parse_predictors(r.bytes(r.remaining())?, &mut t.uns)?;
+            parse_predictors(r.bytes(r.remaining())?, &mut t.uns, t.un_groups)?;
             budget.release(ResidualModel::HEAP_BYTES);
             Ok(())
         }
@@ -474,23 +489,29 @@ pub fn parse_uns(body: &[u8], h: &Header, budget: &mut Budget, t: &mut Tables) -
 
 /// The range-coded predictor symbols that end a default-profile `UNOD` body (SPEC §10), one
 /// per UN in coding order, each in the class of the symbol before it.
-fn parse_predictors(stream: &[u8], uns: &mut [Un]) -> Result<()> {
+fn parse_predictors(stream: &[u8], uns: &mut [Un], groups: u32) -> Result<()> {
     let mut dec = RangeDecoder::new(stream)?;
     let mut model = ResidualModel::new();
     let mut prev = 0;
+    let count = uns.len();
+    let (mut group, mut next) = (0..0, 0);
     for (u, un) in uns.iter_mut().enumerate() {
+        while u >= group.end {
+            group = crate::format::un_group_range(count, groups, next);
+            next += 1;
+        }
         let symbol = dec.residual(&mut model, ResidualContext::new(Previous::of(prev), 0))?;
         prev = symbol;
         let Some((predictor, distance)) = Predictor::from_symbol(symbol) else {
             return Err(Error::malformed(format!("UNOD: UN {u} has the negative predictor symbol {symbol} (SPEC §10)")));
         };
         let reference = if predictor.has_reference() {
-            if u == 0 {
-                return Err(Error::malformed("UNOD: the first UN cannot have a reference (SPEC §10)"));
+            if u == group.start {
+                return Err(Error::malformed(format!("UNOD: UN {u}, the first of its group, cannot have a reference (SPEC §10)")));
             }
             // Stored as the distance back: references are near in coding order.
-            if distance >= u as u64 {
-                return Err(Error::malformed(format!("UNOD: UN {u} reference UN distance {distance} reaches before the first UN (SPEC §10)")));
+            if distance >= (u - group.start) as u64 {
+                return Err(Error::malformed(format!("UNOD: UN {u} reference UN distance {distance} reaches before the first UN of its group (SPEC §10)")));
             }
             (u as u64 - 1 - distance) as u32
         } else {

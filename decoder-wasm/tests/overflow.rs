@@ -143,28 +143,53 @@ fn face_runs_that_reach_outside_are_errors() {
     }
 }
 
+/// demo_small's UNOD rewritten: `groups`, every record without a path, then the symbols:
+/// order 1 except `symbol` at `at`.
+fn un_body(uns: usize, groups: u64, at: usize, symbol: i64) -> Vec<u8> {
+    let mut raw = Vec::new();
+    put_uvarint(&mut raw, groups);
+    for _ in 0..uns {
+        put_uvarint(&mut raw, 0); // path length
+        put_uvarint(&mut raw, 0); // rigid end
+    }
+    let (mut enc, mut model, mut prev) = (RangeEncoder::new(), ResidualModel::new(), 0);
+    for u in 0..uns {
+        let s = if u == at { symbol } else { 0 };
+        enc.residual(&mut model, ResidualContext::new(Previous::of(prev), 0), s);
+        prev = s;
+    }
+    raw.extend_from_slice(&enc.finish());
+    raw
+}
+
 #[test]
 fn un_predictor_symbols_out_of_range_are_errors() {
-    // demo_small's UNOD rewritten: every record without a path, then the symbols: order 1,
-    // except one that is negative or whose reference distance reaches before the first UN.
+    // A symbol that is negative, or whose reference is before the first UN of its group
+    // (three groups: the second starts at ⌊U / 3⌋).
     let file = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap();
     let uns = file.un_nodes().len();
-    assert!(uns >= 3);
-    for (at, symbol, expected) in [(0, 2, "first UN cannot have a reference"), (2, 4, "reference UN distance 2"), (1, -1, "negative predictor symbol")] {
-        let mut raw = Vec::new();
-        for _ in 0..uns {
-            put_uvarint(&mut raw, 0); // path length
-            put_uvarint(&mut raw, 0); // rigid end
-        }
-        let (mut enc, mut model, mut prev) = (RangeEncoder::new(), ResidualModel::new(), 0);
-        for u in 0..uns {
-            let s = if u == at { symbol } else { 0 };
-            enc.residual(&mut model, ResidualContext::new(Previous::of(prev), 0), s);
-            prev = s;
-        }
-        raw.extend_from_slice(&enc.finish());
-        let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &raw));
+    assert!(uns >= 9);
+    let second = uns / 3;
+    for (at, symbol, expected) in [
+        (0, 2, "UN 0, the first of its group, cannot have a reference"),
+        (second, 2, &format!("UN {second}, the first of its group, cannot have a reference")),
+        (second + 2, 4, "reference UN distance 2 reaches before the first UN of its group"),
+        (1, -1, "negative predictor symbol"),
+    ] {
+        let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &un_body(uns, 3, at, symbol)));
         assert!(msg.contains("UNOD") && msg.contains(expected), "{expected}: {msg}");
+    }
+    // The same reference, legal in one group.
+    let one = with_body("demo_small.crb", tag::UNOD, &un_body(uns, 1, second + 2, 4));
+    assert!(CrbFile::parse(&one).is_err_and(|e| !e.to_string().contains("UNOD")), "one group: the reference is in it");
+}
+
+#[test]
+fn un_group_counts_out_of_range_are_errors() {
+    let uns = CrbFile::parse(&std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../format-spec/vectors/demo_small.crb")).unwrap()).unwrap().un_nodes().len();
+    for groups in [0, 65, uns as u64 + 1] {
+        let msg = malformed(&with_body("demo_small.crb", tag::UNOD, &un_body(uns, groups, 0, 0)));
+        assert!(msg.contains("UNOD") && msg.contains("group"), "{groups} groups: {msg}");
     }
 }
 

@@ -98,6 +98,30 @@ fn streaming_in_any_chunk_size_gives_the_same_frames() {
     }
 }
 
+/// Every vector, parsed whole and streamed with a split at every section boundary, on rayon
+/// pools of 1, 2 and 4 threads (demo_small's three UN groups then decode in parallel, SPEC §11),
+/// gives its expected positions bit for bit.
+#[test]
+fn parallel_and_serial_decoding_are_bit_identical() {
+    for (name, _) in checksums() {
+        let bytes = std::fs::read(vectors().join(&name)).unwrap();
+        let expected = npy_f32(&vectors().join(name.replace(".crb", ".positions.npy")));
+        let boundaries: Vec<usize> = sections(&bytes).iter().map(|&(at, _)| at).collect();
+        for threads in [1, 2, 4] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                assert_eq!(decode_all(&CrbFile::parse(&bytes).unwrap()), expected, "{name}, {threads} threads");
+                for &at in &boundaries {
+                    let mut s = StreamDecoder::new(Limits::default());
+                    s.push(&bytes[..at]).unwrap();
+                    s.push(&bytes[at..]).unwrap();
+                    assert_eq!(decode_all(&s.into_file().unwrap()), expected, "{name} split at {at}, {threads} threads");
+                }
+            });
+        }
+    }
+}
+
 #[test]
 fn bad_signature_and_future_major_version_are_refused() {
     let bytes = std::fs::read(vectors().join("two_boxes.crb")).unwrap();

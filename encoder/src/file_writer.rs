@@ -8,7 +8,7 @@ use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
 use crb_decoder::node_prediction::NodePredictor;
-use crb_decoder::range_coder::{BlockModels, Previous, RangeEncoder, ResidualContext, ResidualModel};
+use crb_decoder::range_coder::{Previous, RangeEncoder, ResidualContext, ResidualModel, TransformModels, UnModels};
 use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
@@ -37,6 +37,8 @@ pub struct FileParts<'a> {
     pub tree: &'a CrbTree,
     /// Unassigned nodes in coding order.
     pub uns: &'a [CodedUn],
+    /// The groups they are coded in (SPEC §10; 1 in the paper profile).
+    pub un_groups: u32,
     /// Frames of the longest `FRAM` block (the header's `block_frames`).
     pub block_frames: u32,
     /// The frames of each `FRAM` block, in order (from [`block_layout`]).
@@ -104,7 +106,7 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate:
     // The decoder-side tables the frame predictions read, built beside their sections.
     let mut tables = Tables { reference: ctx.reference.as_flattened().to_vec(), ..Tables::default() };
     section(&mut out, tag::CRBT, &crb_section(parts.tree, &mut tables));
-    section(&mut out, tag::UNOD, &un_section(parts.uns, ctx.profile, &mut tables));
+    section(&mut out, tag::UNOD, &un_section(parts.uns, parts.un_groups, ctx.profile, &mut tables));
     let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
         let m = &parts.rbs[crb.seed as usize].motion;
         let range = crb.ts as usize..=crb.te as usize;
@@ -215,9 +217,14 @@ fn crb_section(tree: &CrbTree, tables: &mut Tables) -> Vec<u8> {
     raw
 }
 
-/// UNOD (SPEC §10), in the coding order the decoder derives; adds the UNs to `tables`.
-fn un_section(uns: &[CodedUn], profile: Profile, tables: &mut Tables) -> Vec<u8> {
+/// UNOD (SPEC §10), in the coding order the decoder derives, with the UN groups first in the
+/// default profile; adds the UNs to `tables`.
+fn un_section(uns: &[CodedUn], groups: u32, profile: Profile, tables: &mut Tables) -> Vec<u8> {
     let mut raw = Vec::new();
+    tables.un_groups = groups;
+    if profile == Profile::Default && !uns.is_empty() {
+        put_uvarint(&mut raw, u64::from(groups));
+    }
     // Default profile: the predictors follow the records as range-coded symbols, each in the
     // class of the one before (neighbours in coding order tend to choose alike).
     let mut symbols = (profile == Profile::Default && !uns.is_empty()).then(|| (RangeEncoder::new(), ResidualModel::new(), 0));
@@ -248,56 +255,79 @@ fn un_section(uns: &[CodedUn], profile: Profile, tables: &mut Tables) -> Vec<u8>
 }
 
 /// The FRAM block of `frames` (SPEC §11): per frame, the live CRBs' transforms, then the stored UN
-/// positions; raw floats (paper) or residuals against the decoder's predictions in one
-/// range-coded stream with fresh models (default, SPEC §11 and §3.3).
+/// positions; raw floats (paper), or residuals against the decoder's predictions (default):
+/// the transforms in one range-coded stream and each UN group's positions in one of its own,
+/// each with fresh models, after their lengths (SPEC §11 and §3.3).
 fn frame_block(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, window: Option<&TrackWindow>, frames: Range<u32>) -> Vec<u8> {
-    let ctx = parts.ctx;
     let mut raw = Vec::new();
     put_uvarint(&mut raw, u64::from(frames.start));
     put_uvarint(&mut raw, u64::from(frames.len() as u32));
-    let mut coder = (ctx.profile == Profile::Default).then(|| (RangeEncoder::new(), BlockModels::new(tables.crbs.len(), parts.uns.len())));
-    for f in frames {
-        if f >= 1 {
-            for (c, crb) in tables.crbs.iter().enumerate() {
-                if crb.ts > f || crb.te < f {
-                    continue;
-                }
-                let k = (f - crb.ts) as usize;
-                match &mut coder {
-                    None => put_f32s(&mut raw, &tracks.crb_affine[c][k].to_rows()),
-                    Some((enc, models)) => {
-                        let (pred, motion) = predict_transform(tables, tracks, c, f);
-                        let actual = tracks.crb_quant[c][k].components();
-                        for i in 0..QuantTransform::COMPONENTS {
-                            let res = i64::from(actual[i]) - pred[i];
-                            let prev = &mut models.prev_transform[c][i];
-                            enc.residual(&mut models.transform[i], ResidualContext::new(*prev, motion[i]), res);
-                            *prev = Previous::of(res);
-                        }
-                    }
-                }
+    match window {
+        None => paper_values(parts, tables, tracks, frames, &mut raw),
+        Some(window) => {
+            let mut streams = vec![transform_stream(tables, tracks, frames.clone())];
+            streams.extend((0..parts.un_groups).map(|g| un_stream(parts, tables, window, frames.clone(), g)));
+            for stream in &streams {
+                put_uvarint(&mut raw, stream.len() as u64);
             }
+            streams.iter().for_each(|s| raw.extend_from_slice(s));
         }
-        for (u, un) in parts.uns.iter().enumerate().filter(|(_, u)| u.plan.rigid_end <= f) {
-            match &mut coder {
-                None => put_f32s(&mut raw, &ctx.trajectory(un.plan.node)[f as usize]),
-                Some((enc, models)) => {
-                    let window = window.expect("the default profile has UN tracks");
-                    let at = |v: usize, g: i64| Ok(window.at(v, g).map(i64::from));
-                    let (pred, motion) = predict_position(un.predictor, f, |g| at(u, g), |g| at(un.reference as usize, g)).expect("the window holds the frames a prediction reads");
-                    let q = window.at(u, i64::from(f));
-                    for a in 0..3 {
-                        let res = i64::from(q[a]) - pred[a];
-                        let prev = &mut models.prev_position[u][a];
-                        enc.residual(&mut models.position[un.predictor.position_model(a).expect("default-profile UNs are range coded")], ResidualContext::new(*prev, motion[a]), res);
-                        *prev = Previous::of(res);
-                    }
-                }
-            }
-        }
-    }
-    if let Some((enc, _)) = coder {
-        raw.extend_from_slice(&enc.finish());
     }
     pack_body(&raw, false)
+}
+
+/// SPEC §11.1: per frame, the live CRBs' transforms and the stored UN positions as raw floats.
+fn paper_values(parts: &FileParts<'_>, tables: &Tables, tracks: &FrameData, frames: Range<u32>, raw: &mut Vec<u8>) {
+    for f in frames {
+        if f >= 1 {
+            for (c, crb) in tables.crbs.iter().enumerate().filter(|(_, crb)| crb.ts <= f && f <= crb.te) {
+                put_f32s(raw, &tracks.crb_affine[c][(f - crb.ts) as usize].to_rows());
+            }
+        }
+        for un in parts.uns.iter().filter(|u| u.plan.rigid_end <= f) {
+            put_f32s(raw, &parts.ctx.trajectory(un.plan.node)[f as usize]);
+        }
+    }
+}
+
+/// A range-coded stream, or nothing where it would hold no value (SPEC §11).
+fn finish_stream(coder: Option<RangeEncoder>) -> Vec<u8> {
+    coder.map_or_else(Vec::new, RangeEncoder::finish)
+}
+
+/// SPEC §11.2: the transforms of the CRBs live at each frame `f ≥ 1` of `frames`.
+fn transform_stream(tables: &Tables, tracks: &FrameData, frames: Range<u32>) -> Vec<u8> {
+    let mut coder: Option<(RangeEncoder, TransformModels)> = None;
+    for f in frames.filter(|&f| f >= 1) {
+        for (c, crb) in tables.crbs.iter().enumerate().filter(|(_, crb)| crb.ts <= f && f <= crb.te) {
+            let (enc, models) = coder.get_or_insert_with(|| (RangeEncoder::new(), TransformModels::new(tables.crbs.len())));
+            let (pred, motion) = predict_transform(tables, tracks, c, f);
+            let actual = tracks.crb_quant[c][(f - crb.ts) as usize].components();
+            for i in 0..QuantTransform::COMPONENTS {
+                let res = i64::from(actual[i]) - pred[i];
+                let prev = &mut models.prev[c][i];
+                enc.residual(&mut models.transform[i], ResidualContext::new(*prev, motion[i]), res);
+                *prev = Previous::of(res);
+            }
+        }
+    }
+    finish_stream(coder.map(|(enc, _)| enc))
+}
+
+/// SPEC §11.3: the stored positions of UN group `g` at `frames`.
+fn un_stream(parts: &FileParts<'_>, tables: &Tables, window: &TrackWindow, frames: Range<u32>, g: u32) -> Vec<u8> {
+    let group = tables.un_group(g);
+    let mut coder: Option<(RangeEncoder, UnModels)> = None;
+    for f in frames {
+        for u in group.clone().filter(|&u| parts.uns[u].plan.rigid_end <= f) {
+            let un = &parts.uns[u];
+            let (enc, models) = coder.get_or_insert_with(|| (RangeEncoder::new(), UnModels::new(group.len())));
+            let at = |v: usize, g: i64| Ok(window.at(v, g).map(i64::from));
+            let (pred, motion) = predict_position(un.predictor, f, |g| at(u, g), |g| at(un.reference as usize, g)).expect("the window holds the frames a prediction reads");
+            let q = window.at(u, i64::from(f));
+            let residuals = std::array::from_fn(|a| i64::from(q[a]) - pred[a]);
+            enc.un_residuals(models, un.predictor.position_model(0).expect("default-profile UNs are range coded"), u - group.start, motion, residuals);
+        }
+    }
+    finish_stream(coder.map(|(enc, _)| enc))
 }

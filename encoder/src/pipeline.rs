@@ -3,7 +3,7 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use crb_decoder::format::{Predictor, MAX_FACES_PER_NODE, MAX_UNITS_BYTES};
+use crb_decoder::format::{Predictor, MAX_FACES_PER_NODE, MAX_UNITS_BYTES, MAX_UN_GROUPS};
 use crb_decoder::header::{MAX_FRAMES, MAX_NODES};
 use crb_decoder::container::pack_body;
 use crb_decoder::{CrbFile, Profile};
@@ -63,6 +63,11 @@ pub struct EncodeOptions {
     /// stages and freed heap pages handed back between stages. `None`: on for scenes of at
     /// least [`LOW_MEMORY_AUTO_BYTES`] of positions. The file is the same either way.
     pub low_memory: Option<bool>,
+    /// How many groups the unassigned nodes are coded in (SPEC §10), each group's positions a
+    /// stream of every block that a decoder can decode in parallel with the others. `None`: by
+    /// the number of UNs ([`crate::un_prediction::group_count`]). At most 64, and at most one
+    /// group per UN.
+    pub un_groups: Option<u32>,
 }
 
 /// Size of the input positions (binary32) from which [`EncodeOptions::low_memory`] is on by
@@ -83,6 +88,7 @@ impl Default for EncodeOptions {
             on_stage: None,
             backend: BackendChoice::default(),
             low_memory: None,
+            un_groups: None,
         }
     }
 }
@@ -188,6 +194,9 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
     if opts.block_frames == 0 || opts.first_block_frames == 0 {
         return invalid_option("blocks must hold at least one frame".into());
     }
+    if opts.un_groups.is_some_and(|g| g == 0 || g > MAX_UN_GROUPS) {
+        return invalid_option(format!("UN groups must be 1 to {MAX_UN_GROUPS}"));
+    }
     if opts.first_block_frames > opts.block_frames {
         return invalid_option(format!("the first block ({} frames) cannot be longer than the longest block ({} frames)", opts.first_block_frames, opts.block_frames));
     }
@@ -225,13 +234,14 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let mut plans = un_compression2::compress(&ctx, backend, &rbs, &tree, &unassigned)?;
     plans.sort_by_key(|p| p.node);
     clock.next();
-    let uns: Vec<CodedUn> = match opts.profile {
+    let (uns, un_groups): (Vec<CodedUn>, u32) = match opts.profile {
         Profile::Default => {
-            let (grid, uns) = un_prediction::plan_coding(&ctx, &rbs, &tree, plans)?;
+            let groups = un_prediction::group_count(plans.len(), opts.un_groups);
+            let (grid, uns) = un_prediction::plan_coding(&ctx, &rbs, &tree, plans, groups)?;
             ctx.un_grid = grid;
-            uns
+            (uns, groups)
         }
-        Profile::Paper => plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0 }).collect(),
+        Profile::Paper => (plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0 }).collect(), 1),
     };
     // FACE's order and corners are the encoder's to choose (SPEC §7); NODE's predictions read
     // the triangles as the decoder will.
@@ -246,7 +256,7 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
     let blocks = block_layout(scene.frames as u32, opts.first_block_frames, opts.block_frames);
     let coded = clock.steps(blocks.len());
-    let parts = FileParts { ctx: &ctx, scene, faces: faces.as_ref(), rbs: &rbs, tree: &tree, uns: &uns, block_frames: opts.block_frames, blocks: &blocks, units: &opts.units, eps: opts.eps };
+    let parts = FileParts { ctx: &ctx, scene, faces: faces.as_ref(), rbs: &rbs, tree: &tree, uns: &uns, un_groups, block_frames: opts.block_frames, blocks: &blocks, units: &opts.units, eps: opts.eps };
     let bytes = write_file(&parts, &|| coded.step())?;
     clock.next();
     // Verification decodes every stored position: free the encoder's working state (the

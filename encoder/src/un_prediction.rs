@@ -12,7 +12,7 @@
 //! smooth against ε, several grid points lie in each ε ball and snapping lands on the
 //! prediction more often. A sample of the UNs coded on a few steps decides it per scene.
 
-use crb_decoder::format::Predictor;
+use crb_decoder::format::{un_group_of, un_group_range, Predictor, MAX_UN_GROUPS};
 use crb_decoder::tables::un_coding_order;
 use crb_decoder::transform::PositionGrid;
 use rayon::prelude::*;
@@ -28,6 +28,21 @@ const REFERENCE_WINDOW: usize = 16;
 /// Predictors, the cheapest by [`track_cost`], whose tracks are snapped to choose among them:
 /// the proxy sees the residuals before snapping, which can take most of a predictor's noise.
 const SNAPPED_CANDIDATES: usize = 2;
+
+/// UNs per group at least (SPEC §10): each group's stream learns its statistics on its own in
+/// every block, which costs about 100 bytes a group and block (sph_dragon at 10 mm: +0.04 % in
+/// one group, +0.43 % in four, +0.9 % in eight), so small scenes keep one.
+const UNS_PER_GROUP: usize = 8192;
+/// Groups at most: what a browser's pool of four decoding workers, or a phone's cores, use.
+const MOST_GROUPS: u32 = 4;
+
+/// How many groups the `uns` UNs of a file are coded in (SPEC §10): `chosen` if given, else
+/// enough to decode in parallel and few enough that each stream learns its statistics; at most
+/// one group per UN either way.
+pub fn group_count(uns: usize, chosen: Option<u32>) -> u32 {
+    let groups = chosen.unwrap_or(((uns / UNS_PER_GROUP) as u32).clamp(1, MOST_GROUPS));
+    groups.clamp(1, MAX_UN_GROUPS.min(uns.max(1) as u32))
+}
 
 /// A UN ready to write: its plan, predictor and reference.
 pub struct CodedUn {
@@ -180,9 +195,9 @@ type ChunkChoice = Vec<(Predictor, u32)>;
 ///
 /// The grid tracks this needs are made a chunk of UNs at a time, so they are never all held
 /// at once. Returns the grid (the step in `ctx` is the largest, where the search starts).
-pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>) -> crate::error::Result<(PositionGrid, Vec<CodedUn>)> {
+pub fn plan_coding(ctx: &Context, rbs: &[Body], tree: &CrbTree, plans: Vec<UnPlan>, groups: u32) -> crate::error::Result<(PositionGrid, Vec<CodedUn>)> {
     let chunk = (CHOICE_CHUNK_UN_FRAMES / ctx.frames.max(1)).max(CHOICE_CHUNK_MIN);
-    let on = Planning { ctx, rbs, tree, plans: &plans };
+    let on = Planning { ctx, rbs, tree, plans: &plans, groups };
     let largest = ctx.un_grid;
     // The sample: every GRID_SAMPLE_EVERY-th chunk of the largest grid's coding order, the same
     // UNs on every grid (each grid orders them its own way), so that the grids are compared on
@@ -247,6 +262,8 @@ struct Planning<'a> {
     rbs: &'a [Body],
     tree: &'a CrbTree,
     plans: &'a [UnPlan],
+    /// UN groups (SPEC §10): a reference must be in its UN's group.
+    groups: u32,
 }
 
 /// Indices into `plans` (in node order) in the coding order on `grid` (SPEC §10): Morton order
@@ -261,8 +278,10 @@ fn coding_order(ctx: &Context, grid: &PositionGrid, plans: &[UnPlan]) -> crate::
 /// plans), on `grid`, snapping the proxy's `snapped_candidates` best of each; the residuals
 /// stored are added to `counts` if given.
 fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: std::ops::Range<usize>, snapped_candidates: usize, mut counts: Option<&mut ResidualCounts>) -> crate::error::Result<ChunkChoice> {
-    let Planning { ctx, rbs, tree, plans } = on;
+    let Planning { ctx, rbs, tree, plans, groups } = on;
     let (first, end) = (range.start, range.end);
+    // The sample's subset of the order is grouped as the whole order would be.
+    let group_start = |pos: usize| un_group_range(order.len(), groups, un_group_of(order.len(), groups, pos)).start;
     let lead = first.saturating_sub(REFERENCE_WINDOW);
     let rounded: Vec<Vec<[i32; 3]>> = order[lead..end].iter().map(|&u| grid_track(ctx, grid, rbs, tree, &plans[u])).collect::<crate::error::Result<_>>()?;
     // The tracks as stored, and their velocities: each UN's is snapped once its predictor is
@@ -276,7 +295,7 @@ fn choose_chunk(on: Planning<'_>, grid: &PositionGrid, order: &[usize], range: s
         let plan = &plans[order[pos]];
         let own = &stored_velocities[pos - lead];
         let mut candidates = vec![(Predictor::Order1, pos), (Predictor::Order2, pos)];
-        candidates.extend((pos.saturating_sub(REFERENCE_WINDOW)..pos).map(|r| (Predictor::NeighborVelocity, r)));
+        candidates.extend((pos.saturating_sub(REFERENCE_WINDOW).max(group_start(pos))..pos).map(|r| (Predictor::NeighborVelocity, r)));
         // The SNAPPED_CANDIDATES cheapest by proxy, cheapest first (the earlier of equals).
         let mut by_proxy: Vec<(u64, Predictor, usize)> = candidates.into_iter().map(|(p, r)| (track_cost(p, plan.rigid_end, own, &stored_velocities[r - lead]), p, r)).collect();
         by_proxy.sort_by_key(|c| c.0);

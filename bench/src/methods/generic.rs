@@ -38,6 +38,65 @@ pub enum Backend {
     Deflate,
 }
 
+/// The zigzag-varint stream before entropy coding, and the grid it quantises to.
+pub struct Stream {
+    /// Grid origin (the scene's bounding box minimum).
+    pub origin: [f64; 3],
+    /// Grid step.
+    pub step: f64,
+    /// Orders, frame-0 points and residuals, as the module's doc lays them out.
+    pub payload: Vec<u8>,
+}
+
+/// The generic codec's stream of `scene` at `eps`, before zstd or deflate.
+pub fn varint_stream(scene: &Scene, eps: f64) -> Result<Stream> {
+    let (lo, hi) = scene.bounding_box();
+    let origin = lo.map(f64::from);
+    let max_abs = (0..3).map(|a| f64::from(lo[a].abs().max(hi[a].abs()))).fold(0.0, f64::max);
+    let step = grid_step(eps, max_abs + eps);
+    if step.is_nan() || step <= 0.0 {
+        bail!("ε = {eps} is below float32 resolution at coordinates of {max_abs}");
+    }
+    let traj = node_major(scene);
+    let frames = scene.frames;
+    // Per node: (order, frame-0 grid point, varint bytes of the residuals).
+    let per_node: Vec<(u8, [i64; 3], Vec<u8>)> = (0..scene.nodes)
+        .into_par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(q, r1, r2), i| {
+                q.clear();
+                q.extend(traj[i * frames..(i + 1) * frames].iter().map(|p| {
+                    [0, 1, 2].map(|a| ((f64::from(p[a]) - origin[a]) / step).round() as i64)
+                }));
+                residuals(q, 1, r1);
+                residuals(q, 2, r2);
+                let cost = |r: &Vec<i64>| r.iter().map(|&v| varint_len(zigzag(v))).sum::<usize>();
+                let (order, r) = if cost(r2) < cost(r1) { (2u8, &*r2) } else { (1u8, &*r1) };
+                let mut w = Writer::new();
+                for &v in r {
+                    w.svarint(v);
+                }
+                (order, q.first().copied().unwrap_or_default(), w.buf)
+            },
+        )
+        .collect();
+    let mut head = Writer::new();
+    head.buf.extend(per_node.iter().map(|p| p.0));
+    let mut prev = [0i64; 3];
+    for (_, q0, _) in &per_node {
+        for a in 0..3 {
+            head.svarint(q0[a] - prev[a]);
+        }
+        prev = *q0;
+    }
+    let mut payload = head.buf;
+    for (_, _, b) in &per_node {
+        payload.extend_from_slice(b);
+    }
+    Ok(Stream { origin, step, payload })
+}
+
 /// The generic method with one backend.
 pub struct Generic {
     backend: Backend,
@@ -82,51 +141,7 @@ impl Method for Generic {
     }
 
     fn encode(&self, scene: &Scene, eps: f64, _budget: &Budget) -> Result<Encoded> {
-        let (lo, hi) = scene.bounding_box();
-        let origin = lo.map(f64::from);
-        let max_abs = (0..3).map(|a| f64::from(lo[a].abs().max(hi[a].abs()))).fold(0.0, f64::max);
-        let step = grid_step(eps, max_abs + eps);
-        if step.is_nan() || step <= 0.0 {
-            bail!("ε = {eps} is below float32 resolution at coordinates of {max_abs}");
-        }
-        let traj = node_major(scene);
-        let frames = scene.frames;
-        // Per node: (order, frame-0 grid point, varint bytes of the residuals).
-        let per_node: Vec<(u8, [i64; 3], Vec<u8>)> = (0..scene.nodes)
-            .into_par_iter()
-            .map_init(
-                || (Vec::new(), Vec::new(), Vec::new()),
-                |(q, r1, r2), i| {
-                    q.clear();
-                    q.extend(traj[i * frames..(i + 1) * frames].iter().map(|p| {
-                        [0, 1, 2].map(|a| ((f64::from(p[a]) - origin[a]) / step).round() as i64)
-                    }));
-                    residuals(q, 1, r1);
-                    residuals(q, 2, r2);
-                    let cost = |r: &Vec<i64>| r.iter().map(|&v| varint_len(zigzag(v))).sum::<usize>();
-                    let (order, r) = if cost(r2) < cost(r1) { (2u8, &*r2) } else { (1u8, &*r1) };
-                    let mut w = Writer::new();
-                    for &v in r {
-                        w.svarint(v);
-                    }
-                    (order, q.first().copied().unwrap_or_default(), w.buf)
-                },
-            )
-            .collect();
-        let mut head = Writer::new();
-        head.buf.extend(per_node.iter().map(|p| p.0));
-        let mut prev = [0i64; 3];
-        for (_, q0, _) in &per_node {
-            for a in 0..3 {
-                head.svarint(q0[a] - prev[a]);
-            }
-            prev = *q0;
-        }
-        let mut payload = head.buf;
-        for (_, _, b) in &per_node {
-            payload.extend_from_slice(b);
-        }
-        drop(per_node);
+        let Stream { origin, step, payload } = varint_stream(scene, eps)?;
         let mut w = Writer::new();
         write_header(&mut w, MAGIC, scene.frames, scene.nodes);
         for o in origin {

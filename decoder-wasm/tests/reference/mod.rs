@@ -313,6 +313,11 @@ impl<'a> RangeDecoder<'a> {
         }
         Ok(bit)
     }
+
+    /// A bit with a fixed probability `p` of a zero, which is not adapted (§3.3.3).
+    fn fixed(&mut self, p: u32) -> Res<u32> {
+        self.bit(&mut (p as u16))
+    }
 }
 
 /// §3.3.2: a model, 20 context classes of `Z`, `S[0..9)`, `U[0..41)`, `M[len][i]` (len ≤ 8),
@@ -335,6 +340,11 @@ impl Model {
         if rc.bit(&mut self.z[k])? == 0 {
             return Ok(0);
         }
+        self.nonzero(rc, (k, s))
+    }
+
+    /// §3.3.2 steps 2–5: a residual known not to be zero.
+    fn nonzero(&mut self, rc: &mut RangeDecoder<'_>, (k, s): (usize, usize)) -> Res<i64> {
         let negative = rc.bit(&mut self.s[k][s])? == 1;
         let mut len = 1;
         while rc.bit(&mut self.u[k][len - 1])? == 1 {
@@ -424,8 +434,8 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     if c.take(8)? != b"\x89CRB\r\n\x1a\n" {
         return bad("bad signature");
     }
-    if c.u16()? != 7 {
-        return bad("major version is not 7");
+    if c.u16()? != 8 {
+        return bad("major version is not 8");
     }
     c.u16()?; // any minor
 
@@ -698,6 +708,14 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
     }
     let unod_body = next(b"UNOD")?;
     let mut c = Cursor::new(&unod_body);
+    // §10: default profile with UNs: the group count S first; group g holds the UNs
+    // ⌊g U / S⌋ .. ⌊(g + 1) U / S⌋ of the coding order.
+    let groups = if !h.paper && u_count > 0 { c.index(64.min(u_count as u64))? as usize } else { 1 };
+    if groups == 0 {
+        return bad("UNOD: zero groups");
+    }
+    let group_start = |g: usize| g * u_count / groups;
+    let group_of = |u: usize| (0..groups).rev().find(|&g| group_start(g) <= u).unwrap();
     let mut uns: Vec<Un> = Vec::new();
     for (u, &node) in coding.iter().enumerate() {
         let len = c.index(c_count as u64)?;
@@ -732,7 +750,7 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
             prev = s;
             match s {
                 0 | 1 => un.predictor = s as u8 + 1,
-                _ if s >= 2 && ((s - 2) as u64) < u as u64 => {
+                _ if s >= 2 && ((s - 2) as u64) < (u - group_start(group_of(u))) as u64 => {
                     un.predictor = 3;
                     un.reference = u - 1 - (s - 2) as usize;
                 }
@@ -789,95 +807,141 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
             return bad("FRAM: wrong first frame or count");
         }
         next_first = first + count;
-        // Default profile: fresh models and previous residuals for the block.
-        let mut coded = if h.paper {
-            None
-        } else {
-            let rc = RangeDecoder::new(&fram_body[c.at..])?;
-            let transform_models: Vec<Model> = (0..7).map(|_| Model::new()).collect();
-            let position_models: Vec<Model> = (0..9).map(|_| Model::new()).collect();
-            Some((rc, transform_models, position_models, vec![[0i64; 7]; c_count], vec![[0i64; 3]; u_count]))
-        };
-        for f in first..first + count {
-            // 1. transforms of the CRBs live at f, in index order.
-            if f >= 1 {
-                for k in (0..c_count).filter(|&k| crbs[k].ts <= f && f <= crbs[k].te) {
-                    match &mut coded {
-                        None => {
-                            // §11.1: the row-major 3×4 matrix [m00 m01 m02 tx m10 … tz].
-                            let mut v = [0f32; 12];
-                            for x in &mut v {
-                                *x = c.f32()?;
-                                if !x.is_finite() {
-                                    return bad("FRAM: transform not finite");
-                                }
-                            }
-                            let m = [[v[0], v[1], v[2]], [v[4], v[5], v[6]], [v[8], v[9], v[10]]];
-                            affine[k][f] = Some(Affine { m, t: [v[3], v[7], v[11]] });
-                        }
-                        Some((rc, models, _, prev, _)) => {
-                            // §11.2: the motion L(f-1) - L(f-2), and the prediction L(f-1) + motion.
-                            let l1 = lineage(&grid_tf, k, f - 1);
-                            let motion: [i64; 7] = if f >= 2 {
-                                let l2 = lineage(&grid_tf, k, f - 2);
-                                [0, 1, 2, 3, 4, 5, 6].map(|i| l1[i] - l2[i])
-                            } else {
-                                [0; 7]
-                            };
-                            let mut value = [0i64; 7];
-                            for i in 0..7 {
-                                let res = models[i].residual(rc, context(prev[k][i], motion[i]))?;
-                                prev[k][i] = res;
-                                value[i] = fit_i32(l1[i] + motion[i] + res, "transform component")?;
-                            }
-                            grid_tf[k][f] = Some(value);
-                            affine[k][f] = Some(grid_affine(&h, value)?);
+        if h.paper {
+            // §11.1: per frame, the live CRBs' matrices, then the stored UN positions.
+            for f in first..first + count {
+                for k in (0..c_count).filter(|&k| f >= 1 && crbs[k].ts <= f && f <= crbs[k].te) {
+                    // The row-major 3×4 matrix [m00 m01 m02 tx m10 … tz].
+                    let mut v = [0f32; 12];
+                    for x in &mut v {
+                        *x = c.f32()?;
+                        if !x.is_finite() {
+                            return bad("FRAM: transform not finite");
                         }
                     }
+                    let m = [[v[0], v[1], v[2]], [v[4], v[5], v[6]], [v[8], v[9], v[10]]];
+                    affine[k][f] = Some(Affine { m, t: [v[3], v[7], v[11]] });
+                }
+                for u in (0..u_count).filter(|&u| uns[u].rigid_end <= f) {
+                    let v = [c.f32()?, c.f32()?, c.f32()?];
+                    if !v.iter().all(|x| x.is_finite()) {
+                        return bad("FRAM: UN position not finite");
+                    }
+                    stored_f32[u][f] = Some(v);
                 }
             }
-            // 2. positions of the UNs with rigid_end ≤ f, in coding order.
-            for u in (0..u_count).filter(|&u| uns[u].rigid_end <= f) {
-                match &mut coded {
-                    None => {
-                        let v = [c.f32()?, c.f32()?, c.f32()?];
-                        if !v.iter().all(|x| x.is_finite()) {
-                            return bad("FRAM: UN position not finite");
-                        }
-                        stored_f32[u][f] = Some(v);
-                    }
-                    Some((rc, _, models, _, prev)) => {
-                        let un = &uns[u];
-                        let g = f as i64;
-                        let own = |g| track(&stored_grid, &affine, u, g);
-                        let p1 = own(g - 1)?;
-                        // §10.1: the motion of the predictor; the prediction is P(f-1) + motion.
-                        let motion: [i64; 3] = match un.predictor {
-                            1 => [0; 3],
-                            2 if f >= 1 => {
-                                let p2 = own(g - 2)?;
-                                [0, 1, 2].map(|a| p1[a] - p2[a])
-                            }
-                            2 => [0; 3],
-                            _ => {
-                                let (r0, r1) = (track(&stored_grid, &affine, un.reference, g)?, track(&stored_grid, &affine, un.reference, g - 1)?);
-                                [0, 1, 2].map(|a| r0[a] - r1[a])
-                            }
-                        };
-                        let mut value = [0i64; 3];
-                        for a in 0..3 {
-                            let model = 3 * (un.predictor as usize - 1) + a;
-                            let res = models[model].residual(rc, context(prev[u][a], motion[a]))?;
-                            prev[u][a] = res;
-                            value[a] = fit_i32(p1[a] + motion[a] + res, "UN grid coordinate")?;
-                        }
-                        stored_grid[u][f] = Some(value);
-                    }
+            c.finish("FRAM")?;
+            continue;
+        }
+        // §11 default profile: S + 1 stream lengths, the transform stream, then a stream per
+        // UN group; a stream holding no value is empty.
+        let mut lengths = Vec::new();
+        for _ in 0..=groups {
+            lengths.push(c.varint()? as usize);
+        }
+        let streams: Vec<&[u8]> = lengths.iter().map(|&l| c.take(l)).collect::<Res<_>>()?;
+        c.finish("FRAM")?;
+        // §11.2: the transforms of the CRBs live at each frame f ≥ 1, fresh models.
+        let mut rc: Option<RangeDecoder<'_>> = None;
+        let mut models: Vec<Model> = (0..7).map(|_| Model::new()).collect();
+        let mut prev = vec![[0i64; 7]; c_count];
+        for f in first..first + count {
+            for k in (0..c_count).filter(|&k| f >= 1 && crbs[k].ts <= f && f <= crbs[k].te) {
+                if rc.is_none() {
+                    rc = Some(RangeDecoder::new(streams[0])?);
                 }
+                let rc = rc.as_mut().unwrap();
+                // The motion L(f-1) - L(f-2), and the prediction L(f-1) + motion.
+                let l1 = lineage(&grid_tf, k, f - 1);
+                let motion: [i64; 7] = if f >= 2 {
+                    let l2 = lineage(&grid_tf, k, f - 2);
+                    [0, 1, 2, 3, 4, 5, 6].map(|i| l1[i] - l2[i])
+                } else {
+                    [0; 7]
+                };
+                let mut value = [0i64; 7];
+                for i in 0..7 {
+                    let res = models[i].residual(rc, context(prev[k][i], motion[i]))?;
+                    prev[k][i] = res;
+                    value[i] = fit_i32(l1[i] + motion[i] + res, "transform component")?;
+                }
+                grid_tf[k][f] = Some(value);
+                affine[k][f] = Some(grid_affine(&h, value)?);
             }
         }
-        if h.paper {
-            c.finish("FRAM")?;
+        if rc.is_none() && !streams[0].is_empty() {
+            return bad("FRAM: transform stream holds bytes but no value");
+        }
+        // §11.3: each group's UNs with rigid_end ≤ f, frame by frame, fresh models: per
+        // predictor a model per axis.
+        for group in 0..groups {
+            let mut rc: Option<RangeDecoder<'_>> = None;
+            let mut models: Vec<Model> = (0..9).map(|_| Model::new()).collect();
+            let mut prev = vec![[0i64; 3]; u_count];
+            for f in first..first + count {
+                for u in (group_start(group)..group_start(group + 1)).filter(|&u| uns[u].rigid_end <= f) {
+                    if rc.is_none() {
+                        rc = Some(RangeDecoder::new(streams[1 + group])?);
+                    }
+                    let rc = rc.as_mut().unwrap();
+                    let un = &uns[u];
+                    let g = f as i64;
+                    let own = |g| track(&stored_grid, &affine, u, g);
+                    let p1 = own(g - 1)?;
+                    // §10.1: the motion of the predictor; the prediction is P(f-1) + motion.
+                    let motion: [i64; 3] = match un.predictor {
+                        1 => [0; 3],
+                        2 if f >= 1 => {
+                            let p2 = own(g - 2)?;
+                            [0, 1, 2].map(|a| p1[a] - p2[a])
+                        }
+                        2 => [0; 3],
+                        _ => {
+                            let (r0, r1) = (track(&stored_grid, &affine, un.reference, g)?, track(&stored_grid, &affine, un.reference, g - 1)?);
+                            [0, 1, 2].map(|a| r0[a] - r1[a])
+                        }
+                    };
+                    // §3.3.3: the three zero flags Z of the axes' models in their classes,
+                    // as one decision when all three are zero, each slot then adapting to its
+                    // own bit.
+                    let m = 3 * (un.predictor as usize - 1);
+                    let at: Vec<(usize, usize)> = (0..3).map(|a| context(prev[u][a], motion[a])).collect();
+                    let z: Vec<u32> = (0..3).map(|a| u32::from(models[m + a].z[at[a].0])).collect();
+                    let both = |p: u32, q: u32| ((p * q) >> 11).max(31);
+                    let unless = |p: u32, all: u32| ((p.saturating_sub(all) << 11) / (2048 - all)).clamp(31, 2017);
+                    let all = both(both(z[0], z[1]), z[2]);
+                    let mut set = [false; 3];
+                    if rc.fixed(all)? == 1 {
+                        set[0] = rc.fixed(unless(z[0], all))? == 1;
+                        if set[0] {
+                            set[1] = rc.fixed(z[1])? == 1;
+                            set[2] = rc.fixed(z[2])? == 1;
+                        } else {
+                            set[1] = rc.fixed(unless(z[1], both(z[1], z[2])))? == 1;
+                            set[2] = !set[1] || rc.fixed(z[2])? == 1;
+                        }
+                    }
+                    let mut res = [0i64; 3];
+                    for a in 0..3 {
+                        let slot = &mut models[m + a].z[at[a].0];
+                        *slot = if set[a] { *slot - (*slot >> 5) } else { *slot + ((2048 - *slot) >> 5) };
+                    }
+                    for a in 0..3 {
+                        if set[a] {
+                            res[a] = models[m + a].nonzero(rc, at[a])?;
+                        }
+                    }
+                    let mut value = [0i64; 3];
+                    for a in 0..3 {
+                        prev[u][a] = res[a];
+                        value[a] = fit_i32(p1[a] + motion[a] + res[a], "UN grid coordinate")?;
+                    }
+                    stored_grid[u][f] = Some(value);
+                }
+            }
+            if rc.is_none() && !streams[1 + group].is_empty() {
+                return bad("FRAM: UN group stream holds bytes but no value");
+            }
         }
     }
     if next_first != f_count {
