@@ -49,7 +49,7 @@ const orbit = ( page ) => page.evaluate( () => {
 
 } );
 
-const CONTROLS = [ '#play-button', '#timeline', '#speed', '#color-mode', 'label:has(#loop)', 'label:has(#follow)', 'label:has(#flat)', '#fit-button', '#record-button', '#options-button', '#open-button', '#stats-button' ];
+const CONTROLS = [ '#play-button', '#timeline', '#speed', '#color-mode', 'label:has(#loop)', '#framing', 'label:has(#flat)', '#fit-button', '#record-button', '#options-button', '#open-button', '#stats-button' ];
 
 for ( const name of [ 'Pixel 7', 'iPhone 14', 'iPad Mini', 'Galaxy Tab S4' ] ) {
 

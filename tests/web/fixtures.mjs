@@ -45,11 +45,13 @@ export function readNpy( file ) {
 }
 
 /**
- * A point scene: `clusters` rigid boxes of `perEdge`² points per face, spinning and bobbing on
- * a grid, plus `particles` free particles on their own circles; everything drifts along x at
- * `drift` units per second (a walker: small content, a long way). Deterministic.
+ * A point scene: `clusters` rigid boxes of `perEdge`² points per face, spinning (`turn` times
+ * as fast; 0: never) and bobbing (`bob` units up and down) on a grid, plus `particles` free
+ * particles on their own circles; everything drifts along x at `drift` units per second (a
+ * walker: small content, a long way) and is moved by `path( t )` ([x, y, z] at t seconds, if
+ * given). Deterministic.
  */
-export function pointScene( { clusters, perEdge, frames, particles, seed, drift = 0 } ) {
+export function pointScene( { clusters, perEdge, frames, particles, seed, drift = 0, turn = 1, bob: bobHeight = 0.3, path = null } ) {
 
 	let state = seed >>> 0;
 	const rand = () => {
@@ -86,18 +88,19 @@ export function pointScene( { clusters, perEdge, frames, particles, seed, drift 
 	for ( let f = 0; f < frames; f ++ ) {
 
 		const t = f / 30;
+		const [ px, py, pz ] = path ? path( t ) : [ 0, 0, 0 ];
 		for ( const b of bodies ) {
 
-			const ay = b.spin * t, ax = 0.5 * t;
+			const ay = turn * b.spin * t, ax = turn * 0.5 * t;
 			const [ cy, sy, cx, sx ] = [ Math.cos( ay ), Math.sin( ay ), Math.cos( ax ), Math.sin( ax ) ];
-			const bob = 0.3 * Math.sin( 2 * t + b.phase );
+			const bob = bobHeight * Math.sin( 2 * t + b.phase );
 			for ( const [ x, y, z ] of b.pts ) {
 
 				// Rotate about x, then about y.
 				const y1 = cx * y - sx * z, z1 = sx * y + cx * z;
-				data[ o ++ ] = cy * x + sy * z1 + b.home[ 0 ] + drift * t;
-				data[ o ++ ] = y1 + bob;
-				data[ o ++ ] = - sy * x + cy * z1 + b.home[ 2 ];
+				data[ o ++ ] = cy * x + sy * z1 + b.home[ 0 ] + drift * t + px;
+				data[ o ++ ] = y1 + bob + py;
+				data[ o ++ ] = - sy * x + cy * z1 + b.home[ 2 ] + pz;
 
 			}
 
@@ -107,9 +110,9 @@ export function pointScene( { clusters, perEdge, frames, particles, seed, drift 
 
 			const s = seeds[ k ];
 			const a = t * ( 1 + ( k % 3 ) ) + s[ 0 ] * 9;
-			data[ o ++ ] = s[ 0 ] * 3 + 0.3 * Math.cos( a ) + drift * t;
-			data[ o ++ ] = 1 + s[ 1 ] + 0.3 * Math.sin( a );
-			data[ o ++ ] = s[ 2 ] * 3;
+			data[ o ++ ] = s[ 0 ] * 3 + 0.3 * Math.cos( a ) + drift * t + px;
+			data[ o ++ ] = 1 + s[ 1 ] + 0.3 * Math.sin( a ) + py;
+			data[ o ++ ] = s[ 2 ] * 3 + pz;
 
 		}
 
@@ -118,6 +121,22 @@ export function pointScene( { clusters, perEdge, frames, particles, seed, drift 
 	return { data, shape: [ frames, nodes, 3 ] };
 
 }
+
+/**
+ * The faller's path: dropped from 6 units (g = 9.8), it lands after 1.1 s at 10.8 units/s and
+ * slides along x from 8 units/s, slowing at 3 units/s², to a stop 10.7 units on at 3.8 s.
+ */
+export function fallAndSlide( t ) {
+
+	const g = 9.8, h = 6, land = Math.sqrt( 2 * h / g ), v0 = 8, a = 3;
+	if ( t < land ) return [ 0, h - g * t * t / 2, 0 ];
+	const s = Math.min( t - land, v0 / a );
+	return [ v0 * s - a * s * s / 2, 0, 0 ];
+
+}
+
+/** The hopper's path: hops 0.5 units up, once a second. */
+export const hop = ( t ) => [ 0, 0.5 * Math.abs( Math.sin( Math.PI * t ) ), 0 ];
 
 function crb( ...args ) {
 
@@ -150,7 +169,8 @@ export function sections( bytes ) {
 export async function ensureFixtures( { bench = false, dir = DEFAULT_DIR, reuse = true } = {} ) {
 
 	const names = [ 'demo', 'points' ];
-	const have = names.every( ( n ) => fs.existsSync( path.join( dir, `native-${n}`, 'frames.npy' ) ) ) && fs.existsSync( path.join( dir, 'walker.crb' ) )
+	const have = names.every( ( n ) => fs.existsSync( path.join( dir, `native-${n}`, 'frames.npy' ) ) )
+		&& [ 'walker', 'faller', 'hopper' ].every( ( n ) => fs.existsSync( path.join( dir, `${n}.crb` ) ) )
 		&& ( ! bench || fs.existsSync( path.join( dir, 'bench200k.crb' ) ) );
 	if ( ! ( reuse && have ) ) {
 
@@ -161,6 +181,11 @@ export async function ensureFixtures( { bench = false, dir = DEFAULT_DIR, reuse 
 			points: { clusters: 12, perEdge: 8, frames: 90, particles: 300, seed: 11 },
 			// One box walking 9 units (about 20 of its sizes) in 3 s: the camera test's scene.
 			walker: { clusters: 1, perEdge: 8, frames: 90, particles: 0, seed: 3, drift: 3 },
+			// The framing test's: one box that falls 6 units and slides 10.7 (about 20 of its
+			// sizes, spinning as it goes), and one that hops in place without turning (the whole
+			// hop's box about 1.5 times the box's diagonal).
+			faller: { clusters: 1, perEdge: 8, frames: 120, particles: 0, seed: 5, path: fallAndSlide },
+			hopper: { clusters: 1, perEdge: 8, frames: 90, particles: 0, seed: 3, turn: 0, bob: 0, path: hop },
 		};
 		if ( bench ) {
 

@@ -157,3 +157,46 @@ export async function scrubTo( page, f ) {
 	}, f );
 
 }
+
+/** A blank page with the package loaded; `add( attrs )` in the page appends a player. */
+export async function packagePage( page ) {
+
+	await page.goto( '/blank.html' );
+	await page.evaluate( async () => {
+
+		await import( '/dist/crb-player.js' );
+		window.add = ( attrs, id = 'p' ) => {
+
+			const p = document.createElement( 'crb-player' );
+			p.id = id;
+			p.style.width = '480px';
+			p.style.height = '320px';
+			window.events = [];
+			for ( const type of [ 'load', 'progress', 'frame', 'ended', 'error' ] ) {
+
+				// On the document: the events bubble out of the element.
+				document.addEventListener( type, ( e ) => {
+
+					if ( e.target === p ) window.events.push( { type, detail: JSON.parse( JSON.stringify( e.detail ) ), composed: e.composed } );
+
+				} );
+
+			}
+
+			for ( const [ k, v ] of Object.entries( attrs ) ) p.setAttribute( k, v );
+			document.body.append( p );
+			return p;
+
+		};
+
+	} );
+
+}
+
+/** Evaluates `expression` in the page with `p` the player `sel`. */
+export const player = ( page, sel = '#p' ) => ( expression ) => page.evaluate( ( [ s, e ] ) => {
+
+	const p = document.querySelector( s ); // eslint-disable-line no-unused-vars
+	return eval( e );
+
+}, [ sel, expression ] );

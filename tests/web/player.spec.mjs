@@ -5,7 +5,7 @@ import { test, expect } from '@playwright/test';
 import fs from 'node:fs';
 import path from 'node:path';
 import { DEFAULT_DIR, nativeFrames } from './fixtures.mjs';
-import { watchErrors, pixelStats } from './helpers.mjs';
+import { watchErrors, pixelStats, packagePage, player } from './helpers.mjs';
 
 /** Counts the page's WebGL contexts: `window.__liveContexts()` is how many are not lost. */
 async function countContexts( page ) {
@@ -27,48 +27,6 @@ async function countContexts( page ) {
 	} );
 
 }
-
-/** A blank page with the package loaded; `add( attrs )` in the page appends a player. */
-async function packagePage( page ) {
-
-	await page.goto( '/blank.html' );
-	await page.evaluate( async () => {
-
-		await import( '/dist/crb-player.js' );
-		window.add = ( attrs, id = 'p' ) => {
-
-			const p = document.createElement( 'crb-player' );
-			p.id = id;
-			p.style.width = '480px';
-			p.style.height = '320px';
-			window.events = [];
-			for ( const type of [ 'load', 'progress', 'frame', 'ended', 'error' ] ) {
-
-				// On the document: the events bubble out of the element.
-				document.addEventListener( type, ( e ) => {
-
-					if ( e.target === p ) window.events.push( { type, detail: JSON.parse( JSON.stringify( e.detail ) ), composed: e.composed } );
-
-				} );
-
-			}
-
-			for ( const [ k, v ] of Object.entries( attrs ) ) p.setAttribute( k, v );
-			document.body.append( p );
-			return p;
-
-		};
-
-	} );
-
-}
-
-const player = ( page, sel = '#p' ) => ( expression ) => page.evaluate( ( [ s, e ] ) => {
-
-	const p = document.querySelector( s ); // eslint-disable-line no-unused-vars
-	return eval( e );
-
-}, [ sel, expression ] );
 
 const shot = ( page, sel = '#p' ) => page.locator( `${sel} >> #view canvas` ).screenshot();
 
@@ -386,7 +344,7 @@ const framing = ( p ) => p( `new Promise( ( resolve ) => {
 	if ( p.playing ) p.addEventListener( 'frame', measure, { once: true } ); else measure();
 } )` );
 
-test( 'camera: frames the current frame (not the whole walk) on load, on "fit" and on double-click; follow keeps the walker centred', async ( { page } ) => {
+test( 'camera: frames the current frame (not the whole walk) on load, on "fit" and on double-click; framing="first" lets the walker leave the middle; follow keeps it centred', async ( { page } ) => {
 
 	const errors = watchErrors( page );
 	await packagePage( page );
@@ -407,7 +365,10 @@ test( 'camera: frames the current frame (not the whole walk) on load, on "fit" a
 	await page.waitForTimeout( 300 );
 	expect( ( await framing( p ) ).size ).toBeGreaterThan( 0.6 );
 
-	// Without follow, the walker leaves the middle; "Fit" brings it back.
+	// The walk is 13 times frame 0's box: the default ('auto') follows it.
+	expect( await p( 'p.stats.framingUsed' ) ).toBe( 'follow' );
+	// Framed on the first frame only, the walker leaves the middle; "Fit" brings it back.
+	await p( 'p.framing = "first"' );
 	await p( 'p.seek( 89 )' );
 	f = await framing( p );
 	expect( Math.abs( f.x ), 'the walker at the end, unfollowed' ).toBeGreaterThan( 0.5 );

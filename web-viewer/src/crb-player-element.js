@@ -4,7 +4,8 @@
  *
  *     <crb-player src="scene.crb" autoplay loop controls color="rb" speed="1" poster="scene.jpg"></crb-player>
  *
- * Further attributes: follow, shading="flat", path="cpu" (the CPU fallback), show-stats (the
+ * Further attributes: framing="auto|whole|first|follow" (the camera; `follow` alone is the old
+ * spelling of framing="follow"), shading="flat", path="cpu" (the CPU fallback), show-stats (the
  * stats panel starts open).
  *
  *     player.addEventListener( 'load', ( e ) => e.detail.header );     // header known
@@ -30,6 +31,7 @@ import { CrbPlayerTemplate } from './crb-player-template.js';
 import { CrbUi } from './crb-ui.js';
 
 const COLOR_MODES = [ 'original', 'rb', 'crb', 'un' ];
+const FRAMINGS = [ 'auto', 'whole', 'first', 'follow' ];
 /** Removal frees everything after this long (ms), unless the element is connected again. */
 const DISPOSE_DELAY_MS = 100;
 
@@ -47,7 +49,7 @@ class CrbPlayer extends HTMLElement {
 
 	static get observedAttributes() {
 
-		return [ 'src', 'loop', 'controls', 'color', 'speed', 'poster', 'follow', 'shading', 'path', 'show-stats' ];
+		return [ 'src', 'loop', 'controls', 'color', 'speed', 'poster', 'framing', 'follow', 'shading', 'path', 'show-stats' ];
 
 	}
 
@@ -88,7 +90,7 @@ class CrbPlayer extends HTMLElement {
 		};
 		// Properties set on the element before it was upgraded (a plain object then) go through
 		// the setters now.
-		for ( const name of [ 'src', 'loop', 'controls', 'color', 'speed', 'poster', 'follow', 'shading', 'autoplay' ] ) {
+		for ( const name of [ 'src', 'loop', 'controls', 'color', 'speed', 'poster', 'framing', 'follow', 'shading', 'autoplay' ] ) {
 
 			if ( Object.prototype.hasOwnProperty.call( this, name ) ) {
 
@@ -112,8 +114,36 @@ class CrbPlayer extends HTMLElement {
 	set loop( v ) { this.toggleAttribute( 'loop', !! v ); }
 	get controls() { return this.hasAttribute( 'controls' ); }
 	set controls( v ) { this.toggleAttribute( 'controls', !! v ); }
-	get follow() { return this.hasAttribute( 'follow' ); }
-	set follow( v ) { this.toggleAttribute( 'follow', !! v ); }
+	/**
+	 * The camera: 'auto' (default: the whole animation's box, still, when it is at most twice
+	 * frame 0's; else follow), 'whole', 'first' (frame 0's content, still) or 'follow'. Without
+	 * a `framing` attribute, a `follow` attribute means 'follow'.
+	 */
+	get framing() {
+
+		const f = this.getAttribute( 'framing' );
+		if ( FRAMINGS.includes( f ) ) return f;
+		return this.hasAttribute( 'follow' ) ? 'follow' : 'auto';
+
+	}
+
+	set framing( v ) { this.setAttribute( 'framing', v ); }
+	/** framing === 'follow'. Setting true asks for 'follow'; false goes back to the default ('auto'). */
+	get follow() { return this.framing === 'follow'; }
+	set follow( v ) {
+
+		if ( v ) {
+
+			this.framing = 'follow';
+			return;
+
+		}
+
+		this.removeAttribute( 'follow' );
+		if ( this.getAttribute( 'framing' ) === 'follow' ) this.removeAttribute( 'framing' );
+
+	}
+
 	/** Colour mode: 'original' (default), 'rb', 'crb' or 'un'. */
 	get color() { const c = this.getAttribute( 'color' ); return COLOR_MODES.includes( c ) ? c : 'original'; }
 	set color( v ) { this.setAttribute( 'color', v ); }
@@ -178,7 +208,7 @@ class CrbPlayer extends HTMLElement {
 
 	}
 
-	/** Frames the current frame's content. */
+	/** Frames the current frame's content (framing 'whole': the whole animation's box). */
 	fit() {
 
 		this._viewer?.fit();
@@ -273,7 +303,7 @@ class CrbPlayer extends HTMLElement {
 			case 'loop': viewer?.setLoop( this.loop ); break;
 			case 'speed': viewer?.setSpeed( this.speed ); break;
 			case 'color': viewer?.setColorMode( this.color ); break;
-			case 'follow': viewer?.setFollow( this.follow ); break;
+			case 'framing': case 'follow': viewer?.setFraming( this.framing ); break;
 			case 'shading': viewer?.setShading( this.shading ); break;
 			case 'controls': this._showControls(); break;
 			case 'show-stats': this._ui?.showStats( value !== null ); break;
@@ -409,7 +439,7 @@ class CrbPlayer extends HTMLElement {
 			.setOnEnd( ( looped ) => this._onEnd( looped ) );
 		liveViews.add( this );
 		performance.mark( 'crb-renderer-ready' );
-		this._viewer.setLoop( this.loop ).setSpeed( this.speed ).setColorMode( this.color ).setShading( this.shading ).setFollow( this.follow );
+		this._viewer.setLoop( this.loop ).setSpeed( this.speed ).setColorMode( this.color ).setShading( this.shading ).setFraming( this.framing );
 		if ( this._loader ) this._attachViewer();
 		this._startLoop();
 
@@ -477,7 +507,7 @@ class CrbPlayer extends HTMLElement {
 		return {
 			fileName: this._fileName(), header: h, frames: h ? h.frames : 0, framesReady: l?.framesReady ?? 0,
 			frame: - 1, targetFrame: this._pendingSeek ?? - 1, playing: false, speed: this.speed, loop: this.loop,
-			colorMode: this.color, shading: this.shading, follow: this.follow, complete: !! l?.complete,
+			colorMode: this.color, shading: this.shading, framing: this.framing, framingUsed: null, follow: this.follow, complete: !! l?.complete,
 			bytesLoaded: l?.bytesLoaded ?? 0, bytesTotal: l?.bytesTotal ?? null, fileBytes: l?.complete ? l.bytesLoaded : null,
 			compression: null, liveCrb: null, decodeMs: null, fps: 0, path: null, gpuReason: null,
 			error: this._error ? this._error.message : null, firstFrameMs: null,

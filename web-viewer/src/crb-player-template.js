@@ -132,8 +132,15 @@ const html = /* html */`
 				<option value="un">UN vs rigid</option>
 			</select>
 		</label>
+		<label>Camera
+			<select id="framing" title="Auto: still on the whole animation when it stays near where it starts, else follows">
+				<option value="auto">Auto</option>
+				<option value="whole">Whole animation</option>
+				<option value="first">First frame</option>
+				<option value="follow">Follow</option>
+			</select>
+		</label>
 		<label class="check"><input id="loop" type="checkbox"> Loop</label>
-		<label class="check"><input id="follow" type="checkbox"> Follow the motion</label>
 		<label class="check"><input id="flat" type="checkbox"> Faceted</label>
 	</div>
 	<footer id="controls" part="controls" data-control>

@@ -57,6 +57,11 @@ export interface CrbPlayerStats {
 	loop: boolean;
 	colorMode: CrbColorMode;
 	shading: 'smooth' | 'flat';
+	/** The framing asked for (the `framing` attribute, or 'follow' for a bare `follow`). */
+	framing: CrbFraming;
+	/** What it came to for this file ('auto' resolved); null before the header. */
+	framingUsed: 'whole' | 'first' | 'follow' | null;
+	/** Whether the camera follows the content now (framingUsed === 'follow'). */
 	follow: boolean;
 	complete: boolean;
 	bytesLoaded: number;
@@ -77,6 +82,16 @@ export interface CrbPlayerStats {
 
 export type CrbColorMode = 'original' | 'rb' | 'crb' | 'un';
 
+/**
+ * How the camera frames the content. 'whole': the header's box (every frame), still. 'first':
+ * frame 0's content, still (what plays may leave the view). 'follow': frame 0's content, then
+ * the camera follows the content smoothly (critically damped, frame-rate independent) and
+ * backs off as far as needed to keep its box in view; a seek or the loop cuts. 'auto' (the
+ * default): 'whole' when the whole animation's box diagonal is at most twice frame 0's, else
+ * 'follow'. The user's orbit, zoom and pan are kept in every mode.
+ */
+export type CrbFraming = 'auto' | 'whole' | 'first' | 'follow';
+
 export declare class CrbPlayer extends HTMLElement {
 	/** Players that may hold a WebGL context at once; the one out of view longest gives its back. Default 8. */
 	static maxContexts: number;
@@ -92,7 +107,14 @@ export declare class CrbPlayer extends HTMLElement {
 	speed: number;
 	/** Image shown until the first frame is drawn. */
 	poster: string;
-	/** Keep the content's centre where it is on screen as it moves. */
+	/** The camera's framing (attribute `framing`); default 'auto'. Changing the framing in use re-frames. */
+	framing: CrbFraming;
+	/**
+	 * The old switch, kept: `framing === 'follow'` (a `follow` attribute without a `framing`
+	 * attribute means 'follow'). Setting true sets framing 'follow'; false removes both
+	 * (back to 'auto', which may still follow a far-moving scene: use framing 'first' or
+	 * 'whole' for a still camera).
+	 */
 	follow: boolean;
 	shading: 'smooth' | 'flat';
 	// Attribute only: `show-stats` (the stats panel starts open), `path="cpu"` (the CPU fallback).
@@ -107,7 +129,10 @@ export declare class CrbPlayer extends HTMLElement {
 	pause(): void;
 	/** Resolves once frame `frame` is on screen. */
 	seek(frame: number): Promise<void>;
-	/** Frames the current frame's content (also: double-click or double-tap the view). */
+	/**
+	 * Frames the current frame's content, or with framingUsed 'whole' the whole animation's
+	 * box (also: double-click or double-tap the view).
+	 */
 	fit(): void;
 	/** Opens a File/Blob (a picker, a drop) or a URL without changing `src`. */
 	load(source: string | URL | Blob): void;

@@ -53,7 +53,7 @@ class CrbUi {
 		this.el = {
 			play: $( 'play-button' ), timeline: $( 'timeline' ), frameLabel: $( 'frame-label' ),
 			speed: $( 'speed' ), loop: $( 'loop' ), colorMode: $( 'color-mode' ),
-			fit: $( 'fit-button' ), record: $( 'record-button' ), follow: $( 'follow' ), flat: $( 'flat' ),
+			fit: $( 'fit-button' ), record: $( 'record-button' ), framing: $( 'framing' ), flat: $( 'flat' ),
 			optionsButton: $( 'options-button' ), options: $( 'options' ),
 			statsButton: $( 'stats-button' ), stats: $( 'stats' ), view: $( 'view' ),
 			progress: $( 'progress' ), progressBar: $( 'progress-bar' ), progressLabel: $( 'progress-label' ),
@@ -79,7 +79,7 @@ class CrbUi {
 		this._on( e.speed, 'change', () => { player.speed = Number( e.speed.value ); } );
 		this._on( e.loop, 'change', () => { player.loop = e.loop.checked; } );
 		this._on( e.colorMode, 'change', () => { player.color = e.colorMode.value; } );
-		this._on( e.follow, 'change', () => { player.follow = e.follow.checked; } );
+		this._on( e.framing, 'change', () => { player.framing = e.framing.value; } );
 		this._on( e.flat, 'change', () => { player.shading = e.flat.checked ? 'flat' : 'smooth'; } );
 		this._on( e.optionsButton, 'click', () => this._showOptions( e.options.hidden ) );
 		this._on( e.fit, 'click', () => player.fit() );
@@ -121,7 +121,7 @@ class CrbUi {
 		e.frameLabel.dataset.frame = String( s.frame );
 		if ( e.colorMode.value !== s.colorMode ) e.colorMode.value = s.colorMode;
 		if ( e.loop.checked !== s.loop ) e.loop.checked = s.loop;
-		if ( e.follow.checked !== s.follow ) e.follow.checked = s.follow;
+		if ( e.framing.value !== s.framing ) e.framing.value = s.framing;
 		if ( e.flat.checked !== ( s.shading === 'flat' ) ) e.flat.checked = s.shading === 'flat';
 		this._showSpeed( s.speed );
 		this._framesReady = s.framesReady;

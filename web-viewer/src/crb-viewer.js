@@ -17,9 +17,14 @@
  *
  * Playback starts when the first frame block (one frame, in files from `crb encode`) has
  * arrived: the clock never runs past the frames decoded so far (it waits while the rest
- * streams in). The camera frames the first
- * frame's content when it arrives (not the whole animation's box: a walking figure fills the
- * view), and with `setFollow( true )` keeps the content's centre where it is on screen.
+ * streams in).
+ *
+ * The camera (`setFraming( mode )`): 'whole' frames the header's box (the whole animation) and
+ * never moves; 'first' frames the first frame's content and never moves (a walker walks out
+ * of it); 'follow' frames the first frame and then follows the content smoothly, keeping its
+ * box in view; 'auto' (the default) is 'whole' when the whole animation's box is at most
+ * WHOLE_RATIO times frame 0's (diagonals), else 'follow'. The user's orbit, zoom and pan are
+ * kept: following moves camera and target together and scales their distance.
  */
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
@@ -31,6 +36,26 @@ const MAX_PIXEL_RATIO = 2;
 /** The view direction the camera frames content from (slightly above and to the right). */
 const VIEW_DIRECTION = new THREE.Vector3( 0.35, 0.3, 1 ).normalize();
 const LOADER_EVENTS = [ 'progress', 'header', 'frames', 'complete', 'error' ];
+/** The camera framings setFraming() takes. */
+const FRAMINGS = [ 'auto', 'whole', 'first', 'follow' ];
+/**
+ * 'auto' frames the whole animation statically while its box's diagonal is at most this many
+ * times frame 0's: frame 0's content (its bounding sphere) then still spans at least half the
+ * view's width or height, a quarter of its area, which a still camera is worth (a splash in a
+ * tank, a figure turning on the spot). Past it the content would be small: the camera
+ * follows instead.
+ */
+const WHOLE_RATIO = 2;
+/**
+ * Following: the followed centre's error is a critically damped spring of this rate (1/s):
+ * after a change of the content's velocity Δv it peaks at Δv/(ωe) and is down to 10 % in
+ * about 0.4 s (1 % in 0.65 s). Higher follows more tightly, lower smooths more.
+ */
+const FOLLOW_OMEGA = 10;
+/** The distance grows at once when the content needs it and comes back in on a slower spring (1/s). */
+const ZOOM_IN_OMEGA = 3;
+/** Content time (s) a follow glides over between two frames shown; a longer jump (a seek) cuts. */
+const FOLLOW_MAX_STEP_S = 0.25;
 
 class CrbViewer {
 
@@ -72,11 +97,12 @@ class CrbViewer {
 		this.loop = true;
 		this.colorMode = 'original';
 		this.shading = 'smooth';
-		this.follow = false;
+		this.framing = 'auto';
+		this._autoFraming = null; // what 'auto' chose for this file: 'whole' or 'follow'
 		this._keepView = false;
 		this._dirty = true;
 		this._bounds = new THREE.Box3();
-		this._followCentre = null;
+		this._followState = null;
 		this._loaderListeners = [];
 		this._lastNow = null;
 		this._fps = 0;
@@ -105,6 +131,7 @@ class CrbViewer {
 
 		this._unload();
 		this._resetPlayback();
+		this._keepView = false; // setView() after load() keeps a view
 		const src = loader.source;
 		this.fileName = src instanceof Blob ? ( src.name || 'file' ) : String( src ).split( '?' )[ 0 ].split( '/' ).pop();
 		this.loader = loader;
@@ -212,35 +239,63 @@ class CrbViewer {
 
 	}
 
-	/** Whether the camera follows the content's centre as it moves. Chainable. */
-	setFollow( follow ) {
+	/**
+	 * How the camera frames the content: 'auto' (default), 'whole', 'first' or 'follow' (see the
+	 * file's comment); anything else is 'auto'. A change of the framing in use re-frames (fit()).
+	 * Chainable.
+	 */
+	setFraming( framing ) {
 
-		this.follow = !! follow;
-		this._followCentre = null;
+		const before = this.framingUsed();
+		this.framing = FRAMINGS.includes( framing ) ? framing : 'auto';
+		if ( this.framingUsed() !== before ) {
+
+			this._followState = null;
+			this.fit();
+
+		}
+
+		this._emit();
 		return this;
 
 	}
 
+	/** The old switch: true is setFraming( 'follow' ), false the default ('auto'). Chainable. */
+	setFollow( follow ) {
+
+		return this.setFraming( follow ? 'follow' : 'auto' );
+
+	}
+
+	/** The framing in use: 'whole', 'first' or 'follow' ('auto' resolved; null before a header). */
+	framingUsed() {
+
+		if ( this.framing !== 'auto' ) return this.framing;
+		return this._autoFraming;
+
+	}
+
+	/** Whether the camera follows the content now (framing 'follow', or 'auto' that chose it). */
+	get follow() {
+
+		return this.framingUsed() === 'follow';
+
+	}
+
 	/**
-	 * Frames the current frame's content: the camera looks at its centre from VIEW_DIRECTION
-	 * (or, once the user has turned the view, from where it looks now), at the distance its
-	 * bounding sphere fills the view. Chainable.
+	 * Frames the content: the current frame's (or, framing 'whole', the whole animation's
+	 * box): the camera looks at its centre from VIEW_DIRECTION (or, once the user has turned
+	 * the view, from where it looks now), at the distance its bounding sphere fills the view.
+	 * Chainable.
 	 */
 	fit( keepDirection = true ) {
 
 		if ( ! this.crbObject || this.shownFrame < 0 ) return this;
-		const box = this.crbObject.currentBounds( this._bounds );
+		const box = this.framingUsed() === 'whole' ? this._wholeBox( this._bounds ) : this.crbObject.currentBounds( this._bounds );
 		if ( box.isEmpty() ) return this;
-		const sphere = box.getBoundingSphere( new THREE.Sphere() );
-		const radius = Math.max( sphere.radius, 1e-6 );
-		const fov = THREE.MathUtils.degToRad( this.camera.fov );
-		const fit = Math.min( fov, 2 * Math.atan( Math.tan( fov / 2 ) * this.camera.aspect ) );
-		const dist = radius / Math.sin( fit / 2 ) * 1.05;
 		const dir = keepDirection ? this.camera.position.clone().sub( this.controls.target ).normalize() : VIEW_DIRECTION.clone();
-		this.controls.target.copy( sphere.center );
-		this.camera.position.copy( sphere.center ).addScaledVector( dir, dist );
-		this._followCentre = null;
-		this._setClipPlanes( dist );
+		this._frameSphere( box.getBoundingSphere( new THREE.Sphere() ), dir );
+		this._followState = null;
 		this.controls.update();
 		this._dirty = true;
 		return this;
@@ -285,6 +340,7 @@ class CrbViewer {
 		this.camera.position.fromArray( view.position );
 		this.controls.target.fromArray( view.target );
 		this._keepView = true;
+		this._followState = null;
 		this._setClipPlanes( this.camera.position.distanceTo( this.controls.target ) );
 		this.controls.update();
 		this._dirty = true;
@@ -350,8 +406,9 @@ class CrbViewer {
 
 			}
 
-			// Streaming: wait at the last frame that has arrived.
-			this.time = Math.min( t, this.framesReady - 1 );
+			// Streaming: wait at the last frame that has arrived. (Only then: clamped to the last
+			// frame, the clock could not pass the end in steps under a frame, as at 60 Hz.)
+			this.time = this.framesReady < frames ? Math.min( t, this.framesReady - 1 ) : t;
 
 		}
 
@@ -359,7 +416,14 @@ class CrbViewer {
 		if ( this.follow ) this._followContent();
 		if ( this.controls.update() ) this._dirty = true;
 		this._countFps( now, this._dirty );
-		if ( ! this._dirty ) return this._emitSoon( now );
+		if ( ! this._dirty ) {
+
+			// The last frame may have been drawn before the clock ran out: told now.
+			this._tellEnd();
+			return this._emitSoon( now );
+
+		}
+
 		this._dirty = false;
 		if ( this.shownFrame >= 0 && ! this._renderedShown && this.firstFrameMs === null ) performance.mark( 'crb-first-render-start' );
 		this.renderer.render( this.scene, this.camera );
@@ -378,14 +442,20 @@ class CrbViewer {
 
 		}
 
+		this._tellEnd();
+		this._emitSoon( now );
+
+	}
+
+	/** Calls onEnd( false ) once the last frame is on screen after playback ran out. */
+	_tellEnd() {
+
 		if ( this._endPending && this._renderedShown && this.shownFrame === this.header.frames - 1 ) {
 
 			this._endPending = false;
 			this._onEnd( false );
 
 		}
-
-		this._emitSoon( now );
 
 	}
 
@@ -440,6 +510,8 @@ class CrbViewer {
 			loop: this.loop,
 			colorMode: this.colorMode,
 			shading: this.shading,
+			framing: this.framing,
+			framingUsed: this.framingUsed(),
 			follow: this.follow,
 			complete: this.complete,
 			bytesLoaded: this.bytesLoaded,
@@ -561,6 +633,8 @@ class CrbViewer {
 
 		this.crbObject = null;
 		this.header = null;
+		this._autoFraming = null;
+		this._followState = null;
 
 	}
 
@@ -574,6 +648,14 @@ class CrbViewer {
 
 		performance.mark( 'crb-header' );
 		this.header = header;
+		// Frame 0's box: the reference positions are the frame-0 positions (SPEC §1), so it is
+		// known before any frame is decoded, the same on either path.
+		const first = new THREE.Box3();
+		const p = staticData.positions, v = new THREE.Vector3();
+		for ( let i = 0; i + 2 < p.length; i += 3 ) first.expandByPoint( v.set( p[ i ], p[ i + 1 ], p[ i + 2 ] ) );
+		const whole = this._wholeBox( new THREE.Box3() );
+		const diag = ( b ) => ( b.isEmpty() ? 0 : b.min.distanceTo( b.max ) );
+		this._autoFraming = diag( whole ) <= WHOLE_RATIO * diag( first ) ? 'whole' : 'follow';
 		const caps = this.renderer.capabilities;
 		this.crbObject = new CrbObject( header, staticData, {
 			gpu: this._options.gpu !== false,
@@ -582,25 +664,43 @@ class CrbViewer {
 		} );
 		this.crbObject.setColorMode( this.colorMode ).setShading( this.shading );
 		this.scene.add( this.crbObject.object );
-		this._frameCamera( header );
+		// Until the first frame is in (fit() frames it then, to the same view for frame 0).
+		this._frameSphere( ( this.framingUsed() === 'whole' || first.isEmpty() ? whole : first ).getBoundingSphere( new THREE.Sphere() ), VIEW_DIRECTION );
+		this.controls.update();
 		if ( this.framesReady > 0 ) this._wantFrame( this._targetFrame() );
 		this._emit();
 
 	}
 
-	/** Until the first frame is in: the whole animation's box (fit() then frames the frame). */
-	_frameCamera( header ) {
+	/**
+	 * The header's box (the input over all frames) grown by the file's ε, which the decoded
+	 * positions are within: it holds every frame.
+	 */
+	_wholeBox( box ) {
 
-		const lo = new THREE.Vector3().fromArray( header.bboxMin );
-		const hi = new THREE.Vector3().fromArray( header.bboxMax );
-		const center = lo.clone().add( hi ).multiplyScalar( 0.5 );
-		const radius = Math.max( lo.distanceTo( hi ) / 2, 1e-6 );
+		const h = this.header;
+		box.min.fromArray( h.bboxMin );
+		box.max.fromArray( h.bboxMax );
+		return box.isEmpty() ? box : box.expandByScalar( h.eps || 0 );
+
+	}
+
+	/** The camera distance at which a sphere of `radius` around the target fills the view. */
+	_fitDistance( radius ) {
+
 		const fov = THREE.MathUtils.degToRad( this.camera.fov );
-		const dist = radius / Math.sin( fov / 2 ) * 1.05;
-		this.camera.position.copy( center ).addScaledVector( VIEW_DIRECTION, dist );
+		const fit = Math.min( fov, 2 * Math.atan( Math.tan( fov / 2 ) * this.camera.aspect ) );
+		return Math.max( radius, 1e-6 ) / Math.sin( fit / 2 ) * 1.05;
+
+	}
+
+	/** Puts the target at the sphere's centre and the camera along `dir` at its fit distance. */
+	_frameSphere( sphere, dir ) {
+
+		const dist = this._fitDistance( sphere.radius );
+		this.controls.target.copy( sphere.center );
+		this.camera.position.copy( sphere.center ).addScaledVector( dir, dist );
 		this._setClipPlanes( dist );
-		this.controls.target.copy( center );
-		this.controls.update();
 
 	}
 
@@ -615,21 +715,79 @@ class CrbViewer {
 
 	}
 
-	/** Moves camera and target by how far the content's centre moved since the last frame. */
+	/**
+	 * Framing 'follow', once per update(); it acts when a new frame is shown, so camera and
+	 * content move together (the content does not judder on screen between frames), and in
+	 * the content's time (frame numbers over the file's frame rate): the view at a frame
+	 * depends on the frames shown before it, not on the display's frame rate or the speed.
+	 *
+	 * The followed centre `x` tracks the content's box centre `c`: between two frames shown
+	 * one after the other (or a few frames apart), `c` is taken to move at the steady velocity
+	 * `w` that joins them, and the error `e = x − c` obeys the critically damped
+	 * e'' = −ω²e − 2ωe', solved exactly over the frames' time: a steady motion is followed
+	 * without lag, a constant acceleration a trails by a/ω², a change of velocity (a landing)
+	 * is taken up smoothly, to 10 % in about 0.4 s (ω = FOLLOW_OMEGA). The distance
+	 * `d` is never less than the one at which a sphere about `x` that holds the content's
+	 * bounding sphere fits the view, so the content stays in view however far `x` trails; it
+	 * grows at once and comes back in on a slower spring (ZOOM_IN_OMEGA), which keeps it from
+	 * pumping. Camera and target move by x's step and their distance scales with d: the
+	 * user's orbit, pan and zoom stay as they are. On a jump (backwards, as the loop does, or
+	 * more than FOLLOW_MAX_STEP_S ahead: a seek) it cuts to the content.
+	 */
 	_followContent() {
 
 		if ( ! this.crbObject || this.shownFrame < 0 ) return;
-		const centre = this.crbObject.currentBounds( this._bounds ).getCenter( new THREE.Vector3() );
-		if ( this._followCentre !== null ) {
+		const s = this._followState;
+		if ( s !== null && s.frame === this.shownFrame ) return;
+		const box = this.crbObject.currentBounds( this._bounds );
+		if ( box.isEmpty() ) return;
+		const centre = box.getCenter( new THREE.Vector3() );
+		const radius = box.min.distanceTo( box.max ) / 2;
+		if ( s === null ) {
 
-			const delta = centre.clone().sub( this._followCentre );
-			this.camera.position.add( delta );
-			this.controls.target.add( delta );
-			if ( delta.lengthSq() > 0 ) this._dirty = true;
+			this._followState = { frame: this.shownFrame, centre, x: centre.clone(), u: new THREE.Vector3(), d: this._fitDistance( radius ), dv: 0 };
+			return;
 
 		}
 
-		this._followCentre = centre;
+		// In the content's time: the view at a frame does not depend on the speed or the display.
+		const rate = this.header.frameRate;
+		const step = this.shownFrame - s.frame;
+		const before = s.x.clone();
+		let d = s.d, dv = s.dv;
+		if ( step > 0 && step <= Math.max( 1, rate * FOLLOW_MAX_STEP_S ) ) {
+
+			const dt = step / rate;
+			const w = centre.clone().sub( s.centre ).divideScalar( dt );
+			for ( let k = 0; k < 3; k ++ ) {
+
+				const c0 = s.centre.getComponent( k ), c1 = centre.getComponent( k ), vw = w.getComponent( k );
+				const [ e, de ] = dampStep( s.x.getComponent( k ) - c0, s.u.getComponent( k ) - vw, 0, FOLLOW_OMEGA, dt );
+				s.x.setComponent( k, c1 + e );
+				s.u.setComponent( k, vw + de );
+
+			}
+
+			const need = this._fitDistance( radius + s.x.distanceTo( centre ) );
+			[ d, dv ] = dampStep( d, dv, need, ZOOM_IN_OMEGA, dt );
+			if ( d < need ) [ d, dv ] = [ need, 0 ];
+
+		} else {
+
+			s.x.copy( centre );
+			s.u.set( 0, 0, 0 );
+			[ d, dv ] = [ this._fitDistance( radius ), 0 ];
+
+		}
+
+		// Camera and target move by the centre's step (the user's pan stays); their distance
+		// scales with d (the user's zoom stays).
+		const offset = this.camera.position.clone().sub( this.controls.target ).multiplyScalar( d / s.d );
+		this.controls.target.add( s.x.clone().sub( before ) );
+		this.camera.position.copy( this.controls.target ).add( offset );
+		this._setClipPlanes( offset.length() );
+		this._dirty = true;
+		Object.assign( s, { frame: this.shownFrame, centre, d, dv } );
 
 	}
 
@@ -721,6 +879,19 @@ class CrbViewer {
 		this._onState( this.state() );
 
 	}
+
+}
+
+/**
+ * One step of dt of a critically damped spring (rate omega) at `x` moving at `u`, pulled to a
+ * fixed `goal`: the exact solution, (x − goal)(t) = (y₀ + (u₀ + ω y₀) t) e^(−ωt). [x, u].
+ */
+function dampStep( x, u, goal, omega, dt ) {
+
+	const y = x - goal;
+	const e = Math.exp( - omega * dt );
+	const k = ( u + omega * y ) * dt;
+	return [ goal + ( y + k ) * e, ( u - omega * k ) * e ];
 
 }
 
