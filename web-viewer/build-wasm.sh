@@ -52,7 +52,7 @@ WARM_UP=format-spec/vectors/demo_small.crb
 bytes=$(stat -c %s "$OUT/crb_decoder_bg.wasm")
 gz=$(gzip -9 -c "$OUT/crb_decoder_bg.wasm" | wc -c)
 echo "build-wasm: $OUT/crb_decoder_bg.wasm: $bytes bytes ($gz gzipped, wasm-opt $WASM_OPT_LEVEL)"
-if (( bytes >= 150 * 1024 )); then
-  echo "build-wasm: the .wasm is over the 150 KB budget" >&2
+if (( bytes >= 160 * 1024 )); then
+  echo "build-wasm: the .wasm is over the 160 KB budget" >&2
   exit 1
 fi

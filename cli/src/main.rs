@@ -5,7 +5,7 @@
 //! output that cannot be written.
 
 use std::fmt::Write as _;
-use std::io::{self, Write as _};
+use std::io::{self, Read as _, Write as _};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Context as _};
 use clap::{Parser, Subcommand, ValueEnum};
-use crb_decoder::CrbFile;
+use crb_decoder::{CrbFile, Limits, StreamDecoder};
 use crb_encoder::input::{self, InputOptions};
 use crb_encoder::{atomic_file, encode, gltf_export, output, procedural, verify, BackendChoice, EncodeError, EncodeOptions, EncodeReport, Profile, Scene};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -446,20 +446,46 @@ fn run_export(input: &Path, out_path: &Path, embed: bool, meshopt: bool, json: b
     ))
 }
 
+/// Bytes of the `.crb` read at a time by `crb decode`.
+const DECODE_READ_BYTES: usize = 1 << 20;
+
+/// Decodes block by block as the file is read, writing each frame once its block is in and
+/// then releasing it ([`StreamDecoder::windowed`]): memory holds about one block of positions,
+/// however long the file.
 fn run_decode(input: &Path, out_path: &Path, force: bool) -> Result<(), Failure> {
     refuse_overwriting_inputs(out_path, &[input])?;
-    let file = read_crb(input)?;
-    let h = file.header();
-    let mut sink = output::create_sink_with(out_path, h.frames as usize, h.nodes as usize, file.faces(), file.colors(), force).map_err(|e| match e {
-        output::OutputError::WouldReplace { .. } => anyhow!("{e}; pass --force to replace it"),
-        e => anyhow!(e),
-    })?;
-    let mut buf = vec![0f32; h.nodes as usize * 3];
-    for f in 0..h.frames {
-        file.frame_into(f, &mut buf).with_context(|| format!("{}", input.display()))?;
-        sink.write_frame(&buf)?;
+    let context = || format!("{}", input.display());
+    let mut reader = std::fs::File::open(input).with_context(|| format!("cannot read {}", input.display()))?;
+    let mut stream = StreamDecoder::windowed(Limits::default());
+    let mut chunk = vec![0u8; DECODE_READ_BYTES];
+    let mut sink: Option<Box<dyn output::FrameSink>> = None;
+    let (mut buf, mut written) = (Vec::new(), 0u32);
+    loop {
+        let n = reader.read(&mut chunk).with_context(|| format!("cannot read {}", input.display()))?;
+        if n == 0 {
+            break;
+        }
+        stream.push(&chunk[..n]).with_context(context)?;
+        let Some(file) = stream.file() else { continue };
+        let h = file.header();
+        if sink.is_none() {
+            sink = Some(output::create_sink_with(out_path, h.frames as usize, h.nodes as usize, file.faces(), file.colors(), force).map_err(|e| match e {
+                output::OutputError::WouldReplace { .. } => anyhow!("{e}; pass --force to replace it"),
+                e => anyhow!(e),
+            })?);
+            buf = vec![0f32; h.nodes as usize * 3];
+        }
+        let out = sink.as_mut().expect("made above");
+        while written < file.frames_ready() {
+            file.frame_into(written, &mut buf).with_context(context)?;
+            out.write_frame(&buf)?;
+            written += 1;
+        }
+        stream.release_frames_before(written);
     }
-    sink.finish()?;
+    // A file that ends early names where.
+    stream.into_file().with_context(context)?;
+    sink.expect("a complete file has its tables").finish()?;
     Ok(())
 }
 

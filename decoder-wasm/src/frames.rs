@@ -25,8 +25,13 @@ pub struct FrameData {
     pub crb_quant: Vec<Vec<QuantTransform>>,
     /// Stored UN positions, one entry per UN group (SPEC §10; one group in the paper profile).
     pub groups: Vec<GroupFrames>,
-    /// Frames `0..frames_ready` can be reconstructed.
+    /// Frames `0..frames_ready` have been decoded.
     pub frames_ready: u32,
+    /// Frames before this one have been released ([`FrameData::release_before`]).
+    pub frames_released: u32,
+    /// Whether stored positions are allocated block by block, to be released as they are used,
+    /// rather than for the whole file at once.
+    windowed: bool,
     /// CRBs live at the last decoded frame, in index order.
     live: Vec<u32>,
     /// First CRB (in start order) not yet live.
@@ -38,10 +43,11 @@ pub struct FrameData {
 pub struct GroupFrames {
     /// The group's UNs, as coding-order indices.
     pub uns: Range<usize>,
-    /// Stored positions, frame by frame: at frame `f`, the group's UNs with `rigid_end ≤ f`
-    /// in coding order, from index `frame_start[f]`.
+    /// Stored positions, frame by frame from the first frame not released (`r`): at frame
+    /// `f`, the group's UNs with `rigid_end ≤ f` in coding order, from index
+    /// `frame_start[f - r]`.
     pub stored: Vec<[f32; 3]>,
-    /// Start of each decoded frame's positions in `stored`, plus one entry past the end.
+    /// Start of each held frame's positions in `stored`, plus one entry past the end.
     pub frame_start: Vec<usize>,
     /// Grid positions of each of the group's UNs at its last three stored frames, slot
     /// `g mod 3` (default profile): all the history the predictors read.
@@ -142,8 +148,10 @@ impl FrameData {
         FrameData { crb_affine, crb_quant, frames_ready: frames, ..FrameData::default() }
     }
 
-    /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2).
-    pub fn new(h: &Header, t: &Tables, budget: &mut Budget) -> Result<FrameData> {
+    /// Empty state: root CRBs hold the identity at frame 0 (SPEC §11.2). `windowed`: stored
+    /// positions are allocated (and charged to `budget`) block by block, for a reader that
+    /// releases frames once used, instead of for the whole file up front.
+    pub fn new(h: &Header, t: &Tables, budget: &mut Budget, windowed: bool) -> Result<FrameData> {
         budget.reserve_items::<(Vec<Affine>, Vec<QuantTransform>)>(t.crbs.len() as u64)?;
         if h.profile == Profile::Default {
             budget.reserve_items::<[[i32; 3]; 3]>(t.uns.len() as u64)?;
@@ -153,7 +161,7 @@ impl FrameData {
         for g in 0..t.un_groups {
             let uns = t.un_group(g);
             // Every stored position the file holds, allocated once: no growth, no slack.
-            let stored: u64 = t.uns[uns.clone()].iter().map(|u| u64::from(h.frames - u.rigid_end)).sum();
+            let stored: u64 = if windowed { 0 } else { t.uns[uns.clone()].iter().map(|u| u64::from(h.frames - u.rigid_end)).sum() };
             budget.reserve_items::<[f32; 3]>(stored)?;
             let over = || Error::from(ErrorKind::LimitExceeded { needed: stored.saturating_mul(std::mem::size_of::<[f32; 3]>() as u64), limit: usize::MAX as u64 });
             let mut positions = Vec::new();
@@ -161,7 +169,7 @@ impl FrameData {
             let recent = if h.profile == Profile::Default { vec![[0; 3]; uns.len() * 3] } else { Vec::new() };
             groups.push(GroupFrames { uns, stored: positions, frame_start: vec![0], recent });
         }
-        let mut d = FrameData { crb_affine: vec![Vec::new(); t.crbs.len()], crb_quant: vec![Vec::new(); t.crbs.len()], groups, ..FrameData::default() };
+        let mut d = FrameData { crb_affine: vec![Vec::new(); t.crbs.len()], crb_quant: vec![Vec::new(); t.crbs.len()], groups, windowed, ..FrameData::default() };
         for (c, crb) in t.crbs.iter().enumerate() {
             if crb.parent.is_none() {
                 d.crb_affine[c].push(Affine::IDENTITY);
@@ -186,6 +194,10 @@ impl FrameData {
         let frames = first..first + count;
         // Each decoded frame adds one entry to every group's frame starts.
         budget.reserve_items::<usize>(u64::from(count) * u64::from(t.un_groups))?;
+        if self.windowed {
+            let stored: u64 = t.uns.iter().map(|u| u64::from(frames.end.saturating_sub(u.rigid_end.max(first)))).sum();
+            budget.reserve_items::<[f32; 3]>(stored)?;
+        }
         match h.profile {
             Profile::Paper => self.parse_paper_block(&mut r, t, budget, frames),
             Profile::Default => self.parse_coded_block(&mut r, h, t, budget, frames),
@@ -289,6 +301,26 @@ impl FrameData {
             }
         }
         no_stray_stream(coded.is_some(), stream, "transform")
+    }
+
+    /// Drops the stored positions of the frames before `f` (at most [`FrameData::frames_ready`]);
+    /// returns the bytes freed. Those frames cannot be reconstructed afterwards.
+    pub fn release_before(&mut self, f: u32) -> u64 {
+        let f = f.min(self.frames_ready);
+        if f <= self.frames_released {
+            return 0;
+        }
+        let drop_frames = (f - self.frames_released) as usize;
+        let mut freed = 0u64;
+        for group in &mut self.groups {
+            let k = group.frame_start[drop_frames];
+            group.stored.drain(..k);
+            group.frame_start.drain(..drop_frames);
+            group.frame_start.iter_mut().for_each(|s| *s -= k);
+            freed += (k * std::mem::size_of::<[f32; 3]>() + drop_frames * std::mem::size_of::<usize>()) as u64;
+        }
+        self.frames_released = f;
+        freed
     }
 
     /// Updates the live CRB list for frame `f` (CRBs are stored in start order).

@@ -96,10 +96,12 @@ struct ParseState {
     tables: Tables,
     file: Option<CrbFile>,
     sizes: Vec<(String, u64)>,
+    /// Stored positions allocated block by block, for a reader that releases them.
+    windowed: bool,
 }
 
 impl ParseState {
-    fn new(limits: &Limits) -> ParseState {
+    fn new(limits: &Limits, windowed: bool) -> ParseState {
         ParseState {
             stage: Stage::Preamble,
             version_minor: 0,
@@ -108,6 +110,7 @@ impl ParseState {
             tables: Tables::default(),
             file: None,
             sizes: Vec::new(),
+            windowed,
         }
     }
 
@@ -221,7 +224,7 @@ impl ParseState {
             Stage::Uns => {
                 tables::parse_uns(&body, &h, b, t)?;
                 let tables = std::mem::take(t);
-                let frames = FrameData::new(&h, &tables, b)?;
+                let frames = FrameData::new(&h, &tables, b, self.windowed)?;
                 let un_nodes = tables.uns.iter().map(|u| u.node).collect();
                 self.file = Some(CrbFile { header: h, tables, frames, un_nodes, section_sizes: self.sizes.clone() });
                 self.stage = Stage::Frames;
@@ -244,7 +247,24 @@ impl ParseState {
 impl StreamDecoder {
     /// A decoder that has seen no bytes yet.
     pub fn new(limits: Limits) -> StreamDecoder {
-        StreamDecoder { pending: Vec::new(), state: ParseState::new(&limits) }
+        StreamDecoder { pending: Vec::new(), state: ParseState::new(&limits, false) }
+    }
+
+    /// A decoder for reading frames once, in order, in bounded memory: the positions of each
+    /// block are allocated as it is decoded, and [`StreamDecoder::release_frames_before`] frees
+    /// those of the frames already used. Memory then holds the tables, the CRB transforms and
+    /// about one block of positions, however long the file.
+    pub fn windowed(limits: Limits) -> StreamDecoder {
+        StreamDecoder { pending: Vec::new(), state: ParseState::new(&limits, true) }
+    }
+
+    /// Drops the stored positions of the frames before `f` (those decoded so far at most):
+    /// they cannot be reconstructed afterwards ([`CrbFile::frames_released`]).
+    pub fn release_frames_before(&mut self, f: u32) {
+        if let Some(file) = &mut self.state.file {
+            let freed = file.frames.release_before(f);
+            self.state.budget.release(freed);
+        }
     }
 
     /// Feeds the next bytes of the file and parses every section they complete.
@@ -296,7 +316,7 @@ impl CrbFile {
 
     /// [`CrbFile::parse`] with explicit limits.
     pub fn parse_with_limits(bytes: &[u8], limits: &Limits) -> Result<CrbFile> {
-        let mut state = ParseState::new(limits);
+        let mut state = ParseState::new(limits, false);
         let used = state.consume(bytes)?;
         if state.stage != Stage::Done {
             return Err(Error::truncated(format!("file ends after {used} of its bytes, inside or before the {:?} stage", state.stage)));
@@ -349,7 +369,16 @@ impl CrbFile {
         &self.un_nodes
     }
 
+    /// Frames before this one were released ([`StreamDecoder::release_frames_before`]); 0 for
+    /// a file parsed whole.
+    pub fn frames_released(&self) -> u32 {
+        self.frames.frames_released
+    }
+
     fn check_frame(&self, f: u32) -> Result<()> {
+        if f < self.frames.frames_released {
+            return Err(Error::bad_request(format!("frame {f} was released (frames from {} are held)", self.frames.frames_released)));
+        }
         if f >= self.frames.frames_ready {
             return Err(Error::bad_request(format!(
                 "frame {f} is not available ({} of {} frames decoded)",
@@ -420,7 +449,7 @@ impl CrbFile {
     /// order. Stored positions are read in sequence, so this is O(UNs).
     fn for_un_positions(&self, f: u32, mut visit: impl FnMut(usize, [f32; 3])) {
         for group in &self.frames.groups {
-            let mut k = group.frame_start[f as usize];
+            let mut k = group.frame_start[(f - self.frames.frames_released) as usize];
             for u in group.uns.clone() {
                 let un = &self.tables.uns[u];
                 if f >= un.rigid_end {

@@ -122,6 +122,45 @@ fn parallel_and_serial_decoding_are_bit_identical() {
     }
 }
 
+/// Read once in order in bounded memory: every frame as the whole parse gives it, a released
+/// frame refused by name, and a memory limit the whole file's positions would pass is enough.
+#[test]
+fn windowed_streaming_releases_frames_and_keeps_memory_to_a_block() {
+    let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();
+    let file = CrbFile::parse(&bytes).unwrap();
+    let h = file.header().clone();
+    let whole = decode_all(&file);
+    let frame = h.nodes as usize * 3;
+    let stored: usize = file.tables().uns.iter().map(|u| (h.frames - u.rigid_end) as usize).sum();
+    let whole_needs = CrbFile::parse_with_limits(&bytes, &Limits { max_memory_bytes: 0 }).unwrap_err();
+    assert!(matches!(whole_needs.kind(), ErrorKind::LimitExceeded { .. }));
+    // The smallest limit the whole parse passes, less the positions of all but a block of frames.
+    let limit = (0u64..).map(|k| k * 256).find(|&l| CrbFile::parse_with_limits(&bytes, &Limits { max_memory_bytes: l }).is_ok()).unwrap();
+    let tight = Limits { max_memory_bytes: limit - (stored * 12 / 2) as u64 };
+    assert!(CrbFile::parse_with_limits(&bytes, &tight).is_err(), "the whole parse needs more than the tight limit");
+    let mut s = StreamDecoder::windowed(tight);
+    let (mut got, mut next) = (Vec::new(), 0u32);
+    let mut buf = vec![0f32; frame];
+    for part in bytes.chunks(300) {
+        s.push(part).unwrap();
+        let Some(f) = s.file() else { continue };
+        while next < f.frames_ready() {
+            f.frame_into(next, &mut buf).unwrap();
+            got.extend_from_slice(&buf);
+            next += 1;
+        }
+        s.release_frames_before(next);
+        let f = s.file().unwrap();
+        assert_eq!(f.frames_released(), next);
+        if next > 0 {
+            let err = f.frame_into(next - 1, &mut buf).unwrap_err().to_string();
+            assert!(err.contains(&format!("frame {} was released", next - 1)), "{err}");
+        }
+    }
+    assert!(s.is_complete());
+    assert_eq!(got, whole);
+}
+
 #[test]
 fn bad_signature_and_future_major_version_are_refused() {
     let bytes = std::fs::read(vectors().join("two_boxes.crb")).unwrap();
