@@ -7,7 +7,8 @@
 //! which mispredict more than real files, whose zeros come in runs. Each stream is decoded
 //! twice: as single residuals (format 7's three zero flags a node-frame), and as a UN's triples
 //! with `RangeDecoder::un_residuals_unchecked` (format 8, SPEC §3.3.3: one decision when all
-//! three are zero).
+//! three are zero), and as two and four independent streams of triples decoded in lockstep in
+//! one thread (as a decoder could interleave UN groups): their serial chains overlap.
 //! `cargo run --release -p crb-decoder --example coder_floor`
 use std::time::Instant;
 
@@ -42,8 +43,10 @@ fn residuals(n: usize, zero: f64, grow: f64) -> Vec<i64> {
         .collect()
 }
 
-/// Binary decisions of one UN triple in format 8 (SPEC §3.3.3): the joint flag, then the flags
-/// not implied, then each nonzero residual's sign, unary length and mantissa.
+/// Binary decisions of one UN triple in format 8 (SPEC §3.3.3) where the joint flag is coded:
+/// the joint flag, then the flags not implied, then each nonzero residual's sign, unary length
+/// and mantissa. (A busy UN's three flags are three decisions instead: this counts an upper
+/// bound where all-zero triples are rare.)
 fn triple_decisions(v: &[i64]) -> usize {
     if v.iter().all(|&r| r == 0) {
         return 1;
@@ -135,5 +138,39 @@ fn main() {
             t * 1e9 / triples as f64,
             triples as f64 / t / 1e6
         );
+        for ways in [2, 4] {
+            interleaved(&values[..triples * 3], ways, name);
+        }
     }
+}
+
+/// Decodes `values` as `ways` streams of UN triples (each a contiguous share), one triple of
+/// each stream in turn, in one thread; prints ns a node-frame.
+fn interleaved(values: &[i64], ways: usize, name: &str) {
+    let share = values.len() / 3 / ways;
+    let streams: Vec<Vec<u8>> = (0..ways)
+        .map(|w| {
+            let mut enc = RangeEncoder::new();
+            let mut models = UnModels::new(1024);
+            for (i, v) in values[w * share * 3..(w + 1) * share * 3].chunks_exact(3).enumerate() {
+                enc.un_residuals(&mut models, 0, i % 1024, [0; 3], [v[0], v[1], v[2]]);
+            }
+            enc.finish()
+        })
+        .collect();
+    let expected: i64 = values[..ways * share * 3].iter().sum();
+    let t = median_of_five(|| {
+        let mut decoders: Vec<(RangeDecoder<'_>, UnModels)> = streams.iter().map(|s| (RangeDecoder::new(s).expect("a stream"), UnModels::new(1024))).collect();
+        let mut sum = 0i64;
+        for i in 0..share {
+            for (dec, models) in decoders.iter_mut() {
+                let v = dec.un_residuals_unchecked(models, 0, i % 1024, [0; 3]);
+                sum = sum.wrapping_add(v[0] + v[1] + v[2]);
+            }
+        }
+        decoders.iter().for_each(|(dec, _)| dec.check().expect("the stream decodes"));
+        assert_eq!(sum, expected);
+    });
+    let node_frames = (share * ways) as f64;
+    println!("{name}, UN triples, {ways} streams interleaved in one thread: {:.2} ns a node-frame: at most {:.0} M node-frames/s", t * 1e9 / node_frames, node_frames / t / 1e6);
 }

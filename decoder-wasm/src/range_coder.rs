@@ -78,6 +78,10 @@ impl UnModels {
 const PROB_MIN: u32 = 31;
 const PROB_MAX: u32 = (1 << PROB_BITS) - 31;
 
+/// SPEC §3.3.3: below this probability that all three are zero (a quarter), a UN's zero flags
+/// are three decisions, as alone: the joint one would be one more decision about as often as not.
+pub const JOINT_MIN: u32 = 1 << (PROB_BITS - 2);
+
 /// SPEC §3.3.3: the probability (of a zero bit, in units of 2^-11) that two events of
 /// probabilities `p` and `q` both happen, as if independent; at least [`PROB_MIN`].
 #[inline(always)]
@@ -323,6 +327,11 @@ impl<'a> RangeDecoder<'a> {
         let axes = &mut models.position[model..model + 3];
         let zero = ZeroFlags::of(axes, &at);
         let all = zero.all();
+        if all < JOINT_MIN {
+            // A busy UN: the three flags as three decisions.
+            let set = [self.bit(zero.x), self.bit(zero.y), self.bit(zero.z)];
+            return self.tails(axes, &at, prev, set);
+        }
         if !self.fixed_bit(all) {
             adapt(zero.x, false);
             adapt(zero.y, false);
@@ -345,10 +354,16 @@ impl<'a> RangeDecoder<'a> {
         if !(x_set || y_set) {
             adapt(zero.z, true);
         }
+        self.tails(axes, &at, prev, [x_set, y_set, z_set])
+    }
+
+    /// The rest of each residual whose flag in `set` is 1 (SPEC §3.3.3 step 4); updates `prev`.
+    #[inline(always)]
+    fn tails(&mut self, axes: &mut [ResidualModel], at: &[ResidualContext; 3], prev: &mut [Previous; 3], set: [bool; 3]) -> [i64; 3] {
         let [mx, my, mz] = axes else { unreachable!("three axes") };
-        let x = if x_set { self.nonzero(mx, at[0]) } else { 0 };
-        let y = if y_set { self.nonzero(my, at[1]) } else { 0 };
-        let z = if z_set { self.nonzero(mz, at[2]) } else { 0 };
+        let x = if set[0] { self.nonzero(mx, at[0]) } else { 0 };
+        let y = if set[1] { self.nonzero(my, at[1]) } else { 0 };
+        let z = if set[2] { self.nonzero(mz, at[2]) } else { 0 };
         *prev = [Previous::of(x), Previous::of(y), Previous::of(z)];
         [x, y, z]
     }
@@ -479,11 +494,27 @@ impl RangeEncoder {
         let zero = ZeroFlags::of(axes, &at);
         let all = zero.all();
         let set = v.map(|r| r != 0);
-        self.fixed_bit(all, set != [false; 3]);
         let (px, py, pz) = (u32::from(*zero.x), u32::from(*zero.y), u32::from(*zero.z));
         adapt(zero.x, set[0]);
         adapt(zero.y, set[1]);
         adapt(zero.z, set[2]);
+        if all < JOINT_MIN {
+            for (p, bit) in [px, py, pz].into_iter().zip(set) {
+                self.fixed_bit(p, bit);
+            }
+        } else {
+            self.joint_flags(all, [px, py, pz], set);
+        }
+        for ((model, at), r) in axes.iter_mut().zip(at).zip(v) {
+            if r != 0 {
+                self.nonzero(model, at, r);
+            }
+        }
+    }
+
+    /// SPEC §3.3.3 step 2: the joint flag, then the flags as far as needed.
+    fn joint_flags(&mut self, all: u32, [px, py, pz]: [u32; 3], set: [bool; 3]) {
+        self.fixed_bit(all, set != [false; 3]);
         if set == [false; 3] {
             return;
         }
@@ -496,11 +527,6 @@ impl RangeEncoder {
             self.fixed_bit(unless(py, both(py, pz)), set[1]);
             if set[1] {
                 self.bit(&mut (pz as u16), set[2]);
-            }
-        }
-        for ((model, at), r) in axes.iter_mut().zip(at).zip(v) {
-            if r != 0 {
-                self.nonzero(model, at, r);
             }
         }
     }

@@ -911,7 +911,11 @@ pub fn decode(file: &[u8]) -> Res<Decoded> {
                     let unless = |p: u32, all: u32| ((p.saturating_sub(all) << 11) / (2048 - all)).clamp(31, 2017);
                     let all = both(both(z[0], z[1]), z[2]);
                     let mut set = [false; 3];
-                    if rc.fixed(all)? == 1 {
+                    if all < 512 {
+                        for a in 0..3 {
+                            set[a] = rc.fixed(z[a])? == 1;
+                        }
+                    } else if rc.fixed(all)? == 1 {
                         set[0] = rc.fixed(unless(z[0], all))? == 1;
                         if set[0] {
                             set[1] = rc.fixed(z[1])? == 1;
