@@ -520,13 +520,12 @@ impl RangeEncoder {
         }
         self.fixed_bit(unless(px, all), set[0]);
         if set[0] {
-            let mut p = py as u16;
-            self.bit(&mut p, set[1]);
-            self.bit(&mut (pz as u16), set[2]);
+            self.fixed_bit(py, set[1]);
+            self.fixed_bit(pz, set[2]);
         } else {
             self.fixed_bit(unless(py, both(py, pz)), set[1]);
             if set[1] {
-                self.bit(&mut (pz as u16), set[2]);
+                self.fixed_bit(pz, set[2]);
             }
         }
     }
@@ -605,8 +604,8 @@ mod tests {
 
     #[test]
     fn un_residuals_round_trip() {
-        // Triples with every zero pattern, over UNs of every predictor, with motions.
-        // Long runs of zeros (probabilities at their extremes), then large values.
+        // Triples with every zero pattern, over UNs of every predictor, with motions: long runs
+        // of zeros (probabilities at their extremes), and of large values.
         let triple = |i: i64| {
             let v = |k: i64| if (i >> k) & 1 == 1 { ((i * 7 + k * 13) % 21 - 10) << (i % 17) } else { 0 };
             let t = [v(0), v(1), v(2)];

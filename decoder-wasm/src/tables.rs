@@ -6,7 +6,7 @@ use std::ops::Range;
 use crate::bytes::Reader;
 use crate::error::{Error, Result};
 use crate::face_connectivity::{canonical, FaceState, EXPLICIT_CORNER, EXPLICIT_TRIANGLE, NEXT_CORNER};
-use crate::format::{Predictor, Profile, MAX_FACES_PER_NODE, MAX_UN_GROUPS};
+use crate::format::{un_group_of, un_group_range, Predictor, Profile, MAX_FACES_PER_NODE, MAX_UN_GROUPS};
 use crate::header::Header;
 use crate::limits::Budget;
 use crate::node_prediction::NodePredictor;
@@ -92,7 +92,7 @@ impl Tables {
 
     /// The UNs of group `g` (SPEC §10), as coding-order indices.
     pub fn un_group(&self, g: u32) -> Range<usize> {
-        crate::format::un_group_range(self.uns.len(), self.un_groups, g)
+        un_group_range(self.uns.len(), self.un_groups, g)
     }
 
     /// The CRB on UN `u`'s path that is live at frame `f` (which must be `< rigid_end`).
@@ -494,12 +494,8 @@ fn parse_predictors(stream: &[u8], uns: &mut [Un], groups: u32) -> Result<()> {
     let mut model = ResidualModel::new();
     let mut prev = 0;
     let count = uns.len();
-    let (mut group, mut next) = (0..0, 0);
     for (u, un) in uns.iter_mut().enumerate() {
-        while u >= group.end {
-            group = crate::format::un_group_range(count, groups, next);
-            next += 1;
-        }
+        let group = un_group_range(count, groups, un_group_of(count, groups, u));
         let symbol = dec.residual(&mut model, ResidualContext::new(Previous::of(prev), 0))?;
         prev = symbol;
         let Some((predictor, distance)) = Predictor::from_symbol(symbol) else {

@@ -99,6 +99,17 @@ mod tests {
     }
 
     #[test]
+    fn un_groups_outside_1_to_64_are_an_invalid_option() {
+        for groups in [0, 65] {
+            let (m, e) = message(&scene(), &EncodeOptions { un_groups: Some(groups), ..Default::default() });
+            assert!(matches!(e, EncodeError::InvalidOptions(_)), "{m}");
+            assert_eq!(m, "UN groups must be 1 to 64");
+        }
+        // More groups than UNs: one group per UN at most, and the file decodes.
+        assert!(encode(&scene(), &EncodeOptions { un_groups: Some(64), ..Default::default() }).is_ok());
+    }
+
+    #[test]
     fn nan_and_infinite_positions_are_an_invalid_scene_naming_frame_and_node() {
         for v in [f32::NAN, f32::INFINITY] {
             let mut s = scene();
