@@ -1,7 +1,8 @@
 // The viewer page: one full-window <crb-player>, plus the page's ways to open a file: the URL,
 // a file picker and drag and drop. URL parameters: ?file=<url of a .crb> (default
-// data/demo.crb), &path=cpu (CPU fallback), &autoplay=0 (start paused), &dev (the unbundled
-// modules, three.js through the import map, instead of the package in dist/).
+// data/demo.crb), &path=cpu (CPU fallback), &autoplay=0 (start paused), &frameMemory=MiB (the
+// player's frame-memory), &dev (the unbundled modules, three.js through the import map, instead
+// of the package in dist/).
 // window.__crbViewer is the player's CrbViewer (for tests and the console).
 const params = new URLSearchParams( location.search );
 await import( params.has( 'dev' ) ? './src/crb-player.js' : './dist/crb-player.js' );
@@ -15,6 +16,7 @@ function init() {
 
 	if ( params.get( 'path' ) === 'cpu' ) player.setAttribute( 'path', 'cpu' );
 	player.autoplay = params.get( 'autoplay' ) !== '0';
+	if ( params.has( 'frameMemory' ) ) player.setAttribute( 'frame-memory', params.get( 'frameMemory' ) );
 	player.toggleAttribute( 'show-stats', innerWidth >= 700 ); // on screens with room for them
 	player.src = params.get( 'file' ) || 'data/demo.crb';
 	player.addEventListener( 'load', () => { fileName.textContent = player.stats.fileName; } );

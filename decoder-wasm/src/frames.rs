@@ -29,6 +29,10 @@ pub struct FrameData {
     pub frames_ready: u32,
     /// Frames before this one have been released ([`FrameData::release_before`]).
     pub frames_released: u32,
+    /// The CRB transforms of frames `0..transforms_ready` are decoded. They are kept when
+    /// positions are released and not decoded again when a block is parsed a second time
+    /// ([`FrameData::restore`]): they are small, and serial to decode.
+    pub transforms_ready: u32,
     /// Whether stored positions are allocated block by block, to be released as they are used,
     /// rather than for the whole file at once.
     windowed: bool,
@@ -52,6 +56,24 @@ pub struct GroupFrames {
     /// Grid positions of each of the group's UNs at its last three stored frames, slot
     /// `g mod 3` (default profile): all the history the predictors read.
     recent: Vec<[i32; 3]>,
+}
+
+/// What decoding needs to restart at the start of a block, frame `frame`: the two ring slots
+/// of every UN that the predictors read at `frame` (`frame - 1` and `frame - 2`), per group.
+/// Everything else a block reads is the tables, the kept transforms, or its own bytes.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// The block's first frame.
+    pub frame: u32,
+    /// Per group, per UN, the grid positions at `frame - 1` and `frame - 2`.
+    rings: Vec<Vec<[[i32; 3]; 2]>>,
+}
+
+impl Checkpoint {
+    /// Bytes a checkpoint of `uns` unassigned nodes holds.
+    pub fn bytes_for(uns: usize) -> u64 {
+        (uns * std::mem::size_of::<[[i32; 3]; 2]>()) as u64
+    }
 }
 
 /// SPEC §10.1: the prediction of an unassigned node's grid position at frame `f`, and the
@@ -182,16 +204,8 @@ impl FrameData {
     /// Decodes one `FRAM` body, which must start at frame [`FrameData::frames_ready`].
     pub fn parse_block(&mut self, body: &[u8], h: &Header, t: &Tables, budget: &mut Budget) -> Result<()> {
         let mut r = Reader::new(body, "FRAM section");
-        let first = r.count(u64::from(h.frames), "block first frame")?;
-        if first != self.frames_ready {
-            return Err(Error::malformed(format!("FRAM: block starts at frame {first}, expected {} (SPEC §11)", self.frames_ready)));
-        }
-        let count = r.count(u64::from(h.frames), "block frame count")?;
-        let longest = h.block_frames.min(h.frames - first);
-        if count == 0 || count > longest {
-            return Err(Error::malformed(format!("FRAM: block of {count} frames, expected 1 to {longest} (SPEC §11)")));
-        }
-        let frames = first..first + count;
+        let frames = block_frames(&mut r, h, self.frames_ready)?;
+        let (first, count) = (frames.start, frames.end - frames.start);
         // Each decoded frame adds one entry to every group's frame starts.
         budget.reserve_items::<usize>(u64::from(count) * u64::from(t.un_groups))?;
         if self.windowed {
@@ -207,19 +221,14 @@ impl FrameData {
     /// SPEC §11.1: per frame, raw float transforms, then raw float positions.
     fn parse_paper_block(&mut self, r: &mut Reader<'_>, t: &Tables, budget: &mut Budget, frames: Range<u32>) -> Result<()> {
         for f in frames {
-            self.advance_live(t, f);
-            if f >= 1 {
-                budget.reserve_items::<Affine>(self.live.len() as u64)?;
-                for &c in &self.live {
-                    let mut rows = [0f32; 12];
-                    for v in &mut rows {
-                        *v = r.f32()?;
-                        if !v.is_finite() {
-                            return Err(Error::malformed(format!("FRAM: CRB {c} transform at frame {f} is not finite (SPEC §11.1)")));
-                        }
-                    }
-                    self.crb_affine[c as usize].push(Affine::from_rows(&rows));
+            if f < self.transforms_ready {
+                // Decoded before this block was restored: skip the floats (SPEC §11.1 order).
+                let live = t.crbs.iter().filter(|c| c.ts <= f && f <= c.te).count();
+                if f >= 1 {
+                    r.bytes(live * 12 * 4)?;
                 }
+            } else {
+                self.parse_paper_transforms(r, t, budget, f)?;
             }
             for group in &mut self.groups {
                 for u in group.uns.clone().filter(|&u| t.uns[u].rigid_end <= f) {
@@ -236,6 +245,26 @@ impl FrameData {
         r.finish()
     }
 
+    /// SPEC §11.1: the raw float transforms of the CRBs live at frame `f`.
+    fn parse_paper_transforms(&mut self, r: &mut Reader<'_>, t: &Tables, budget: &mut Budget, f: u32) -> Result<()> {
+        self.advance_live(t, f);
+        if f >= 1 {
+            budget.reserve_items::<Affine>(self.live.len() as u64)?;
+            for &c in &self.live {
+                let mut rows = [0f32; 12];
+                for v in &mut rows {
+                    *v = r.f32()?;
+                    if !v.is_finite() {
+                        return Err(Error::malformed(format!("FRAM: CRB {c} transform at frame {f} is not finite (SPEC §11.1)")));
+                    }
+                }
+                self.crb_affine[c as usize].push(Affine::from_rows(&rows));
+            }
+        }
+        self.transforms_ready = f + 1;
+        Ok(())
+    }
+
     /// SPEC §11: the stream lengths, the transform stream, then one stream per UN group.
     fn parse_coded_block(&mut self, r: &mut Reader<'_>, h: &Header, t: &Tables, budget: &mut Budget, frames: Range<u32>) -> Result<()> {
         let mut lengths = Vec::with_capacity(t.un_groups as usize + 1);
@@ -247,10 +276,14 @@ impl FrameData {
             streams.push(r.bytes(len)?);
         }
         r.finish()?;
-        let transforms = TransformModels::heap_bytes(t.crbs.len() as u64);
-        budget.reserve(transforms)?;
-        self.parse_transforms(streams[0], h, t, budget, frames.clone())?;
-        budget.release(transforms);
+        // Transforms decoded before the block was restored are kept (blocks never overlap).
+        if frames.start >= self.transforms_ready {
+            let transforms = TransformModels::heap_bytes(t.crbs.len() as u64);
+            budget.reserve(transforms)?;
+            self.parse_transforms(streams[0], h, t, budget, frames.clone())?;
+            budget.release(transforms);
+            self.transforms_ready = frames.end;
+        }
         let models: u64 = self.groups.iter().map(|g| UnModels::heap_bytes(g.uns.len() as u64)).sum();
         budget.reserve(models)?;
         let crb_affine = &self.crb_affine;
@@ -323,6 +356,41 @@ impl FrameData {
         freed
     }
 
+    /// The state to restart decoding at the next block, frame [`FrameData::frames_ready`]
+    /// ([`FrameData::restore`]).
+    pub fn checkpoint(&self) -> Checkpoint {
+        let f = self.frames_ready as usize;
+        let slot = |back: usize| (f + 3 - back) % 3;
+        let rings = self
+            .groups
+            .iter()
+            .map(|g| g.recent.chunks_exact(3).map(|r| [r[slot(1)], r[slot(2)]]).collect())
+            .collect();
+        Checkpoint { frame: self.frames_ready, rings }
+    }
+
+    /// Goes back (or forward) to the start of the block `c` was taken at: every stored position
+    /// is dropped and the next block to parse is the one starting at `c.frame`, which must not
+    /// be past the transforms decoded. Returns the bytes of stored positions freed.
+    pub fn restore(&mut self, c: &Checkpoint) -> u64 {
+        debug_assert!(c.frame <= self.transforms_ready);
+        let f = c.frame as usize;
+        let slot = |back: usize| (f + 3 - back) % 3;
+        let mut freed = 0;
+        for (group, rings) in self.groups.iter_mut().zip(&c.rings) {
+            freed += (group.stored.len() * std::mem::size_of::<[f32; 3]>() + (group.frame_start.len() - 1) * std::mem::size_of::<usize>()) as u64;
+            group.stored.clear();
+            group.frame_start.truncate(1);
+            for (r, saved) in group.recent.chunks_exact_mut(3).zip(rings) {
+                r[slot(1)] = saved[0];
+                r[slot(2)] = saved[1];
+            }
+        }
+        self.frames_ready = c.frame;
+        self.frames_released = c.frame;
+        freed
+    }
+
     /// Updates the live CRB list for frame `f` (CRBs are stored in start order).
     fn advance_live(&mut self, t: &Tables, f: u32) {
         self.live.retain(|&c| t.crbs[c as usize].te >= f);
@@ -331,6 +399,21 @@ impl FrameData {
             self.next_crb += 1;
         }
     }
+}
+
+/// SPEC §11: reads a block's first frame and frame count, checks that it starts at `expected`
+/// and is as long as the header allows; returns its frames.
+pub fn block_frames(r: &mut Reader<'_>, h: &Header, expected: u32) -> Result<Range<u32>> {
+    let first = r.count(u64::from(h.frames), "block first frame")?;
+    if first != expected {
+        return Err(Error::malformed(format!("FRAM: block starts at frame {first}, expected {expected} (SPEC §11)")));
+    }
+    let count = r.count(u64::from(h.frames), "block frame count")?;
+    let longest = h.block_frames.min(h.frames - first);
+    if count == 0 || count > longest {
+        return Err(Error::malformed(format!("FRAM: block of {count} frames, expected 1 to {longest} (SPEC §11)")));
+    }
+    Ok(first..first + count)
 }
 
 /// SPEC §11: a stream that holds no value is empty.

@@ -30,6 +30,7 @@ pub mod container;
 pub mod error;
 pub mod face_connectivity;
 pub mod format;
+pub mod frame_window;
 pub mod frames;
 pub mod header;
 pub mod limits;
@@ -49,6 +50,7 @@ pub use tables::{Crb, Tables, Un, NO_RB};
 
 use container::{next_section, parse_preamble, unpack_body, Section};
 use format::{tag, PREAMBLE_BYTES};
+use frame_window::FrameWindow;
 use frames::FrameData;
 use limits::Budget;
 use transform::Affine;
@@ -98,6 +100,10 @@ struct ParseState {
     sizes: Vec<(String, u64)>,
     /// Stored positions allocated block by block, for a reader that releases them.
     windowed: bool,
+    /// With [`StreamDecoder::with_frame_memory`]: the most bytes of positions to hold.
+    frame_memory: Option<u64>,
+    /// The kept blocks, when the file's positions do not fit `frame_memory`.
+    window: Option<FrameWindow>,
 }
 
 impl ParseState {
@@ -111,7 +117,22 @@ impl ParseState {
             file: None,
             sizes: Vec::new(),
             windowed,
+            frame_memory: None,
+            window: None,
         }
+    }
+
+    /// A window when the positions of every frame take more than `frame_memory`: then blocks
+    /// are kept and decoded on demand into a window of as many frames as fit.
+    fn window_for(frame_memory: Option<u64>, h: &Header, t: &Tables) -> Option<FrameWindow> {
+        let memory = frame_memory?;
+        let per_un = std::mem::size_of::<[f32; 3]>() as u64;
+        let all: u64 = t.uns.iter().map(|u| u64::from(h.frames - u.rigid_end) * per_un).sum();
+        if all <= memory {
+            return None;
+        }
+        let per_frame = (t.uns.len() as u64 * per_un).max(1);
+        Some(FrameWindow::new(h, u32::try_from(memory / per_frame).unwrap_or(u32::MAX)))
     }
 
     /// Parses every complete section at the front of `data`; returns the bytes consumed.
@@ -224,12 +245,21 @@ impl ParseState {
             Stage::Uns => {
                 tables::parse_uns(&body, &h, b, t)?;
                 let tables = std::mem::take(t);
-                let frames = FrameData::new(&h, &tables, b, self.windowed)?;
+                self.window = ParseState::window_for(self.frame_memory, &h, &tables);
+                let frames = FrameData::new(&h, &tables, b, self.windowed || self.window.is_some())?;
                 let un_nodes = tables.uns.iter().map(|u| u.node).collect();
                 self.file = Some(CrbFile { header: h, tables, frames, un_nodes, section_sizes: self.sizes.clone() });
                 self.stage = Stage::Frames;
             }
             Stage::Frames => {
+                if let Some(window) = &mut self.window {
+                    // Kept, and still charged: decoded when asked for.
+                    window.add_block(body, &h)?;
+                    if window.arrived() == h.frames {
+                        self.stage = Stage::End;
+                    }
+                    return Ok(());
+                }
                 let file = self.file.as_mut().expect("tables parsed before frames");
                 file.frames.parse_block(&body, &file.header, &file.tables, b)?;
                 if file.frames.frames_ready == file.header.frames {
@@ -256,6 +286,62 @@ impl StreamDecoder {
     /// about one block of positions, however long the file.
     pub fn windowed(limits: Limits) -> StreamDecoder {
         StreamDecoder { pending: Vec::new(), state: ParseState::new(&limits, true) }
+    }
+
+    /// A decoder for playing and seeking in bounded memory: when the positions of every frame
+    /// would take more than `frame_memory` bytes, the frame blocks are kept as they arrive and
+    /// decoded when asked for ([`StreamDecoder::load_frame`], [`StreamDecoder::decode_ahead`])
+    /// into a window of as many frames as fit (at least one block); frames behind the window
+    /// are dropped and decoded again from a checkpoint when asked for again. A file whose
+    /// positions fit is decoded as it arrives, as by [`StreamDecoder::new`].
+    pub fn with_frame_memory(limits: Limits, frame_memory: u64) -> StreamDecoder {
+        let mut state = ParseState::new(&limits, false);
+        state.frame_memory = Some(frame_memory);
+        StreamDecoder { pending: Vec::new(), state }
+    }
+
+    /// Frames that can be asked for: `0..frames_ready()` (those whose blocks have arrived).
+    pub fn frames_ready(&self) -> u32 {
+        match (&self.state.window, &self.state.file) {
+            (Some(w), _) => w.arrived(),
+            (None, Some(file)) => file.frames_ready(),
+            (None, None) => 0,
+        }
+    }
+
+    /// The window's length in frames, when the file is decoded on demand
+    /// ([`StreamDecoder::with_frame_memory`]).
+    pub fn window_frames(&self) -> Option<u32> {
+        self.state.window.as_ref().map(FrameWindow::window)
+    }
+
+    /// The frames whose positions are held now.
+    pub fn resident_frames(&self) -> std::ops::Range<u32> {
+        self.file().map_or(0..0, |f| f.frames.frames_released..f.frames.frames_ready)
+    }
+
+    /// Makes frame `f` reconstructible through [`StreamDecoder::file`], decoding its block
+    /// (from a checkpoint when it is behind the window) if needed; later calls to
+    /// [`StreamDecoder::decode_ahead`] keep it. Without a window, only checks that `f` is ready.
+    pub fn load_frame(&mut self, f: u32) -> Result<()> {
+        let s = &mut self.state;
+        let (Some(window), Some(file)) = (&mut s.window, &mut s.file) else {
+            return match self.frames_ready() {
+                ready if f < ready => Ok(()),
+                ready => Err(Error::bad_request(format!("frame {f} is not available ({ready} frames ready)"))),
+            };
+        };
+        window.load(f, &mut file.frames, &file.header, &file.tables, &mut s.budget)
+    }
+
+    /// Decodes the next block into the window if it has arrived and fits without dropping the
+    /// frame last loaded; returns whether it did (always `false` without a window).
+    pub fn decode_ahead(&mut self) -> Result<bool> {
+        let s = &mut self.state;
+        match (&mut s.window, &mut s.file) {
+            (Some(window), Some(file)) => window.decode_ahead(&mut file.frames, &file.header, &file.tables, &mut s.budget),
+            _ => Ok(false),
+        }
     }
 
     /// Drops the stored positions of the frames before `f` (those decoded so far at most):
@@ -295,8 +381,12 @@ impl StreamDecoder {
         self.state.stage == Stage::Done
     }
 
-    /// The whole file; an error if the stream stopped early.
+    /// The whole file; an error if the stream stopped early, or if it is decoded on demand
+    /// ([`StreamDecoder::with_frame_memory`]: read it through the decoder then).
     pub fn into_file(self) -> Result<CrbFile> {
+        if self.state.window.is_some() {
+            return Err(Error::bad_request("a decoder with a frame window keeps its blocks: read frames through load_frame"));
+        }
         if !self.is_complete() {
             return Err(Error::truncated(format!("file ends inside or before the {:?} stage", self.state.stage)));
         }

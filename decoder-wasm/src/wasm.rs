@@ -51,16 +51,21 @@ pub struct CrbDecoder {
 #[wasm_bindgen]
 impl CrbDecoder {
     /// A streaming decoder with nothing pushed yet. `max_memory_bytes` overrides the default
-    /// budget of [`Limits::default`] (2 GiB) when given.
+    /// budget of [`Limits::default`] (2 GiB) when given. `frame_memory_bytes`: when the
+    /// file's positions would take more, frames are decoded on demand into a window of that
+    /// many bytes ([`StreamDecoder::with_frame_memory`]); without it every frame is kept.
     #[wasm_bindgen(constructor)]
-    pub fn new(max_memory_bytes: Option<f64>) -> CrbDecoder {
+    pub fn new(max_memory_bytes: Option<f64>, frame_memory_bytes: Option<f64>) -> CrbDecoder {
+        let bytes = |v: Option<f64>| v.filter(|m| m.is_finite() && *m >= 0.0).map(|m| m as u64);
         let mut limits = Limits::default();
-        if let Some(m) = max_memory_bytes {
-            if m.is_finite() && m >= 0.0 {
-                limits.max_memory_bytes = m as u64;
-            }
+        if let Some(m) = bytes(max_memory_bytes) {
+            limits.max_memory_bytes = m;
         }
-        CrbDecoder::with_state(State::Streaming(StreamDecoder::new(limits)))
+        let stream = match bytes(frame_memory_bytes) {
+            Some(m) => StreamDecoder::with_frame_memory(limits, m),
+            None => StreamDecoder::new(limits),
+        };
+        CrbDecoder::with_state(State::Streaming(stream))
     }
 
     /// Opens a complete file held in `bytes` (copied into wasm memory by the binding).
@@ -106,6 +111,8 @@ impl CrbDecoder {
         }
         let state = std::mem::replace(&mut self.state, State::Failed(String::new()));
         self.state = match state {
+            // Decoded on demand: the stream keeps the blocks.
+            State::Streaming(s) if s.window_frames().is_some() => State::Streaming(s),
             State::Streaming(s) => match s.into_file() {
                 Ok(file) => State::Complete(file),
                 Err(e) => State::Failed(e.to_string()),
@@ -137,7 +144,41 @@ impl CrbDecoder {
     /// Frames decodable now: `0..framesReady()` (grows as `FRAM` blocks stream in).
     #[wasm_bindgen(js_name = framesReady)]
     pub fn frames_ready(&self) -> u32 {
-        self.file().map(|f| f.frames_ready()).unwrap_or(0)
+        match &self.state {
+            State::Streaming(s) | State::Broken(s, _) => s.frames_ready(),
+            State::Complete(f) => f.frames_ready(),
+            State::Failed(_) => 0,
+        }
+    }
+
+    /// Frames of positions held at most when the file is decoded on demand (the window),
+    /// or `undefined` when every frame is kept.
+    #[wasm_bindgen(js_name = windowFrames)]
+    pub fn window_frames(&self) -> Option<u32> {
+        self.stream().and_then(StreamDecoder::window_frames)
+    }
+
+    /// First frame whose positions are held now.
+    #[wasm_bindgen(js_name = residentFrom)]
+    pub fn resident_from(&self) -> u32 {
+        self.resident().start
+    }
+
+    /// One past the last frame whose positions are held now.
+    #[wasm_bindgen(js_name = residentTo)]
+    pub fn resident_to(&self) -> u32 {
+        self.resident().end
+    }
+
+    /// Decodes the next block ahead of the frame last asked for, when the file is decoded on
+    /// demand and the block has arrived and fits the window; returns whether it did.
+    #[wasm_bindgen(js_name = decodeAhead)]
+    pub fn decode_ahead(&mut self) -> Result<bool, JsValue> {
+        match &mut self.state {
+            State::Streaming(s) | State::Broken(s, _) => s.decode_ahead().map_err(js_error),
+            State::Complete(_) => Ok(false),
+            State::Failed(msg) => Err(js_error(msg)),
+        }
     }
 
     /// The header as JSON text (`frames`, `nodes`, `eps`, `frameRate`, `units`, `bboxMin`,
@@ -211,7 +252,7 @@ impl CrbDecoder {
     /// read it at [`CrbDecoder::positions_ptr`]. Bit-identical to the native decoder.
     #[wasm_bindgen(js_name = decodeFrame)]
     pub fn decode_frame(&mut self, f: u32) -> Result<(), JsValue> {
-        let file = file_of(&self.state)?;
+        let file = load(&mut self.state, f)?;
         let n = file.header().nodes as usize * 3;
         self.positions.resize(n, 0.0);
         file.frame_into(f, &mut self.positions).map_err(js_error)
@@ -227,7 +268,7 @@ impl CrbDecoder {
     /// RB, row-major 3×4 `[m00 m01 m02 tx m10 … tz]`; read at [`CrbDecoder::transforms_ptr`].
     #[wasm_bindgen(js_name = decodeTransforms)]
     pub fn decode_transforms(&mut self, f: u32) -> Result<(), JsValue> {
-        let file = file_of(&self.state)?;
+        let file = load(&mut self.state, f)?;
         self.transforms.resize(file.header().rb_count as usize * 12, 0.0);
         file.rb_transforms_into(f, &mut self.transforms).map_err(js_error)
     }
@@ -242,7 +283,7 @@ impl CrbDecoder {
     /// UN buffer; read at [`CrbDecoder::un_positions_ptr`].
     #[wasm_bindgen(js_name = decodeUnPositions)]
     pub fn decode_un_positions(&mut self, f: u32) -> Result<(), JsValue> {
-        let file = file_of(&self.state)?;
+        let file = load(&mut self.state, f)?;
         self.un_positions.resize(file.header().un_count as usize * 3, 0.0);
         file.un_positions_into(f, &mut self.un_positions).map_err(js_error)
     }
@@ -257,7 +298,7 @@ impl CrbDecoder {
     /// handle's buffer; read at [`CrbDecoder::rb_crb_ptr`]. Returns the live CRB count.
     #[wasm_bindgen(js_name = decodeRbCrb)]
     pub fn decode_rb_crb(&mut self, f: u32) -> Result<u32, JsValue> {
-        let file = file_of(&self.state)?;
+        let file = load(&mut self.state, f)?;
         self.rb_crb.resize(file.header().rb_count as usize, 0);
         file.rb_crb_into(f, &mut self.rb_crb).map_err(js_error)?;
         Ok(file.live_crb_count(f))
@@ -274,6 +315,31 @@ impl CrbDecoder {
     fn file(&self) -> Result<&CrbFile, JsValue> {
         file_of(&self.state)
     }
+
+    fn stream(&self) -> Option<&StreamDecoder> {
+        match &self.state {
+            State::Streaming(s) | State::Broken(s, _) => Some(s),
+            State::Complete(_) | State::Failed(_) => None,
+        }
+    }
+
+    fn resident(&self) -> std::ops::Range<u32> {
+        match &self.state {
+            State::Streaming(s) | State::Broken(s, _) => s.resident_frames(),
+            State::Complete(f) => 0..f.frames_ready(),
+            State::Failed(_) => 0..0,
+        }
+    }
+}
+
+/// The file, with frame `f` decoded when the stream decodes on demand.
+fn load(state: &mut State, f: u32) -> Result<&CrbFile, JsValue> {
+    if let State::Streaming(s) | State::Broken(s, _) = state {
+        if s.window_frames().is_some() {
+            s.load_frame(f).map_err(js_error)?;
+        }
+    }
+    file_of(state)
 }
 
 fn file_of(state: &State) -> Result<&CrbFile, JsValue> {

@@ -161,6 +161,69 @@ fn windowed_streaming_releases_frames_and_keeps_memory_to_a_block() {
     assert_eq!(got, whole);
 }
 
+/// Decoded on demand into a window ([`StreamDecoder::with_frame_memory`]): every frame, asked
+/// for forwards, backwards and in jumps, while the stream arrives and after, is the frame the
+/// whole parse gives, bit for bit, and no more than the window's frames are ever held.
+#[test]
+fn frame_window_gives_every_frame_in_any_order_and_holds_at_most_the_window() {
+    for (name, _) in checksums() {
+        let bytes = std::fs::read(vectors().join(&name)).unwrap();
+        let file = CrbFile::parse(&bytes).unwrap();
+        let h = file.header().clone();
+        let whole = decode_all(&file);
+        let n = h.nodes as usize * 3;
+        let stored: u32 = file.tables().uns.iter().map(|u| h.frames - u.rigid_end).sum();
+        let mut s = StreamDecoder::with_frame_memory(Limits::default(), 1);
+        let check = |s: &mut StreamDecoder, f: u32| {
+            s.load_frame(f).unwrap();
+            let mut buf = vec![0f32; n];
+            s.file().unwrap().frame_into(f, &mut buf).unwrap();
+            assert!(buf.iter().zip(&whole[f as usize * n..]).all(|(a, b)| a.to_bits() == b.to_bits()), "{name}: frame {f} differs");
+            // A scene with no stored positions needs no window.
+            let Some(window) = s.window_frames() else {
+                assert_eq!(stored, 0, "{name}: no window");
+                return;
+            };
+            assert_eq!(window, h.block_frames, "{name}: the smallest window is the longest block");
+            let held = s.resident_frames();
+            assert!(held.contains(&f) && held.len() as u32 <= window, "{name}: frame {f}, holding {held:?} of a {window}-frame window");
+        };
+        // While it streams in: the newest frame, then the first again.
+        for part in bytes.chunks(211) {
+            s.push(part).unwrap();
+            let ready = s.frames_ready();
+            if ready > 0 {
+                check(&mut s, ready - 1);
+                check(&mut s, 0);
+            }
+        }
+        assert!(s.is_complete(), "{name}");
+        assert_eq!(s.frames_ready(), h.frames);
+        let last = h.frames - 1;
+        let jumps = [last, 0, last / 2, 1.min(last), last, last / 3];
+        for f in (0..h.frames).chain((0..h.frames).rev()).chain(jumps) {
+            check(&mut s, f);
+        }
+        // Decoding ahead fills the window from the play head and never drops it.
+        check(&mut s, 0);
+        while s.decode_ahead().unwrap() {
+            assert!(s.resident_frames().contains(&0), "{name}");
+        }
+        assert!(s.resident_frames().len() > 1 || stored == 0, "{name}: decoded nothing ahead");
+    }
+}
+
+/// A file whose positions fit the frame memory is decoded as it arrives, with no window.
+#[test]
+fn frame_memory_the_positions_fit_decodes_as_it_arrives() {
+    let bytes = std::fs::read(vectors().join("demo_small.crb")).unwrap();
+    let mut s = StreamDecoder::with_frame_memory(Limits::default(), 1 << 30);
+    s.push(&bytes).unwrap();
+    assert_eq!(s.window_frames(), None);
+    assert_eq!(s.resident_frames(), 0..s.file().unwrap().header().frames);
+    assert!(s.into_file().is_ok());
+}
+
 #[test]
 fn bad_signature_and_future_major_version_are_refused() {
     let bytes = std::fs::read(vectors().join("two_boxes.crb")).unwrap();

@@ -45,10 +45,15 @@ class EncodeReport:
     """Seconds per stage, in ``STAGES`` order."""
 
 class CrbFile:
-    """A parsed ``.crb`` file (from ``crb.open``): header fields, mesh data, and any frame in
-    O(nodes) whatever its index. ``len(f)`` is the frame count, ``f[i]`` is ``f.frame(i)``, and
-    iterating yields every frame in order."""
+    """A parsed ``.crb`` file (from ``crb.open``): header fields, mesh data, and any frame.
+    ``len(f)`` is the frame count, ``f[i]`` is ``f.frame(i)``, and iterating yields every frame
+    in order. A file whose positions fit ``open``'s ``frame_memory`` gives any frame in
+    O(nodes) whatever its index; a larger one decodes the block a frame is in when asked for it
+    (``window_frames``)."""
 
+    @property
+    def window_frames(self) -> Optional[int]:
+        """Frames of positions held at most when the file is decoded on demand, else None."""
     @property
     def frames(self) -> int:
         """Number of frames."""
@@ -136,6 +141,10 @@ def decode(data: bytes) -> npt.NDArray[np.float32]:
     decoder's memory limit caps what a file can make it allocate; ``MemoryError`` when the
     array itself does not fit (read such files frame by frame with ``crb.open``)."""
 
-def open(source: Union[str, os.PathLike[str], bytes]) -> CrbFile:
-    """Opens a ``.crb`` file from a path or from ``bytes``. A bad file raises
-    ``crb.FormatError``, naming the path; a missing one ``FileNotFoundError``."""
+def open(source: Union[str, os.PathLike[str], bytes], frame_memory: Optional[int] = 256 << 20) -> CrbFile:
+    """Opens a ``.crb`` file from a path or from ``bytes``. A file whose decoded positions take
+    more than ``frame_memory`` bytes (default 256 MiB; None: no limit) is decoded on demand: its
+    frame blocks are kept, reading a frame decodes its block (from a checkpoint when it is
+    behind), and only a window of frames is held, so iterating costs what a whole parse does.
+    A bad file raises ``crb.FormatError``, naming the path; a missing one
+    ``FileNotFoundError``."""

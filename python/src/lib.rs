@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
-use crb_decoder::{CrbFile, Profile};
+use crb_decoder::{CrbFile, Limits, Profile, StreamDecoder};
 use crb_encoder::input::InputErrorKind;
 use crb_encoder::pipeline::{StageCallback, STAGES};
 use crb_encoder::{EncodeError, EncodeOptions, Encoded, Scene};
@@ -431,37 +431,95 @@ fn decode<'py>(py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyArray3<f32
     all_frames(py, &parse(py, data, None)?)
 }
 
-/// Opens a `.crb` file from a path (`str` or `os.PathLike`) or from `bytes`, parsing it whole
-/// with the GIL released, and returns a `CrbFile`. A bad file raises `crb.FormatError`, naming
-/// the path; a missing one `FileNotFoundError` (any `OSError`).
+/// Decoded positions [`open`] holds at most by default: a file whose positions take more is
+/// decoded on demand (256 MiB: a laptop's comfort, a quarter of the 184k-particle, 405-frame
+/// benchmark scene).
+const DEFAULT_FRAME_MEMORY: u64 = 256 << 20;
+
+/// Opens a `.crb` file from a path (`str` or `os.PathLike`) or from `bytes` with the GIL
+/// released, and returns a `CrbFile`. A file whose decoded positions take more than
+/// `frame_memory` bytes (default 256 MiB; `None`: no limit) is decoded on demand: its frame
+/// blocks are kept, reading a frame decodes its block, and only a window of frames is held, so
+/// iterating costs what a whole parse does and random access decodes at most a few blocks. A
+/// bad file raises `crb.FormatError`, naming the path; a missing one `FileNotFoundError`.
 #[pyfunction]
-fn open(py: Python<'_>, source: &Bound<'_, PyAny>) -> PyResult<File> {
+#[pyo3(signature = (source, frame_memory = Some(DEFAULT_FRAME_MEMORY)))]
+fn open(py: Python<'_>, source: &Bound<'_, PyAny>, frame_memory: Option<u64>) -> PyResult<File> {
+    let read = |data: &[u8], path: Option<&Path>| -> PyResult<File> {
+        let Some(memory) = frame_memory else { return Ok(File { decoded: Decoded::Whole(parse(py, data, path)?) }) };
+        let stream = py
+            .detach(|| {
+                let mut s = StreamDecoder::with_frame_memory(Limits::default(), memory);
+                s.push(data)?;
+                if !s.is_complete() {
+                    return Err(crb_decoder::Error::truncated("the file ends before its END_ section (SPEC §3)"));
+                }
+                Ok(s)
+            })
+            .map_err(|e| format_error(py, e, path))?;
+        let decoded = match stream.window_frames() {
+            Some(_) => Decoded::Window(Mutex::new(stream)),
+            None => Decoded::Whole(stream.into_file().map_err(|e| format_error(py, e, path))?),
+        };
+        Ok(File { decoded })
+    };
     if let Ok(bytes) = source.cast::<PyBytes>() {
-        return Ok(File { file: parse(py, bytes.as_bytes(), None)? });
+        return read(bytes.as_bytes(), None);
     }
     let path: PathBuf = source.extract().map_err(|_| PyTypeError::new_err(format!("open() takes a path or bytes, not {}", type_name(source))))?;
     // OSError(errno, text, path) is raised as its subclass: FileNotFoundError for ENOENT, etc.
     let data = py.detach(|| std::fs::read(&path)).map_err(|e| PyOSError::new_err((e.raw_os_error().unwrap_or(0), e.to_string(), path.clone())))?;
-    Ok(File { file: parse(py, &data, Some(&path))? })
+    read(&data, Some(&path))
 }
 
-/// A parsed `.crb` file: header fields, mesh data, and any frame in O(nodes) whatever its index.
+/// A parsed `.crb` file: header fields, mesh data, and any frame.
 #[pyclass(frozen, module = "crb", name = "CrbFile")]
 struct File {
-    file: CrbFile,
+    decoded: Decoded,
+}
+
+/// How a [`File`] holds its frames.
+enum Decoded {
+    /// Every frame decoded: any frame in O(nodes) whatever its index.
+    Whole(CrbFile),
+    /// Decoded on demand into a window of frames ([`StreamDecoder::with_frame_memory`]).
+    Window(Mutex<StreamDecoder>),
 }
 
 impl File {
+    /// `read(file)` on the parsed file (for a window, with frame `f` decoded first).
+    fn with<T>(&self, f: Option<u32>, read: impl FnOnce(&CrbFile) -> T) -> crb_decoder::Result<T> {
+        match &self.decoded {
+            Decoded::Whole(file) => Ok(read(file)),
+            Decoded::Window(stream) => {
+                // A panic cannot leave the decoder half-updated in a way later calls trust:
+                // a failed block makes every later call fail (FrameWindow).
+                let mut s = stream.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some(f) = f {
+                    s.load_frame(f)?;
+                }
+                Ok(read(s.file().expect("a complete stream has its tables")))
+            }
+        }
+    }
+
+    /// The header (copied: a window's is behind its lock).
+    fn header(&self) -> crb_decoder::Header {
+        self.with(None, |f| f.header().clone()).expect("reading the header cannot fail")
+    }
+
     /// Frame `index` (negative counts from the end) as a float32 `[nodes, 3]` array.
     fn frame_at<'py>(&self, py: Python<'py>, index: i64) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let frames = i64::from(self.file.header().frames);
+        let h = self.header();
+        let frames = i64::from(h.frames);
         let f = if index < 0 { index + frames } else { index };
         if !(0..frames).contains(&f) {
             return Err(PyIndexError::new_err(format!("frame {index} is out of range: the file has {frames} frames")));
         }
-        let nodes = self.file.header().nodes as usize;
+        let nodes = h.nodes as usize;
         let mut out = vec![0f32; nodes * 3];
-        self.file.frame_into(f as u32, &mut out).map_err(|e| internal_error(py, format!("a parsed file failed to decode: {e}")))?;
+        py.detach(|| self.with(Some(f as u32), |file| file.frame_into(f as u32, &mut out)).and_then(|r| r))
+            .map_err(|e| internal_error(py, format!("a parsed file failed to decode: {e}")))?;
         let array = Array2::from_shape_vec((nodes, 3), out).map_err(|e| internal_error(py, e.to_string()))?;
         Ok(array.into_pyarray(py))
     }
@@ -472,54 +530,52 @@ impl File {
     /// Number of frames.
     #[getter]
     fn frames(&self) -> u32 {
-        self.file.header().frames
+        self.header().frames
     }
 
     /// Number of nodes per frame.
     #[getter]
     fn nodes(&self) -> u32 {
-        self.file.header().nodes
+        self.header().nodes
     }
 
     /// The bound the file promises: every decoded node is within `eps` of the input.
     #[getter]
     fn eps(&self) -> f64 {
-        self.file.header().eps
+        self.header().eps
     }
 
     /// Playback rate, frames per second.
     #[getter]
     fn frame_rate(&self) -> f32 {
-        self.file.header().frame_rate
+        self.header().frame_rate
     }
 
     /// Name of the scene unit.
     #[getter]
     fn units(&self) -> String {
-        self.file.header().units.clone()
+        self.header().units
     }
 
     /// "default" or "paper".
     #[getter]
     fn profile(&self) -> &'static str {
-        self.file.header().profile.name()
+        self.header().profile.name()
     }
 
     /// Triangles as an int32 `[faces, 3]` array of node indices, or None.
     #[getter]
     fn faces<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<i32>>> {
         // Node indices are below 2^28 (SPEC §4), so int32 holds them.
-        let faces = self.file.faces()?;
-        let flat: Vec<i32> = faces.iter().flatten().map(|&v| v as i32).collect();
-        Some(Array2::from_shape_vec((faces.len(), 3), flat).ok()?.into_pyarray(py))
+        let (count, flat) = self.with(None, |f| f.faces().map(|faces| (faces.len(), faces.iter().flatten().map(|&v| v as i32).collect::<Vec<_>>()))).ok()??;
+        Some(Array2::from_shape_vec((count, 3), flat).ok()?.into_pyarray(py))
     }
 
     /// Per-node RGB colours as a uint8 `[nodes, 3]` array, or None.
     #[getter]
     fn colors<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<u8>>> {
-        let colors = self.file.colors()?;
-        let flat: Vec<u8> = colors.iter().flatten().copied().collect();
-        Some(Array2::from_shape_vec((colors.len(), 3), flat).ok()?.into_pyarray(py))
+        let (count, flat) = self.with(None, |f| f.colors().map(|colors| (colors.len(), colors.iter().flatten().copied().collect::<Vec<_>>()))).ok()??;
+        Some(Array2::from_shape_vec((count, 3), flat).ok()?.into_pyarray(py))
     }
 
     /// Frame `index` as a float32 `[nodes, 3]` array; IndexError when out of range.
@@ -532,7 +588,17 @@ impl File {
     }
 
     fn __len__(&self) -> usize {
-        self.file.header().frames as usize
+        self.header().frames as usize
+    }
+
+    /// Frames of positions held at most when the file is decoded on demand (its positions
+    /// take more than `open`'s `frame_memory`), else None: every frame is decoded.
+    #[getter]
+    fn window_frames(&self) -> Option<u32> {
+        match &self.decoded {
+            Decoded::Whole(_) => None,
+            Decoded::Window(s) => s.lock().unwrap_or_else(|e| e.into_inner()).window_frames(),
+        }
     }
 
     fn __iter__(slf: Py<File>) -> Frames {
@@ -540,7 +606,7 @@ impl File {
     }
 
     fn __repr__(&self) -> String {
-        let h = self.file.header();
+        let h = self.header();
         format!("CrbFile(frames={}, nodes={}, eps={}, profile={:?})", h.frames, h.nodes, h.eps, h.profile.name())
     }
 }
@@ -560,7 +626,7 @@ impl Frames {
 
     fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f32>>>> {
         let file = self.file.get();
-        if self.next >= file.file.header().frames {
+        if self.next >= file.header().frames {
             return Ok(None);
         }
         self.next += 1;

@@ -31,3 +31,15 @@ def test_iteration_restarts_and_frames_are_independent_arrays(bunny: np.ndarray)
     assert not np.array_equal(next(iter(f)), first)
     assert sum(1 for _ in f) == sum(1 for _ in f) == 4
     assert "CrbFile(frames=4" in repr(f)
+
+def test_a_file_over_frame_memory_is_decoded_on_demand_and_gives_the_same_frames(bunny: np.ndarray) -> None:
+    data = crb.encode(bunny, eps=0.001)
+    decoded = crb.decode(data)
+    assert crb.open(data).window_frames is None, "the bunny's positions fit the default"
+    f = crb.open(data, frame_memory=0)
+    window = f.window_frames
+    assert window is not None and 0 < window < f.frames
+    np.testing.assert_array_equal(np.stack(list(f)), decoded)
+    for i in [f.frames - 1, 0, f.frames // 2, 1, -1, 3]:
+        np.testing.assert_array_equal(f[i], decoded[i])
+    assert crb.open(data, frame_memory=None).window_frames is None

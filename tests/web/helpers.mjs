@@ -50,18 +50,22 @@ export async function waitFrameShown( page, f ) {
 
 }
 
-/** The positions the page draws now, as a Buffer of little-endian f32. */
-export async function pagePositions( page ) {
+/**
+ * The positions the page draws now, as a Buffer of little-endian f32: the viewer page's, or
+ * those of the `<crb-player>` matching `playerSel`.
+ */
+export async function pagePositions( page, playerSel = null ) {
 
-	const b64 = await page.evaluate( () => {
+	const b64 = await page.evaluate( ( sel ) => {
 
-		const a = window.__crbViewer.currentPositions();
+		const viewer = sel === null ? window.__crbViewer : document.querySelector( sel ).viewer;
+		const a = viewer.currentPositions();
 		const u8 = new Uint8Array( a.buffer, a.byteOffset, a.byteLength );
 		let s = '';
 		for ( let i = 0; i < u8.length; i += 0x8000 ) s += String.fromCharCode.apply( null, u8.subarray( i, i + 0x8000 ) );
 		return btoa( s );
 
-	} );
+	}, playerSel );
 	return Buffer.from( b64, 'base64' );
 
 }

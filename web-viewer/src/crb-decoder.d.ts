@@ -38,8 +38,11 @@ export class CrbDecoder {
 	static readonly supported: boolean;
 	/** Loads the .wasm once (default: ../pkg/crb_decoder_bg.wasm beside the module). */
 	static ready(source?: string | URL | Response | BufferSource | WebAssembly.Module): Promise<void>;
-	/** A decoder fed chunk by chunk. */
-	static stream(options?: { maxMemoryBytes?: number }): CrbDecoder;
+	/**
+	 * A decoder fed chunk by chunk. With `frameMemoryBytes`, a file whose decoded positions would
+	 * take more is decoded on demand into a window of that many bytes (at least one block).
+	 */
+	static stream(options?: { maxMemoryBytes?: number; frameMemoryBytes?: number }): CrbDecoder;
 	/** Opens a complete file; throws on a malformed, corrupt or truncated one. */
 	static fromBytes(bytes: Uint8Array): CrbDecoder;
 	/** Decodes a small built-in file `runs` times (default 1) so the browser optimises the decoder before a real file arrives; returns the milliseconds spent. */
@@ -54,6 +57,12 @@ export class CrbDecoder {
 	/** Frames decodable now (0..framesReady-1). */
 	readonly framesReady: number;
 	readonly header: CrbHeader;
+	/** Frames of positions held at most when decoded on demand; null when every frame is kept. */
+	readonly windowFrames: number | null;
+	/** The frames whose positions are held now (to exclusive). */
+	readonly heldFrames: { from: number; to: number };
+	/** With a window: decodes the next block ahead of the frame last asked for if it fits; returns whether it did. */
+	decodeAhead(): boolean;
 
 	/** RB index per node, 0xFFFFFFFF for an unassigned node. */
 	nodeRb(): Uint32Array;

@@ -20,6 +20,10 @@
  * Size constraints: `out` buffers must hold at least nodes×3 (frameInto), rbCount×12
  * (rbTransformsInto), unCount×3 (unPositionsInto) or rbCount (rbCrbInto) elements.
  * Memory: the decoder charges every table to a budget, 2 GiB unless `maxMemoryBytes` is given.
+ * With `frameMemoryBytes`, a file whose decoded positions would take more is decoded on demand:
+ * its frame blocks are kept as they arrive, `frameInto` & co. decode the block a frame is in
+ * (from a checkpoint when it fell behind), only `windowFrames` frames of positions are held,
+ * and `decodeAhead()` fills that window ahead of the frame last asked for while idle.
  */
 import initWasm, { CrbDecoder as WasmHandle } from '../pkg/crb_decoder.js';
 import WARM_UP_FILE from '../pkg/crb_warmup.js';
@@ -76,12 +80,12 @@ class CrbDecoder {
 
 	/**
 	 * A decoder for a file that arrives in pieces: `push()` each chunk as it comes.
-	 * @param {{maxMemoryBytes?: number}} [options]
+	 * @param {{maxMemoryBytes?: number, frameMemoryBytes?: number}} [options]
 	 */
 	static stream( options = {} ) {
 
 		CrbDecoder._checkReady();
-		return new CrbDecoder( new WasmHandle( options.maxMemoryBytes ) );
+		return new CrbDecoder( new WasmHandle( options.maxMemoryBytes, options.frameMemoryBytes ) );
 
 	}
 
@@ -181,6 +185,33 @@ class CrbDecoder {
 	get framesReady() {
 
 		return this._handle === null ? 0 : this._handle.framesReady();
+
+	}
+
+	/**
+	 * Frames of positions held at most when the file is decoded on demand (see
+	 * `frameMemoryBytes`), or null when every decoded frame is kept. Known with the header.
+	 */
+	get windowFrames() {
+
+		return this._handle === null ? null : this._handle.windowFrames() ?? null;
+
+	}
+
+	/** The frames whose positions are held now: `{from, to}` (to exclusive). */
+	get heldFrames() {
+
+		return this._handle === null ? { from: 0, to: 0 } : { from: this._handle.residentFrom(), to: this._handle.residentTo() };
+
+	}
+
+	/**
+	 * With a window: decodes the next block ahead of the frame last asked for, if it has
+	 * arrived and fits; returns whether it did (call again while idle). False without a window.
+	 */
+	decodeAhead() {
+
+		return this._call( () => this._handle.decodeAhead() );
 
 	}
 

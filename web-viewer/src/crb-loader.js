@@ -8,6 +8,8 @@
  *     loader.addEventListener( 'complete', … );   // the whole file arrived and checked
  *     loader.addEventListener( 'error', ( e ) => … e.detail.error );
  *     loader.load( urlOrFileOrBlob, { prefetch: { gpu: true, normals: true } } );  // frame 0 comes unasked
+ *     loader.load( url, { frameMemory: 64 << 20 } );  // a file whose positions take more is decoded on demand
+ *     loader.addEventListener( 'held', … );       // heldFrames changed (decoded on demand only)
  *     const frame = await loader.requestFrame( 12, { gpu: true, cpu: false, crb: false, normals: false } );
  *     loader.recycle( frame );                    // hand its buffers back (transferred)
  *     loader.dispose();                           // terminates the worker
@@ -87,6 +89,12 @@ class CrbLoader extends EventTarget {
 		this.timing = null;
 		this.error = null;
 		this.source = null;
+		/** Frames of positions the worker holds at most (decoded on demand), or null: all kept. */
+		this.windowFrames = null;
+		/** The frames whose positions the worker holds: {from, to} (decoded on demand). */
+		this.heldFrames = null;
+		/** The most frames the worker has held at once (decoded on demand). */
+		this.heldMax = 0;
 
 	}
 
@@ -94,9 +102,11 @@ class CrbLoader extends EventTarget {
 	 * Starts streaming a file: a URL (string or URL) or a File/Blob (from a picker or a drop).
 	 * `prefetch` (the wants of requestFrame): the worker decodes frame 0 so as soon as it can and
 	 * sends it unasked, for takePrefetched(); the first frame then costs no round trip through a
-	 * main thread that is busy starting up. Chainable.
+	 * main thread that is busy starting up. `frameMemory` (bytes): when the file's decoded
+	 * positions would take more, the worker keeps its blocks and decodes them on demand into a
+	 * window of that many bytes, dropping what falls behind (CrbDecoder.stream). Chainable.
 	 */
-	load( source, { prefetch = null } = {} ) {
+	load( source, { prefetch = null, frameMemory = null } = {} ) {
 
 		if ( this._worker !== null ) throw new Error( 'crb-loader: load() called twice; make a new loader per file' );
 		this.source = source;
@@ -113,14 +123,14 @@ class CrbLoader extends EventTarget {
 
 		if ( source instanceof Blob ) {
 
-			worker.postMessage( { type: 'open', blob: source, prefetch } );
+			worker.postMessage( { type: 'open', blob: source, prefetch, frameMemory } );
 
 		} else {
 
 			// The download starts here, now, not once the worker has started (a few hundred ms
 			// on a busy phone); the worker gets the response body as a transferred stream.
 			const url = new URL( String( source ), location.href ).href;
-			worker.postMessage( { type: 'open', url, prefetch } );
+			worker.postMessage( { type: 'open', url, prefetch, frameMemory } );
 			this._fetchFor( worker, url );
 
 		}
@@ -258,7 +268,13 @@ class CrbLoader extends EventTarget {
 				this.header = msg.header;
 				this.timing = msg.timing;
 				this.staticData = msg.staticData;
+				this.windowFrames = msg.windowFrames;
 				this._emit( 'header', { header: msg.header, staticData: msg.staticData } );
+				break;
+			case 'held':
+				this.heldFrames = { from: msg.from, to: msg.to };
+				this.heldMax = Math.max( this.heldMax, msg.to - msg.from );
+				this._emit( 'held', this.heldFrames );
 				break;
 			case 'frames':
 				this.framesReady = msg.framesReady;

@@ -6,7 +6,9 @@
  *
  * Further attributes: framing="auto|whole|first|follow" (the camera; `follow` alone is the old
  * spelling of framing="follow"), shading="flat", path="cpu" (the CPU fallback), show-stats (the
- * stats panel starts open).
+ * stats panel starts open), frame-memory="64" (MiB of decoded positions held at most: a file
+ * whose positions take more keeps its compressed blocks and decodes a window of frames ahead
+ * of the play head, dropping those behind it; seeking back decodes again from a checkpoint).
  *
  *     player.addEventListener( 'load', ( e ) => e.detail.header );     // header known
  *     player.addEventListener( 'progress', ( e ) => e.detail );        // {bytesLoaded, bytesTotal, framesReady, frames}
@@ -31,6 +33,13 @@ import { CrbPlayerTemplate } from './crb-player-template.js';
 import { CrbUi } from './crb-ui.js';
 
 const COLOR_MODES = [ 'original', 'rb', 'crb', 'un' ];
+const MIB = 1 << 20;
+/**
+ * Decoded positions a player holds at most by default (MiB): a phone's tab has a few hundred MB,
+ * and a scene over this (sph_dragon's 46k particles × 81 frames is 43 MiB; 184k × 405 is 850)
+ * plays from a window of frames instead.
+ */
+const DEFAULT_FRAME_MEMORY_MIB = 64;
 const FRAMINGS = [ 'auto', 'whole', 'first', 'follow' ];
 /** Removal frees everything after this long (ms), unless the element is connected again. */
 const DISPOSE_DELAY_MS = 100;
@@ -154,6 +163,9 @@ class CrbPlayer extends HTMLElement {
 	set poster( v ) { this.setAttribute( 'poster', v ); }
 	/** Mesh shading: 'smooth' (default) or 'flat'. */
 	get shading() { return this.getAttribute( 'shading' ) === 'flat' ? 'flat' : 'smooth'; }
+	/** MiB of decoded positions held at most (the `frame-memory` attribute; read when a file opens). */
+	get frameMemory() { const a = this.getAttribute( 'frame-memory' )?.trim(); const m = a ? Number( a ) : NaN; return m >= 0 ? m : DEFAULT_FRAME_MEMORY_MIB; }
+	set frameMemory( v ) { this.setAttribute( 'frame-memory', String( v ) ); }
 	set shading( v ) { this.setAttribute( 'shading', v ); }
 
 	// ---- state ----
@@ -351,7 +363,7 @@ class CrbPlayer extends HTMLElement {
 		for ( const [ type, fn ] of Object.entries( this._loaderListeners ) ) this._loader.addEventListener( type, fn );
 		// The first frame as the view will want it (CrbObject.wants, assuming the GPU path).
 		const gpu = this.getAttribute( 'path' ) !== 'cpu';
-		this._loader.load( source, { prefetch: { gpu, cpu: ! gpu, crb: this.color === 'crb', normals: this.shading === 'smooth' } } );
+		this._loader.load( source, { prefetch: { gpu, cpu: ! gpu, crb: this.color === 'crb', normals: this.shading === 'smooth' }, frameMemory: this.frameMemory * MIB } );
 		this._showPoster();
 		if ( this._viewer ) this._attachViewer();
 		else if ( this._inView ) this._ensureView();
@@ -511,6 +523,7 @@ class CrbPlayer extends HTMLElement {
 			bytesLoaded: l?.bytesLoaded ?? 0, bytesTotal: l?.bytesTotal ?? null, fileBytes: l?.complete ? l.bytesLoaded : null,
 			compression: null, liveCrb: null, decodeMs: null, fps: 0, path: null, gpuReason: null,
 			error: this._error ? this._error.message : null, firstFrameMs: null,
+			windowFrames: l?.windowFrames ?? null, heldFrames: l?.heldFrames ?? null, heldMax: l?.heldMax ?? 0,
 		};
 
 	}

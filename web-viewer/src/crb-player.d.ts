@@ -78,6 +78,15 @@ export interface CrbPlayerStats {
 	error: string | null;
 	/** performance.now() at the first rendered frame. */
 	firstFrameMs: number | null;
+	/**
+	 * Frames of positions the decoder holds at most when the file is decoded on demand (its
+	 * positions take more than the `frame-memory` attribute), or null when every frame is kept.
+	 */
+	windowFrames: number | null;
+	/** The frames whose positions the decoder holds now (to exclusive), when decoded on demand. */
+	heldFrames: { from: number; to: number } | null;
+	/** The most frames the decoder has held at once (0 when every frame is kept). */
+	heldMax: number;
 }
 
 export type CrbColorMode = 'original' | 'rb' | 'crb' | 'un';
@@ -117,6 +126,12 @@ export declare class CrbPlayer extends HTMLElement {
 	 */
 	follow: boolean;
 	shading: 'smooth' | 'flat';
+	/**
+	 * MiB of decoded positions held at most (`frame-memory`, default 64; read when a file opens):
+	 * a file whose positions take more is decoded on demand into a window of frames ahead of
+	 * the play head, and frames behind it are decoded again from a checkpoint when asked for.
+	 */
+	frameMemory: number;
 	// Attribute only: `show-stats` (the stats panel starts open), `path="cpu"` (the CPU fallback).
 	/** The frame on screen (−1 before the first); setting it seeks. */
 	currentFrame: number;

@@ -525,6 +525,9 @@ class CrbViewer {
 			gpuReason: this.crbObject ? this.crbObject.gpuReason : null,
 			error: this.loadError ? this.loadError.message : null,
 			firstFrameMs: this.firstFrameMs,
+			windowFrames: this.loader?.windowFrames ?? null,
+			heldFrames: this.loader?.heldFrames ?? null,
+			heldMax: this.loader?.heldMax ?? 0,
 		};
 
 	}

@@ -2,10 +2,12 @@
  * decoder-worker.js: the module Worker that downloads and decodes a `.crb` off the main thread.
  *
  * Messages in (from CrbLoader):
- *   {type: 'open', url, prefetch} | {type: 'open', blob, prefetch}   start streaming a file (one
- *                                          per worker); prefetch: the wants of a 'frame' request
- *                                          for frame 0, decoded as soon as it can be and sent
- *                                          unasked (id 0), or null
+ *   {type: 'open', url, prefetch, frameMemory} | {type: 'open', blob, prefetch, frameMemory}
+ *                                          start streaming a file (one per worker); prefetch: the
+ *                                          wants of a 'frame' request for frame 0, decoded as soon
+ *                                          as it can be and sent unasked (id 0), or null;
+ *                                          frameMemory: bytes of decoded positions to hold at most
+ *                                          (CrbDecoder.stream's frameMemoryBytes), or null
  *   {type: 'body', stream, total} | {type: 'body', error} | {type: 'body', refetch: true}
  *                                          the URL's response body, fetched by CrbLoader and
  *                                          transferred (or why not; refetch: fetch it here)
@@ -17,7 +19,10 @@
  *       `recycle` hands back earlier buffers for reuse (transferred).
  * Messages out:
  *   {type: 'progress', loaded, total}      bytes so far (total: null when unknown)
- *   {type: 'header', header, staticData}   once the tables before the first frame block are in
+ *   {type: 'header', header, staticData, windowFrames}   once the tables before the first frame
+ *                                          block are in; windowFrames: frames held at most when the
+ *                                          file is decoded on demand, else null
+ *   {type: 'held', from, to}               the frames whose positions are held (decoded on demand)
  *   {type: 'frames', framesReady}          more frames decodable
  *   {type: 'complete', bytes}              the whole file arrived and checked
  *   {type: 'frame', id, frame, rbTex, unTex, positions, rbCrb, normals, liveCrb, decodeMs}
@@ -67,6 +72,7 @@ class DecoderWorker {
 		this._pool = new Map(); // byteLength → [ArrayBuffer]
 		this._unScratch = null;
 		this._normals = null;
+		this._ahead = false;
 		this._module = new Promise( ( resolve ) => { this._gotModule = resolve; } );
 		this._body = new Promise( ( resolve ) => { this._gotBody = resolve; } );
 		scope.onmessage = ( e ) => this._onMessage( e.data );
@@ -106,7 +112,7 @@ class DecoderWorker {
 		this._timing.wasmReady = epochNow();
 		let bytesIn = false;
 		this._warmUp( () => bytesIn );
-		this._decoder = CrbDecoder.stream();
+		this._decoder = CrbDecoder.stream( msg.frameMemory == null ? {} : { frameMemoryBytes: msg.frameMemory } );
 		let stream, total = null;
 		if ( msg.blob ) {
 
@@ -149,6 +155,7 @@ class DecoderWorker {
 			}
 
 			this._sendFramesReady();
+			this._decodeAhead();
 
 		};
 		try {
@@ -232,6 +239,43 @@ class DecoderWorker {
 
 	}
 
+	/**
+	 * Decoding on demand: fills the window ahead of the frame last asked for, a block at a time,
+	 * letting frame requests in between, until it is full or every block that arrived is decoded.
+	 * Without a window (every frame decoded as it arrives) there is nothing to do.
+	 */
+	async _decodeAhead() {
+
+		if ( this._ahead || this._decoder === null || this._decoder.windowFrames === null ) return;
+		this._ahead = true;
+		try {
+
+			while ( this._decoder.decodeAhead() ) {
+
+				this._sendHeld();
+				await yieldToMessages();
+
+			}
+
+		} catch ( e ) {
+
+			this._post( { type: 'error', message: e.message } );
+
+		} finally {
+
+			this._ahead = false;
+
+		}
+
+	}
+
+	_sendHeld() {
+
+		const { from, to } = this._decoder.heldFrames;
+		this._post( { type: 'held', from, to } );
+
+	}
+
 	_sendFramesReady() {
 
 		const ready = this._decoder.framesReady;
@@ -278,7 +322,7 @@ class DecoderWorker {
 		}
 
 		if ( colors ) transfer.push( colors.buffer );
-		this._post( { type: 'header', header, staticData, timing: this._timing }, transfer );
+		this._post( { type: 'header', header, staticData, windowFrames: d.windowFrames, timing: this._timing }, transfer );
 
 	}
 
@@ -387,6 +431,12 @@ class DecoderWorker {
 
 		out.decodeMs = performance.now() - t0;
 		this._post( out, transfer );
+		if ( d.windowFrames !== null ) {
+
+			this._sendHeld();
+			this._decodeAhead();
+
+		}
 
 	}
 
