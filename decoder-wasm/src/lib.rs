@@ -387,10 +387,17 @@ impl StreamDecoder {
         if self.state.window.is_some() {
             return Err(Error::bad_request("a decoder with a frame window keeps its blocks: read frames through load_frame"));
         }
+        self.finish()?;
+        Ok(self.state.file.expect("a complete file has its tables"))
+    }
+
+    /// Checks that the whole file has arrived (up to its `END_` section): a "truncated file"
+    /// error naming where it stopped otherwise.
+    pub fn finish(&self) -> Result<()> {
         if !self.is_complete() {
             return Err(Error::truncated(format!("file ends inside or before the {:?} stage", self.state.stage)));
         }
-        Ok(self.state.file.expect("a complete file has its tables"))
+        Ok(())
     }
 }
 

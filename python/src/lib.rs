@@ -451,9 +451,7 @@ fn open(py: Python<'_>, source: &Bound<'_, PyAny>, frame_memory: Option<u64>) ->
             .detach(|| {
                 let mut s = StreamDecoder::with_frame_memory(Limits::default(), memory);
                 s.push(data)?;
-                if !s.is_complete() {
-                    return Err(crb_decoder::Error::truncated("the file ends before its END_ section (SPEC §3)"));
-                }
+                s.finish()?;
                 Ok(s)
             })
             .map_err(|e| format_error(py, e, path))?;

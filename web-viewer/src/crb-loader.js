@@ -95,6 +95,9 @@ class CrbLoader extends EventTarget {
 		this.heldFrames = null;
 		/** The most frames the worker has held at once (decoded on demand). */
 		this.heldMax = 0;
+		/** Frames the worker decoded ahead of the play head, and the ms that took (its speed). */
+		this.aheadFrames = 0;
+		this.aheadMs = 0;
 
 	}
 
@@ -274,6 +277,8 @@ class CrbLoader extends EventTarget {
 			case 'held':
 				this.heldFrames = { from: msg.from, to: msg.to };
 				this.heldMax = Math.max( this.heldMax, msg.to - msg.from );
+				this.aheadFrames += msg.aheadFrames;
+				this.aheadMs += msg.aheadMs;
 				this._emit( 'held', this.heldFrames );
 				break;
 			case 'frames':

@@ -22,7 +22,8 @@
  *   {type: 'header', header, staticData, windowFrames}   once the tables before the first frame
  *                                          block are in; windowFrames: frames held at most when the
  *                                          file is decoded on demand, else null
- *   {type: 'held', from, to}               the frames whose positions are held (decoded on demand)
+ *   {type: 'held', from, to, aheadFrames, aheadMs}   the frames whose positions are held
+ *                                          (decoded on demand), and those decoded ahead just now
  *   {type: 'frames', framesReady}          more frames decodable
  *   {type: 'complete', bytes}              the whole file arrived and checked
  *   {type: 'frame', id, frame, rbTex, unTex, positions, rbCrb, normals, liveCrb, decodeMs}
@@ -250,9 +251,11 @@ class DecoderWorker {
 		this._ahead = true;
 		try {
 
-			while ( this._decoder.decodeAhead() ) {
+			for ( ;; ) {
 
-				this._sendHeld();
+				const t = performance.now(), before = this._decoder.heldFrames.to;
+				if ( ! this._decoder.decodeAhead() ) break;
+				this._sendHeld( this._decoder.heldFrames.to - before, performance.now() - t );
 				await yieldToMessages();
 
 			}
@@ -269,10 +272,11 @@ class DecoderWorker {
 
 	}
 
-	_sendHeld() {
+	/** The frames held now, and those just decoded ahead (how many, in how many ms). */
+	_sendHeld( aheadFrames = 0, aheadMs = 0 ) {
 
 		const { from, to } = this._decoder.heldFrames;
-		this._post( { type: 'held', from, to } );
+		this._post( { type: 'held', from, to, aheadFrames, aheadMs } );
 
 	}
 
