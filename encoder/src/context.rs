@@ -14,6 +14,11 @@ pub const NODE_ERROR_SHARE: f64 = 1.0 / 8.0;
 /// Share of ε one quantisation unit of a transform may move a node (default profile).
 pub const TRANSFORM_ERROR_SHARE: f64 = 1.0 / 32.0;
 
+/// The largest error bound a scene may ask for: its coordinates are float32, so no bound above
+/// the largest float32 says anything more, and grid steps of a few times a bound near the top
+/// of float64 overflow (the encode then fails inside, at its own check).
+pub const MAX_EPS: f64 = f32::MAX as f64;
+
 /// Frames per pass of the transposition into [`Context::trajectories`]: each node's share of a
 /// pass is a few cache lines.
 const TRANSPOSE_FRAMES: usize = 16;
@@ -67,6 +72,9 @@ impl Context {
             .chunks_exact(3)
             .map(|p| (0..3).map(|a| (f64::from(p[a]) - pivot[a]).powi(2)).sum::<f64>().sqrt())
             .fold(1e-6f64, f64::max);
+        if eps > MAX_EPS {
+            return Err(EncodeError::EpsilonTooLarge { eps, max_eps: MAX_EPS });
+        }
         let budget = Budget::new(scene, max_abs, lever, eps);
         let eps_work = eps - budget.float32;
         if eps_work.is_nan() || eps_work < budget.min_work {
@@ -199,6 +207,18 @@ mod tests {
             Err(EncodeError::EpsilonTooSmall { min_eps, .. }) => min_eps,
             _ => panic!("1e-9 is refused at 1000 m"),
         }
+    }
+
+    #[test]
+    fn eps_beyond_float32_is_refused_with_the_largest_allowed() {
+        let scene = scene_at_1000_m();
+        for eps in [1e308, 5e307, MAX_EPS * 1.000_001] {
+            match Context::new(&scene, eps, Profile::Default) {
+                Err(EncodeError::EpsilonTooLarge { max_eps, .. }) => assert_eq!(max_eps, MAX_EPS),
+                other => panic!("{eps:e} gave {:?}", other.err()),
+            }
+        }
+        assert!(Context::new(&scene, MAX_EPS, Profile::Default).is_ok());
     }
 
     #[test]

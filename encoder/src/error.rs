@@ -33,6 +33,15 @@ pub enum EncodeError {
         /// Why, in words, with the magnitudes involved.
         reason: String,
     },
+    /// The caller's fault: `eps` is above [`crate::context::MAX_EPS`], the largest float32:
+    /// no float32 scene needs more, and the encoder's grids cannot be built for it.
+    #[error("error bound {eps:e} is too large: coordinates are float32, so the largest bound allowed is {max_eps:.6e}")]
+    EpsilonTooLarge {
+        /// The bound asked for, scene units.
+        eps: f64,
+        /// The largest bound allowed, scene units.
+        max_eps: f64,
+    },
     /// The environment: `--backend gpu` was asked for but no adapter is available (no driver, or
     /// a build without the `gpu` feature). `auto` never returns this; it falls back to the CPU.
     #[error("{0}")]

@@ -63,7 +63,9 @@ fn internal_error(py: Python<'_>, message: String) -> PyErr {
 fn encode_error(py: Python<'_>, e: EncodeError) -> PyErr {
     match e {
         EncodeError::EpsilonTooSmall { min_eps, .. } => crb_error(py, "EpsilonTooSmallError", (e.to_string(), min_eps)),
-        EncodeError::InvalidScene(_) | EncodeError::InvalidOptions(_) | EncodeError::Input(_) => input_error(py, e.to_string()),
+        EncodeError::InvalidScene(_) | EncodeError::InvalidOptions(_) | EncodeError::Input(_) | EncodeError::EpsilonTooLarge { .. } => {
+            input_error(py, e.to_string())
+        }
         // No GPU variant can happen in a CPU-only build; anything else is crb's fault.
         _ => internal_error(py, e.to_string()),
     }

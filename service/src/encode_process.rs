@@ -193,7 +193,7 @@ fn encode(job: &EncodeJob) -> Result<JobReport, Failure> {
 }
 
 /// Unpacks the `.ply`/`.obj` files of the zip at `path` into `dir`, flat, under their own
-/// names (folders inside the zip are dropped; an entry whose path climbs out is skipped).
+/// names (folders inside the zip are dropped; see [`frame_entries`] for the names refused).
 fn unzip_frames(path: &Path, dir: &Path) -> Result<PathBuf, Failure> {
     let bad = |m: String| Failure::rejected(format!("the uploaded zip: {m}"));
     let file = std::fs::File::open(path).map_err(|e| Failure::crashed(format!("cannot open the upload: {e}")))?;
@@ -205,7 +205,7 @@ fn unzip_frames(path: &Path, dir: &Path) -> Result<PathBuf, Failure> {
     std::fs::create_dir_all(dir).map_err(|e| Failure::crashed(format!("cannot unpack the upload: {e}")))?;
     let budget = size.saturating_mul(MAX_UNZIP_RATIO);
     let mut written = 0u64;
-    let frames = frame_entries(&mut archive).map_err(|e| bad(e.to_string()))?;
+    let frames = frame_entries(&mut archive).map_err(bad)?;
     if let Some(pair) = frames.windows(2).find(|w| w[0].0 == w[1].0) {
         return Err(bad(format!("two frames are named {}", pair[0].0)));
     }
@@ -227,12 +227,18 @@ fn unzip_frames(path: &Path, dir: &Path) -> Result<PathBuf, Failure> {
 }
 
 /// The frames of a zip, as the encode takes them: the `.ply`/`.obj` files under their own
-/// names (folders dropped; an entry whose path climbs out is no frame), with their entry
-/// indices, in name order.
-pub fn frame_entries<R: Read + std::io::Seek>(archive: &mut zip::ZipArchive<R>) -> zip::result::ZipResult<Vec<(String, usize)>> {
+/// names (folders dropped), with their entry indices, in name order. A zip with an entry whose
+/// name is absolute, climbs out (`..`) or holds a backslash is refused, naming the entry:
+/// tools disagree on where such a file goes, so no frame of it is guessed at or skipped.
+/// Errors are whole sentences after "the uploaded zip: ".
+pub fn frame_entries<R: Read + std::io::Seek>(archive: &mut zip::ZipArchive<R>) -> Result<Vec<(String, usize)>, String> {
     let mut frames = Vec::new();
     for i in 0..archive.len() {
-        let entry = archive.by_index(i)?;
+        let entry = archive.by_index(i).map_err(|e| format!("it is not a readable zip: {e}"))?;
+        let raw = entry.name().map_err(|e| format!("it is not a readable zip: {e}"))?;
+        if let Some(why) = unsafe_entry_name(&raw) {
+            return Err(format!("its entry {raw:?} {why}; refused"));
+        }
         let Some(name) = entry.enclosed_name().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())) else { continue };
         if !entry.is_dir() && is_frame_file(&name) {
             frames.push((name, i));
@@ -240,6 +246,20 @@ pub fn frame_entries<R: Read + std::io::Seek>(archive: &mut zip::ZipArchive<R>) 
     }
     frames.sort();
     Ok(frames)
+}
+
+/// Why a zip entry's name is not a plain relative path, if it is not.
+fn unsafe_entry_name(name: &str) -> Option<&'static str> {
+    let drive = name.as_bytes().get(1) == Some(&b':') && name.as_bytes()[0].is_ascii_alphabetic();
+    if name.contains('\\') {
+        Some("has a backslash in its name (a Windows path)")
+    } else if name.starts_with('/') || drive {
+        Some("has an absolute name")
+    } else if name.split('/').any(|part| part == "..") {
+        Some("climbs out of the zip's folder (`..`)")
+    } else {
+        None
+    }
 }
 
 /// Whether a zip entry named `name` is a frame `crb` reads.
@@ -301,13 +321,23 @@ mod tests {
 
     #[test]
     fn zip_entries_unpack_flat_inside_and_only_frames() {
-        let z = zip_of(&[("../../evil.ply", b"x"), ("scene/frame_1.obj", b"v 0 0 0\n"), ("readme.txt", b"hi"), ("__MACOSX/.frame_1.obj", b"junk")]);
+        let z = zip_of(&[("scene/frame_1.obj", b"v 0 0 0\n"), ("readme.txt", b"hi"), ("__MACOSX/.frame_1.obj", b"junk")]);
         let dir = tempfile::tempdir().unwrap();
         unzip_frames(z.path(), dir.path()).ok().unwrap();
         let mut names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
         names.sort();
-        // A name that climbs out is no frame at all; a nested one lands flat.
+        // A nested frame lands flat; what is no frame stays packed.
         assert_eq!(names, ["frame_1.obj"]);
+    }
+
+    #[test]
+    fn zip_entries_that_climb_out_are_absolute_or_have_backslashes_are_refused_by_name() {
+        for (evil, why) in [("../../evil.ply", "climbs out"), ("a/../../b.ply", "climbs out"), ("/etc/f.ply", "absolute"), ("C:/f.ply", "absolute"), ("frames\\f2.ply", "backslash")] {
+            let z = zip_of(&[("f1.ply", b"x"), (evil, b"x"), ("notes.txt", b"x")]);
+            let dir = tempfile::tempdir().unwrap();
+            let err = unzip_frames(z.path(), dir.path()).err().unwrap();
+            assert!(err.rejected && err.message.contains(&format!("{evil:?}")) && err.message.contains(why), "{evil}: {}", err.message);
+        }
     }
 
     #[test]

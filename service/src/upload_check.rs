@@ -55,7 +55,7 @@ fn zip_shape(path: &Path) -> Result<(usize, usize), Rejection> {
     };
     let frames = match frame_entries(&mut archive) {
         Ok(f) => f,
-        Err(e) => return reject(format!("the upload is not a readable zip: {e}")),
+        Err(e) => return reject(format!("the uploaded zip: {e}")),
     };
     // The encode takes frames in name order: the first frame is the first of these.
     let Some((first, index)) = frames.first().cloned() else { return reject("the zip holds no .ply or .obj frames".into()) };
