@@ -3,7 +3,7 @@
 
 use std::path::{Path as FsPath, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use axum::body::Body;
@@ -22,9 +22,12 @@ use utoipa::{IntoParams, OpenApi, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use crb_encoder::context::MAX_EPS;
+use crb_encoder::EncodeError;
+
 use crate::job::{BackendName, JobId, JobParams, JobState, JobView, ProfileName, SceneFormat};
 use crate::metrics;
-use crate::queue::Queue;
+use crate::queue::{Queue, DATABASE_DOWN};
 use crate::range::{self, Ranged};
 use crate::store::{upload_key, Store};
 use crate::upload_check;
@@ -43,6 +46,8 @@ pub struct App {
     pub bytes_in: AtomicU64,
     /// Result bytes sent by this process.
     pub bytes_served: AtomicU64,
+    /// The job figures `/metrics` last read from the database, shown while it is down.
+    pub job_figures: Mutex<Option<metrics::JobFigures>>,
 }
 
 /// The limits `crb serve` enforces.
@@ -83,11 +88,14 @@ impl ApiError {
     }
 
     fn not_found(id: &str) -> ApiError {
-        ApiError::new(StatusCode::NOT_FOUND, format!("no job {id:?}"))
+        ApiError::new(StatusCode::NOT_FOUND, format!("no job {:?}", shorten(id, SHOWN_ID_CHARS)))
     }
 
     fn unavailable(e: anyhow::Error) -> ApiError {
-        eprintln!("crb serve: {e:#}");
+        // The probe already said that the database is down, once.
+        if e.to_string() != DATABASE_DOWN {
+            eprintln!("crb serve: {e:#}");
+        }
         ApiError { status: StatusCode::SERVICE_UNAVAILABLE, message: format!("the job store is unavailable: {e:#}"), retry_after: Some(5) }
     }
 }
@@ -106,6 +114,45 @@ impl IntoResponse for ApiError {
 }
 
 type ApiResult<T> = Result<T, ApiError>;
+
+/// Characters of a job id from a request that a message repeats: a real id has 32.
+const SHOWN_ID_CHARS: usize = 64;
+/// Characters of an error text from outside the API's handlers (a rejection, the hosted page)
+/// that [`json_errors`] keeps.
+const SHOWN_ERROR_CHARS: usize = 300;
+/// Bytes of such an error body read to make its message.
+const ERROR_BODY_BYTES: usize = 4096;
+
+/// `text`, cut to `max` characters and marked with "…" where it was cut.
+fn shorten(text: &str, max: usize) -> std::borrow::Cow<'_, str> {
+    match text.char_indices().nth(max) {
+        Some((end, _)) => format!("{}…", &text[..end]).into(),
+        None => text.into(),
+    }
+}
+
+/// Makes every error answer `{"error": "..."}`: those that did not come from [`ApiError`]
+/// (axum's rejections of a path or method, the hosted page's 404) keep their status and
+/// headers, and their text becomes the message.
+pub async fn json_errors(request: Request, next: Next) -> Response {
+    let response = next.run(request).await;
+    let status = response.status();
+    let is_json = response.headers().get(header::CONTENT_TYPE).is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    if !(status.is_client_error() || status.is_server_error()) || is_json {
+        return response;
+    }
+    let (mut parts, body) = response.into_parts();
+    let text = axum::body::to_bytes(body, ERROR_BODY_BYTES).await.unwrap_or_default();
+    let text = String::from_utf8_lossy(&text);
+    let message = match text.trim() {
+        "" => status.canonical_reason().unwrap_or("error").to_ascii_lowercase(),
+        t => shorten(t, SHOWN_ERROR_CHARS).into_owned(),
+    };
+    parts.headers.remove(header::CONTENT_LENGTH);
+    parts.headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    let body = serde_json::to_vec(&ErrorBody { error: message }).expect("strings serialise");
+    Response::from_parts(parts, Body::from(body))
+}
 
 #[derive(OpenApi)]
 #[openapi(
@@ -170,12 +217,20 @@ async fn require_token(State(app): State<Arc<App>>, request: Request, next: Next
     if open {
         return next.run(request).await;
     }
-    let given = request.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+    let given = request.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(bearer_token);
     match given {
         Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => next.run(request).await,
         Some(_) => ApiError::new(StatusCode::UNAUTHORIZED, "wrong bearer token").into_response(),
         None => ApiError::new(StatusCode::UNAUTHORIZED, "this server needs `Authorization: Bearer <token>`").into_response(),
     }
+}
+
+/// The token of an `Authorization: Bearer TOKEN` value; the scheme's name is
+/// case-insensitive (RFC 9110 §11.1).
+fn bearer_token(value: &str) -> Option<&str> {
+    let (scheme, token) = value.split_once(' ')?;
+    let token = token.trim_start_matches(' ');
+    (scheme.eq_ignore_ascii_case("bearer") && !token.is_empty()).then_some(token)
 }
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
@@ -213,6 +268,8 @@ impl CreateQuery {
             (None, None) => return bad("give the error bound: eps (scene units) or eps_rel (fraction of the bounding-box diagonal)"),
             (Some(_), Some(_)) => return bad("give eps or eps_rel, not both"),
             (Some(e), None) | (None, Some(e)) if !(e.is_finite() && e > 0.0) => return bad("the error bound must be a positive number"),
+            // The encoder refuses it too, after the upload: say so before.
+            (Some(eps), None) if eps > MAX_EPS => return bad(&EncodeError::EpsilonTooLarge { eps, max_eps: MAX_EPS }.to_string()),
             _ => {}
         }
         if self.block_frames == Some(0) {
@@ -512,35 +569,81 @@ async fn job_result(State(app): State<Arc<App>>, Path(id): Path<String>, headers
 /// Health.
 #[derive(Serialize, ToSchema)]
 pub struct Health {
-    /// `ok`, or `unavailable` when the job store does not answer.
+    /// `ok`, or `unavailable` when the job database does not answer.
     pub status: String,
     /// `sqlite` or `postgres`.
     pub queue: String,
+    /// `up`, or `down` when the job database did not answer its last probe.
+    pub database: String,
     /// crb's version.
     pub version: String,
 }
 
-/// Whether the service and its job store answer.
+/// Whether the service and its job database answer; from the last probe of the database
+/// (every half second), so it answers at once during an outage.
 #[utoipa::path(get, path = "/v1/health", tag = "service",
-    responses((status = 200, description = "Healthy", body = Health), (status = 503, description = "The job store does not answer", body = Health)))]
+    responses((status = 200, description = "Healthy", body = Health), (status = 503, description = "The job database does not answer", body = Health)))]
 async fn health(State(app): State<Arc<App>>) -> (StatusCode, Json<Health>) {
-    let ok = app.queue.ping().await;
-    let health = Health { status: if ok { "ok" } else { "unavailable" }.into(), queue: app.queue.dialect().name().into(), version: env!("CARGO_PKG_VERSION").into() };
-    (if ok { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE }, Json(health))
+    let up = app.queue.is_up();
+    let health = Health {
+        status: if up { "ok" } else { "unavailable" }.into(),
+        queue: app.queue.dialect().name().into(),
+        database: if up { "up" } else { "down" }.into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+    };
+    (if up { StatusCode::OK } else { StatusCode::SERVICE_UNAVAILABLE }, Json(health))
 }
 
-/// Prometheus metrics: jobs by state, queue depth, encode seconds, bytes in and out.
+/// Longest a scrape waits on the database before it shows the figures it read last.
+const METRICS_QUERY_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// Prometheus metrics: the database's state, jobs by state, queue depth, encode seconds,
+/// bytes in and out. While the database is down, the job figures are the last ones read.
 #[utoipa::path(get, path = "/metrics", tag = "service",
-    responses((status = 200, description = "Prometheus text format", content_type = "text/plain", body = String), (status = 503, description = "Store unavailable", body = ErrorBody)))]
-async fn metrics_text(State(app): State<Arc<App>>) -> ApiResult<Response> {
-    let counts = app.queue.counts().await.map_err(ApiError::unavailable)?;
-    let (seconds, result_bytes) = app.queue.finished_encodes().await.map_err(ApiError::unavailable)?;
+    responses((status = 200, description = "Prometheus text format", content_type = "text/plain", body = String)))]
+async fn metrics_text(State(app): State<Arc<App>>) -> Response {
+    let read = async {
+        let counts = app.queue.counts().await?;
+        let (seconds, result_bytes) = app.queue.finished_encodes().await?;
+        anyhow::Ok(metrics::JobFigures::new(counts, &seconds, result_bytes))
+    };
+    let fresh = if app.queue.is_up() { tokio::time::timeout(METRICS_QUERY_TIMEOUT, read).await.ok().and_then(Result::ok) } else { None };
+    let jobs = {
+        let mut kept = app.job_figures.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(f) = fresh {
+            *kept = Some(f);
+        }
+        kept.clone()
+    };
     let text = metrics::render(&metrics::Snapshot {
-        counts,
-        encode_seconds: seconds,
-        result_bytes,
+        database_up: app.queue.is_up(),
+        jobs,
         upload_bytes: app.bytes_in.load(Ordering::Relaxed),
         served_bytes: app.bytes_served.load(Ordering::Relaxed),
     });
-    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response())
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bearer_scheme_is_case_insensitive_and_needs_a_token() {
+        assert_eq!(bearer_token("Bearer abc"), Some("abc"));
+        assert_eq!(bearer_token("bearer abc"), Some("abc"));
+        assert_eq!(bearer_token("BEARER   abc"), Some("abc"));
+        for bad in ["Bearer", "Bearer ", "Bearerabc", "Basic abc", "abc"] {
+            assert_eq!(bearer_token(bad), None, "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn a_60000_character_id_is_cut_in_its_message() {
+        let id = "a".repeat(60_000);
+        let e = ApiError::not_found(&id);
+        assert_eq!(e.message, format!("no job \"{}…\"", "a".repeat(SHOWN_ID_CHARS)));
+        assert_eq!(shorten("short", 64), "short");
+        assert_eq!(shorten("ééé", 2), "éé…");
+    }
 }

@@ -8,6 +8,7 @@
 
 pub mod api;
 pub mod encode_process;
+pub mod http;
 pub mod job;
 pub mod metrics;
 pub mod queue;

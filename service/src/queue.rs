@@ -8,7 +8,9 @@
 //! nor fail a job that someone else now runs.
 
 use std::str::FromStr;
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use sqlx::any::{AnyPoolOptions, AnyRow};
@@ -41,7 +43,35 @@ impl Dialect {
 pub struct Queue {
     pool: AnyPool,
     dialect: Dialect,
+    /// What the probes found (see [`probe`]).
+    state: Arc<DbState>,
 }
+
+/// What this process knows of the database without asking it.
+#[derive(Default)]
+struct DbState {
+    /// Whether it failed the last probe.
+    down: AtomicBool,
+    /// When it last answered again after an outage.
+    back_at: Mutex<Option<Instant>>,
+}
+
+/// What a query answers while the last probe found the database down: refused at once
+/// instead of waiting for a connection that will not come.
+pub const DATABASE_DOWN: &str = "the job database does not answer";
+
+/// Longest wait for a pooled connection. Short, so that a request in the first moment of an
+/// outage (before a probe notices) is refused in seconds, not left hanging.
+const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(2);
+/// How often the database is probed, and how long a probe may take before it counts as down.
+const PROBE_EVERY: Duration = Duration::from_millis(500);
+const PROBE_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// The PostgreSQL advisory lock held while the table is created: fronts and workers started
+/// together on a fresh database would otherwise race in `CREATE TABLE IF NOT EXISTS`, which is
+/// not atomic there (one fails on `pg_type_typname_nsp_index`). Any constant works if it is
+/// the same in every process; these are the bytes of "crb_jobs".
+const SCHEMA_LOCK: i64 = 0x6372_625f_6a6f_6273;
 
 const SCHEMA: &str = "CREATE TABLE IF NOT EXISTS jobs (
     id TEXT PRIMARY KEY,
@@ -89,7 +119,7 @@ impl Queue {
         } else {
             anyhow::bail!("--queue {url}: give a postgres:// URL (or leave it out for the embedded SQLite queue)");
         };
-        let options = AnyPoolOptions::new().max_connections(8).acquire_timeout(Duration::from_secs(10));
+        let options = AnyPoolOptions::new().max_connections(8).acquire_timeout(ACQUIRE_TIMEOUT);
         let options = match dialect {
             // One writer at a time, a wait instead of "database is locked", and every commit on
             // disk before it returns (a job is durable before 202 is sent).
@@ -102,9 +132,10 @@ impl Queue {
             Dialect::Postgres => options,
         };
         let pool = options.connect(url).await.with_context(|| format!("cannot open the job queue at {}", redact(url)))?;
-        pool.execute(SCHEMA).await.context("cannot create the jobs table")?;
-        pool.execute(INDEX).await.context("cannot create the jobs index")?;
-        Ok(Queue { pool, dialect })
+        create_schema(&pool, dialect).await?;
+        let state = Arc::new(DbState::default());
+        tokio::spawn(probe(pool.clone(), Arc::clone(&state)));
+        Ok(Queue { pool, dialect, state })
     }
 
     /// SQLite or PostgreSQL.
@@ -112,9 +143,24 @@ impl Queue {
         self.dialect
     }
 
-    /// Whether the database answers.
-    pub async fn ping(&self) -> bool {
-        sqlx::query("SELECT 1").execute(&self.pool).await.is_ok()
+    /// Whether the database answered its last probe (at most [`PROBE_EVERY`] ago, plus
+    /// [`PROBE_TIMEOUT`]): known without waiting on it.
+    pub fn is_up(&self) -> bool {
+        !self.state.down.load(Ordering::Relaxed)
+    }
+
+    /// Whether the database came back from an outage less than `grace` ago.
+    fn just_back(&self, grace: Duration) -> bool {
+        let back_at = *self.state.back_at.lock().unwrap_or_else(|e| e.into_inner());
+        back_at.is_some_and(|t| t.elapsed() < grace)
+    }
+
+    /// The pool, or at once [`DATABASE_DOWN`] while the database is known to be down.
+    fn pool(&self) -> anyhow::Result<&AnyPool> {
+        if !self.is_up() {
+            anyhow::bail!(DATABASE_DOWN);
+        }
+        Ok(&self.pool)
     }
 
     /// Adds a queued job (committed, hence durable, when this returns) and returns it.
@@ -142,14 +188,14 @@ impl Queue {
             .bind(upload_bytes as i64)
             .bind(job.created_at)
             .bind(i64::from(max_attempts))
-            .execute(&self.pool)
+            .execute(self.pool()?)
             .await?;
         Ok(job)
     }
 
     /// The job `id`, if it exists.
     pub async fn get(&self, id: &JobId) -> anyhow::Result<Option<JobRecord>> {
-        let row = sqlx::query(AssertSqlSafe(format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"))).bind(id.as_str()).fetch_optional(&self.pool).await?;
+        let row = sqlx::query(AssertSqlSafe(format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"))).bind(id.as_str()).fetch_optional(self.pool()?).await?;
         row.map(|r| record(&r)).transpose()
     }
 
@@ -158,21 +204,21 @@ impl Queue {
         let rows = sqlx::query(AssertSqlSafe(format!("SELECT {COLUMNS} FROM jobs ORDER BY created_at DESC, id DESC LIMIT $1 OFFSET $2")))
             .bind(i64::from(limit))
             .bind(offset.min(i64::MAX as u64) as i64)
-            .fetch_all(&self.pool)
+            .fetch_all(self.pool()?)
             .await?;
-        let total: i64 = sqlx::query("SELECT COUNT(*) FROM jobs").fetch_one(&self.pool).await?.try_get(0)?;
+        let total: i64 = sqlx::query("SELECT COUNT(*) FROM jobs").fetch_one(self.pool()?).await?.try_get(0)?;
         Ok((rows.iter().map(record).collect::<anyhow::Result<_>>()?, total as u64))
     }
 
     /// Jobs waiting for a worker (from the state index, however many jobs have finished).
     pub async fn queued(&self) -> anyhow::Result<u64> {
-        let n: i64 = sqlx::query("SELECT COUNT(*) FROM jobs WHERE state = 'queued'").fetch_one(&self.pool).await?.try_get(0)?;
+        let n: i64 = sqlx::query("SELECT COUNT(*) FROM jobs WHERE state = 'queued'").fetch_one(self.pool()?).await?.try_get(0)?;
         Ok(n as u64)
     }
 
     /// Jobs per state, in [`JobState::ALL`] order.
     pub async fn counts(&self) -> anyhow::Result<[u64; 4]> {
-        let rows = sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetch_all(&self.pool).await?;
+        let rows = sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetch_all(self.pool()?).await?;
         let mut counts = [0; 4];
         for row in rows {
             let state: String = row.try_get(0)?;
@@ -186,7 +232,7 @@ impl Queue {
 
     /// Encode seconds of the finished jobs, and the total size of their results (`/metrics`).
     pub async fn finished_encodes(&self) -> anyhow::Result<(Vec<f64>, u64)> {
-        let rows = sqlx::query("SELECT encode_seconds, result_bytes FROM jobs WHERE state = 'done'").fetch_all(&self.pool).await?;
+        let rows = sqlx::query("SELECT encode_seconds, result_bytes FROM jobs WHERE state = 'done'").fetch_all(self.pool()?).await?;
         let mut seconds = Vec::with_capacity(rows.len());
         let mut bytes = 0u64;
         for row in rows {
@@ -198,26 +244,12 @@ impl Queue {
 
     /// Takes the oldest queued job for `worker`, under a lease of `lease`. First settles the
     /// jobs whose worker died: each goes back to the queue, or fails once its attempts are
-    /// used up.
+    /// used up. Not for one lease after the database came back from an outage: every lease
+    /// ran out in it, and workers that still run their encodes renew theirs in that time.
     pub async fn take(&self, worker: &str, lease: Duration) -> anyhow::Result<Option<Taken>> {
-        let now = now_ms();
-        sqlx::query(
-            "UPDATE jobs SET state = 'failed', finished_at = $1, lease_until = NULL, worker = NULL, stage = NULL, percent = NULL,
-                error = 'gave up after ' || CAST(attempts AS TEXT) || ' attempts: ' || COALESCE(last_failure || '; then ', '') || 'the worker running the last attempt stopped without finishing (crashed, was killed or lost the database)'
-             WHERE state = 'running' AND lease_until < $2 AND attempts >= max_attempts",
-        )
-        .bind(now)
-        .bind(now)
-        .execute(&self.pool)
-        .await?;
-        sqlx::query(
-            "UPDATE jobs SET state = 'queued', lease_until = NULL, worker = NULL, stage = NULL, percent = NULL,
-                last_failure = 'the worker running attempt ' || CAST(attempts AS TEXT) || ' stopped without finishing (crashed, was killed or lost the database)'
-             WHERE state = 'running' AND lease_until < $1",
-        )
-        .bind(now)
-        .execute(&self.pool)
-        .await?;
+        if !self.just_back(lease) {
+            self.settle_expired().await?;
+        }
         let lock = match self.dialect {
             Dialect::Sqlite => "",
             Dialect::Postgres => "FOR UPDATE SKIP LOCKED",
@@ -233,11 +265,34 @@ impl Queue {
         .bind(worker)
         .bind(now + lease.as_millis() as i64)
         .bind(now)
-        .fetch_optional(&self.pool)
+        .fetch_optional(self.pool()?)
         .await?;
         let Some(row) = row else { return Ok(None) };
         let job = record(&row)?;
         Ok(Some(Taken { attempt: job.attempts, job }))
+    }
+
+    /// Fails or queues again the running jobs whose lease ran out (see [`Queue::take`]).
+    async fn settle_expired(&self) -> anyhow::Result<()> {
+        let now = now_ms();
+        sqlx::query(
+            "UPDATE jobs SET state = 'failed', finished_at = $1, lease_until = NULL, worker = NULL, stage = NULL, percent = NULL,
+                error = 'gave up after ' || CAST(attempts AS TEXT) || ' attempts: ' || COALESCE(last_failure || '; then ', '') || 'the worker running the last attempt stopped without finishing (crashed, was killed or lost the database)'
+             WHERE state = 'running' AND lease_until < $2 AND attempts >= max_attempts",
+        )
+        .bind(now)
+        .bind(now)
+        .execute(self.pool()?)
+        .await?;
+        sqlx::query(
+            "UPDATE jobs SET state = 'queued', lease_until = NULL, worker = NULL, stage = NULL, percent = NULL,
+                last_failure = 'the worker running attempt ' || CAST(attempts AS TEXT) || ' stopped without finishing (crashed, was killed or lost the database)'
+             WHERE state = 'running' AND lease_until < $1",
+        )
+        .bind(now)
+        .execute(self.pool()?)
+        .await?;
+        Ok(())
     }
 
     /// Renews the lease and records progress. False when the job is no longer this attempt's
@@ -249,7 +304,7 @@ impl Queue {
             .bind(percent)
             .bind(id.as_str())
             .bind(i64::from(attempt))
-            .execute(&self.pool)
+            .execute(self.pool()?)
             .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -267,7 +322,7 @@ impl Queue {
         .bind(report.seconds)
         .bind(id.as_str())
         .bind(i64::from(attempt))
-        .execute(&self.pool)
+        .execute(self.pool()?)
         .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -283,7 +338,7 @@ impl Queue {
             .bind(format!("attempt {attempt}: {error}"))
             .bind(id.as_str())
             .bind(i64::from(attempt))
-            .execute(&self.pool)
+            .execute(self.pool()?)
             .await?
             .rows_affected()
         } else {
@@ -301,7 +356,7 @@ impl Queue {
         .bind(message)
         .bind(id.as_str())
         .bind(i64::from(attempt))
-        .execute(&self.pool)
+        .execute(self.pool()?)
         .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -315,7 +370,7 @@ impl Queue {
         )
         .bind(id.as_str())
         .bind(i64::from(attempt))
-        .execute(&self.pool)
+        .execute(self.pool()?)
         .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -323,15 +378,54 @@ impl Queue {
     /// Removes the job (a running one's worker notices at its next renewal and stops).
     /// Returns what it was, so its files can be removed.
     pub async fn delete(&self, id: &JobId) -> anyhow::Result<Option<JobRecord>> {
-        let row = sqlx::query(AssertSqlSafe(format!("DELETE FROM jobs WHERE id = $1 RETURNING {COLUMNS}"))).bind(id.as_str()).fetch_optional(&self.pool).await?;
+        let row = sqlx::query(AssertSqlSafe(format!("DELETE FROM jobs WHERE id = $1 RETURNING {COLUMNS}"))).bind(id.as_str()).fetch_optional(self.pool()?).await?;
         row.map(|r| record(&r)).transpose()
     }
 
     /// Ends the leases of every running job at once: an embedded server that restarts is the
     /// only worker, so the jobs it was running when it stopped have no worker.
     pub async fn orphan_running(&self) -> anyhow::Result<u64> {
-        let done = sqlx::query("UPDATE jobs SET lease_until = 0 WHERE state = 'running'").execute(&self.pool).await?;
+        let done = sqlx::query("UPDATE jobs SET lease_until = 0 WHERE state = 'running'").execute(self.pool()?).await?;
         Ok(done.rows_affected())
+    }
+}
+
+/// Creates the table and its index if missing, on PostgreSQL under [`SCHEMA_LOCK`] so that
+/// processes started together take turns.
+async fn create_schema(pool: &AnyPool, dialect: Dialect) -> anyhow::Result<()> {
+    let mut conn = pool.acquire().await.context("cannot connect to the job queue")?;
+    if dialect == Dialect::Postgres {
+        // `pg_advisory_lock` returns void, which the Any driver cannot decode: select a constant.
+        sqlx::query("SELECT 1 FROM pg_advisory_lock($1)").bind(SCHEMA_LOCK).execute(&mut *conn).await.context("cannot lock the jobs table's creation")?;
+    }
+    let created = async {
+        (&mut *conn).execute(SCHEMA).await.context("cannot create the jobs table")?;
+        (&mut *conn).execute(INDEX).await.context("cannot create the jobs index")?;
+        anyhow::Ok(())
+    }
+    .await;
+    if dialect == Dialect::Postgres {
+        // Also released when the session ends, should this fail.
+        sqlx::query("SELECT 1 FROM pg_advisory_unlock($1)").bind(SCHEMA_LOCK).execute(&mut *conn).await.context("cannot unlock the jobs table's creation")?;
+    }
+    created
+}
+
+/// Probes the database every [`PROBE_EVERY`] for the life of the process, so that health,
+/// metrics and requests know it is down without each waiting on the pool; says when it goes
+/// and comes back.
+async fn probe(pool: AnyPool, state: Arc<DbState>) {
+    loop {
+        let answered = tokio::time::timeout(PROBE_TIMEOUT, sqlx::query("SELECT 1").execute(&pool)).await;
+        let up = matches!(answered, Ok(Ok(_)));
+        let was_down = state.down.swap(!up, Ordering::Relaxed);
+        if up && was_down {
+            *state.back_at.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
+            eprintln!("crb: the job database answers again");
+        } else if !up && !was_down {
+            eprintln!("crb: {DATABASE_DOWN}");
+        }
+        tokio::time::sleep(PROBE_EVERY).await;
     }
 }
 

@@ -3,7 +3,7 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicU64;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::Context as _;
@@ -13,6 +13,7 @@ use tokio::sync::{watch, Notify};
 use tower_http::cors::{Any, CorsLayer};
 
 use crate::api::{self, App, Limits};
+use crate::http::{self, ConnectionLimits};
 use crate::queue::{redact, Queue};
 use crate::store::Store;
 use crate::viewer::Viewer;
@@ -74,6 +75,14 @@ pub struct ServeArgs {
     /// Serve the hosted page from this web-viewer/ folder instead of the built-in copy.
     #[arg(long)]
     pub viewer_dir: Option<PathBuf>,
+    /// Connections open at once; more wait until one closes. Lowered, with a warning, to what
+    /// the open-file limit leaves.
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_connections: u32,
+    /// A connection that has not sent a whole request head this many seconds after it
+    /// opened, or after its last answer, is closed.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_timeout: u64,
     #[command(flatten)]
     pub encode: EncodeArgs,
 }
@@ -120,6 +129,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
             eprintln!("crb serve: {orphans} job(s) were running when the server stopped; they run again");
         }
     }
+    let connections = ConnectionLimits { max_connections: connection_limit(args.max_connections), header_timeout: Duration::from_secs(args.header_timeout) };
     let listener = tokio::net::TcpListener::bind(args.addr).await.with_context(|| format!("cannot listen on {}", args.addr))?;
     let wake = Arc::new(Notify::new());
     let app = Arc::new(App {
@@ -136,6 +146,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         wake: Arc::clone(&wake),
         bytes_in: AtomicU64::new(0),
         bytes_served: AtomicU64::new(0),
+        job_figures: Mutex::new(None),
     });
     let viewer = match &args.viewer_dir {
         Some(dir) => Viewer::Dir(dir.clone()),
@@ -147,6 +158,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
             let viewer = viewer.clone();
             async move { viewer.serve(&uri).await }
         })
+        .layer(axum::middleware::from_fn(api::json_errors))
         .layer(DefaultBodyLimit::disable())
         .layer(cors());
     let (stop_tx, stop) = watch::channel(false);
@@ -158,10 +170,10 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let shutdown = async move {
         let _ = draining.wait_for(|s| *s).await;
     };
-    let server = axum::serve(listener, router).with_graceful_shutdown(shutdown);
+    let server = http::serve(listener, router, connections, shutdown);
     let mut stopped = stop.clone();
     tokio::select! {
-        done = server => done.context("the server stopped")?,
+        () = server => {}
         // Event streams stay open for as long as their jobs run: give them a moment, no more.
         _ = async { let _ = stopped.wait_for(|s| *s).await; tokio::time::sleep(Duration::from_secs(5)).await } => {}
     }
@@ -184,6 +196,24 @@ pub async fn work(args: WorkerArgs) -> anyhow::Result<()> {
     tokio::spawn(stop_on_signal(stop_tx));
     workers.run(stop).await;
     Ok(())
+}
+
+/// File descriptors kept for other uses than connections: the database pool, blobs being
+/// read or written, the pipes of encode processes.
+const RESERVED_FILES: u64 = 256;
+
+/// `wanted` connections, or fewer if the open-file limit (raised as far as it goes) leaves
+/// fewer: running out of descriptors fails every accept and every file the server opens.
+fn connection_limit(wanted: u32) -> usize {
+    let needed = u64::from(wanted) + RESERVED_FILES;
+    match rlimit::increase_nofile_limit(needed) {
+        Ok(limit) if limit < needed => {
+            let allowed = limit.saturating_sub(RESERVED_FILES).max(1);
+            eprintln!("crb serve: --max-connections {wanted} lowered to {allowed}: the open-file limit is {limit}");
+            allowed as usize
+        }
+        _ => wanted as usize,
+    }
 }
 
 fn worker_settings(args: &EncodeArgs, spool: PathBuf) -> anyhow::Result<WorkerSettings> {

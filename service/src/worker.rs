@@ -55,6 +55,8 @@ pub struct Workers {
 const POLL: Duration = Duration::from_millis(500);
 /// How often a running job's progress is written at most.
 const PROGRESS_EVERY: Duration = Duration::from_millis(250);
+/// How often the end of an attempt is tried again while the database does not answer.
+const RECORD_RETRY: Duration = Duration::from_secs(1);
 
 impl Workers {
     /// Runs `settings.workers` workers until `stop` turns true; a job running then has its
@@ -97,19 +99,49 @@ impl Workers {
         let attempt = taken.attempt;
         let outcome = self.encode(&taken, stop).await;
         let result = match outcome {
-            Ok(Outcome::Done { report, key }) => match self.queue.complete(&id, attempt, &report, &key).await {
+            Ok(Outcome::Done { report, key }) => match self.record(stop, || self.queue.complete(&id, attempt, &report, &key)).await {
                 Ok(true) => Ok(()),
                 // Deleted, or taken again after the lease ran out: this result is not wanted.
                 Ok(false) => self.store.delete(&key).await,
                 Err(e) => Err(e),
             },
-            Ok(Outcome::Failed { error, retry }) => self.queue.fail(&id, attempt, &error, retry).await.map(drop),
+            Ok(Outcome::Failed { error, retry }) => self.record(stop, || self.queue.fail(&id, attempt, &error, retry)).await.map(drop),
             Ok(Outcome::Lost) => Ok(()),
             Ok(Outcome::Stopped) => self.queue.release(&id, attempt).await.map(drop),
-            Err(e) => self.queue.fail(&id, attempt, &format!("{e:#}"), true).await.map(drop),
+            Err(e) => {
+                let error = format!("{e:#}");
+                self.record(stop, || self.queue.fail(&id, attempt, &error, true)).await.map(drop)
+            }
         };
         if let Err(e) = result {
             eprintln!("crb worker: job {id}: {e:#}");
+        }
+    }
+
+    /// Runs `write`, the end of an attempt, again every [`RECORD_RETRY`] while the database
+    /// does not answer: an attempt that finished in an outage is recorded when it is back
+    /// (unless its lease was taken meanwhile, which the write's fence tells), not lost. Gives
+    /// up when this process stops.
+    async fn record<F, Fut>(&self, stop: &mut watch::Receiver<bool>, write: F) -> anyhow::Result<bool>
+    where
+        F: Fn() -> Fut,
+        Fut: std::future::Future<Output = anyhow::Result<bool>>,
+    {
+        let mut said = false;
+        loop {
+            match write().await {
+                Err(e) if !*stop.borrow() => {
+                    if !said {
+                        eprintln!("crb worker: cannot record the end of a job, trying again every {} s: {e:#}", RECORD_RETRY.as_secs());
+                        said = true;
+                    }
+                    tokio::select! {
+                        _ = tokio::time::sleep(RECORD_RETRY) => {}
+                        _ = stop.changed() => {}
+                    }
+                }
+                done => return done,
+            }
         }
     }
 
@@ -179,22 +211,33 @@ impl Workers {
         let mut tick = tokio::time::interval(PROGRESS_EVERY.min(s.lease / 5));
         let mut renewed = tokio::time::Instant::now();
         let mut written = ("starting".to_string(), 0.0);
+        // While renewals fail (the database is down), every tick tries again, so the lease is
+        // back as soon as the database is; the failure is said once.
+        let mut failing = false;
         let status = loop {
             tokio::select! {
                 status = child.wait() => break status?,
                 _ = tick.tick() => {
                     let now = progress.borrow().clone();
-                    if now == written && renewed.elapsed() < s.lease / 5 {
+                    if now == written && renewed.elapsed() < s.lease / 5 && !failing {
                         continue;
                     }
-                    renewed = tokio::time::Instant::now();
                     match self.queue.renew(&job.id, taken.attempt, s.lease, &now.0, now.1).await {
-                        Ok(true) => written = now,
+                        Ok(true) => {
+                            if failing {
+                                eprintln!("crb worker: job {}: the lease is renewed again", job.id);
+                            }
+                            (written, renewed, failing) = (now, tokio::time::Instant::now(), false);
+                        }
                         Ok(false) => {
                             let _ = child.kill().await;
                             return Ok(Outcome::Lost);
                         }
-                        Err(e) => eprintln!("crb worker: job {}: cannot renew the lease: {e:#}", job.id),
+                        Err(e) if !failing => {
+                            eprintln!("crb worker: job {}: cannot renew the lease: {e:#}", job.id);
+                            failing = true;
+                        }
+                        Err(_) => {}
                     }
                 }
                 () = &mut deadline => {

@@ -436,7 +436,9 @@ def free_port() -> int:
 
 
 class Postgres:
-    def __init__(self):
+    def __init__(self, durable: bool = False):
+        """`durable`: commits reach the disk, so that they survive `crash` (slower)."""
+        self.durable = durable
         bins = sorted(glob.glob("/usr/lib/postgresql/*/bin/initdb"))
         if not bins:
             pytest.fail("no /usr/lib/postgresql/*/bin/initdb (scripts/test-service.sh installs it)")
@@ -452,13 +454,20 @@ class Postgres:
             shutil.chown(self.sock, "postgres", "postgres")
         self._run("initdb", "-D", str(self.data), "-U", "postgres", "-A", "trust", "--no-sync",
                   "-E", "UTF8")
-        opts = (
-            f"-p {self.port} -k {self.sock} -c listen_addresses=127.0.0.1 -c fsync=off "
-            "-c synchronous_commit=off -c full_page_writes=off -c max_connections=200"
-        )
+        self.start()
+        self.n = 0
+
+    def start(self):
+        """Starts the server (again, after `crash`) on the same port and data."""
+        opts = f"-p {self.port} -k {self.sock} -c listen_addresses=127.0.0.1 -c max_connections=200"
+        if not self.durable:
+            opts += " -c fsync=off -c synchronous_commit=off -c full_page_writes=off"
         self._run("pg_ctl", "-D", str(self.data), "-l", str(self.root / "log"), "-o", opts,
                   "-w", "-t", "60", "start")
-        self.n = 0
+
+    def crash(self):
+        """Stops the server at once, as a crash or a lost network would (`-m immediate`)."""
+        self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop")
 
     def _run(self, tool: str, *args: str):
         cmd = [str(self.bin / tool), *args]
