@@ -319,3 +319,19 @@ def test_urllib_upload_to_a_full_queue_reads_the_503(start_server):
     s = start_server("--workers", "0", "--max-queued", "0")
     status, body = urllib_post(f"{s.url}/v1/jobs?format=npy&eps=0.01", b"\0" * (40 << 20))
     assert status == 503 and "full" in body["error"], (status, body)
+
+
+# ------------------------------------------------------------------------------------------
+# item 9: a binary built without web-viewer/dist
+
+
+def test_page_without_the_player_loads_it_lazily_and_says_how_to_get_it(start_server):
+    s = start_server("--workers", "0")
+    app = s.client.get("/app.js")
+    assert app.status_code == 200
+    # a static import of a missing module would stop the whole page
+    assert not any(line.startswith("import ") for line in app.text.splitlines()), app.text[:500]
+    assert "import( '/player/crb-player.js' )" in app.text and "npm run build" in app.text
+    player = s.client.get("/player/crb-player.js")
+    if player.status_code != 200:  # this binary was built without it
+        assert_json_error(player, 404)

@@ -12,7 +12,10 @@
 // answers 401: the page asks for the token, keeps it in sessionStorage and sends it as
 // `Authorization: Bearer`; the result is then fetched with the header and given to the player as
 // a blob: URL. ?job=ID opens a job (the shareable link).
-import '/player/crb-player.js';
+
+// The player is loaded, not imported: a crb built without web-viewer/dist (no `npm run build`)
+// has none, and the page must still upload, watch and download; it then says how to get playback.
+const playerLoaded = import( '/player/crb-player.js' ).then( () => true, () => false );
 
 const TOKEN_KEY = 'crb-token';
 /** How often a job is polled when EventSource cannot be used (ms). */
@@ -624,6 +627,18 @@ async function play( w, job ) {
 	download.hidden = false;
 	download.href = src;
 	download.download = `${job.id}.crb`;
+	if ( ! await playerLoaded ) {
+
+		if ( watched !== w ) return;
+		const note = document.createElement( 'p' );
+		note.textContent = 'This server was built without the player, so the result cannot play here: download it. '
+			+ 'For playback, run `npm ci && npm run build` in the crb repository and rebuild crb, '
+			+ 'or start `crb serve --viewer-dir web-viewer` from a built checkout.';
+		$( 'player-slot' ).replaceChildren( note );
+		return;
+
+	}
+
 	const player = document.createElement( 'crb-player' );
 	player.setAttribute( 'aria-label', `The encoded scene of job ${job.id}` );
 	player.autoplay = true;
