@@ -353,7 +353,7 @@ fn too_large(size: u64, max: u64) -> ApiError {
 }
 
 /// Longest pause in an upload's body.
-const UPLOAD_IDLE: Duration = Duration::from_secs(60);
+pub const UPLOAD_IDLE: Duration = Duration::from_secs(60);
 
 /// Streams the request body into `path`, synced; at most `max` bytes.
 async fn receive(body: Body, path: &FsPath, max: u64) -> ApiResult<u64> {

@@ -120,7 +120,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     if embedded {
         // This process is the only user of its store and spool: what a killed predecessor
         // left half-written goes, and what was running when it stopped has no worker.
-        store.remove_partials().with_context(|| format!("cannot clean {store_spec}"))?;
+        store.remove_partials(Duration::ZERO).with_context(|| format!("cannot clean {store_spec}"))?;
         for entry in std::fs::read_dir(&spool)?.flatten() {
             let _ = std::fs::remove_dir_all(entry.path()).or_else(|_| std::fs::remove_file(entry.path()));
         }
@@ -164,6 +164,9 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let (stop_tx, stop) = watch::channel(false);
     let workers = Arc::new(Workers { queue, store, settings: worker_settings(&args.encode, spool)?, wake });
     let running = tokio::spawn(Arc::clone(&workers).run(stop.clone()));
+    if !embedded {
+        tokio::spawn(workers.store.clone().sweep_partials(sweep_every(&args.encode), sweep_idle(&args.encode)));
+    }
     eprintln!("crb serve: listening on http://{}", listener.local_addr()?);
     tokio::spawn(stop_on_signal(stop_tx));
     let mut draining = stop.clone();
@@ -194,8 +197,22 @@ pub async fn work(args: WorkerArgs) -> anyhow::Result<()> {
     let (stop_tx, stop) = watch::channel(false);
     eprintln!("crb worker: started ({} workers) on {}", args.encode.workers, redact(&args.queue));
     tokio::spawn(stop_on_signal(stop_tx));
+    tokio::spawn(workers.store.clone().sweep_partials(sweep_every(&args.encode), sweep_idle(&args.encode)));
     workers.run(stop).await;
     Ok(())
+}
+
+/// How often a shared store is swept of the temporaries that stopped fronts and workers left:
+/// once a lease, when a dead worker's job is taken again anyway.
+fn sweep_every(args: &EncodeArgs) -> Duration {
+    Duration::from_secs(args.lease_secs)
+}
+
+/// How long a temporary in a shared store must have gone unwritten to be swept: twice the
+/// longest a live upload pauses or a lease lasts (another process's lease may be longer than
+/// this one's; its encode's temporary is safe to remove anyway, see `Store::remove_partials`).
+fn sweep_idle(args: &EncodeArgs) -> Duration {
+    2 * api::UPLOAD_IDLE.max(Duration::from_secs(args.lease_secs))
 }
 
 /// File descriptors kept for other uses than connections: the database pool, blobs being

@@ -9,6 +9,7 @@ use std::io;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context as _;
 use bytes::Bytes;
@@ -132,21 +133,50 @@ impl Store {
         }
     }
 
-    /// Removes the temporaries of blobs that were never committed (a server killed mid-upload
-    /// leaves them). Only for a store no other process writes to: an embedded server's.
-    pub fn remove_partials(&self) -> io::Result<usize> {
+    /// Removes the temporaries of blobs that were never committed (a front killed mid-upload
+    /// and a worker killed mid-encode leave them) that nothing wrote to for `idle`: all of them
+    /// with `idle` zero, for a store no other process writes to (an embedded server's at its
+    /// start). A live upload writes to its temporary at least every [`crate::api::UPLOAD_IDLE`];
+    /// a live encode's is replaced whole when the encode ends, so removing it early is harmless.
+    /// Several processes may sweep one store at once.
+    pub fn remove_partials(&self, idle: Duration) -> io::Result<usize> {
         let Store::Dir(dir) = self else { return Ok(0) };
         let mut removed = 0;
         for sub in ["uploads", "results"] {
             for entry in std::fs::read_dir(dir.join(sub))? {
                 let entry = entry?;
-                if entry.file_name().to_string_lossy().starts_with(".partial-") {
-                    std::fs::remove_file(entry.path())?;
-                    removed += 1;
+                // `..partial-…tmp`: the encode's own temporary, beside the one it replaces.
+                if !entry.file_name().to_string_lossy().trim_start_matches('.').starts_with("partial-") {
+                    continue;
+                }
+                let stale = idle.is_zero() || entry.metadata().and_then(|m| m.modified()).is_ok_and(|t| t.elapsed().is_ok_and(|age| age > idle));
+                if !stale {
+                    continue;
+                }
+                match std::fs::remove_file(entry.path()) {
+                    Ok(()) => removed += 1,
+                    // Another process's sweep was first.
+                    Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(e),
                 }
             }
         }
         Ok(removed)
+    }
+
+    /// Runs [`Store::remove_partials`] every `every` for the life of the process, for
+    /// temporaries idle for `idle`; says what it removed, and when it cannot.
+    pub async fn sweep_partials(self, every: Duration, idle: Duration) {
+        loop {
+            let store = self.clone();
+            match tokio::task::spawn_blocking(move || store.remove_partials(idle)).await {
+                Ok(Ok(0)) => {}
+                Ok(Ok(n)) => eprintln!("crb: removed {n} temporary file(s) left in {} by stopped uploads or encodes", self.describe()),
+                Ok(Err(e)) => eprintln!("crb: cannot clean {}: {e}", self.describe()),
+                Err(e) => eprintln!("crb: cannot clean {}: {e}", self.describe()),
+            }
+            tokio::time::sleep(every).await;
+        }
     }
 
     /// Removes blob `key`; a missing blob is not an error.
@@ -214,7 +244,8 @@ mod tests {
         store.delete(&key).await.unwrap();
         assert!(!dir.path().join(&key).exists());
         let left = store.staging(&upload_key(&id), dir.path(), ".npy").unwrap().keep().unwrap();
-        assert_eq!(store.remove_partials().unwrap(), 1);
+        assert_eq!(store.remove_partials(Duration::from_secs(3600)).unwrap(), 0, "a fresh temporary stays");
+        assert_eq!(store.remove_partials(Duration::ZERO).unwrap(), 1);
         assert!(!left.exists());
     }
 

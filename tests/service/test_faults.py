@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import resource
 import socket
 import subprocess
@@ -319,6 +320,35 @@ def test_urllib_upload_to_a_full_queue_reads_the_503(start_server):
     s = start_server("--workers", "0", "--max-queued", "0")
     status, body = urllib_post(f"{s.url}/v1/jobs?format=npy&eps=0.01", b"\0" * (40 << 20))
     assert status == 503 and "full" in body["error"], (status, body)
+
+
+# ------------------------------------------------------------------------------------------
+# item 6: temporaries that stopped fronts and workers leave in a shared store
+
+
+def test_partials_left_by_killed_processes_are_swept_and_live_ones_stay(
+        pg_url, start_server, start_worker, tmp_path_factory):
+    store = tmp_path_factory.mktemp("store")
+    (store / "uploads").mkdir()
+    (store / "results").mkdir()
+    old = time.time() - 3600
+
+    def leftover(path: Path) -> Path:
+        path.write_bytes(b"half an upload")
+        os.utime(path, (old, old))
+        return path
+
+    before = leftover(store / "uploads" / ".partial-killed-front.npy")
+    fresh = store / "results" / ".partial-live-encode.crb"
+    fresh.write_bytes(b"")
+    queue = ["--queue", pg_url, "--store", str(store), "--lease-secs", "1"]
+    start_server(*queue, "--workers", "0")
+    start_worker(*queue, "--workers", "1")
+    wait_until(lambda: not before.exists(), 10, "the sweep at start")
+    # and later ones, at the next sweep (every lease)
+    later = leftover(store / "results" / "..partial-killed-encode.crb.x.tmp")
+    wait_until(lambda: not later.exists(), 10, "a periodic sweep")
+    assert fresh.exists(), "a temporary written to recently is swept"
 
 
 # ------------------------------------------------------------------------------------------
