@@ -21,6 +21,9 @@ chmod 0700 "$XDG_RUNTIME_DIR"
 step "browser tests (WebAssembly decoder and viewer in headless Chromium)"
 npm test
 
+step "meshio and VTK for the readers' tests (target/readers-venv)"
+bash scripts/readers-venv.sh
+
 step "cargo test (workspace, optimised tests)"
 cargo test --workspace --release --locked
 

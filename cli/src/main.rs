@@ -36,7 +36,9 @@ enum ProfileArg {
 #[derive(clap::Args)]
 struct EncodeArgs {
     /// Maximum distance of any decoded node from the input at any frame, in scene units.
-    #[arg(long, conflicts_with = "eps_rel", required_unless_present = "eps_rel")]
+    /// This or --eps-rel is required (checked before the input is read, not by clap, so that
+    /// `crb encode --list-animations` needs neither).
+    #[arg(long, conflicts_with = "eps_rel")]
     eps: Option<f64>,
     /// Error bound as a fraction of the bounding-box diagonal (over all frames).
     #[arg(long)]
@@ -106,8 +108,8 @@ enum Command {
         /// Input scene.
         input: PathBuf,
         /// Output .crb file (replaced atomically; it may not be one of the inputs).
-        #[arg(short, long)]
-        output: PathBuf,
+        #[arg(short, long, required_unless_present = "list_animations")]
+        output: Option<PathBuf>,
         /// Triangles (.npy int32 [F,3]) to store with the scene.
         #[arg(long)]
         faces: Option<PathBuf>,
@@ -120,6 +122,13 @@ enum Command {
         /// Playback rate, frames per second (for .glb/.gltf input: the sampling rate too).
         #[arg(long, visible_alias = "fps")]
         frame_rate: Option<f32>,
+        /// For .glb/.gltf input: the animation to play, by name or index (from 0), or `all`
+        /// for every one at once from time 0. Default: the first.
+        #[arg(long, value_name = "NAME|INDEX|all")]
+        animation: Option<input::AnimationChoice>,
+        /// For .glb/.gltf input: list its animations (index, name, duration) and exit.
+        #[arg(long, conflicts_with = "output")]
+        list_animations: bool,
         #[command(flatten)]
         args: EncodeArgs,
     },
@@ -266,10 +275,14 @@ fn emit_json(value: &impl serde::Serialize) -> Result<(), Failure> {
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Encode { input, output, faces, colors, topology, frame_rate, args } => {
+        Command::Encode { input, output, faces, colors, topology, frame_rate, animation, list_animations: _, args } => {
+            let Some(output) = output else {
+                return run_list_animations(&input);
+            };
+            require_eps(&args)?;
             let inputs: Vec<&Path> = [Some(&input), faces.as_ref(), colors.as_ref(), topology.as_ref()].into_iter().flatten().map(PathBuf::as_path).collect();
             refuse_overwriting_inputs(&output, &inputs)?;
-            let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate })?;
+            let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate, animation: animation.unwrap_or_default() })?;
             run_encode(&scene, &input.display().to_string(), &output, &args)
         }
         Command::Decode { input, output, force } => run_decode(&input, &output, force),
@@ -283,6 +296,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             std::process::exit(i32::from(crb_service::encode_process::run(&job)))
         }
         Command::Demo { output, scene_output, args } => {
+            require_eps(&args)?;
             let scene = procedural::demo_scene();
             if let Some(path) = scene_output {
                 write_scene(&scene, &path)?;
@@ -313,6 +327,27 @@ fn same_file(a: &Path, b: &Path) -> bool {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
     }
+}
+
+/// Refuses an encode with neither --eps nor --eps-rel (clap keeps them from coming together).
+fn require_eps(args: &EncodeArgs) -> Result<(), Failure> {
+    if args.eps.is_none() && args.eps_rel.is_none() {
+        return Err(anyhow!("give the error bound: --eps E (scene units) or --eps-rel R (a fraction of the bounding-box diagonal)").into());
+    }
+    Ok(())
+}
+
+/// `crb encode scene.glb --list-animations`: one line per animation, as `--animation` names them.
+fn run_list_animations(path: &Path) -> Result<(), Failure> {
+    let list = input::animations(path)?;
+    let mut s = String::new();
+    if list.is_empty() {
+        let _ = writeln!(s, "{}: no animations", path.display());
+    }
+    for a in &list {
+        let _ = writeln!(s, "{a}");
+    }
+    emit(&s)
 }
 
 /// Refuses to write `output` over any of `inputs` (`crb encode x.npy -o x.npy`).
@@ -354,7 +389,7 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
     let eps = match (args.eps, args.eps_rel) {
         (Some(e), _) => e,
         (None, Some(r)) => r * scene.diagonal(),
-        (None, None) => unreachable!("clap requires one of --eps and --eps-rel"),
+        (None, None) => unreachable!("require_eps runs before every encode"),
     };
     let bar = (!args.quiet).then(|| {
         let bar = ProgressBar::new(crb_encoder::pipeline::STAGES.len() as u64);

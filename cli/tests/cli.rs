@@ -469,6 +469,18 @@ fn export_glb_and_encode_it_back_within_eps() {
             assert!(d <= 0.01 + 1e-4, "frame {f}: {d}");
         }
     }
+    // Its one animation, listed without -o or --eps, and chosen by name, by index and as `all`.
+    let list = run_ok(crb().arg("encode").arg(&glb).arg("--list-animations"));
+    assert!(list.starts_with("0 \"crb\" (") && list.ends_with(" s)\n") && list.lines().count() == 1, "{list}");
+    for choice in ["crb", "0", "all"] {
+        run_ok(crb().arg("encode").arg(&glb).args(["--animation", choice, "-q", "--backend", "cpu", "--eps", "0.01", "-o"]).arg(&again));
+    }
+    let (code, err) = run_err(crb().arg("encode").arg(&glb).args(["--animation", "walk", "--eps", "0.01", "-o"]).arg(&again));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("no animation named \"walk\"") && err.contains("0 \"crb\"") && err.trim().lines().count() == 1, "{err}");
+    let (code, err) = run_err(crb().arg("encode").arg(&glb).arg("-o").arg(&again));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--eps E") && err.contains("--eps-rel R"), "{err}");
 }
 
 #[test]

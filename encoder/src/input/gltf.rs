@@ -1,14 +1,21 @@
 //! glTF 2.0 input (`.glb`, `.gltf`): the meshes of the scene, animated, in world space.
 //!
-//! Every animation of the file plays at once from time 0 (each holding its last key after it
-//! ends), sampled at the scene's frame rate over the longest one: frame `f` is at `f / fps`
-//! seconds. At each frame the node hierarchy is evaluated (TRS or matrix, with animated
-//! translation, rotation, scale and morph weights; STEP, LINEAR and CUBICSPLINE), then every
-//! mesh instance of the default scene: morph targets (POSITION deltas), then skinning
-//! (`JOINTS_0` / `WEIGHTS_0` with the skin's inverse bind matrices) or the node's world matrix.
-//! Each vertex is a node; primitives of one mesh that share their vertex attributes share
-//! nodes. Faces come from TRIANGLES / TRIANGLE_STRIP / TRIANGLE_FAN primitives, colours from
-//! `COLOR_0` (linear in glTF, stored as sRGB bytes).
+//! One animation plays, the first by default ([`AnimationChoice`]: another by name or index,
+//! or all at once from time 0, each holding its last key after it ends), sampled at the
+//! scene's frame rate from time 0 to its last key `T`: frame `f` is at `f / fps` seconds for
+//! `f = 0 ..= floor(T × fps)`, and when `T` falls between two frames one more frame is at `T`,
+//! so the last key is always shown (that last step is shorter than `1 / fps`). At each frame
+//! the node hierarchy is evaluated (TRS or matrix, with animated translation, rotation, scale
+//! and morph weights; STEP, LINEAR and CUBICSPLINE), then every mesh instance of the default
+//! scene: morph targets (POSITION deltas), then skinning (`JOINTS_0` / `WEIGHTS_0` with the
+//! skin's inverse bind matrices) or the node's world matrix.
+//!
+//! Each vertex is a node, numbered in scene order: the scene's root nodes in file order, each
+//! followed depth first by its children in the order its `children` lists them (pre-order);
+//! within a node's mesh, its primitives in order, each primitive's vertices in accessor order.
+//! Primitives of one mesh that share their vertex attributes share nodes (numbered where the
+//! first of them is). Faces come from TRIANGLES / TRIANGLE_STRIP / TRIANGLE_FAN primitives,
+//! colours from `COLOR_0` (linear in glTF, stored as sRGB bytes).
 //!
 //! Safe for untrusted input: buffers are resolved here (the GLB chunk, base64 `data:` URIs, or
 //! relative files beside a `.gltf`, never an absolute path or one leaving its directory), and
@@ -22,7 +29,7 @@ use glam::{DMat4, DQuat, DVec3};
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::{Interpolation, Property};
 
-use super::{InputError, InputErrorKind, Result};
+use super::{AnimationChoice, AnimationInfo, InputError, InputErrorKind, Result};
 use crate::scene::Scene;
 
 /// Most node-frames read (positions held in memory, 12 bytes each): 2^28 is 3 GiB.
@@ -187,36 +194,162 @@ struct Part {
     first_node: usize,
 }
 
-/// Reads a `.glb` or `.gltf` at `path` into `scene`, sampled at `scene.frame_rate`.
-pub(crate) fn read(path: &Path, scene: &mut Scene) -> Result<()> {
+/// Reads a `.glb` or `.gltf` at `path` into `scene`, sampled at `scene.frame_rate`, playing
+/// the animations `animation` picks.
+pub(crate) fn read(path: &Path, scene: &mut Scene, animation: &AnimationChoice) -> Result<()> {
+    guarded(path, |bytes| read_inner(path, bytes, scene, animation))
+}
+
+/// The animations of the `.glb` or `.gltf` at `path`, in file order.
+pub(crate) fn animations(path: &Path) -> Result<Vec<AnimationInfo>> {
+    guarded(path, |bytes| {
+        let (doc, buffers) = open(path, bytes)?;
+        Ok(read_clips(path, &doc, &buffers)?.iter().enumerate().map(|(index, c)| c.info(index)).collect())
+    })
+}
+
+/// Reads the file at `path` and runs `f` on its bytes, a panic of the `gltf` crate turned into
+/// an error.
+fn guarded<T>(path: &Path, f: impl FnOnce(&[u8]) -> Result<T>) -> Result<T> {
     let bytes = std::fs::read(path).map_err(|e| InputError::new(path, InputErrorKind::Io(e)))?;
     if bytes.is_empty() {
         return Err(InputError::new(path, InputErrorKind::Empty));
     }
-    // The checks above make the readers safe; this only turns a missed case into an error.
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_inner(path, &bytes, scene))) {
+    // The checks of `open` make the readers safe; this only turns a missed case into an error.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&bytes))) {
         Ok(r) => r,
         Err(_) => Err(malformed(path, "glTF data the reader could not follow")),
     }
 }
 
-fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
+/// The parsed document and its buffers, every accessor checked to lie inside its buffer.
+fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
     let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| malformed(path, format!("not a valid glTF 2.0 file: {e}")))?;
     let doc = gltf.document;
     let buffers = load_buffers(path, &doc, gltf.blob)?;
     check_accessors(path, &doc, &buffers)?;
+    Ok((doc, buffers))
+}
+
+/// One animation of the file, its channels read and checked.
+struct Clip {
+    name: Option<String>,
+    channels: Vec<Channel>,
+    /// The last key time of any channel, seconds.
+    duration: f64,
+}
+
+impl Clip {
+    fn info(&self, index: usize) -> AnimationInfo {
+        AnimationInfo { index, name: self.name.clone(), duration: self.duration }
+    }
+}
+
+/// Every animation of `doc`, in file order.
+fn read_clips(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<Vec<Clip>> {
+    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
+    let mut clips = Vec::new();
+    for anim in doc.animations() {
+        let mut channels = Vec::new();
+        let mut duration = 0f64;
+        for ch in anim.channels() {
+            let r = ch.reader(get);
+            let times: Vec<f32> = r.read_inputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler input is unreadable", anim.index())))?.collect();
+            if times.is_empty() || times.iter().any(|t| !t.is_finite() || *t < 0.0) || times.windows(2).any(|w| w[1] < w[0]) {
+                return Err(malformed(path, format!("animation {}: sampler times must be finite, non-negative and increasing", anim.index())));
+            }
+            let per = if ch.sampler().interpolation() == Interpolation::CubicSpline { 3 } else { 1 };
+            let (values, width): (Vec<f32>, usize) = match r.read_outputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler output is unreadable", anim.index())))? {
+                ReadOutputs::Translations(t) => (t.flatten().collect(), 3),
+                ReadOutputs::Scales(s) => (s.flatten().collect(), 3),
+                ReadOutputs::Rotations(q) => (q.into_f32().flatten().collect(), 4),
+                ReadOutputs::MorphTargetWeights(w) => {
+                    let v: Vec<f32> = w.into_f32().collect();
+                    let width = v.len() / (times.len() * per).max(1);
+                    (v, width)
+                }
+            };
+            if width == 0 || values.len() != times.len() * per * width || values.iter().any(|v| !v.is_finite()) {
+                return Err(malformed(path, format!("animation {}: a sampler has {} output values for {} keys, or non-finite ones", anim.index(), values.len(), times.len())));
+            }
+            duration = duration.max(f64::from(*times.last().expect("non-empty")));
+            channels.push(Channel { node: ch.target().node().index(), property: ch.target().property(), interpolation: ch.sampler().interpolation(), times, values, width });
+        }
+        clips.push(Clip { name: anim.name().map(str::to_owned), channels, duration });
+    }
+    Ok(clips)
+}
+
+/// Most animations an error message lists; the rest are counted.
+const LISTED_ANIMATIONS: usize = 16;
+
+/// The channels that play under `choice`, and how long they play (seconds).
+fn choose(path: &Path, mut clips: Vec<Clip>, choice: &AnimationChoice) -> Result<(Vec<Channel>, f64)> {
+    let index = match choice {
+        // Later clips' channels come after earlier ones', so they win on a shared target.
+        AnimationChoice::All => {
+            let duration = clips.iter().map(|c| c.duration).fold(0.0, f64::max);
+            return Ok((clips.into_iter().flat_map(|c| c.channels).collect(), duration));
+        }
+        AnimationChoice::First if clips.is_empty() => return Ok((Vec::new(), 0.0)),
+        AnimationChoice::First => 0,
+        AnimationChoice::Named(want) => {
+            let by_name = clips.iter().position(|c| c.name.as_deref() == Some(want.as_str()));
+            match by_name.or_else(|| want.parse::<usize>().ok().filter(|&i| i < clips.len())) {
+                Some(i) => i,
+                None => {
+                    let mut available: Vec<String> = clips.iter().take(LISTED_ANIMATIONS).enumerate().map(|(i, c)| c.info(i).to_string()).collect();
+                    if clips.len() > LISTED_ANIMATIONS {
+                        available.push(format!("and {} more", clips.len() - LISTED_ANIMATIONS));
+                    }
+                    let available = if available.is_empty() { "no animations".to_owned() } else { format!("the animations {}", available.join(", ")) };
+                    return Err(InputError::new(path, InputErrorKind::NoSuchAnimation { requested: want.clone(), available }));
+                }
+            }
+        }
+    };
+    let clip = clips.swap_remove(index);
+    Ok((clip.channels, clip.duration))
+}
+
+/// Sample times, seconds, of `duration` seconds of animation at `fps`: `f / fps` for every
+/// whole frame `f` from 0 to `duration × fps`, then `duration` itself when it falls between
+/// two frames, so that the last key is always shown (the last step is then shorter).
+fn sample_times(path: &Path, duration: f64, fps: f64) -> Result<Vec<f64>> {
+    // Keys at f / fps written as float32 land within a rounding error of a whole frame, so
+    // within that of one the end counts as on it.
+    const ON_A_FRAME: f64 = 1e-3;
+    let whole = (duration * fps + ON_A_FRAME).floor();
+    let between = duration * fps - whole > ON_A_FRAME;
+    // Counted in f64: a long animation at a high rate would overflow an integer.
+    let frames = whole + 1.0 + f64::from(u8::from(between));
+    if frames > MAX_FRAMES as f64 {
+        return Err(unsupported(path, format!("{duration} s of animation at {fps} fps is {frames} frames, over the limit of {MAX_FRAMES}")));
+    }
+    let mut times: Vec<f64> = (0..=whole as u64).map(|f| f as f64 / fps).collect();
+    if between {
+        times.push(duration);
+    }
+    Ok(times)
+}
+
+fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &AnimationChoice) -> Result<()> {
+    let (doc, buffers) = open(path, bytes)?;
     let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
     let fps = f64::from(scene.frame_rate);
     if !(fps > 0.0 && fps.is_finite()) {
         return Err(unsupported(path, format!("frame rate {fps} is not positive")));
     }
 
-    // The scene's node tree: parents, in an order where each parent comes first.
+    // The scene's node tree in pre-order (each parent before its children): the scene's roots
+    // in file order, each followed depth first by its children in file order. Vertices are
+    // numbered in this order, so it is the one a reader of the file predicts.
     let gscene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or_else(|| malformed(path, "the file has no scene"))?;
     let node_count = doc.nodes().count();
     let mut order = Vec::new();
     let mut parent = vec![usize::MAX; node_count];
     let mut seen = vec![false; node_count];
+    // Pushed in reverse so that they pop in file order.
     let mut stack: Vec<(gltf::Node<'_>, usize, usize)> = gscene.nodes().map(|n| (n, usize::MAX, 0)).collect();
     stack.reverse();
     while let Some((n, p, depth)) = stack.pop() {
@@ -226,46 +359,15 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
         seen[n.index()] = true;
         parent[n.index()] = p;
         order.push(n.index());
-        for c in n.children() {
-            stack.push((c, n.index(), depth + 1));
-        }
+        let first_child = stack.len();
+        stack.extend(n.children().map(|c| (c, n.index(), depth + 1)));
+        stack[first_child..].reverse();
     }
     let nodes: Vec<gltf::Node<'_>> = doc.nodes().collect();
 
-    // Animation channels and the longest duration.
-    let mut channels = Vec::new();
-    let mut duration = 0f64;
-    for anim in doc.animations() {
-        for ch in anim.channels() {
-            let r = ch.reader(get);
-            let times: Vec<f32> = r.read_inputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler input is unreadable", anim.index())))?.collect();
-            if times.is_empty() || times.iter().any(|t| !t.is_finite() || *t < 0.0) || times.windows(2).any(|w| w[1] < w[0]) {
-                return Err(malformed(path, format!("animation {}: sampler times must be finite, non-negative and increasing", anim.index())));
-            }
-            let (values, width): (Vec<f32>, usize) = match r.read_outputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler output is unreadable", anim.index())))? {
-                ReadOutputs::Translations(t) => (t.flatten().collect(), 3),
-                ReadOutputs::Scales(s) => (s.flatten().collect(), 3),
-                ReadOutputs::Rotations(q) => (q.into_f32().flatten().collect(), 4),
-                ReadOutputs::MorphTargetWeights(w) => {
-                    let v: Vec<f32> = w.into_f32().collect();
-                    let per = if ch.sampler().interpolation() == Interpolation::CubicSpline { 3 } else { 1 };
-                    let width = v.len() / (times.len() * per).max(1);
-                    (v, width)
-                }
-            };
-            let per = if ch.sampler().interpolation() == Interpolation::CubicSpline { 3 } else { 1 };
-            if width == 0 || values.len() != times.len() * per * width || values.iter().any(|v| !v.is_finite()) {
-                return Err(malformed(path, format!("animation {}: a sampler has {} output values for {} keys, or non-finite ones", anim.index(), values.len(), times.len())));
-            }
-            duration = duration.max(f64::from(*times.last().expect("non-empty")));
-            channels.push(Channel { node: ch.target().node().index(), property: ch.target().property(), interpolation: ch.sampler().interpolation(), times, values, width });
-        }
-    }
-    // Keys at f / fps written as float32 land within a rounding error of a whole frame.
-    let frames = (duration * fps + 1e-3).floor() as u64 + 1;
-    if frames > MAX_FRAMES {
-        return Err(unsupported(path, format!("{duration} s of animation at {fps} fps is {frames} frames, over the limit of {MAX_FRAMES}")));
-    }
+    let (channels, duration) = choose(path, read_clips(path, &doc, &buffers)?, animation)?;
+    let times = sample_times(path, duration, fps)?;
+    let frames = times.len() as u64;
 
     // Mesh instances: one part per node with a mesh and per distinct vertex-attribute set.
     let mut parts: Vec<Part> = Vec::new();
@@ -381,8 +483,7 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene) -> Result<()> {
         .collect();
     let mut positions = Vec::with_capacity(frames as usize * total * 3);
     let mut world = vec![DMat4::IDENTITY; node_count];
-    for f in 0..frames {
-        let t = f as f64 / fps;
+    for &t in &times {
         let mut trs = rest.clone();
         let mut weights: HashMap<usize, Vec<f64>> = HashMap::new();
         for ch in &channels {
@@ -456,7 +557,7 @@ fn linear_to_srgb(c: f32) -> u8 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{load, InputOptions};
+    use super::super::{load, AnimationChoice, InputOptions};
     use crate::{encode, gltf_export, procedural, EncodeOptions, Scene};
     use crb_decoder::CrbFile;
     use std::path::PathBuf;
@@ -544,6 +645,177 @@ mod tests {
         assert!((p[0] - 3.5).abs() < 1e-5 && p[1].abs() < 1e-6 && (p[2] - 1.0).abs() < 1e-5, "{p:?}");
         let p = s.position(30, 2);
         assert!((p[0] - 3.0).abs() < 1e-5 && (p[1] - 2.0).abs() < 1e-5 && (p[2] - 2.0).abs() < 1e-5, "{p:?}");
+    }
+
+    /// Three vertices of each of the three POSITION accessors of [`scene_gltf`].
+    const SCENE_POSITIONS: [[[f32; 3]; 3]; 3] = [
+        [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        [[0.0, 0.0, 0.5], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]],
+        [[0.25, 0.25, 0.0], [0.75, 0.25, 0.0], [0.25, 0.75, 0.0]],
+    ];
+    /// Key times of [`scene_gltf`]'s two animations: "Slide" (1 s, whole at 30 fps) and
+    /// "Lift" (2.05 s, between frames 61 and 62 at 30 fps).
+    const SLIDE_TIMES: [f32; 2] = [0.0, 1.0];
+    const LIFT_TIMES: [f32; 3] = [0.0, 0.5, 2.05];
+    const SLIDE_X: [f32; 2] = [10.0, 11.0];
+    const LIFT_Y: [f32; 3] = [0.0, 1.0, 2.0];
+
+    /// A `.gltf` (buffer inline, base64) with two meshes under a hierarchy whose `children`
+    /// are not in index order: the scene's roots are nodes 0 and 3; node 0 (mesh 0, scale 2,
+    /// translation animated by "Slide") has children 2 (mesh 0) then 1 (mesh 1); node 3 is
+    /// mesh 1, its translation animated by "Lift". Mesh 1 has two primitives with their own
+    /// POSITION accessors.
+    fn scene_gltf() -> String {
+        use base64::Engine as _;
+        let mut floats: Vec<f32> = SCENE_POSITIONS.iter().flatten().flatten().copied().collect();
+        floats.extend(SLIDE_TIMES);
+        floats.extend(SLIDE_X.iter().flat_map(|&x| [x, 0.0, 0.0]));
+        floats.extend(LIFT_TIMES);
+        floats.extend(LIFT_Y.iter().flat_map(|&y| [100.0, y, 0.0]));
+        let bin: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let b64 = base64::engine::general_purpose::STANDARD.encode(&bin);
+        // (byte offset, count, type) of each accessor, one buffer view each.
+        let accessors = [(0, 3, "VEC3"), (36, 3, "VEC3"), (72, 3, "VEC3"), (108, 2, "SCALAR"), (116, 2, "VEC3"), (140, 3, "SCALAR"), (152, 3, "VEC3")];
+        let width = |t: &str| if t == "VEC3" { 12 } else { 4 };
+        let views: Vec<String> = accessors.iter().map(|&(o, n, t)| format!(r#"{{"buffer":0,"byteOffset":{o},"byteLength":{}}}"#, n * width(t))).collect();
+        let accs: Vec<String> = accessors
+            .iter()
+            .enumerate()
+            .map(|(i, &(_, n, t))| {
+                // POSITION accessors and sampler inputs must give their range.
+                let range = match i {
+                    0..=2 => {
+                        let bound = |pick: fn(f32, f32) -> f32| (0..3).map(|k| SCENE_POSITIONS[i].iter().map(|p| p[k]).reduce(pick).unwrap().to_string()).collect::<Vec<_>>().join(",");
+                        format!(r#","min":[{}],"max":[{}]"#, bound(f32::min), bound(f32::max))
+                    }
+                    3 => r#","min":[0],"max":[1]"#.into(),
+                    _ => r#","min":[0],"max":[2.05]"#.into(),
+                };
+                let range = if matches!(i, 4 | 6) { String::new() } else { range };
+                format!(r#"{{"bufferView":{i},"componentType":5126,"count":{n},"type":"{t}"{range}}}"#)
+            })
+            .collect();
+        format!(
+            r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0,3]}}],
+              "nodes":[{{"mesh":0,"scale":[2,2,2],"translation":[10,0,0],"children":[2,1]}},{{"mesh":1,"translation":[0,20,0]}},
+                {{"mesh":0,"translation":[0,0,30]}},{{"mesh":1,"translation":[100,0,0]}}],
+              "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}}}}]}},
+                {{"primitives":[{{"attributes":{{"POSITION":1}}}},{{"attributes":{{"POSITION":2}}}}]}}],
+              "animations":[
+                {{"name":"Slide","channels":[{{"sampler":0,"target":{{"node":0,"path":"translation"}}}}],"samplers":[{{"input":3,"output":4}}]}},
+                {{"name":"Lift","channels":[{{"sampler":0,"target":{{"node":3,"path":"translation"}}}}],"samplers":[{{"input":5,"output":6}}]}}],
+              "accessors":[{}],"bufferViews":[{}],
+              "buffers":[{{"byteLength":{},"uri":"data:application/octet-stream;base64,{b64}"}}]}}"#,
+            accs.join(","),
+            views.join(","),
+            bin.len()
+        )
+    }
+
+    /// Linear interpolation of `values` keyed at `times`, held before the first and after the
+    /// last key: the glTF LINEAR sampler, written out again for the tests.
+    fn lerp(times: &[f32], values: &[f32], t: f64) -> f64 {
+        let k = times.iter().rposition(|&x| f64::from(x) <= t).unwrap_or(0);
+        if k + 1 == times.len() {
+            return f64::from(values[k]);
+        }
+        let (ta, tb) = (f64::from(times[k]), f64::from(times[k + 1]));
+        let s = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
+        f64::from(values[k]) + s * f64::from(values[k + 1] - values[k])
+    }
+
+    /// [`scene_gltf`]'s 18 vertices at time `t`, evaluated by hand, in the documented order:
+    /// node 0 (mesh 0), node 2 (mesh 0), node 1 (mesh 1: both primitives), node 3 (mesh 1).
+    fn scene_expected(t: f64, slide: bool, lift: bool) -> Vec<[f64; 3]> {
+        let x0 = if slide { lerp(&SLIDE_TIMES, &SLIDE_X, t) } else { 10.0 };
+        let y3 = if lift { lerp(&LIFT_TIMES, &LIFT_Y, t) } else { 0.0 };
+        let p = |a: usize, v: usize| SCENE_POSITIONS[a][v].map(f64::from);
+        // Under node 0: its translation, then its scale of 2 on the child's translation and vertex.
+        let under0 = |tc: [f64; 3], q: [f64; 3]| [x0 + 2.0 * (tc[0] + q[0]), 2.0 * (tc[1] + q[1]), 2.0 * (tc[2] + q[2])];
+        let mut out = Vec::new();
+        out.extend((0..3).map(|v| under0([0.0; 3], p(0, v))));
+        out.extend((0..3).map(|v| under0([0.0, 0.0, 30.0], p(0, v))));
+        out.extend([1, 2].into_iter().flat_map(|a| (0..3).map(move |v| (a, v))).map(|(a, v)| under0([0.0, 20.0, 0.0], p(a, v))));
+        out.extend([1, 2].into_iter().flat_map(|a| (0..3).map(move |v| (a, v))).map(|(a, v)| {
+            let q = p(a, v);
+            [100.0 + q[0], y3 + q[1], q[2]]
+        }));
+        out
+    }
+
+    fn assert_scene_frame(s: &Scene, f: usize, t: f64, slide: bool, lift: bool) {
+        for (n, want) in scene_expected(t, slide, lift).iter().enumerate() {
+            let got = s.position(f, n);
+            let d = (0..3).map(|k| (f64::from(got[k]) - want[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(d < 1e-4, "frame {f} (t = {t}), node {n}: {got:?}, expected {want:?}");
+        }
+    }
+
+    fn load_scene(animation: AnimationChoice) -> super::super::Result<Scene> {
+        let dir = tempfile::tempdir().unwrap();
+        load(&write(&dir, "scene.gltf", scene_gltf().as_bytes()), &InputOptions { animation, ..opts() })
+    }
+
+    #[test]
+    fn nodes_follow_the_scene_tree_in_file_order_depth_first() {
+        let s = load_scene(AnimationChoice::First).unwrap();
+        assert_eq!(s.nodes, 18);
+        // One triangle per primitive instance, numbered as its vertices are.
+        assert_eq!(s.faces, Some((0..6).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]).collect()));
+        for f in [0, 15, 30] {
+            assert_scene_frame(&s, f, f as f64 / 30.0, true, false);
+        }
+    }
+
+    #[test]
+    fn the_first_animation_plays_by_default_and_others_by_name_or_index() {
+        // "Slide" is 1 s: 31 frames, "Lift" held at its rest pose.
+        let s = load_scene(AnimationChoice::First).unwrap();
+        assert_eq!(s.frames, 31);
+        for by in ["Lift", "1"] {
+            let s = load_scene(AnimationChoice::Named(by.into())).unwrap();
+            assert_eq!(s.frames, 63, "{by}");
+            assert_scene_frame(&s, 20, 20.0 / 30.0, false, true);
+        }
+        // Both at once, over the longer; "Slide" holds its last key after 1 s.
+        let s = load_scene(AnimationChoice::All).unwrap();
+        assert_eq!(s.frames, 63);
+        for f in [0, 15, 40, 61] {
+            assert_scene_frame(&s, f, f as f64 / 30.0, true, true);
+        }
+    }
+
+    #[test]
+    fn an_unknown_animation_is_refused_with_the_list_of_those_there_are() {
+        for want in ["Walk", "2"] {
+            let e = load_scene(AnimationChoice::Named(want.into())).unwrap_err().to_string();
+            for part in [format!("no animation named {want:?}"), r#"0 "Slide" (1 s)"#.into(), r#"1 "Lift" (2.05 s)"#.into()] {
+                assert!(e.contains(&part), "{e:?} does not say {part:?}");
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = write(&dir, "scene.gltf", scene_gltf().as_bytes());
+        let names: Vec<Option<String>> = super::super::animations(&path).unwrap().into_iter().map(|a| a.name).collect();
+        assert_eq!(names, [Some("Slide".into()), Some("Lift".into())]);
+        // A format without animations refuses the choice rather than ignoring it.
+        let npy = dir.path().join("x.npy");
+        let e = load(&npy, &InputOptions { animation: AnimationChoice::All, ..opts() }).unwrap_err().to_string();
+        assert!(e.contains("only be chosen in .glb and .gltf"), "{e}");
+    }
+
+    #[test]
+    fn the_last_key_is_a_frame_when_the_duration_falls_between_frames() {
+        // "Lift" ends at 2.05 s: 61.5 frames at 30 fps, so frames 0..=61 at f / 30, then 2.05 s.
+        let s = load_scene(AnimationChoice::Named("Lift".into())).unwrap();
+        assert_eq!(s.frames, 63);
+        assert_scene_frame(&s, 61, 61.0 / 30.0, false, true);
+        assert_scene_frame(&s, 62, f64::from(LIFT_TIMES[2]), false, true);
+        assert_eq!(s.position(62, 12)[1], 2.0, "the last key's value, exactly");
+        // A whole number of frames gets no extra one (the end is frame 30 of "Slide").
+        let times = super::sample_times(std::path::Path::new("x"), 1.0, 30.0).unwrap();
+        assert_eq!((times.len(), times[30]), (31, 1.0));
+        let times = super::sample_times(std::path::Path::new("x"), 2.05, 30.0).unwrap();
+        assert_eq!((times.len(), times[61], times[62]), (63, 61.0 / 30.0, 2.05));
     }
 
     fn assert_refused(path: &std::path::Path, words: &str) {

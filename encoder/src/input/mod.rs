@@ -28,6 +28,8 @@ pub(crate) mod pc2;
 mod ply;
 pub(crate) mod pvd;
 mod vtk;
+mod vtk_appended;
+mod vtk_legacy;
 
 use std::cmp::Ordering;
 use std::fs::File;
@@ -55,6 +57,65 @@ pub struct InputOptions {
     /// Playback rate in frames per second; [`DEFAULT_FRAME_RATE`] when `None`. A `.pc2` header's
     /// `sampleRate` is the step between samples in frames, not a rate, so it is not used.
     pub frame_rate: Option<f32>,
+    /// Which animations of a `.glb` / `.gltf` play; the first by default. Other formats hold
+    /// one motion, and refuse any other choice.
+    pub animation: AnimationChoice,
+}
+
+/// Which animations of a glTF file play (glTF files often hold several clips that drive the
+/// same joints, such as walk and run, which only make sense one at a time).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum AnimationChoice {
+    /// The file's first animation; none, and so one still frame, when it has none.
+    #[default]
+    First,
+    /// Every animation at once from time 0, each holding its last key after it ends, sampled
+    /// over the longest; where two drive the same target, the later in the file wins.
+    All,
+    /// The animation of this name or, when none has the name and it is a number, of this index
+    /// (from 0, in file order).
+    Named(String),
+}
+
+impl std::str::FromStr for AnimationChoice {
+    type Err = std::convert::Infallible;
+
+    /// `all` is [`AnimationChoice::All`]; anything else a name or index.
+    fn from_str(s: &str) -> std::result::Result<AnimationChoice, Self::Err> {
+        Ok(if s == "all" { AnimationChoice::All } else { AnimationChoice::Named(s.to_owned()) })
+    }
+}
+
+/// One animation of a glTF file, as [`animations`] lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AnimationInfo {
+    /// Its index in the file, from 0.
+    pub index: usize,
+    /// Its name, when the file gives one.
+    pub name: Option<String>,
+    /// Its last key time, seconds.
+    pub duration: f64,
+}
+
+impl std::fmt::Display for AnimationInfo {
+    /// `0 "Walk" (1.25 s)`, or `0 (unnamed, 1.25 s)`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // Key times are float32: their shortest form is the one the file's author wrote.
+        let duration = self.duration as f32;
+        match &self.name {
+            Some(name) => write!(f, "{} {name:?} ({duration} s)", self.index),
+            None => write!(f, "{} (unnamed, {duration} s)", self.index),
+        }
+    }
+}
+
+/// The animations of the `.glb` or `.gltf` file at `path`, in file order (what
+/// [`AnimationChoice`] picks from). Other formats are refused. Safe for untrusted input.
+pub fn animations(path: &Path) -> Result<Vec<AnimationInfo>> {
+    match extension(path).as_deref() {
+        Some("glb" | "gltf") => gltf::animations(path),
+        _ => Err(InputError::new(path, InputErrorKind::Unsupported("only .glb and .gltf files hold animations".into()))),
+    }
 }
 
 /// An error from [`load`]: which file, and what is wrong with it. Match on [`InputError::kind`].
@@ -152,9 +213,18 @@ pub enum InputErrorKind {
         /// Nodes in the scene.
         nodes: usize,
     },
+    /// The animation asked for ([`AnimationChoice::Named`]) is not in the file.
+    #[error("no animation named {requested:?} ({available})")]
+    NoSuchAnimation {
+        /// The name or index asked for.
+        requested: String,
+        /// The animations the file has, listed for the message ("the animations 0 \"Walk\"
+        /// (1.25 s), ..." or "no animations").
+        available: String,
+    },
     /// The path names no format crb reads.
     #[error(
-        "unknown input format (expected .npy, .pc2, .mdd, .pvd, .glb, .gltf, a directory or a glob of .ply, .obj, .vtk, .vtu or .vtp frames)"
+        "unknown input format (expected .npy, .pc2, .mdd, .pvd, .glb, .gltf, a directory or a glob of .ply, .obj, .vtk, .vtu, .vtp, .pvtu or .pvtp frames)"
     )]
     UnknownFormat,
 }
@@ -201,6 +271,11 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
     let mut colors_path = path.to_path_buf();
     let mut companion_faces = None;
     let mut companion_colors = None;
+    let gltf_input = matches!(extension(path).as_deref(), Some("glb" | "gltf"));
+    if opts.animation != AnimationChoice::First && !gltf_input {
+        let kind = InputErrorKind::Unsupported("an animation can only be chosen in .glb and .gltf files".into());
+        return Err(InputError::new(path, kind));
+    }
     // The file each frame came from, for error messages: one for single-file formats.
     let sources = if path.is_dir() || (!path.exists() && is_glob(path)) {
         let files = frame_files(path)?;
@@ -222,9 +297,9 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
             }
             Some("pc2") => pc2::read(path, &mut scene)?,
             Some("mdd") => mdd::read(path, &mut scene)?,
-            Some("glb" | "gltf") => gltf::read(path, &mut scene)?,
-            Some("ply" | "obj" | "vtk" | "vtu" | "vtp") => load_frames(&[path.to_path_buf()], &mut scene)?,
-            _ => return Err(InputError::new(path, InputErrorKind::UnknownFormat)),
+            Some("glb" | "gltf") => gltf::read(path, &mut scene, &opts.animation)?,
+            Some("ply" | "obj" | "vtk" | "vtu" | "vtp" | "pvtu" | "pvtp") => load_frames(&[path.to_path_buf()], &mut scene)?,
+            _ => return Err(unknown_format(path)),
         }
         vec![path.to_path_buf()]
     };
@@ -284,7 +359,8 @@ fn load_frames(files: &[PathBuf], scene: &mut Scene) -> Result<()> {
             Some("ply") => ply::read(file)?,
             Some("obj") => obj::read(file)?,
             Some("vtk" | "vtu" | "vtp") => vtk::read(file, f == 0)?,
-            _ => return Err(InputError::new(file, InputErrorKind::UnknownFormat)),
+            Some("pvtu" | "pvtp") => vtk::read_parallel(file, f == 0)?,
+            _ => return Err(unknown_format(file)),
         };
         let nodes = frame.positions.len() / 3;
         if f == 0 {
@@ -313,11 +389,24 @@ fn frame_files(path: &Path) -> Result<Vec<PathBuf>> {
     let io_error = |e: io::Error| InputError::new(path, InputErrorKind::Io(e));
     let mut files = Vec::new();
     if path.is_dir() {
+        let mut unread = None;
         for entry in std::fs::read_dir(path).map_err(io_error)? {
             let file = entry.map_err(io_error)?.path();
-            if file.is_file() && matches!(extension(&file).as_deref(), Some("ply" | "obj" | "vtk" | "vtu" | "vtp")) {
-                files.push(file);
+            if !file.is_file() {
+                continue;
             }
+            match extension(&file).as_deref() {
+                Some("ply" | "obj" | "vtk" | "vtu" | "vtp" | "pvtu" | "pvtp") => files.push(file),
+                Some(ext) => unread = unread.or_else(|| vtk::unread_type(ext)),
+                None => {}
+            }
+        }
+        // The pieces of parallel files lie beside them: the parallel files are the frames.
+        if files.iter().any(|f| matches!(extension(f).as_deref(), Some("pvtu" | "pvtp"))) {
+            files.retain(|f| matches!(extension(f).as_deref(), Some("pvtu" | "pvtp")));
+        }
+        if let (true, Some(message)) = (files.is_empty(), unread) {
+            return Err(InputError::new(path, InputErrorKind::Unsupported(format!("no frames crb reads: {message}"))));
         }
     } else {
         let pattern = path.to_string_lossy();
@@ -348,6 +437,16 @@ fn frame_files(path: &Path) -> Result<Vec<PathBuf>> {
     }
     files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
     Ok(files)
+}
+
+/// The error for a file of a format crb does not read: what it is and what to convert it to,
+/// for the VTK types that people try, else [`InputErrorKind::UnknownFormat`].
+fn unknown_format(path: &Path) -> InputError {
+    let kind = match extension(path).as_deref().and_then(vtk::unread_type) {
+        Some(message) => InputErrorKind::Unsupported(message),
+        None => InputErrorKind::UnknownFormat,
+    };
+    InputError::new(path, kind)
 }
 
 /// Lower-cased extension of `path`, if it has one.

@@ -1,13 +1,15 @@
-//! VTK frames in, through the `vtkio` crate: legacy `.vtk` (ascii or big-endian binary) and XML
-//! `.vtu` (UnstructuredGrid) and `.vtp` (PolyData) files, inline, base64, appended or
-//! zlib-compressed data.
+//! VTK frames in, through the `vtkio` crate: legacy `.vtk` (ascii or big-endian binary, pared
+//! down first by [`vtk_legacy`](super::vtk_legacy)) and XML `.vtu` (UnstructuredGrid) and `.vtp`
+//! (PolyData) files, inline, base64, appended or zlib-compressed data, and parallel `.pvtu` /
+//! `.pvtp` files, whose pieces are joined ([`read_parallel`]).
 //!
-//! What is read: the points (any numeric type), and the cells that are surfaces or solids with a
-//! surface — triangles, quads and pixels (two triangles each), polygons (fanned), triangle strips
-//! and tetrahedra (their boundary: the faces that belong to exactly one tetrahedron). Vertices,
-//! lines and other solid cells are not faces and are skipped. Colours come from point data named
-//! `rgb`, `color(s)` or `colour(s)` (any case) of 3 components, uint8 or floats in [0, 1];
-//! anything else leaves the frame without colours.
+//! What is read: the points (any numeric type), and the cells that are surfaces or solids with
+//! a surface — triangles, quads and pixels (two triangles each), polygons (fanned), triangle
+//! strips and the solids: tetrahedra, hexahedra, voxels, wedges and pyramids, which give their
+//! boundary (the faces that belong to exactly one solid of the block, wound outwards, quads as
+//! two triangles). Vertices, lines and other cells are not faces and are skipped. Colours come
+//! from point data named `rgb`, `color(s)` or `colour(s)` (any case) of 3 components, uint8 or
+//! floats in [0, 1]; anything else leaves the frame without colours.
 //!
 //! `vtkio` trusts its input in places (slices and `unwrap`s on header values of compressed and
 //! binary arrays), so its parse runs under [`std::panic::catch_unwind`] and a panic becomes an
@@ -89,14 +91,101 @@ pub(super) fn read(path: &Path, mesh: bool) -> Result<Frame> {
     Ok(frame)
 }
 
-/// A legacy file: the parse must reach the end of the file (vtkio stops quietly at the first
-/// section it cannot read, so a truncated file would otherwise load without its last sections).
+/// Reads a parallel `.pvtu` or `.pvtp` file at `path`: the files of its pieces
+/// (`<Piece Source="...">`, relative paths resolved against its directory), each read as
+/// [`read`] does, joined in the order it lists them into one frame: all their points, their
+/// faces renumbered, colours when every piece has them. Points that pieces share (ghost
+/// layers, interfaces) are as many nodes as pieces that hold them.
+pub(super) fn read_parallel(path: &Path, mesh: bool) -> Result<Frame> {
+    let mut frame = Frame { positions: Vec::new(), faces: None, colors: None, narrowing_error: 0.0 };
+    let (mut faces, mut colors) = (Vec::new(), Some(Vec::new()));
+    for piece in parallel_pieces(path)? {
+        let part = read(&piece, mesh)?;
+        let base = frame.positions.len() / 3;
+        // Below the node count of a frame in memory; an index past 2^32 is refused.
+        let renumber = |i: u32| u32::try_from(base as u64 + u64::from(i)).map_err(|_| InputError::new(&piece, InputErrorKind::Unsupported(format!("point index {i} above 2^32"))));
+        for t in part.faces.iter().flatten() {
+            faces.push([renumber(t[0])?, renumber(t[1])?, renumber(t[2])?]);
+        }
+        match (&mut colors, part.colors) {
+            (Some(all), Some(c)) => all.extend(c),
+            _ => colors = None,
+        }
+        frame.positions.extend(part.positions);
+        frame.narrowing_error = frame.narrowing_error.max(part.narrowing_error);
+    }
+    if mesh {
+        frame.faces = (!faces.is_empty()).then_some(faces);
+        frame.colors = colors.filter(|c| !c.is_empty());
+    }
+    Ok(frame)
+}
+
+/// The piece files a `.pvtu` / `.pvtp` lists, in its order.
+fn parallel_pieces(path: &Path) -> Result<Vec<std::path::PathBuf>> {
+    use quick_xml::events::Event;
+    let bytes = super::read_all(path)?;
+    let malformed = |m: String| InputError::new(path, InputErrorKind::Malformed(m));
+    let wanted: &[u8] = if super::extension(path).as_deref() == Some("pvtp") { b"PPolyData" } else { b"PUnstructuredGrid" };
+    let mut reader = quick_xml::Reader::from_reader(&bytes[..]);
+    let (mut root, mut pieces) = (false, Vec::new());
+    loop {
+        let at = reader.buffer_position();
+        match reader.read_event().map_err(|e| malformed(format!("bad XML at byte {at}: {e}")))? {
+            Event::Eof => break,
+            Event::Start(e) | Event::Empty(e) => match e.local_name().as_ref() {
+                b"VTKFile" => {
+                    let ty = e.try_get_attribute("type").ok().flatten().map(|a| a.value.into_owned()).unwrap_or_default();
+                    if ty != wanted {
+                        let (ty, wanted) = (String::from_utf8_lossy(&ty), String::from_utf8_lossy(wanted));
+                        return Err(malformed(format!("<VTKFile type={ty:?}>, not {wanted}")));
+                    }
+                    root = true;
+                }
+                b"Piece" if root => {
+                    let source = e.try_get_attribute("Source").ok().flatten().and_then(|a| a.unescape_value().ok().map(|v| v.into_owned()));
+                    let source = source.filter(|s| !s.is_empty()).ok_or_else(|| malformed(format!("piece {} has no Source attribute", pieces.len())))?;
+                    pieces.push(path.parent().unwrap_or(Path::new("")).join(source));
+                }
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+    if !root {
+        return Err(malformed("no <VTKFile> element".into()));
+    }
+    if pieces.is_empty() {
+        return Err(InputError::new(path, InputErrorKind::NoNodes));
+    }
+    Ok(pieces)
+}
+
+/// What to say of a VTK data set type crb does not read, by its file's extension: the type,
+/// then what to convert it to.
+pub(super) fn unread_type(extension: &str) -> Option<String> {
+    let (ty, advice) = match extension {
+        "vti" | "pvti" => ("ImageData", "its points are a fixed lattice, so they do not move from frame to frame; for a moving surface of its data, extract it (ParaView: Contour or Extract Surface) and save that as .vtp"),
+        "vtr" | "pvtr" => ("RectilinearGrid", "its points are fixed axis coordinates; convert it to an UnstructuredGrid (ParaView: Clean to Grid, then save as .vtu) or extract its surface as .vtp"),
+        "vts" | "pvts" => ("StructuredGrid", "convert it to an UnstructuredGrid (ParaView: Clean to Grid, then save as .vtu) or extract its surface (Extract Surface, then .vtp)"),
+        "vtm" | "vtmb" => ("MultiBlock", "merge its blocks into one UnstructuredGrid (ParaView: Merge Blocks, then save as .vtu)"),
+        _ => return None,
+    };
+    Some(format!("VTK {ty} (.{extension}) is not read: crb reads moving points of UnstructuredGrid (.vtu, .pvtu), PolyData (.vtp, .pvtp) and legacy .vtk files; {advice}"))
+}
+
+/// A legacy file, pared down to the sections crb reads ([`vtk_legacy`](super::vtk_legacy)):
+/// the parse must reach the end of the file (vtkio stops quietly at the first section it cannot
+/// read, so a truncated file would otherwise load without its last sections). Byte offsets in
+/// messages are the original file's.
 fn parse_legacy(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
-    let at = |rest: &[u8]| bytes.len() - rest.len();
+    let pared = super::vtk_legacy::pare(bytes)?;
+    let bytes = &pared.bytes[..];
+    let at = |rest: &[u8]| pared.original_offset(bytes.len() - rest.len());
     match vtkio::parser::parse_be(bytes) {
         Ok((rest, vtk)) => match rest.iter().position(|b| !b.is_ascii_whitespace()) {
             None => Ok(vtk),
-            Some(i) => Err(InputErrorKind::Malformed(format!("not a valid legacy VTK file: cannot read the section at byte {}", at(rest) + i))),
+            Some(i) => Err(InputErrorKind::Malformed(format!("not a valid legacy VTK file: cannot read the section at byte {}", at(&rest[i..])))),
         },
         Err(nom::Err::Incomplete(_)) => Err(InputErrorKind::Truncated("the legacy VTK file ends inside a section".into())),
         Err(nom::Err::Error(e) | nom::Err::Failure(e)) => {
@@ -105,10 +194,12 @@ fn parse_legacy(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
     }
 }
 
-/// An XML file (`.vtu`, `.vtp`), its compressed arrays' headers checked first.
+/// An XML file (`.vtu`, `.vtp`), raw appended data moved inline
+/// ([`vtk_appended`](super::vtk_appended)), its compressed arrays' headers checked first.
 fn parse_xml(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
-    check_compressed_sizes(bytes)?;
-    Vtk::parse_xml(bytes).map_err(|e| InputErrorKind::Malformed(format!("not a valid VTK file: {}", one_line(&e.to_string()))))
+    let bytes = super::vtk_appended::inline_raw(bytes)?;
+    check_compressed_sizes(&bytes)?;
+    Vtk::parse_xml(&bytes[..]).map_err(|e| InputErrorKind::Malformed(format!("not a valid VTK file: {}", one_line(&e.to_string()))))
 }
 
 /// deflate's largest expansion, bytes out per byte in: no zlib block inflates further.
@@ -198,6 +289,13 @@ fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKin
             continue;
         }
         let (blocks, block, last) = (num(0), num(1), num(2));
+        // vtkio sizes its buffer as nu × (nb − 1) + np, which wraps for nb = 0 (an empty
+        // array, as VTK compresses one): it would ask for about 2^64 bytes, or any size.
+        if blocks == 0 {
+            return Err(InputErrorKind::Unsupported(format!(
+                "compressed array {name:?} is empty (0 blocks), which the VTK parser cannot read; write the file without compression"
+            )));
+        }
         // nu × (nb − 1) + np bytes, as vtkio sizes its buffer.
         let declared = block.checked_mul(blocks.saturating_sub(1)).and_then(|n| n.checked_add(last));
         if blocks > bytes.len() as u64 || declared.is_none_or(|n| n > limit) {
@@ -341,9 +439,9 @@ fn for_each_cell(numbers: &VertexNumbers, mut each: impl FnMut(usize, &[u64]) ->
 }
 
 /// Appends the triangles of one block of cells (indices relative to a piece of `nodes` points
-/// starting at node `base`) to `out`; tetrahedra give their boundary triangles.
+/// starting at node `base`) to `out`; solid cells give their boundary triangles.
 fn append_faces(numbers: &VertexNumbers, kinds: CellKinds<'_>, base: usize, nodes: usize, out: &mut Vec<[u32; 3]>) -> std::result::Result<(), InputErrorKind> {
-    let mut tets = Vec::new();
+    let mut solid_faces = Vec::new();
     let mut local = Vec::new();
     let count = for_each_cell(numbers, |cell, corners| {
         local.clear();
@@ -390,9 +488,20 @@ fn append_faces(numbers: &VertexNumbers, kinds: CellKinds<'_>, base: usize, node
                     out.push(if i % 2 == 0 { [w[0], w[1], w[2]] } else { [w[1], w[0], w[2]] });
                 }
             }
-            CellType::Tetra => {
-                wants(4)?;
-                tets.push([local[0], local[1], local[2], local[3]]);
+            CellType::Tetra | CellType::Hexahedron | CellType::Voxel | CellType::Wedge | CellType::Pyramid => {
+                let (corners, faces) = match ty {
+                    CellType::Tetra => (4, TETRA_FACES),
+                    CellType::Wedge => (6, WEDGE_FACES),
+                    CellType::Pyramid => (5, PYRAMID_FACES),
+                    _ => (8, HEXAHEDRON_FACES),
+                };
+                wants(corners)?;
+                if ty == CellType::Voxel {
+                    let voxel = local.clone();
+                    local.clear();
+                    local.extend(VOXEL_AS_HEXAHEDRON.iter().map(|&k| voxel[k]));
+                }
+                solid_faces.extend(faces.iter().map(|face| face.iter().map(|&k| local[k]).collect::<Vec<u32>>()));
             }
             _ => {}
         }
@@ -403,34 +512,56 @@ fn append_faces(numbers: &VertexNumbers, kinds: CellKinds<'_>, base: usize, node
             return Err(InputErrorKind::Malformed(format!("{} cell types for {count} cells", types.len())));
         }
     }
-    tet_boundary(&tets, out);
+    boundary(&solid_faces, out);
     Ok(())
 }
 
-/// Appends the faces of `tets` that belong to exactly one of them, wound outwards for a
-/// positively oriented tetrahedron (VTK's order), in the order the tetrahedra list them.
-fn tet_boundary(tets: &[[u32; 4]], out: &mut Vec<[u32; 3]>) {
-    let mut seen: HashMap<[u32; 3], (u32, [u32; 3])> = HashMap::with_capacity(tets.len() * 4);
-    let mut order = Vec::with_capacity(tets.len() * 4);
-    for &[a, b, c, d] in tets {
-        for face in [[a, c, b], [a, b, d], [a, d, c], [b, c, d]] {
-            let mut key = face;
-            key.sort_unstable();
-            let entry = seen.entry(key).or_insert_with(|| {
-                order.push(key);
-                (0, face)
-            });
-            entry.0 += 1;
+/// The faces of each solid cell type as corner positions in the cell, every one wound outwards
+/// (right-hand rule) for VTK's corner order: VTK's own face tables (`vtkTetra`, `vtkHexahedron`,
+/// `vtkWedge`, `vtkPyramid`); the tetrahedron's in the order and rotation crb has always
+/// written them, so files of tetrahedra keep their faces.
+const TETRA_FACES: &[&[usize]] = &[&[0, 2, 1], &[0, 1, 3], &[0, 3, 2], &[1, 2, 3]];
+const HEXAHEDRON_FACES: &[&[usize]] = &[&[0, 4, 7, 3], &[1, 2, 6, 5], &[0, 1, 5, 4], &[3, 7, 6, 2], &[0, 3, 2, 1], &[4, 5, 6, 7]];
+const WEDGE_FACES: &[&[usize]] = &[&[0, 1, 2], &[3, 5, 4], &[0, 3, 4, 1], &[1, 4, 5, 2], &[2, 5, 3, 0]];
+const PYRAMID_FACES: &[&[usize]] = &[&[0, 3, 2, 1], &[0, 1, 4], &[1, 2, 4], &[2, 3, 4], &[3, 0, 4]];
+/// A voxel's corners go along x, then y, then z; in a hexahedron's order they are these.
+const VOXEL_AS_HEXAHEDRON: [usize; 8] = [0, 1, 3, 2, 4, 5, 7, 6];
+
+/// Appends the faces (triangles or quads, as corner lists) that belong to exactly one solid
+/// cell, as triangles wound like the face (a quad `a b c d` as `a b c` and `a c d`, less any
+/// triangle a collapsed corner makes degenerate), in the order the cells list them.
+fn boundary(faces: &[Vec<u32>], out: &mut Vec<[u32; 3]>) {
+    // A face is the same face in two cells whatever corner each starts at and however it is
+    // wound: keyed by its sorted corners, padded for triangles.
+    let key = |face: &[u32]| {
+        let mut key = [u32::MAX; 4];
+        key[..face.len()].copy_from_slice(face);
+        key.sort_unstable();
+        key
+    };
+    let mut count: HashMap<[u32; 4], u32> = HashMap::with_capacity(faces.len());
+    for face in faces {
+        *count.entry(key(face)).or_insert(0) += 1;
+    }
+    for face in faces.iter().filter(|f| count[&key(f)] == 1) {
+        match face[..] {
+            [a, b, c] => out.push([a, b, c]),
+            [a, b, c, d] => out.extend([[a, b, c], [a, c, d]].into_iter().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])),
+            _ => unreachable!("the face tables hold triangles and quads"),
         }
     }
-    out.extend(order.iter().filter_map(|k| seen.get(k).filter(|(n, _)| *n == 1).map(|&(_, face)| face)));
+}
+
+/// Whether point data of this name is taken as colours (see the module docs).
+pub(super) fn is_color_name(name: &str) -> bool {
+    COLOR_NAMES.contains(&name.to_ascii_lowercase().as_str())
 }
 
 /// The piece's colours, if it has point data named as colours that fits (see the module docs).
 fn piece_colors(point_data: &[Attribute], nodes: usize) -> std::result::Result<Option<Vec<[u8; 3]>>, InputErrorKind> {
     for attribute in point_data {
         let Attribute::DataArray(array) = attribute else { continue };
-        if !COLOR_NAMES.contains(&array.name.to_ascii_lowercase().as_str()) || array.elem.num_comp() != 3 {
+        if !is_color_name(&array.name) || array.elem.num_comp() != 3 {
             continue;
         }
         if array.data.len() != nodes * 3 {
@@ -639,6 +770,10 @@ mod tests {
         let huge = base64::engine::general_purpose::STANDARD.encode(huge) + "eHg=";
         std::fs::write(&path, format!("{}{huge}{tail}", head.replace("UInt32", "UInt64"))).unwrap();
         assert_err(load(&path, &InputOptions::default()), &["f.vtp", "more than zlib can inflate"]);
+        // An empty array: 0 blocks of 32768 bytes, the last of 0.
+        let empty: Vec<u8> = [0u32, 32768, 0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(&path, format!("{head}{}{tail}", base64::engine::general_purpose::STANDARD.encode(empty))).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["f.vtp", "\"\"", "is empty (0 blocks)", "without compression"]);
         for body in ["AAAAAA==", "AQAAAP///38AAAAAAQAAAA==", "/////w==", "!!!!", "", "AAAAAAAAAAAAAAAAAAAAAA=="] {
             std::fs::write(&path, format!("{head}{body}{tail}")).unwrap();
             assert_err(load(&path, &InputOptions::default()), &["f.vtp"]);
@@ -651,12 +786,144 @@ mod tests {
     }
 
     #[test]
-    fn tet_boundary_drops_shared_faces() {
+    fn pvtu_pieces_are_joined_in_order() {
+        let dir = temp_dir("vtk-pvtu");
+        std::fs::create_dir(dir.join("parts")).unwrap();
+        std::fs::write(dir.join("parts/a.vtu"), vtu(0.25)).unwrap();
+        std::fs::write(dir.join("parts/b.vtu"), vtu(0.75)).unwrap();
+        let pvtu = r#"<?xml version="1.0"?>
+<VTKFile type="PUnstructuredGrid" version="0.1" byte_order="LittleEndian">
+  <PUnstructuredGrid GhostLevel="0">
+    <PPoints><PDataArray type="Float64" NumberOfComponents="3"/></PPoints>
+    <Piece Source="parts/b.vtu"/>
+    <Piece Source="parts/a.vtu"/>
+  </PUnstructuredGrid>
+</VTKFile>
+"#;
+        std::fs::write(dir.join("f_1.pvtu"), pvtu).unwrap();
+        let one = load(&dir.join("parts/a.vtu"), &InputOptions::default()).unwrap();
+        let scene = load(&dir.join("f_1.pvtu"), &InputOptions::default()).unwrap();
+        assert_eq!((scene.frames, scene.nodes), (1, 10));
+        assert_eq!((scene.position(0, 0), scene.position(0, 5)), ([0.75, 0.0, 0.0], [0.25, 0.0, 0.0]));
+        let faces = one.faces.unwrap();
+        let second: Vec<[u32; 3]> = faces.iter().map(|t| t.map(|i| i + 5)).collect();
+        assert_eq!(scene.faces.unwrap(), [faces.clone(), second].concat());
+        assert_eq!(scene.colors.unwrap().len(), 10);
+        // A directory of .pvtu frames and their pieces: the .pvtu files are the frames.
+        std::fs::write(dir.join("f_2.pvtu"), pvtu).unwrap();
+        std::fs::copy(dir.join("parts/a.vtu"), dir.join("stray.vtu")).unwrap();
+        assert_eq!(load(&dir, &InputOptions::default()).unwrap().frames, 2);
+        // A piece that is missing is named.
+        std::fs::write(dir.join("f_2.pvtu"), pvtu.replace("parts/a.vtu", "parts/gone.vtu")).unwrap();
+        assert_err(load(&dir.join("f_2.pvtu"), &InputOptions::default()), &["gone.vtu", "cannot read"]);
+        std::fs::write(dir.join("f_2.pvtu"), pvtu.replace("PUnstructuredGrid", "PPolyData")).unwrap();
+        assert_err(load(&dir.join("f_2.pvtu"), &InputOptions::default()), &["f_2.pvtu", "not PUnstructuredGrid"]);
+    }
+
+    #[test]
+    fn structured_vtk_files_say_what_they_are_and_what_to_convert_them_to() {
+        let dir = temp_dir("vtk-structured");
+        for f in 0..2 {
+            std::fs::write(dir.join(format!("grid_{f}.vtr")), "<VTKFile type=\"RectilinearGrid\"/>").unwrap();
+        }
+        assert_err(load(&dir, &InputOptions::default()), &["vtk-structured", "no frames crb reads", "RectilinearGrid (.vtr)", ".vtu"]);
+        assert_err(load(&dir.join("grid_*.vtr"), &InputOptions::default()), &["grid_0.vtr", "RectilinearGrid"]);
+        let vti = dir.join("image.vti");
+        std::fs::write(&vti, "<VTKFile/>").unwrap();
+        assert_err(load(&vti, &InputOptions::default()), &["image.vti", "ImageData (.vti)", "do not move", ".vtp"]);
+    }
+
+    #[test]
+    fn legacy_5_1_cell_data_of_vtktypeint64_is_skipped() {
+        // As meshio writes them: OFFSETS / CONNECTIVITY, then FIELD arrays of vtktypeint64.
+        let dir = temp_dir("vtk-int64");
+        let path = dir.join("f.vtk");
+        let text = "# vtk DataFile Version 5.1\nwritten by meshio v5.3.5\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 double\n\
+            0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0\nCELLS 2 4\nOFFSETS vtktypeint64\n0\n4\nCONNECTIVITY vtktypeint64\n0\n1\n2\n3\n\
+            CELL_TYPES 1\n10\n\nPOINT_DATA 4\nFIELD FieldData 1\nid 1 4 vtktypeint64\n0 1 2 3\n\nCELL_DATA 1\nFIELD FieldData 1\nmaterial 1 1 vtktypeint64\n7\n";
+        std::fs::write(&path, text).unwrap();
+        let scene = load(&path, &InputOptions::default()).unwrap();
+        assert_eq!((scene.nodes, scene.faces.map(|f| f.len())), (4, Some(4)));
+        std::fs::write(&path, text.replace("material 1 1 vtktypeint64", "material 1 1 vtktypeint7")).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["f.vtk", "\"material\"", "vtktypeint7"]);
+    }
+
+    /// The boundary faces of solid cells given as (VTK cell type, corners).
+    fn solid_boundary(cells: &[(CellType, Vec<u32>)]) -> Vec<[u32; 3]> {
+        let connectivity: Vec<u64> = cells.iter().flat_map(|c| c.1.iter().map(|&v| u64::from(v))).collect();
+        let offsets = cells.iter().scan(0, |end, c| { *end += c.1.len() as u64; Some(*end) }).collect();
+        let types: Vec<CellType> = cells.iter().map(|c| c.0).collect();
+        let nodes = 1 + connectivity.iter().max().copied().unwrap_or(0) as usize;
         let mut out = Vec::new();
-        tet_boundary(&[[0, 1, 2, 3], [1, 2, 3, 4]], &mut out);
-        assert_eq!(out.len(), 6);
-        out.clear();
-        tet_boundary(&[[0, 1, 2, 3]], &mut out);
-        assert_eq!(out, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]);
+        append_faces(&VertexNumbers::XML { connectivity, offsets }, CellKinds::Typed(&types), 0, nodes, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn tet_boundary_drops_shared_faces() {
+        assert_eq!(solid_boundary(&[(CellType::Tetra, vec![0, 1, 2, 3]), (CellType::Tetra, vec![1, 2, 3, 4])]).len(), 6);
+        assert_eq!(solid_boundary(&[(CellType::Tetra, vec![0, 1, 2, 3])]), [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]);
+    }
+
+    /// Twice the signed volume enclosed by `faces` over `points`, and whether every face's
+    /// normal points away from `inside` (a point inside the convex solid).
+    fn enclosed(points: &[[f64; 3]], faces: &[[u32; 3]], inside: [f64; 3]) -> (f64, bool) {
+        let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+        let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let mut volume = 0.0;
+        let mut outward = true;
+        for f in faces {
+            let [a, b, c] = f.map(|i| points[i as usize]);
+            let n = cross(sub(b, a), sub(c, a));
+            volume += dot(a, n) / 3.0;
+            outward &= dot(n, sub(a, inside)) > 0.0;
+        }
+        (volume, outward)
+    }
+
+    #[test]
+    fn a_2x2x2_block_of_hexahedra_gives_24_outward_quads() {
+        // Points of a 3×3×3 lattice, x fastest; hexahedron corners in VTK's order: the bottom
+        // face counter-clockwise seen from above, then the top face likewise.
+        let id = |x: u32, y: u32, z: u32| x + 3 * y + 9 * z;
+        let points: Vec<[f64; 3]> = (0..27).map(|i| [f64::from(i % 3), f64::from(i / 3 % 3), f64::from(i / 9)]).collect();
+        let mut cells = Vec::new();
+        for (x, y, z) in (0..8).map(|c| (c & 1, c >> 1 & 1, c >> 2)) {
+            let bottom = [id(x, y, z), id(x + 1, y, z), id(x + 1, y + 1, z), id(x, y + 1, z)];
+            let corners: Vec<u32> = bottom.iter().copied().chain(bottom.iter().map(|&v| v + 9)).collect();
+            cells.push((CellType::Hexahedron, corners));
+        }
+        let faces = solid_boundary(&cells);
+        assert_eq!(faces.len(), 48, "24 boundary quads, two triangles each");
+        let (volume, outward) = enclosed(&points, &faces, [1.0, 1.0, 1.0]);
+        assert!(outward && (volume - 16.0).abs() < 1e-9, "volume {volume} (twice the block's 8), outward {outward}");
+        // The same block as voxels (corners x, then y, then z) gives the same surface.
+        let voxels: Vec<_> = cells.iter().map(|(_, c)| (CellType::Voxel, [0, 1, 3, 2, 4, 5, 7, 6].map(|k| c[k]).to_vec())).collect();
+        assert_eq!(solid_boundary(&voxels), faces);
+    }
+
+    #[test]
+    fn wedges_and_pyramids_give_their_outward_boundary() {
+        // A unit cube (corners x, then y, then z) split along its diagonal plane x = y into two
+        // wedges, each with its bottom triangle wound away from its top (VTK's order): one
+        // wedge alone, then both (their shared quad dropped); then a pyramid on the bottom face.
+        let cube: Vec<[f64; 3]> = (0..8).map(|i| [f64::from(i & 1), f64::from(i >> 1 & 1), f64::from(i >> 2)]).collect();
+        let wedge_a = vec![0, 3, 1, 4, 7, 5];
+        let wedge_b = vec![0, 2, 3, 4, 6, 7];
+        for cells in [vec![(CellType::Wedge, wedge_a.clone())], vec![(CellType::Wedge, wedge_a), (CellType::Wedge, wedge_b)]] {
+            let faces = solid_boundary(&cells);
+            let volume = 0.5 * cells.len() as f64;
+            let inside = if cells.len() == 1 { [0.7, 0.3, 0.5] } else { [0.5, 0.5, 0.5] };
+            assert_eq!(faces.len(), 2 + 3 * 2 + 4 * (cells.len() - 1), "{cells:?}");
+            let (v, outward) = enclosed(&cube, &faces, inside);
+            assert!(outward && (v - 2.0 * volume).abs() < 1e-9, "{cells:?}: volume {v}, outward {outward}");
+        }
+        let mut points = cube.clone();
+        points.push([0.5, 0.5, 1.0]);
+        let faces = solid_boundary(&[(CellType::Pyramid, vec![0, 1, 3, 2, 8])]);
+        assert_eq!(faces.len(), 2 + 4);
+        let (v, outward) = enclosed(&points, &faces, [0.5, 0.5, 0.3]);
+        assert!(outward && (v - 2.0 / 3.0).abs() < 1e-9, "volume {v}, outward {outward}");
     }
 }
