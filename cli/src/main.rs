@@ -36,8 +36,9 @@ enum ProfileArg {
 #[derive(clap::Args)]
 struct EncodeArgs {
     /// Maximum distance of any decoded node from the input at any frame, in scene units.
-    /// This or --eps-rel is required (checked before the input is read, not by clap, so that
-    /// `crb encode --list-animations` needs neither).
+    /// This or --eps-rel is required.
+    // Required by `require_eps`, not clap: `crb encode --list-animations` needs neither, and
+    // clap cannot name that flag here, as `crb demo` shares these arguments.
     #[arg(long, conflicts_with = "eps_rel")]
     eps: Option<f64>,
     /// Error bound as a fraction of the bounding-box diagonal (over all frames).
