@@ -12,10 +12,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context as _};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use crb_decoder::{CrbFile, Limits, StreamDecoder};
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::{atomic_file, encode, gltf_export, output, procedural, verify, BackendChoice, EncodeError, EncodeOptions, EncodeReport, Profile, Scene};
+use crb_encoder::{atomic_file, encode, gltf_export, output, procedural, verify, BackendChoice, EncodeError, EncodeReport, EncodeRequest, RequestError, Scene, Spelling};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -25,81 +25,60 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum ProfileArg {
-    /// Quantised, predicted and deflated (the product).
-    Default,
-    /// What Ma et al. 2014 store: raw floats, for comparison.
-    Paper,
-}
-
 #[derive(clap::Args)]
 struct EncodeArgs {
-    /// Maximum distance of any decoded node from the input at any frame, in scene units.
-    /// This or --eps-rel is required.
-    // Required by `require_eps`, not clap: `crb encode --list-animations` needs neither, and
-    // clap cannot name that flag here, as `crb demo` shares these arguments.
-    #[arg(long, conflicts_with = "eps_rel")]
-    eps: Option<f64>,
-    /// Error bound as a fraction of the bounding-box diagonal (over all frames).
-    #[arg(long)]
-    eps_rel: Option<f64>,
-    /// Encoding profile.
-    #[arg(long, value_enum, default_value = "default")]
-    profile: ProfileArg,
     /// Worker threads (default: all cores; at most 4 per core).
     #[arg(long)]
     threads: Option<usize>,
     /// No progress bar and no summary line.
     #[arg(long, short)]
     quiet: bool,
-    /// KD-tree leaf size k.
-    #[arg(long, default_value_t = crb_encoder::kd_tree::DEFAULT_LEAF_SIZE)]
-    leaf_size: usize,
-    /// Cells per axis of the SRB-combination grid.
-    #[arg(long, default_value_t = crb_encoder::srb_combination::DEFAULT_GRID)]
-    grid: usize,
-    /// Frames of the longest streamed block.
-    #[arg(long, default_value_t = crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES)]
-    block_frames: u32,
-    /// Frames of the first streamed block; the blocks after it double up to --block-frames
-    /// (a short first block shows sooner; set it to --block-frames for equal blocks).
-    #[arg(long, default_value_t = crb_encoder::pipeline::DEFAULT_FIRST_BLOCK_FRAMES)]
-    first_block_frames: u32,
-    /// Unit name stored in the file (UTF-8, at most 32 bytes).
-    #[arg(long, default_value = "m")]
-    units: String,
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
-    /// Hardware for the heavy stages: cpu, gpu (fails without an adapter), or auto (a
-    /// hardware GPU when one is found and the scene is large enough to pay for the transfers).
-    #[arg(long, value_enum, default_value = "auto")]
-    backend: BackendArg,
-    /// Trade some encode time for memory; the file is the same. Default: on for scenes of
-    /// 256 MiB of positions and more.
-    #[arg(long, value_enum, default_value = "auto")]
-    low_memory: LowMemoryArg,
+    // Neither --eps nor --eps-rel is required by clap: `crb encode --list-animations` needs
+    // neither, and clap cannot name that flag here, as `crb demo` shares these arguments;
+    // `run` validates the request before it reads the scene.
+    #[command(flatten)]
+    request: RequestArgs,
 }
 
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-enum LowMemoryArg {
-    /// Compact motions, freed memory handed back between stages.
-    On,
-    /// Every transform held, for speed.
-    Off,
-    /// On for scenes of 256 MiB of positions and more.
-    Auto,
+/// The encoder's options, one `--flag VALUE` each, from [`EncodeRequest::OPTIONS`] and parsed
+/// by the request itself, so that a bad value reads as it does in the service and in Python.
+struct RequestArgs(EncodeRequest);
+
+impl clap::FromArgMatches for RequestArgs {
+    fn from_arg_matches(matches: &clap::ArgMatches) -> Result<RequestArgs, clap::Error> {
+        let given = EncodeRequest::OPTIONS.iter().filter_map(|o| Some((o.name, matches.get_one::<String>(o.name)?)));
+        EncodeRequest::from_pairs(given).map(RequestArgs).map_err(|e| clap::Error::raw(clap::error::ErrorKind::ValueValidation, format!("{}\n", e.message(Spelling::Flag))))
+    }
+
+    fn update_from_arg_matches(&mut self, matches: &clap::ArgMatches) -> Result<(), clap::Error> {
+        *self = RequestArgs::from_arg_matches(matches)?;
+        Ok(())
+    }
 }
 
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-enum BackendArg {
-    /// rayon on all cores.
-    Cpu,
-    /// wgpu compute (Vulkan, Metal, DX12; lavapipe in CI).
-    Gpu,
-    /// The GPU for large scenes when a hardware adapter is found, else the CPU.
-    Auto,
+impl clap::Args for RequestArgs {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        EncodeRequest::OPTIONS.iter().fold(cmd, |cmd, o| {
+            let mut help = o.help.to_string();
+            let choices = o.choices();
+            if !choices.is_empty() {
+                help += &format!(" [possible values: {}]", choices.join(", "));
+            }
+            if let Some(default) = o.default_value() {
+                help += &format!(" [default: {default}]");
+            }
+            let flag = o.spelled(Spelling::Flag).trim_start_matches('-').to_string();
+            // Negative numbers are values, refused by the request with its own message.
+            cmd.arg(clap::Arg::new(o.name).long(flag).value_name(o.value_name).help(help).allow_negative_numbers(true))
+        })
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        RequestArgs::augment_args(cmd)
+    }
 }
 
 #[derive(Subcommand)]
@@ -230,7 +209,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // Held to the end: the private runtime directory lives as long as crb does.
     let _runtime_dir = match &cli.command {
-        Command::Encode { args, .. } | Command::Demo { args, .. } if args.backend != BackendArg::Cpu => quiet_gpu_probe(),
+        Command::Encode { args, .. } | Command::Demo { args, .. } if args.request.0.backend != BackendChoice::Cpu => quiet_gpu_probe(),
         _ => None,
     };
     match run(cli) {
@@ -280,7 +259,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let Some(output) = output else {
                 return run_list_animations(&input);
             };
-            require_eps(&args)?;
+            args.request.0.validate().map_err(request_error)?;
             let inputs: Vec<&Path> = [Some(&input), faces.as_ref(), colors.as_ref(), topology.as_ref()].into_iter().flatten().map(PathBuf::as_path).collect();
             refuse_overwriting_inputs(&output, &inputs)?;
             let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate, animation: animation.unwrap_or_default() })?;
@@ -297,7 +276,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             std::process::exit(i32::from(crb_service::encode_process::run(&job)))
         }
         Command::Demo { output, scene_output, args } => {
-            require_eps(&args)?;
+            args.request.0.validate().map_err(request_error)?;
             let scene = procedural::demo_scene();
             if let Some(path) = scene_output {
                 write_scene(&scene, &path)?;
@@ -330,12 +309,9 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// Refuses an encode with neither --eps nor --eps-rel (clap keeps them from coming together).
-fn require_eps(args: &EncodeArgs) -> Result<(), Failure> {
-    if args.eps.is_none() && args.eps_rel.is_none() {
-        return Err(anyhow!("give the error bound: --eps E (scene units) or --eps-rel R (a fraction of the bounding-box diagonal)").into());
-    }
-    Ok(())
+/// A refused request, its options named as flags.
+fn request_error(e: RequestError) -> Failure {
+    anyhow!(e.message(Spelling::Flag)).into()
 }
 
 /// `crb encode scene.glb --list-animations`: one line per animation, as `--animation` names them.
@@ -387,11 +363,6 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
         }
         rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("cannot start the worker threads")?;
     }
-    let eps = match (args.eps, args.eps_rel) {
-        (Some(e), _) => e,
-        (None, Some(r)) => r * scene.diagonal(),
-        (None, None) => unreachable!("require_eps runs before every encode"),
-    };
     let bar = (!args.quiet).then(|| {
         let bar = ProgressBar::new(crb_encoder::pipeline::STAGES.len() as u64);
         bar.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}").expect("valid template"));
@@ -408,30 +379,9 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
             bar.set_message(message);
         }) as crb_encoder::pipeline::StageCallback
     });
-    let opts = EncodeOptions {
-        eps,
-        profile: match args.profile {
-            ProfileArg::Default => Profile::Default,
-            ProfileArg::Paper => Profile::Paper,
-        },
-        leaf_size: args.leaf_size,
-        grid: args.grid,
-        block_frames: args.block_frames,
-        first_block_frames: args.first_block_frames,
-        units: args.units.clone(),
-        on_stage,
-        backend: match args.backend {
-            BackendArg::Cpu => BackendChoice::Cpu,
-            BackendArg::Gpu => BackendChoice::Gpu,
-            BackendArg::Auto => BackendChoice::Auto,
-        },
-        low_memory: match args.low_memory {
-            LowMemoryArg::On => Some(true),
-            LowMemoryArg::Off => Some(false),
-            LowMemoryArg::Auto => None,
-        },
-        ..EncodeOptions::default()
-    };
+    // Only what depends on the scene can fail here (eps_rel × its diagonal): name it.
+    let mut opts = args.request.0.options(scene).map_err(|e| anyhow!(e.message(Spelling::Flag)).context(source.to_string()))?;
+    opts.on_stage = on_stage;
     let start = Instant::now();
     let result = encode(scene, &opts);
     if let Some(bar) = &bar {
@@ -446,16 +396,16 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
     if args.json {
         emit_json(&encoded.report)
     } else if !args.quiet {
-        emit(&summary(&encoded.report, eps, start.elapsed().as_secs_f64()))
+        emit(&summary(&encoded.report, start.elapsed().as_secs_f64()))
     } else {
         Ok(())
     }
 }
 
-fn summary(r: &EncodeReport, eps: f64, seconds: f64) -> String {
+fn summary(r: &EncodeReport, seconds: f64) -> String {
     format!(
         "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}\n",
-        r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, eps, seconds, r.backend
+        r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, r.eps, seconds, r.backend
     )
 }
 

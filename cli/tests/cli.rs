@@ -499,3 +499,26 @@ fn export_refusals_and_bad_gltf_are_one_line_exit_2() {
     assert!(err.contains("junk.glb") && err.trim().lines().count() == 1, "{err}");
     assert!(!dir.join("y.crb").exists());
 }
+
+/// The shared table of bad encode options (tests/encode_request_cases.json, also read by the
+/// service's and the Python package's tests): each is refused with exit code 2 and its message,
+/// before the input is read.
+#[test]
+fn bad_encode_options_are_refused_with_the_messages_the_service_and_python_give() {
+    let table = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/encode_request_cases.json")).unwrap();
+    let table: serde_json::Value = serde_json::from_str(&table).unwrap();
+    let dir = temp_dir("request");
+    let out = dir.join("x.crb");
+    for case in table["cases"].as_array().unwrap() {
+        let mut cmd = crb();
+        cmd.arg("encode").arg(dir.join("missing.npy")).arg("-o").arg(&out);
+        for (name, value) in case["options"].as_object().unwrap() {
+            cmd.arg(format!("--{}={}", name.replace('_', "-"), value.as_str().unwrap()));
+        }
+        let (code, err) = run_err(&mut cmd);
+        let want = case["message"].as_str().unwrap();
+        assert_eq!(code, Some(2), "{}: {err}", case["id"]);
+        assert!(err.contains(want) && err.trim().lines().count() == 1, "{}: {err:?} lacks {want:?}", case["id"]);
+    }
+    assert!(!out.exists());
+}

@@ -9,7 +9,8 @@
 //! One module per stage, in pipeline order: [`kd_tree`], [`srb_construction`],
 //! [`srb_combination`], [`un_compression1`], [`crb_generation`], [`un_compression2`],
 //! [`un_prediction`], [`reference_coding`] and [`face_coding`] and [`file_writer`] (entropy
-//! coding), [`verify`]; [`pipeline`] runs them.
+//! coding), [`verify`]; [`pipeline`] runs them. [`request`] is what a user asks for, by name,
+//! as the command line, the service and the Python package take it.
 //! The heavy stages ask their error tests through a [`backend::Backend`]: the CPU (rayon), or
 //! with feature `gpu` (on by default) wgpu compute kernels in `gpu`, whose binary32 answers
 //! are only filters that the CPU confirms with the decoder's arithmetic.
@@ -43,6 +44,7 @@ pub mod output;
 pub mod pipeline;
 pub mod procedural;
 pub mod reference_coding;
+pub mod request;
 pub mod rigid_fit;
 pub mod scene;
 pub mod spatial_hash;
@@ -60,4 +62,5 @@ pub use crb_decoder::Profile;
 pub use backend::BackendChoice;
 pub use error::EncodeError;
 pub use pipeline::{encode, encode_with, EncodeOptions, EncodeReport, Encoded};
+pub use request::{EncodeRequest, RequestError, Spelling};
 pub use scene::Scene;

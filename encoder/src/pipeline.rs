@@ -7,7 +7,7 @@ use crb_decoder::format::{Predictor, MAX_FACES_PER_NODE, MAX_UNITS_BYTES, MAX_UN
 use crb_decoder::header::{MAX_FRAMES, MAX_NODES};
 use crb_decoder::container::pack_body;
 use crb_decoder::{CrbFile, Profile};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::backend::{Backend, BackendChoice};
 use crate::context::Context;
@@ -97,8 +97,12 @@ impl Default for EncodeOptions {
 pub const STAGES: [&str; 7] =
     ["srb_construction", "srb_combination", "un_compression_1", "crb_construction", "un_compression_2", "entropy_coding", "verification"];
 
-/// What an encode did.
-#[derive(Clone, Debug, Default, Serialize)]
+/// What an encode did. Its serde form is what every front end shows: `crb encode --json`, a
+/// service job's `report`, the Python `EncodeReport`'s attributes (the error statistics at the
+/// top level, `total_seconds` as `seconds`). Fields missing when read take their defaults, so
+/// reports stored by an older crb still read.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct EncodeReport {
     /// Nodes of the scene.
     pub nodes: usize,
@@ -118,11 +122,15 @@ pub struct EncodeReport {
     pub bytes: usize,
     /// frames × nodes × 12 over the file size.
     pub compression_factor: f64,
+    /// The error bound the file was encoded with, scene units (`eps_rel` resolved).
+    pub eps: f64,
     /// Measured by decoding the file.
+    #[serde(flatten)]
     pub errors: ErrorStats,
     /// Seconds per stage, in [`STAGES`] order.
-    pub stage_seconds: Vec<(&'static str, f64)>,
+    pub stage_seconds: Vec<(String, f64)>,
     /// Wall time of the whole encode.
+    #[serde(rename = "seconds")]
     pub total_seconds: f64,
     /// Live CRBs at each frame.
     pub live_crbs_per_frame: Vec<u32>,
@@ -160,7 +168,6 @@ fn search_radius(ctx: &Context, leaves: &[Vec<u32>]) -> f32 {
 /// format's (SPEC §4), so a file that passes here is one the decoder accepts.
 fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> {
     let invalid_scene = |m: String| Err(EncodeError::InvalidScene(m));
-    let invalid_option = |m: String| Err(EncodeError::InvalidOptions(m));
     if scene.frames == 0 || scene.nodes == 0 {
         return invalid_scene(format!("the scene is empty ({} frames, {} nodes)", scene.frames, scene.nodes));
     }
@@ -188,25 +195,35 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
     if !(scene.frame_rate > 0.0 && scene.frame_rate.is_finite()) {
         return invalid_scene(format!("the frame rate must be a positive number, not {}", scene.frame_rate));
     }
-    if !(opts.eps > 0.0 && opts.eps.is_finite()) {
-        return invalid_option(format!("the error bound must be a positive number, not {}", opts.eps));
+    opts.check()
+}
+
+impl EncodeOptions {
+    /// Refuses options the stages or the format cannot take, whatever the scene
+    /// ([`EncodeError::InvalidOptions`]); [`encode`] checks them first, and
+    /// [`crate::request::EncodeRequest`] before a scene is read.
+    pub fn check(&self) -> Result<(), EncodeError> {
+        let invalid = |m: String| Err(EncodeError::InvalidOptions(m));
+        if !(self.eps > 0.0 && self.eps.is_finite()) {
+            return invalid(format!("the error bound must be a positive number, not {}", self.eps));
+        }
+        if self.block_frames == 0 || self.first_block_frames == 0 {
+            return invalid("blocks must hold at least one frame".into());
+        }
+        if self.un_groups.is_some_and(|g| g == 0 || g > MAX_UN_GROUPS) {
+            return invalid(format!("UN groups must be 1 to {MAX_UN_GROUPS}"));
+        }
+        if self.first_block_frames > self.block_frames {
+            return invalid(format!("the first block ({} frames) cannot be longer than the longest block ({} frames)", self.first_block_frames, self.block_frames));
+        }
+        if self.units.len() > MAX_UNITS_BYTES {
+            return invalid(format!("the unit name is {} bytes long; the format stores at most {MAX_UNITS_BYTES}", self.units.len()));
+        }
+        if self.leaf_size == 0 || self.grid == 0 {
+            return invalid(format!("the leaf size ({}) and the grid ({}) must be at least 1", self.leaf_size, self.grid));
+        }
+        Ok(())
     }
-    if opts.block_frames == 0 || opts.first_block_frames == 0 {
-        return invalid_option("blocks must hold at least one frame".into());
-    }
-    if opts.un_groups.is_some_and(|g| g == 0 || g > MAX_UN_GROUPS) {
-        return invalid_option(format!("UN groups must be 1 to {MAX_UN_GROUPS}"));
-    }
-    if opts.first_block_frames > opts.block_frames {
-        return invalid_option(format!("the first block ({} frames) cannot be longer than the longest block ({} frames)", opts.first_block_frames, opts.block_frames));
-    }
-    if opts.units.len() > MAX_UNITS_BYTES {
-        return invalid_option(format!("the unit name is {} bytes long; the format stores at most {MAX_UNITS_BYTES}", opts.units.len()));
-    }
-    if opts.leaf_size == 0 || opts.grid == 0 {
-        return invalid_option(format!("the leaf size ({}) and the grid ({}) must be at least 1", opts.leaf_size, opts.grid));
-    }
-    Ok(())
 }
 
 /// Encodes `scene` and verifies the result: the returned bytes decode to within `opts.eps` of
@@ -277,8 +294,9 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
         srbs: found.srbs,
         bytes: bytes.len(),
         compression_factor: scene.raw_bytes() as f64 / bytes.len() as f64,
+        eps: opts.eps,
         errors,
-        stage_seconds: clock.times,
+        stage_seconds: clock.times.into_iter().map(|(stage, secs)| (stage.to_string(), secs)).collect(),
         total_seconds: start.elapsed().as_secs_f64(),
         live_crbs_per_frame: tree.live_per_frame(scene.frames),
         backend: backend.name(),

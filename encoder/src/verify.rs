@@ -3,13 +3,14 @@
 
 use crb_decoder::CrbFile;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::EncodeError;
 use crate::scene::Scene;
 
 /// Error statistics of a decoded file against its input, scene units.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ErrorStats {
     /// Largest distance over all node-frames; infinite when a decoded coordinate is NaN or
     /// infinite, so it is over any bound.

@@ -13,7 +13,9 @@ STAGES: tuple[str, ...]
 """The encoder's stages in the order they run; ``progress`` is called with each."""
 
 class EncodeReport:
-    """What an encode did: counts, size, the error measured by decoding the output, time."""
+    """What an encode did: counts, size, the error measured by decoding the output, time. Its
+    attributes are the encoder's report as ``crb encode --json`` prints it (and the service's
+    jobs show it), so a field the encoder adds is an attribute here too."""
 
     nodes: int
     """Nodes of the scene."""
@@ -25,24 +27,36 @@ class EncodeReport:
     """Composite rigid bodies."""
     uns: int
     """Unassigned nodes (stored as residuals)."""
+    un_stored_node_frames: int
+    """Node-frames stored as UN positions."""
+    srbs: int
+    """Small rigid bodies built from the KD-tree leaves."""
     bytes: int
     """Size of the ``.crb`` file."""
     compression_factor: float
     """frames × nodes × 12 (the scene as float32) over ``bytes``."""
+    eps: float
+    """The error bound the file was encoded with, scene units (``eps_rel`` resolved)."""
     max_error: float
     """Largest distance of a decoded node from the input, over all nodes and frames."""
     mean_error: float
     """Mean distance."""
     rms_error: float
     """Root mean square distance."""
-    eps: float
-    """The error bound the file was encoded with, scene units (``eps_rel`` resolved)."""
+    worst: list[int]
+    """``[frame, node]`` of the largest distance."""
+    non_finite: int
+    """Node-frames whose distance is not finite (0 for any file returned)."""
     seconds: float
     """Wall time of the encode."""
     backend: str
     """What ran the heavy stages: ``"cpu"``."""
-    stage_seconds: list[tuple[str, float]]
-    """Seconds per stage, in ``STAGES`` order."""
+    stage_seconds: list[list[Union[str, float]]]
+    """``[stage, seconds]`` per stage, in ``STAGES`` order."""
+    live_crbs_per_frame: list[int]
+    """Composite rigid bodies live at each frame."""
+    def to_dict(self) -> dict[str, object]:
+        """The fields as a new dict."""
 
 class CrbFile:
     """A parsed ``.crb`` file (from ``crb.open``): header fields, mesh data, and any frame.
@@ -92,12 +106,17 @@ def encode(
     eps_rel: Optional[float] = None,
     faces: Optional[npt.NDArray[Union[np.int32, np.int64, np.uint32]]] = None,
     colors: Optional[npt.NDArray[np.uint8]] = None,
-    profile: Literal["default", "paper"] = "default",
+    profile: Optional[Literal["default", "paper"]] = None,
     progress: Optional[Callable[[str, float], object]] = None,
     *,
     frame_rate: float = 30.0,
-    block_frames: int = 16,
-    first_block_frames: int = 1,
+    block_frames: Optional[int] = None,
+    first_block_frames: Optional[int] = None,
+    units: Optional[str] = None,
+    leaf_size: Optional[int] = None,
+    grid: Optional[int] = None,
+    low_memory: Optional[Literal["on", "off", "auto"]] = None,
+    backend: Optional[Literal["cpu", "auto"]] = None,
 ) -> bytes:
     """Encodes ``positions`` to ``.crb`` bytes; every decoded node is within ``eps`` of its
     input at every frame (the encoder decodes its output to check before returning it).
@@ -106,16 +125,24 @@ def encode(
     float32, the change taken off ``eps``), any strides. Give exactly one of ``eps`` (scene
     units) or ``eps_rel`` (a fraction of the bounding-box diagonal over all frames). ``faces``
     is an int32, int64 or uint32 ``[F, 3]`` array of node indices, ``colors`` a uint8
-    ``[nodes, 3]`` array. ``profile`` is "default" or "paper" (what Ma et al. 2014 store, for
-    comparisons). ``progress(stage, percent)`` is called as each of ``STAGES`` starts (percent
-    done before it), then with ``("done", 100.0)``. Encoding runs on the CPU with the GIL
-    released, so other threads run meanwhile; Ctrl-C or an exception from ``progress`` ends
-    the call at once. ``block_frames`` is the longest streamed block of frames (default 16)
-    and ``first_block_frames`` the first (default 1, at most ``block_frames``); the blocks
-    between double. A one-frame first block lets a player show frame 0 soonest.
+    ``[nodes, 3]`` array. ``progress(stage, percent)`` is called as each of ``STAGES`` starts
+    (percent done before it), then with ``("done", 100.0)``. Encoding runs on the CPU with the
+    GIL released, so other threads run meanwhile; Ctrl-C or an exception from ``progress``
+    ends the call at once.
 
-    Raises ``crb.InputError`` (a ``ValueError``) for bad arrays or options, and
-    ``crb.EpsilonTooSmallError`` when float32 cannot resolve ``eps`` (see its ``min_eps``).
+    The encode options are named and valued as the service's query string takes them
+    (``crb encode``'s flags without ``--``, ``_`` for ``-``), each None or left out for its
+    default, and are checked as the command line and the service check them: ``profile``
+    "default" or "paper" (what Ma et al. 2014 store, for comparisons); ``block_frames`` the
+    longest streamed block of frames (default 16) and ``first_block_frames`` the first (default
+    1, at most ``block_frames``; the blocks between double, and a one-frame first block lets a
+    player show frame 0 soonest); ``units`` (default "m", at most 32 bytes); ``leaf_size``
+    (default 24) and ``grid`` (default 64), the algorithm's knobs; ``low_memory``; ``backend``
+    ("cpu" or "auto": the wheel has no GPU backend).
+
+    Raises ``crb.InputError`` (a ``ValueError``) for bad arrays or options, ``TypeError`` for an
+    unknown option, and ``crb.EpsilonTooSmallError`` when float32 cannot resolve ``eps`` (see
+    its ``min_eps``).
     """
 
 def encode_report(
@@ -124,12 +151,17 @@ def encode_report(
     eps_rel: Optional[float] = None,
     faces: Optional[npt.NDArray[Union[np.int32, np.int64, np.uint32]]] = None,
     colors: Optional[npt.NDArray[np.uint8]] = None,
-    profile: Literal["default", "paper"] = "default",
+    profile: Optional[Literal["default", "paper"]] = None,
     progress: Optional[Callable[[str, float], object]] = None,
     *,
     frame_rate: float = 30.0,
-    block_frames: int = 16,
-    first_block_frames: int = 1,
+    block_frames: Optional[int] = None,
+    first_block_frames: Optional[int] = None,
+    units: Optional[str] = None,
+    leaf_size: Optional[int] = None,
+    grid: Optional[int] = None,
+    low_memory: Optional[Literal["on", "off", "auto"]] = None,
+    backend: Optional[Literal["cpu", "auto"]] = None,
 ) -> tuple[bytes, EncodeReport]:
     """Encodes like ``encode`` and returns ``(data, report)``: the ``.crb`` bytes and what the
     encode did."""

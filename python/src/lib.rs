@@ -23,16 +23,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
-use crb_decoder::{CrbFile, Limits, Profile, StreamDecoder};
+use crb_decoder::{CrbFile, Limits, StreamDecoder};
 use crb_encoder::input::InputErrorKind;
 use crb_encoder::pipeline::{StageCallback, STAGES};
-use crb_encoder::{EncodeError, EncodeOptions, Encoded, Scene};
+use crb_encoder::{EncodeError, EncodeOptions, EncodeRequest, Encoded, RequestError, Scene};
 use numpy::ndarray::{Array2, Array3};
 use numpy::{Element, IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyIndexError, PyMemoryError, PyOSError, PyRuntimeError, PyTypeError};
+use pyo3::exceptions::{PyAttributeError, PyIndexError, PyMemoryError, PyOSError, PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::PyErrArguments;
-use pyo3::types::{PyBytes, PyTuple, PyType};
+use pyo3::types::{PyBytes, PyDict, PyInt, PyList, PyTuple, PyType};
 use rayon::prelude::*;
 
 /// How often a waiting [`encode`] takes the GIL back to look for Ctrl-C (and for an exception
@@ -63,10 +63,11 @@ fn internal_error(py: Python<'_>, message: String) -> PyErr {
 fn encode_error(py: Python<'_>, e: EncodeError) -> PyErr {
     match e {
         EncodeError::EpsilonTooSmall { min_eps, .. } => crb_error(py, "EpsilonTooSmallError", (e.to_string(), min_eps)),
-        EncodeError::InvalidScene(_) | EncodeError::InvalidOptions(_) | EncodeError::Input(_) | EncodeError::EpsilonTooLarge { .. } => {
+        // `backend="gpu"` asks for what the CPU-only wheel does not have: the caller's choice.
+        EncodeError::InvalidScene(_) | EncodeError::InvalidOptions(_) | EncodeError::Input(_) | EncodeError::EpsilonTooLarge { .. } | EncodeError::NoGpuAdapter(_) => {
             input_error(py, e.to_string())
         }
-        // No GPU variant can happen in a CPU-only build; anything else is crb's fault.
+        // No other GPU variant can happen in a CPU-only build; anything else is crb's fault.
         _ => internal_error(py, e.to_string()),
     }
 }
@@ -259,76 +260,114 @@ fn run_encode(py: Python<'_>, scene: Scene, mut opts: EncodeOptions, progress: O
     outcome
 }
 
-/// What an encode did: sizes, counts, the error measured by decoding the output, and time.
-#[pyclass(frozen, get_all, module = "crb")]
+/// What an encode did: the encoder's report (`crb_encoder::EncodeReport`), its fields as
+/// attributes, named and valued as `crb encode --json` prints them and the service's jobs show
+/// them (counts, size, compression factor, `eps`, the errors measured by decoding the output,
+/// seconds, the backend, seconds per stage).
+#[pyclass(frozen, module = "crb")]
 struct EncodeReport {
-    /// Nodes of the scene.
-    nodes: usize,
-    /// Frames of the scene.
-    frames: usize,
-    /// Rigid bodies.
-    rbs: usize,
-    /// Composite rigid bodies.
-    crbs: usize,
-    /// Unassigned nodes.
-    uns: usize,
-    /// Size of the `.crb` file.
-    bytes: usize,
-    /// frames × nodes × 12 (the scene as float32) over `bytes`.
-    compression_factor: f64,
-    /// Largest distance of a decoded node from the input, over all nodes and frames.
-    max_error: f64,
-    /// Mean distance.
-    mean_error: f64,
-    /// Root mean square distance.
-    rms_error: f64,
-    /// The error bound the file was encoded with, scene units.
-    eps: f64,
-    /// Wall time of the encode.
-    seconds: f64,
-    /// What ran the heavy stages ("cpu").
-    backend: String,
-    /// Seconds per stage, in `crb.STAGES` order.
-    stage_seconds: Vec<(String, f64)>,
+    fields: Py<PyDict>,
+}
+
+impl EncodeReport {
+    /// The report as the dict `json.loads` makes of its serde form.
+    fn new(py: Python<'_>, report: &crb_encoder::EncodeReport) -> PyResult<EncodeReport> {
+        let text = serde_json::to_string(report).map_err(|e| internal_error(py, format!("the report does not serialise: {e}")))?;
+        let fields = py.import("json")?.call_method1("loads", (text,))?.cast_into::<PyDict>()?;
+        Ok(EncodeReport { fields: fields.unbind() })
+    }
 }
 
 #[pymethods]
 impl EncodeReport {
-    fn __repr__(&self) -> String {
-        format!(
-            "EncodeReport(nodes={}, frames={}, rbs={}, crbs={}, uns={}, bytes={}, compression_factor={:.2}, max_error={:.6}, eps={}, seconds={:.3})",
-            self.nodes, self.frames, self.rbs, self.crbs, self.uns, self.bytes, self.compression_factor, self.max_error, self.eps, self.seconds
-        )
+    fn __getattr__(&self, py: Python<'_>, name: &str) -> PyResult<Py<PyAny>> {
+        let value = self.fields.bind(py).get_item(name)?;
+        value.map(Bound::unbind).ok_or_else(|| PyAttributeError::new_err(format!("'EncodeReport' object has no attribute '{name}'")))
+    }
+
+    fn __dir__(&self, py: Python<'_>) -> PyResult<Vec<String>> {
+        self.fields.bind(py).keys().extract()
+    }
+
+    /// The fields as a new dict.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.fields.bind(py).copy()
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        // The scalars: the lists (seconds per stage, live CRBs per frame) would drown them.
+        let mut shown = Vec::new();
+        for (name, value) in self.fields.bind(py).iter() {
+            if !value.is_instance_of::<PyList>() {
+                shown.push(format!("{name}={}", value.repr()?));
+            }
+        }
+        Ok(format!("EncodeReport({})", shown.join(", ")))
+    }
+}
+
+/// A value of an option keyword as text, to be parsed by the encoder's request as the command
+/// line's and the service's values are: a string as given, an int in full, a float (or anything
+/// `float()` takes, numpy's scalars too) as Rust writes it, which parses back to the same float.
+fn option_text(name: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
+    if let Ok(text) = value.extract::<String>() {
+        Ok(text)
+    } else if value.is_instance_of::<PyInt>() {
+        Ok(value.str()?.to_string())
+    } else if let Ok(v) = value.extract::<f64>() {
+        Ok(v.to_string())
+    } else {
+        Err(PyTypeError::new_err(format!("{name} must be a number or a string, not {}", type_name(value))))
+    }
+}
+
+/// The encode request of `encode`'s option keywords (`None`: the default), checked: an
+/// unknown keyword is a `TypeError`, a bad value a `crb.InputError`.
+fn encode_request(py: Python<'_>, named: [(&str, Option<&Bound<'_, PyAny>>); 3], options: Option<&Bound<'_, PyDict>>) -> PyResult<EncodeRequest> {
+    let mut pairs = Vec::new();
+    for (name, value) in named {
+        if let Some(value) = value.filter(|v| !v.is_none()) {
+            pairs.push((name.to_string(), option_text(name, value)?));
+        }
+    }
+    for (name, value) in options.into_iter().flat_map(|o| o.iter()) {
+        let name: String = name.extract()?;
+        if !value.is_none() {
+            let text = option_text(&name, &value)?;
+            pairs.push((name, text));
+        }
+    }
+    let request = EncodeRequest::from_pairs(pairs).and_then(|r| r.validate().map(|()| r));
+    request.map_err(|e| request_error(py, e))
+}
+
+/// The exception for a refused request.
+fn request_error(py: Python<'_>, e: RequestError) -> PyErr {
+    match e {
+        RequestError::UnknownOption(_) => PyTypeError::new_err(e.to_string()),
+        _ => input_error(py, e.to_string()),
     }
 }
 
 /// Encodes like `encode` and returns `(data, report)`: the `.crb` bytes and an `EncodeReport`
 /// (counts, size, compression factor, the error measured by decoding `data`, seconds).
 #[pyfunction]
-#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0, block_frames=16, first_block_frames=1))]
+#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile=None, progress=None, *, frame_rate=30.0, **options))]
 #[allow(clippy::too_many_arguments)]
 fn encode_report<'py>(
     py: Python<'py>,
     positions: &Bound<'py, PyAny>,
-    eps: Option<f64>,
-    eps_rel: Option<f64>,
+    eps: Option<&Bound<'py, PyAny>>,
+    eps_rel: Option<&Bound<'py, PyAny>>,
     faces: Option<&Bound<'py, PyAny>>,
     colors: Option<&Bound<'py, PyAny>>,
-    profile: &str,
+    profile: Option<&Bound<'py, PyAny>>,
     progress: Option<Bound<'py, PyAny>>,
     frame_rate: f32,
-    block_frames: i64,
-    first_block_frames: i64,
+    options: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<(Bound<'py, PyBytes>, EncodeReport)> {
     let bad = |message: String| input_error(py, message);
-    // Taken as i64 so that a negative count is an InputError naming the option, not pyo3's
-    // OverflowError; the encoder checks the rest (zero, a first block longer than the longest).
-    let frames_option = |value: i64, name: &str| u32::try_from(value).map_err(|_| bad(format!("{name} must be a frame count from 1 to {}, not {value}", u32::MAX)));
-    let (block_frames, first_block_frames) = (frames_option(block_frames, "block_frames")?, frames_option(first_block_frames, "first_block_frames")?);
-    let profile = [Profile::Default, Profile::Paper]
-        .into_iter()
-        .find(|p| p.name() == profile)
-        .ok_or_else(|| bad(format!("profile must be 'default' or 'paper', not {profile:?}")))?;
+    let request = encode_request(py, [("eps", eps), ("eps_rel", eps_rel), ("profile", profile)], options)?;
     if progress.as_ref().is_some_and(|p| !p.is_callable()) {
         return Err(PyTypeError::new_err("progress must be a callable taking (stage: str, percent: float)"));
     }
@@ -336,32 +375,10 @@ fn encode_report<'py>(
     scene.faces = faces.map(|f| scene_faces(f, scene.nodes)).transpose().map_err(bad)?.filter(|f| !f.is_empty());
     scene.colors = colors.map(|c| scene_colors(c, scene.nodes)).transpose().map_err(bad)?;
     scene.frame_rate = frame_rate;
-    let eps = match (eps, eps_rel) {
-        (Some(eps), None) => eps,
-        (None, Some(rel)) if rel > 0.0 && rel.is_finite() => rel * scene.diagonal(),
-        (None, Some(rel)) => return Err(bad(format!("eps_rel must be a positive number, not {rel}"))),
-        _ => return Err(bad("give exactly one of eps (scene units) and eps_rel (a fraction of the bounding-box diagonal)".into())),
-    };
+    let opts = request.options(&scene).map_err(|e| request_error(py, e))?;
     let progress = progress.map(|p| Arc::new(Progress { callback: p.unbind(), failure: Mutex::new(None), abandoned: AtomicBool::new(false) }));
-    let opts = EncodeOptions { eps, profile, block_frames, first_block_frames, ..EncodeOptions::default() };
-    let Encoded { bytes, report: r } = run_encode(py, scene, opts, progress)?;
-    let report = EncodeReport {
-        nodes: r.nodes,
-        frames: r.frames,
-        rbs: r.rbs,
-        crbs: r.crbs,
-        uns: r.uns,
-        bytes: r.bytes,
-        compression_factor: r.compression_factor,
-        max_error: r.errors.max_error,
-        mean_error: r.errors.mean_error,
-        rms_error: r.errors.rms_error,
-        eps,
-        seconds: r.total_seconds,
-        backend: r.backend,
-        stage_seconds: r.stage_seconds.into_iter().map(|(s, t)| (s.to_string(), t)).collect(),
-    };
-    Ok((PyBytes::new(py, &bytes), report))
+    let Encoded { bytes, report } = run_encode(py, scene, opts, progress)?;
+    Ok((PyBytes::new(py, &bytes), EncodeReport::new(py, &report)?))
 }
 
 /// Encodes `positions` to `.crb` bytes; every decoded node is within `eps` of its input at
@@ -371,33 +388,37 @@ fn encode_report<'py>(
 /// the change taken off `eps`), any strides. Give exactly one of `eps` (scene units) or
 /// `eps_rel` (a fraction of the bounding-box diagonal over all frames). `faces` is an int32,
 /// int64 or uint32 `[F, 3]` array of node indices, `colors` a uint8 `[nodes, 3]` array.
-/// `profile` is "default" or "paper" (what Ma et al. 2014 store, for comparisons).
 /// `progress(stage, percent)` is called as each of `crb.STAGES` starts (percent done before
 /// it), then with ("done", 100.0). Encoding runs on the CPU with the GIL released, so other
 /// threads run meanwhile; Ctrl-C or an exception from `progress` ends the call at once.
-/// `block_frames` is the longest streamed block of frames (default 16) and
-/// `first_block_frames` the first (default 1, at most `block_frames`); the blocks between
-/// double. A one-frame first block lets a player show frame 0 soonest.
 ///
-/// Raises `crb.InputError` (a `ValueError`) for bad arrays or options,
-/// `crb.EpsilonTooSmallError` when float32 cannot resolve `eps` (see its `min_eps`).
+/// The encode options are keywords named and valued as the service's query string takes them
+/// (`crb encode`'s flags without `--`, `_` for `-`), each `None` or left out for its default:
+/// `profile` "default" or "paper" (what Ma et al. 2014 store, for comparisons),
+/// `block_frames` the longest streamed block of frames (default 16), `first_block_frames` the
+/// first (default 1, at most `block_frames`; the blocks between double, and a one-frame first
+/// block lets a player show frame 0 soonest), `units`, `leaf_size`, `grid`, `low_memory`
+/// ("on", "off", "auto") and `backend` ("cpu" or "auto": the wheel has no GPU backend).
+///
+/// Raises `crb.InputError` (a `ValueError`) for bad arrays or options, `TypeError` for an
+/// unknown option, `crb.EpsilonTooSmallError` when float32 cannot resolve `eps` (see its
+/// `min_eps`).
 #[pyfunction]
-#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile="default", progress=None, *, frame_rate=30.0, block_frames=16, first_block_frames=1))]
+#[pyo3(signature = (positions, eps=None, eps_rel=None, faces=None, colors=None, profile=None, progress=None, *, frame_rate=30.0, **options))]
 #[allow(clippy::too_many_arguments)]
 fn encode<'py>(
     py: Python<'py>,
     positions: &Bound<'py, PyAny>,
-    eps: Option<f64>,
-    eps_rel: Option<f64>,
+    eps: Option<&Bound<'py, PyAny>>,
+    eps_rel: Option<&Bound<'py, PyAny>>,
     faces: Option<&Bound<'py, PyAny>>,
     colors: Option<&Bound<'py, PyAny>>,
-    profile: &str,
+    profile: Option<&Bound<'py, PyAny>>,
     progress: Option<Bound<'py, PyAny>>,
     frame_rate: f32,
-    block_frames: i64,
-    first_block_frames: i64,
+    options: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyBytes>> {
-    Ok(encode_report(py, positions, eps, eps_rel, faces, colors, profile, progress, frame_rate, block_frames, first_block_frames)?.0)
+    Ok(encode_report(py, positions, eps, eps_rel, faces, colors, profile, progress, frame_rate, options)?.0)
 }
 
 /// Parses a whole `.crb` file with the GIL released. Safe for untrusted bytes: a bad file is a

@@ -1,6 +1,9 @@
 """Every error path: bad arrays and options are ValueError (crb.InputError), bad files
 crb.FormatError (also a ValueError), frames out of range IndexError; never a crash."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -61,6 +64,40 @@ def test_bad_arrays_and_options_are_value_errors(positions, kwargs, message) -> 
         crb.encode(positions, **args)
     with pytest.raises(ValueError, match=message):
         crb.encode_report(positions, **args)
+
+
+REQUEST_CASES = json.loads((Path(__file__).resolve().parents[2] / "tests" / "encode_request_cases.json").read_text())["cases"]
+
+
+def keyword_value(text: str) -> object:
+    """A value of the shared table (text) as a caller would pass it: an int, a float, or text."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+@pytest.mark.parametrize("case", REQUEST_CASES, ids=[c["id"] for c in REQUEST_CASES])
+def test_bad_options_give_the_messages_the_cli_and_the_service_give(case) -> None:
+    """The shared table of bad encode options (tests/encode_request_cases.json, also read by the
+    command line's and the service's tests)."""
+    kwargs = {name: keyword_value(value) for name, value in case["options"].items()}
+    with pytest.raises(crb.InputError) as caught:
+        crb.encode(GOOD, **kwargs)
+    assert case["message"] in str(caught.value)
+
+
+def test_an_unknown_option_is_a_type_error() -> None:
+    with pytest.raises(TypeError, match='unknown option "blok_frames"; the options are eps, eps_rel, '):
+        crb.encode(GOOD, eps=0.01, blok_frames=4)
+
+
+def test_options_take_numpy_scalars_exactly() -> None:
+    eps = np.float32(0.01)
+    _, report = crb.encode_report(GOOD, eps=eps, block_frames=np.int64(2))
+    assert report.eps == float(eps)
 
 
 def test_eps_too_small_names_the_smallest_bound() -> None:

@@ -1,6 +1,7 @@
 //! The HTTP API under `/v1` (and `/metrics`), with its OpenAPI document generated from the
 //! handlers' annotations.
 
+use std::collections::BTreeMap;
 use std::path::{Path as FsPath, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -22,10 +23,10 @@ use utoipa::{IntoParams, OpenApi, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use crb_encoder::context::MAX_EPS;
-use crb_encoder::EncodeError;
+use crb_encoder::request::ValueKind;
+use crb_encoder::{EncodeRequest, RequestError};
 
-use crate::job::{BackendName, JobId, JobParams, JobState, JobView, ProfileName, SceneFormat};
+use crate::job::{JobId, JobParams, JobState, JobView, SceneFormat};
 use crate::metrics;
 use crate::queue::{Queue, DATABASE_DOWN};
 use crate::range::{self, Ranged};
@@ -178,7 +179,7 @@ impl utoipa::Modify for BearerAuth {
 
 /// The API's routes and their OpenAPI document.
 pub fn router(app: Arc<App>) -> (axum::Router, utoipa::openapi::OpenApi) {
-    let (router, openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
+    let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(create_job, list_jobs))
         .routes(routes!(get_job, delete_job))
         .routes(routes!(job_events))
@@ -186,6 +187,7 @@ pub fn router(app: Arc<App>) -> (axum::Router, utoipa::openapi::OpenApi) {
         .routes(routes!(health))
         .routes(routes!(metrics_text))
         .split_for_parts();
+    document_options(&mut openapi);
     let document = serde_json::to_string_pretty(&openapi).expect("the OpenAPI document serialises");
     let router = router
         .route("/v1/openapi.json", axum::routing::get(move || async move { ([(header::CONTENT_TYPE, "application/json")], document) }))
@@ -237,60 +239,54 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// The query of `POST /v1/jobs`.
+/// The query of `POST /v1/jobs`: the scene's format, and the encode options by name, as
+/// [`EncodeRequest::OPTIONS`] lists them (and [`document_options`] in the OpenAPI document).
 #[derive(Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct CreateQuery {
     /// How the body is stored.
     format: SceneFormat,
-    /// Largest distance of any decoded node from the input at any frame, in scene units.
-    eps: Option<f64>,
-    /// The error bound as a fraction of the bounding-box diagonal (instead of `eps`).
-    eps_rel: Option<f64>,
-    /// Encoder profile (default `default`).
-    profile: Option<ProfileName>,
-    /// Frames per streamed block (default 16): the longest a block may be.
-    #[param(minimum = 1)]
-    block_frames: Option<u32>,
-    /// Frames of the first streamed block (default 1, at most `block_frames`); the blocks
-    /// after it double up to `block_frames`. A short first block lets a player show frame 0
-    /// sooner; `first_block_frames` = `block_frames` makes every block as long.
-    #[param(minimum = 1)]
-    first_block_frames: Option<u32>,
-    /// Hardware for the heavy stages (default `auto`).
-    backend: Option<BackendName>,
+    /// Every other key, sorted by name, so that of several bad ones the same is answered.
+    #[serde(flatten)]
+    #[param(ignore)]
+    options: BTreeMap<String, String>,
 }
 
 impl CreateQuery {
     fn params(self) -> ApiResult<JobParams> {
-        let bad = |m: &str| Err(ApiError::new(StatusCode::BAD_REQUEST, m));
-        match (self.eps, self.eps_rel) {
-            (None, None) => return bad("give the error bound: eps (scene units) or eps_rel (fraction of the bounding-box diagonal)"),
-            (Some(_), Some(_)) => return bad("give eps or eps_rel, not both"),
-            (Some(e), None) | (None, Some(e)) if !(e.is_finite() && e > 0.0) => return bad("the error bound must be a positive number"),
-            // The encoder refuses it too, after the upload: say so before.
-            (Some(eps), None) if eps > MAX_EPS => return bad(&EncodeError::EpsilonTooLarge { eps, max_eps: MAX_EPS }.to_string()),
-            _ => {}
-        }
-        if self.block_frames == Some(0) {
-            return bad("block_frames must be at least 1");
-        }
-        if self.first_block_frames == Some(0) {
-            return bad("first_block_frames must be at least 1");
-        }
-        let longest = self.block_frames.unwrap_or(crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES);
-        if let Some(first) = self.first_block_frames.filter(|&first| first > longest) {
-            return bad(&format!("first_block_frames ({first}) cannot be more than block_frames ({longest})"));
-        }
-        Ok(JobParams {
-            format: self.format,
-            eps: self.eps,
-            eps_rel: self.eps_rel,
-            profile: self.profile.unwrap_or_default(),
-            block_frames: self.block_frames,
-            first_block_frames: self.first_block_frames,
-            backend: self.backend.unwrap_or_default(),
-        })
+        let bad = |e: RequestError| ApiError::new(StatusCode::BAD_REQUEST, e.to_string());
+        let request = EncodeRequest::from_pairs(self.options).map_err(bad)?;
+        // Refused now rather than after the upload; `eps_rel` is checked again with the scene.
+        request.validate().map_err(bad)?;
+        Ok(JobParams { format: self.format, request })
+    }
+}
+
+/// Adds the encode options to the parameters of `POST /v1/jobs` in `openapi`, from
+/// [`EncodeRequest::OPTIONS`] (their values are text in a query string, typed by their kind).
+fn document_options(openapi: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::path::{ParameterBuilder, ParameterIn};
+    use utoipa::openapi::schema::{ObjectBuilder, Type};
+    use utoipa::openapi::Required;
+    let Some(post) = openapi.paths.paths.get_mut("/v1/jobs").and_then(|p| p.post.as_mut()) else { return };
+    let parameters = post.parameters.get_or_insert_with(Vec::new);
+    for option in EncodeRequest::OPTIONS {
+        let schema = match option.kind {
+            ValueKind::Number => ObjectBuilder::new().schema_type(Type::Number),
+            ValueKind::Count => ObjectBuilder::new().schema_type(Type::Integer).minimum(Some(1)),
+            ValueKind::Choice => ObjectBuilder::new().schema_type(Type::String).enum_values(Some(option.choices())),
+            _ => ObjectBuilder::new().schema_type(Type::String),
+        };
+        let schema = schema.default(option.default_value().map(serde_json::Value::from));
+        parameters.push(
+            ParameterBuilder::new()
+                .name(option.name)
+                .parameter_in(ParameterIn::Query)
+                .required(Required::False)
+                .description(Some(option.help))
+                .schema(Some(schema.build()))
+                .build(),
+        );
     }
 }
 

@@ -13,14 +13,13 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::{atomic_file, BackendChoice, EncodeError, EncodeOptions, Profile};
+use crb_encoder::{atomic_file, EncodeError, EncodeReport};
 
-use crate::job::{BackendName, JobParams, JobReport, ProfileName, SceneFormat};
+use crate::job::{JobParams, SceneFormat};
 
 /// Exit code of an encode whose scene or options are at fault.
 pub const EXIT_REJECTED: u8 = 2;
@@ -60,7 +59,7 @@ pub enum Report {
     /// The end.
     Done {
         /// What the encoder reported.
-        report: JobReport,
+        report: EncodeReport,
     },
 }
 
@@ -124,8 +123,7 @@ pub fn run(job: &EncodeJob) -> u8 {
     }
 }
 
-fn encode(job: &EncodeJob) -> Result<JobReport, Failure> {
-    let start = Instant::now();
+fn encode(job: &EncodeJob) -> Result<EncodeReport, Failure> {
     let p = &job.params;
     emit(&Report::Progress { stage: "reading".into(), percent: 0.0 });
     let upload = PathBuf::from(format!("upload.{}", p.format.extension()));
@@ -141,11 +139,7 @@ fn encode(job: &EncodeJob) -> Result<JobReport, Failure> {
             scene.frames, scene.nodes
         )));
     }
-    let eps = match (p.eps, p.eps_rel) {
-        (Some(e), _) => e,
-        (None, Some(r)) => r * scene.diagonal(),
-        (None, None) => return Err(Failure::rejected("no error bound (eps or eps_rel)")),
-    };
+    let mut opts = p.request.options(&scene).map_err(|e| Failure::rejected(e.to_string()))?;
     // Reports come from the encoder's threads: keep the percent from going back.
     let shown = Arc::new(Mutex::new(0.0f64));
     let on_stage = Arc::new(move |stage: &str, done: f64| {
@@ -156,40 +150,14 @@ fn encode(job: &EncodeJob) -> Result<JobReport, Failure> {
             emit(&Report::Progress { stage: stage.to_string(), percent });
         }
     });
-    let opts = EncodeOptions {
-        eps,
-        profile: match p.profile {
-            ProfileName::Default => Profile::Default,
-            ProfileName::Paper => Profile::Paper,
-        },
-        block_frames: p.block_frames.unwrap_or(crb_encoder::pipeline::DEFAULT_BLOCK_FRAMES),
-        first_block_frames: p.first_block_frames.unwrap_or(crb_encoder::pipeline::DEFAULT_FIRST_BLOCK_FRAMES),
-        backend: match p.backend {
-            BackendName::Cpu => BackendChoice::Cpu,
-            BackendName::Gpu => BackendChoice::Gpu,
-            BackendName::Auto => BackendChoice::Auto,
-        },
-        on_stage: Some(on_stage),
-        ..EncodeOptions::default()
-    };
+    opts.on_stage = Some(on_stage);
     let encoded = crb_encoder::encode(&scene, &opts).map_err(|e| match e {
         EncodeError::Gpu(_) => Failure::crashed(e.to_string()),
         _ => Failure::rejected(e.to_string()),
     })?;
     emit(&Report::Progress { stage: "writing".into(), percent: overall_percent("writing", 0.0) });
     atomic_file::write(&job.output, &encoded.bytes).map_err(|e| Failure::crashed(format!("cannot write the result: {e}")))?;
-    let r = &encoded.report;
-    Ok(JobReport {
-        nodes: r.nodes as u64,
-        frames: r.frames as u64,
-        rbs: r.rbs as u64,
-        crbs: r.crbs as u64,
-        uns: r.uns as u64,
-        bytes: r.bytes as u64,
-        compression_factor: r.compression_factor,
-        max_error: r.errors.max_error,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+    Ok(encoded.report)
 }
 
 /// Unpacks the `.ply`/`.obj` files of the zip at `path` into `dir`, flat, under their own

@@ -2,6 +2,7 @@
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use crb_encoder::{BackendChoice, EncodeReport, EncodeRequest};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -102,72 +103,16 @@ impl SceneFormat {
     }
 }
 
-/// The encoder profile (see `crb encode --profile`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum ProfileName {
-    /// Quantised, predicted and entropy coded.
-    #[default]
-    Default,
-    /// What the paper stores, for comparison.
-    Paper,
-}
-
-/// The hardware for the heavy stages (see `crb encode --backend`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum BackendName {
-    /// rayon on all cores.
-    Cpu,
-    /// wgpu compute; the job fails where the worker has no adapter.
-    Gpu,
-    /// The GPU for large scenes where the worker has a hardware adapter, else the CPU.
-    #[default]
-    Auto,
-}
-
-/// What a job asks of the encoder: the query of `POST /v1/jobs`, checked.
+/// What a job asks of the encoder: the query of `POST /v1/jobs`, parsed. Stored as the query's
+/// names and values, so records of older versions (without the newer options) still read.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JobParams {
     /// How the scene is stored.
     pub format: SceneFormat,
-    /// Absolute error bound, scene units.
-    pub eps: Option<f64>,
-    /// Error bound as a fraction of the bounding-box diagonal.
-    pub eps_rel: Option<f64>,
-    /// Encoder profile.
-    pub profile: ProfileName,
-    /// Frames per streamed block (the encoder's default when absent).
-    pub block_frames: Option<u32>,
-    /// Frames of the first block (the encoder's default when absent; absent in jobs queued
-    /// before the option existed).
-    #[serde(default)]
-    pub first_block_frames: Option<u32>,
-    /// Hardware for the heavy stages.
-    pub backend: BackendName,
-}
-
-/// What the encoder reported on a finished job.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct JobReport {
-    /// Nodes of the scene.
-    pub nodes: u64,
-    /// Frames of the scene.
-    pub frames: u64,
-    /// Rigid bodies.
-    pub rbs: u64,
-    /// Composite rigid bodies.
-    pub crbs: u64,
-    /// Unassigned nodes.
-    pub uns: u64,
-    /// Size of the `.crb` file.
-    pub bytes: u64,
-    /// Raw float32 size over the file size.
-    pub compression_factor: f64,
-    /// Largest distance of a decoded node from the input, measured by decoding the file.
-    pub max_error: f64,
-    /// Seconds the encode took (reading the scene included).
-    pub seconds: f64,
+    /// The encode options, checked as the encoder checks them (`eps_rel` resolves only once the
+    /// scene is read).
+    #[serde(flatten)]
+    pub request: EncodeRequest,
 }
 
 /// A job as the database holds it.
@@ -196,7 +141,7 @@ pub struct JobRecord {
     /// Percent of the whole encode done.
     pub percent: Option<f64>,
     /// The encoder's report, once done.
-    pub report: Option<JobReport>,
+    pub report: Option<EncodeReport>,
     /// Why it failed.
     pub error: Option<String>,
     /// Store key of the result, once done.
@@ -218,14 +163,15 @@ pub struct JobView {
     pub eps: Option<f64>,
     /// Relative error bound, when given.
     pub eps_rel: Option<f64>,
-    /// Encoder profile.
-    pub profile: ProfileName,
+    /// Encoder profile: default or paper.
+    pub profile: String,
     /// Frames per block, when given.
     pub block_frames: Option<u32>,
     /// Frames of the first block, when given.
     pub first_block_frames: Option<u32>,
-    /// Requested hardware.
-    pub backend: BackendName,
+    /// Requested hardware: cpu, gpu or auto.
+    #[schema(value_type = String)]
+    pub backend: BackendChoice,
     /// While running: starting, reading, the encoder's stages (srb_construction … verification), writing.
     pub stage: Option<String>,
     /// While running: percent of the whole encode done.
@@ -242,8 +188,10 @@ pub struct JobView {
     pub finished_at: Option<String>,
     /// Bytes uploaded.
     pub upload_bytes: u64,
-    /// The encoder's report, when done.
-    pub report: Option<JobReport>,
+    /// The encoder's report, when done: what `crb encode --json` prints (nodes, frames, rbs,
+    /// crbs, uns, bytes, compression_factor, eps, max_error, mean_error, rms_error, seconds, …).
+    #[schema(value_type = Option<Object>)]
+    pub report: Option<EncodeReport>,
     /// Why it failed: the encoder's or the worker's one-line message.
     pub error: Option<String>,
     /// Where to download the `.crb`, when done.
@@ -253,16 +201,17 @@ pub struct JobView {
 impl From<&JobRecord> for JobView {
     fn from(r: &JobRecord) -> JobView {
         let running = r.state == JobState::Running;
+        let asked = &r.params.request;
         JobView {
             id: r.id.to_string(),
             state: r.state,
             format: r.params.format,
-            eps: r.params.eps,
-            eps_rel: r.params.eps_rel,
-            profile: r.params.profile,
-            block_frames: r.params.block_frames,
-            first_block_frames: r.params.first_block_frames,
-            backend: r.params.backend,
+            eps: asked.eps,
+            eps_rel: asked.eps_rel,
+            profile: asked.profile.name().to_string(),
+            block_frames: asked.block_frames,
+            first_block_frames: asked.first_block_frames,
+            backend: asked.backend,
             stage: if running { r.stage.clone() } else { None },
             percent: if running { Some(r.percent.unwrap_or(0.0)) } else { None },
             attempts: r.attempts,

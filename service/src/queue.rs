@@ -17,7 +17,9 @@ use sqlx::any::{AnyPoolOptions, AnyRow};
 // Dynamic SQL here is built from this file's constants only, never from input.
 use sqlx::{AnyPool, AssertSqlSafe, Executor, Row};
 
-use crate::job::{now_ms, JobId, JobParams, JobRecord, JobReport, JobState};
+use crb_encoder::EncodeReport;
+
+use crate::job::{now_ms, JobId, JobParams, JobRecord, JobState};
 
 /// Which database holds the queue.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -310,7 +312,7 @@ impl Queue {
     }
 
     /// Marks the attempt done with its result. False when the attempt was no longer current.
-    pub async fn complete(&self, id: &JobId, attempt: u32, report: &JobReport, result_key: &str) -> anyhow::Result<bool> {
+    pub async fn complete(&self, id: &JobId, attempt: u32, report: &EncodeReport, result_key: &str) -> anyhow::Result<bool> {
         let done = sqlx::query(
             "UPDATE jobs SET state = 'done', finished_at = $1, lease_until = NULL, stage = NULL, percent = NULL, report = $2, result_key = $3, result_bytes = $4, encode_seconds = $5, error = NULL
              WHERE id = $6 AND attempts = $7 AND state = 'running'",
@@ -319,7 +321,7 @@ impl Queue {
         .bind(serde_json::to_string(report)?)
         .bind(result_key)
         .bind(report.bytes as i64)
-        .bind(report.seconds)
+        .bind(report.total_seconds)
         .bind(id.as_str())
         .bind(i64::from(attempt))
         .execute(self.pool()?)
@@ -475,10 +477,11 @@ pub fn redact(url: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::job::{BackendName, ProfileName, SceneFormat};
+    use crate::job::SceneFormat;
+    use crb_encoder::{BackendChoice, EncodeRequest};
 
     fn params() -> JobParams {
-        JobParams { format: SceneFormat::Npy, eps: Some(0.01), eps_rel: None, profile: ProfileName::Default, block_frames: None, first_block_frames: None, backend: BackendName::Cpu }
+        JobParams { format: SceneFormat::Npy, request: EncodeRequest { eps: Some(0.01), backend: BackendChoice::Cpu, ..EncodeRequest::default() } }
     }
 
     async fn queue(dir: &tempfile::TempDir) -> Queue {
@@ -497,7 +500,7 @@ mod tests {
         // The lease ran out: the next take settles the job and takes it again.
         let second = q.take("b", Duration::from_secs(60)).await.unwrap().unwrap();
         assert_eq!((second.job.id.clone(), second.attempt), (id.clone(), 2));
-        let report = JobReport { nodes: 1, frames: 1, rbs: 0, crbs: 0, uns: 1, bytes: 5, compression_factor: 1.0, max_error: 0.0, seconds: 0.1 };
+        let report = EncodeReport { nodes: 1, frames: 1, uns: 1, bytes: 5, compression_factor: 1.0, total_seconds: 0.1, ..EncodeReport::default() };
         assert!(!q.renew(&id, 1, Duration::from_secs(60), "x", 1.0).await.unwrap());
         assert!(!q.complete(&id, 1, &report, "stale").await.unwrap(), "the stale attempt cannot finish the job");
         assert!(q.complete(&id, 2, &report, "results/x").await.unwrap());

@@ -8,12 +8,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
+use crb_encoder::EncodeReport;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, BufReader};
 use tokio::process::Command;
 use tokio::sync::{watch, Notify};
 
 use crate::encode_process::{EncodeJob, Report, EXIT_REJECTED};
-use crate::job::JobReport;
 use crate::queue::{Queue, Taken};
 use crate::store::{result_key, upload_key, Store};
 
@@ -267,7 +267,7 @@ impl Workers {
 
 /// How an attempt ended.
 enum Outcome {
-    Done { report: JobReport, key: String },
+    Done { report: EncodeReport, key: String },
     Failed { error: String, retry: bool },
     /// The job was deleted or is another attempt's now.
     Lost,
