@@ -101,7 +101,7 @@ pub const STAGES: [&str; 7] =
 /// service job's `report`, the Python `EncodeReport`'s attributes (the error statistics at the
 /// top level, `total_seconds` as `seconds`). Fields missing when read take their defaults, so
 /// reports stored by an older crb still read.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct EncodeReport {
     /// Nodes of the scene.

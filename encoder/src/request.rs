@@ -138,7 +138,10 @@ impl EncodeRequest {
             help: "Maximum distance of any decoded node from the input at any frame, in scene units. This or eps_rel is required.",
             choices: no_choices,
             default: |_| None,
-            set: |r, v| Ok(r.eps = Some(number("eps", v)?)),
+            set: |r, v| {
+                r.eps = Some(number("eps", v)?);
+                Ok(())
+            },
         },
         RequestOption {
             name: "eps_rel",
@@ -147,7 +150,10 @@ impl EncodeRequest {
             help: "The error bound as a fraction of the bounding-box diagonal (over all frames), instead of eps.",
             choices: no_choices,
             default: |_| None,
-            set: |r, v| Ok(r.eps_rel = Some(number("eps_rel", v)?)),
+            set: |r, v| {
+                r.eps_rel = Some(number("eps_rel", v)?);
+                Ok(())
+            },
         },
         RequestOption {
             name: "profile",
@@ -156,7 +162,10 @@ impl EncodeRequest {
             help: "Encoding profile: default (quantised, predicted, entropy coded) or paper (what Ma et al. 2014 store: raw floats, for comparison).",
             choices: names::<Profile>,
             default: |d| Some(name_of(d.profile).into()),
-            set: |r, v| Ok(r.profile = choice("profile", v)?),
+            set: |r, v| {
+                r.profile = choice("profile", v)?;
+                Ok(())
+            },
         },
         RequestOption {
             name: "backend",
@@ -165,7 +174,10 @@ impl EncodeRequest {
             help: "Hardware for the heavy stages: cpu, gpu (fails without an adapter), or auto (a hardware GPU when one is found and the scene is large enough to pay for the transfers).",
             choices: names::<BackendChoice>,
             default: |d| Some(name_of(d.backend).into()),
-            set: |r, v| Ok(r.backend = choice("backend", v)?),
+            set: |r, v| {
+                r.backend = choice("backend", v)?;
+                Ok(())
+            },
         },
         RequestOption {
             name: "low_memory",
@@ -174,7 +186,10 @@ impl EncodeRequest {
             help: "Trade some encode time for memory; the file is the same. auto: on for scenes of 256 MiB of positions and more.",
             choices: names::<Option<bool>>,
             default: |d| Some(name_of(d.low_memory).into()),
-            set: |r, v| Ok(r.low_memory = choice("low_memory", v)?),
+            set: |r, v| {
+                r.low_memory = choice("low_memory", v)?;
+                Ok(())
+            },
         },
         RequestOption {
             name: "leaf_size",
@@ -183,7 +198,10 @@ impl EncodeRequest {
             help: "KD-tree leaf size k.",
             choices: no_choices,
             default: |d| Some(d.leaf_size.to_string()),
-            set: |r, v| Ok(r.leaf_size = Some(count("leaf_size", "a whole number", v)?)),
+            set: |r, v| {
+                r.leaf_size = Some(count("leaf_size", "a whole number", v)?);
+                Ok(())
+            },
         },
         RequestOption {
             name: "grid",
@@ -192,7 +210,10 @@ impl EncodeRequest {
             help: "Cells per axis of the SRB-combination grid.",
             choices: no_choices,
             default: |d| Some(d.grid.to_string()),
-            set: |r, v| Ok(r.grid = Some(count("grid", "a whole number", v)?)),
+            set: |r, v| {
+                r.grid = Some(count("grid", "a whole number", v)?);
+                Ok(())
+            },
         },
         RequestOption {
             name: "block_frames",
@@ -201,7 +222,10 @@ impl EncodeRequest {
             help: "Frames of the longest streamed block.",
             choices: no_choices,
             default: |d| Some(d.block_frames.to_string()),
-            set: |r, v| Ok(r.block_frames = Some(count("block_frames", "a frame count", v)?)),
+            set: |r, v| {
+                r.block_frames = Some(count("block_frames", "a frame count", v)?);
+                Ok(())
+            },
         },
         RequestOption {
             name: "first_block_frames",
@@ -210,7 +234,10 @@ impl EncodeRequest {
             help: "Frames of the first streamed block, at most block_frames; the blocks after it double up to block_frames (a short first block shows sooner; set it to block_frames for equal blocks).",
             choices: no_choices,
             default: |d| Some(d.first_block_frames.to_string()),
-            set: |r, v| Ok(r.first_block_frames = Some(count("first_block_frames", "a frame count", v)?)),
+            set: |r, v| {
+                r.first_block_frames = Some(count("first_block_frames", "a frame count", v)?);
+                Ok(())
+            },
         },
         RequestOption {
             name: "units",
@@ -219,7 +246,10 @@ impl EncodeRequest {
             help: "Unit name stored in the file (UTF-8, at most 32 bytes).",
             choices: no_choices,
             default: |d| Some(d.units.clone()),
-            set: |r, v| Ok(r.units = Some(v.to_string())),
+            set: |r, v| {
+                r.units = Some(v.to_string());
+                Ok(())
+            },
         },
     ];
 
@@ -403,7 +433,7 @@ impl Count for usize {
 }
 
 /// A value named from a fixed set, with the names every front end uses.
-trait Named: Copy + PartialEq + 'static {
+trait Named: Copy + PartialEq + Sized + 'static {
     /// Every value and its name.
     const ALL: &'static [(&'static str, Self)];
 }

@@ -9,7 +9,7 @@ use crate::error::EncodeError;
 use crate::scene::Scene;
 
 /// Error statistics of a decoded file against its input, scene units.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ErrorStats {
     /// Largest distance over all node-frames; infinite when a decoded coordinate is NaN or

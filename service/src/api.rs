@@ -271,13 +271,16 @@ fn document_options(openapi: &mut utoipa::openapi::OpenApi) {
     let Some(post) = openapi.paths.paths.get_mut("/v1/jobs").and_then(|p| p.post.as_mut()) else { return };
     let parameters = post.parameters.get_or_insert_with(Vec::new);
     for option in EncodeRequest::OPTIONS {
+        let default = option.default_value();
         let schema = match option.kind {
             ValueKind::Number => ObjectBuilder::new().schema_type(Type::Number),
-            ValueKind::Count => ObjectBuilder::new().schema_type(Type::Integer).minimum(Some(1)),
-            ValueKind::Choice => ObjectBuilder::new().schema_type(Type::String).enum_values(Some(option.choices())),
-            _ => ObjectBuilder::new().schema_type(Type::String),
+            ValueKind::Count => {
+                let default = default.and_then(|d| d.parse::<u64>().ok()).map(serde_json::Value::from);
+                ObjectBuilder::new().schema_type(Type::Integer).minimum(Some(1)).default(default)
+            }
+            ValueKind::Choice => ObjectBuilder::new().schema_type(Type::String).enum_values(Some(option.choices())).default(default.map(serde_json::Value::from)),
+            _ => ObjectBuilder::new().schema_type(Type::String).default(default.map(serde_json::Value::from)),
         };
-        let schema = schema.default(option.default_value().map(serde_json::Value::from));
         parameters.push(
             ParameterBuilder::new()
                 .name(option.name)

@@ -19,6 +19,7 @@ import pytest
 
 from conftest import (
     CRB_MAGIC,
+    REPO,
     ROOMY,
     SLOW_EPS,
     STAGES,
@@ -506,6 +507,24 @@ def test_bad_query_is_400(front, tiny, params):
     before = total(front)
     check_error(front.client.post("/v1/jobs", params=params, content=body), 400)
     assert total(front) == before, "a rejected POST created a job"
+
+
+# The shared table of bad encode options (tests/encode_request_cases.json, also read by the
+# command line's and the Python package's tests).
+REQUEST_CASES = json.loads((REPO / "tests" / "encode_request_cases.json").read_text())["cases"]
+
+
+@pytest.mark.parametrize("case", REQUEST_CASES, ids=[c["id"] for c in REQUEST_CASES])
+def test_bad_encode_options_are_400_with_the_messages_the_cli_and_python_give(front, case):
+    before = total(front)
+    message = check_error(front.post(b"not read", "npy", **case["options"]), 400)
+    assert case["message"] in message, (case, message)
+    assert total(front) == before, "a rejected POST created a job"
+
+
+def test_an_unknown_encode_option_is_400_naming_the_known_ones(front):
+    message = check_error(front.post(b"not read", "npy", eps=0.01, blok_frames=4), 400)
+    assert message.startswith('unknown option "blok_frames"; the options are eps, eps_rel, '), message
 
 
 # ------------------------------------------------------------------------------------------
