@@ -45,12 +45,23 @@ struct EncodeArgs {
 
 /// The encoder's options, one `--flag VALUE` each, from [`EncodeRequest::OPTIONS`] and parsed
 /// by the request itself, so that a bad value reads as it does in the service and in Python.
-struct RequestArgs(EncodeRequest);
+/// A refusal waits for [`validated`](Self::validated), to be one line like crb's other errors.
+struct RequestArgs(Result<EncodeRequest, RequestError>);
+
+impl RequestArgs {
+    /// The request, checked as far as it can be without the scene.
+    fn validated(&self) -> Result<&EncodeRequest, Failure> {
+        let refused = |e: &RequestError| Failure::from(anyhow!(e.message(Spelling::Flag)));
+        let request = self.0.as_ref().map_err(refused)?;
+        request.validate().map_err(|e| refused(&e))?;
+        Ok(request)
+    }
+}
 
 impl clap::FromArgMatches for RequestArgs {
     fn from_arg_matches(matches: &clap::ArgMatches) -> Result<RequestArgs, clap::Error> {
         let given = EncodeRequest::OPTIONS.iter().filter_map(|o| Some((o.name, matches.get_one::<String>(o.name)?)));
-        EncodeRequest::from_pairs(given).map(RequestArgs).map_err(|e| clap::Error::raw(clap::error::ErrorKind::ValueValidation, format!("{}\n", e.message(Spelling::Flag))))
+        Ok(RequestArgs(EncodeRequest::from_pairs(given)))
     }
 
     fn update_from_arg_matches(&mut self, matches: &clap::ArgMatches) -> Result<(), clap::Error> {
@@ -209,7 +220,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // Held to the end: the private runtime directory lives as long as crb does.
     let _runtime_dir = match &cli.command {
-        Command::Encode { args, .. } | Command::Demo { args, .. } if args.request.0.backend != BackendChoice::Cpu => quiet_gpu_probe(),
+        Command::Encode { args, .. } | Command::Demo { args, .. } if args.request.0.as_ref().is_ok_and(|r| r.backend != BackendChoice::Cpu) => quiet_gpu_probe(),
         _ => None,
     };
     match run(cli) {
@@ -259,7 +270,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let Some(output) = output else {
                 return run_list_animations(&input);
             };
-            args.request.0.validate().map_err(request_error)?;
+            args.request.validated()?;
             let inputs: Vec<&Path> = [Some(&input), faces.as_ref(), colors.as_ref(), topology.as_ref()].into_iter().flatten().map(PathBuf::as_path).collect();
             refuse_overwriting_inputs(&output, &inputs)?;
             let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate, animation: animation.unwrap_or_default() })?;
@@ -276,7 +287,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             std::process::exit(i32::from(crb_service::encode_process::run(&job)))
         }
         Command::Demo { output, scene_output, args } => {
-            args.request.0.validate().map_err(request_error)?;
+            args.request.validated()?;
             let scene = procedural::demo_scene();
             if let Some(path) = scene_output {
                 write_scene(&scene, &path)?;
@@ -307,11 +318,6 @@ fn same_file(a: &Path, b: &Path) -> bool {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
     }
-}
-
-/// A refused request, its options named as flags.
-fn request_error(e: RequestError) -> Failure {
-    anyhow!(e.message(Spelling::Flag)).into()
 }
 
 /// `crb encode scene.glb --list-animations`: one line per animation, as `--animation` names them.
@@ -380,7 +386,7 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
         }) as crb_encoder::pipeline::StageCallback
     });
     // Only what depends on the scene can fail here (eps_rel × its diagonal): name it.
-    let mut opts = args.request.0.options(scene).map_err(|e| anyhow!(e.message(Spelling::Flag)).context(source.to_string()))?;
+    let mut opts = args.request.validated()?.options(scene).map_err(|e| anyhow!(e.message(Spelling::Flag)).context(source.to_string()))?;
     opts.on_stage = on_stage;
     let start = Instant::now();
     let result = encode(scene, &opts);

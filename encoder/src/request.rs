@@ -118,12 +118,6 @@ impl RequestOption {
     }
 }
 
-impl std::fmt::Debug for RequestOption {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RequestOption").field("name", &self.name).field("kind", &self.kind).finish_non_exhaustive()
-    }
-}
-
 fn no_choices() -> Vec<&'static str> {
     Vec::new()
 }

@@ -288,7 +288,8 @@ fn document_options(openapi: &mut utoipa::openapi::OpenApi) {
                 .required(Required::False)
                 .description(Some(option.help))
                 .schema(Some(schema.build()))
-                .build(),
+                .build()
+                .into(),
         );
     }
 }
