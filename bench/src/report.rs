@@ -20,6 +20,8 @@ use crate::svg::{bar_chart, line_chart, Bars, Series, EPS_COLORS};
 pub const CRB_PAPER: &str = "crb paper";
 /// Name of crb with its default profile.
 pub const CRB_DEFAULT: &str = "crb default";
+/// Name of crb's default profile with no rigid bodies (every node unassigned).
+pub const CRB_NO_RBS: &str = "crb no RBs";
 /// Name of the paper's main baseline.
 pub const RBD: &str = "RBD+ITS";
 

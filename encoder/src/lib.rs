@@ -59,5 +59,5 @@ mod stage_tests;
 pub use crb_decoder::Profile;
 pub use backend::BackendChoice;
 pub use error::EncodeError;
-pub use pipeline::{encode, encode_with, EncodeOptions, EncodeReport, Encoded};
+pub use pipeline::{encode, encode_with, Decomposition, EncodeOptions, EncodeReport, Encoded, UnassignedCost};
 pub use scene::Scene;

@@ -18,8 +18,11 @@ use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
 use crate::crb_generation::CrbTree;
 use crate::srb_construction::Body;
+use crate::face_coding::CodedFaces;
+use crate::un_compression2::UnPlan;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure_reporting, ErrorStats};
+use crb_decoder::transform::PositionGrid;
 use crate::{crb_generation, face_coding, heap, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
 
 /// Default frames per `FRAM` block: small enough that playback starts after a fraction of a
@@ -68,6 +71,25 @@ pub struct EncodeOptions {
     /// the number of UNs ([`crate::un_prediction::group_count`]). At most 64, and at most one
     /// group per UN.
     pub un_groups: Option<u32>,
+    /// Which decomposition the file holds (default profile; the paper profile always keeps
+    /// the rigid bodies it finds).
+    pub decomposition: Decomposition,
+}
+
+/// Which decomposition of the scene a default-profile file holds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Decomposition {
+    /// The smaller file of two: the rigid bodies found, or every node unassigned. Rigid bodies
+    /// can cost more than they save (many small, short-lived CRBs at a coarse ε); the
+    /// alternative is costed on a sample of the scene first (runs of nodes, every frame) and coded
+    /// in full only where the sample says it may be smaller, so the choice is by coded bytes.
+    #[default]
+    Smallest,
+    /// The rigid bodies found, whatever they cost.
+    RigidBodies,
+    /// No rigid bodies: every node unassigned (the benchmark's reference line).
+    Unassigned,
 }
 
 /// Size of the input positions (binary32) from which [`EncodeOptions::low_memory`] is on by
@@ -89,6 +111,7 @@ impl Default for EncodeOptions {
             backend: BackendChoice::default(),
             low_memory: None,
             un_groups: None,
+            decomposition: Decomposition::default(),
         }
     }
 }
@@ -128,6 +151,22 @@ pub struct EncodeReport {
     pub live_crbs_per_frame: Vec<u32>,
     /// Backend that ran the heavy stages: "cpu" or "gpu: <adapter>".
     pub backend: String,
+    /// The decomposition written: `rigid_bodies` or `unassigned` ([`Decomposition`]).
+    pub decomposition: Decomposition,
+    /// Bytes of the file with every node unassigned, where the encoder costed that
+    /// alternative to the rigid bodies it found: estimated from a sample, or exact where it
+    /// then coded it in full.
+    pub unassigned_bytes: Option<UnassignedCost>,
+}
+
+/// What the file with every node unassigned would take ([`EncodeReport::unassigned_bytes`]).
+#[derive(Clone, Copy, Debug, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind", content = "bytes")]
+pub enum UnassignedCost {
+    /// Estimated from a sample of the scene ([`Decomposition::Smallest`]).
+    Estimated(usize),
+    /// Coded in full.
+    Exact(usize),
 }
 
 /// A finished encode.
@@ -226,64 +265,186 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     ctx.low_memory = opts.low_memory.unwrap_or(scene.raw_bytes() >= LOW_MEMORY_AUTO_BYTES);
     backend.prepare(&ctx)?;
     let backend = &*backend;
-    let found = rigid_bodies(&ctx, backend, opts, &mut clock)?;
-    let (rbs, tree, unassigned) = composite_bodies(&ctx, backend, found.rbs, found.unassigned)?;
+    let decomposition = match opts.profile {
+        Profile::Paper => Decomposition::RigidBodies,
+        Profile::Default => opts.decomposition,
+    };
+    let found = decompose(&ctx, backend, opts, decomposition, &mut clock)?;
+    let srbs = found.srbs;
+    let faces = code_faces(&ctx, scene);
+    let blocks = block_layout(scene.frames as u32, opts.first_block_frames, opts.block_frames);
+    let initial = (ctx.un_grid, ctx.reference.clone());
+    let coded = clock.steps(blocks.len());
+    let mut file = write_decomposition(&mut ctx, scene, opts, faces.as_ref(), found, &blocks, &|| coded.step())?;
+    let mut unassigned_bytes = None;
+    if decomposition == Decomposition::Smallest && file.rbs > 0 {
+        // A scene of few nodes is coded in full at once: its sample would be the scene.
+        let estimate = match sample_nodes(ctx.nodes) {
+            Some(sampled) => {
+                let estimate = estimate_unassigned(scene, opts, &initial.0, &initial.1, sampled)?;
+                unassigned_bytes = Some(UnassignedCost::Estimated(estimate));
+                estimate as f64
+            }
+            None => 0.0,
+        };
+        if estimate < file.bytes.len() as f64 * CONFIRM_ESTIMATE_BELOW {
+            (ctx.un_grid, ctx.reference) = initial;
+            let coded = clock.steps(blocks.len());
+            let everything = Decomposed::unassigned(ctx.nodes);
+            let all = write_decomposition(&mut ctx, scene, opts, faces.as_ref(), everything, &blocks, &|| coded.step())?;
+            unassigned_bytes = Some(UnassignedCost::Exact(all.bytes.len()));
+            if all.bytes.len() < file.bytes.len() {
+                file = all;
+            }
+        }
+    }
+    clock.next();
+    // Verification decodes every stored position: free the encoder's working state (the
+    // node-major trajectories) first, so they are not held at once.
+    drop(ctx);
+    let verified = clock.steps(scene.frames);
+    let errors = verify(&file.bytes, scene, opts.eps, &|| verified.step())?;
+    clock.next();
+    let report = EncodeReport {
+        nodes: scene.nodes,
+        frames: scene.frames,
+        rbs: file.rbs,
+        crbs: file.crbs,
+        uns: file.uns,
+        un_stored_node_frames: file.un_stored_node_frames,
+        srbs,
+        bytes: file.bytes.len(),
+        compression_factor: scene.raw_bytes() as f64 / file.bytes.len() as f64,
+        errors,
+        stage_seconds: clock.times,
+        total_seconds: start.elapsed().as_secs_f64(),
+        live_crbs_per_frame: file.live_crbs_per_frame,
+        backend: backend.name(),
+        decomposition: if file.rbs > 0 { Decomposition::RigidBodies } else { Decomposition::Unassigned },
+        unassigned_bytes,
+    };
+    Ok(Encoded { bytes: file.bytes, report })
+}
+
+/// How much larger than the file of the rigid bodies the estimate of the all-unassigned file
+/// may be for the encoder still to code that file in full and compare: the estimate errs
+/// high. On fem_bunny at 50 mm it is 1.06× the rigid file and the exact one 0.85×; at 10 mm
+/// 1.13× (exact 1.07×), not confirmed.
+const CONFIRM_ESTIMATE_BELOW: f64 = 1.1;
+
+/// A decomposition ready to code: the RBs kept, their CRB tree, and each UN's plan.
+struct Decomposed {
+    rbs: Vec<Body>,
+    tree: CrbTree,
+    plans: Vec<UnPlan>,
+    /// SRBs built from the KD-tree leaves.
+    srbs: usize,
+}
+
+impl Decomposed {
+    /// Every node unassigned, its positions stored from frame 0.
+    fn unassigned(nodes: usize) -> Decomposed {
+        let plans = (0..nodes as u32).map(|node| UnPlan { node, path: Vec::new(), rigid_end: 0 }).collect();
+        Decomposed { rbs: Vec::new(), tree: CrbTree::default(), plans, srbs: 0 }
+    }
+}
+
+/// The stages up to UN compression 2 (five stages of the clock), or none of them for
+/// [`Decomposition::Unassigned`].
+fn decompose(ctx: &Context, backend: &dyn Backend, opts: &EncodeOptions, decomposition: Decomposition, clock: &mut StageClock) -> crate::error::Result<Decomposed> {
+    if decomposition == Decomposition::Unassigned {
+        (0..5).for_each(|_| clock.next());
+        return Ok(Decomposed::unassigned(ctx.nodes));
+    }
+    let found = rigid_bodies(ctx, backend, opts, clock)?;
+    let (rbs, tree, unassigned) = composite_bodies(ctx, backend, found.rbs, found.unassigned)?;
     // The dissolved RBs' motions.
-    release_free_pages(&ctx);
+    release_free_pages(ctx);
     clock.next();
-    let mut plans = un_compression2::compress(&ctx, backend, &rbs, &tree, &unassigned)?;
+    let plans = un_compression2::compress(ctx, backend, &rbs, &tree, &unassigned)?;
+    clock.next();
+    Ok(Decomposed { rbs, tree, plans, srbs: found.srbs })
+}
+
+/// FACE, if the scene has triangles: its order and corners are the encoder's to choose (SPEC
+/// §7), and NODE's predictions read the triangles as the decoder will.
+fn code_faces(ctx: &Context, scene: &Scene) -> Option<CodedFaces> {
+    let node_bytes = |t: &[[u32; 3]]| pack_body(&node_section(ctx.profile, &ctx.node_grid, &ctx.reference, t), ctx.profile == Profile::Default).len();
+    scene.faces.as_deref().map(|f| face_coding::code_faces(f, scene.nodes, &node_bytes))
+}
+
+/// A decomposition coded, and what the report says of it.
+struct CodedFile {
+    bytes: Vec<u8>,
+    rbs: usize,
+    crbs: usize,
+    uns: usize,
+    un_stored_node_frames: u64,
+    live_crbs_per_frame: Vec<u32>,
+}
+
+/// Entropy coding of one decomposition: the UNs' grid, coding order and predictors, the
+/// reference positions placed, the file written. Sets `ctx.un_grid` and `ctx.reference`,
+/// which the search here starts from.
+fn write_decomposition(ctx: &mut Context, scene: &Scene, opts: &EncodeOptions, faces: Option<&CodedFaces>, found: Decomposed, blocks: &[std::ops::Range<u32>], on_block: &(dyn Fn() + Sync)) -> crate::error::Result<CodedFile> {
+    let Decomposed { rbs, tree, mut plans, .. } = found;
     plans.sort_by_key(|p| p.node);
-    clock.next();
     let (uns, un_groups): (Vec<CodedUn>, u32) = match opts.profile {
         Profile::Default => {
             let groups = un_prediction::group_count(plans.len(), opts.un_groups);
-            let (grid, uns) = un_prediction::plan_coding(&ctx, &rbs, &tree, plans, groups)?;
+            let (grid, uns) = un_prediction::plan_coding(ctx, &rbs, &tree, plans, groups)?;
             ctx.un_grid = grid;
             (uns, groups)
         }
         Profile::Paper => (plans.into_iter().map(|plan| CodedUn { plan, predictor: Predictor::RawFloat, reference: 0 }).collect(), 1),
     };
-    // FACE's order and corners are the encoder's to choose (SPEC §7); NODE's predictions read
-    // the triangles as the decoder will.
-    let node_bytes = |t: &[[u32; 3]]| pack_body(&node_section(ctx.profile, &ctx.node_grid, &ctx.reference, t), ctx.profile == Profile::Default).len();
-    let faces = scene.faces.as_deref().map(|f| face_coding::code_faces(f, scene.nodes, &node_bytes));
-    let triangles = faces.as_ref().map_or(&[][..], |f| &f.triangles);
+    let triangles = faces.map_or(&[][..], |f| &f.triangles);
     if opts.profile == Profile::Default {
-        if let Some(placed) = reference_coding::place_references(&ctx, &rbs, &tree, triangles, opts.eps) {
+        if let Some(placed) = reference_coding::place_references(ctx, &rbs, &tree, triangles, opts.eps) {
             ctx.reference = placed;
         }
     }
     let un_stored_node_frames = uns.iter().map(|u| (scene.frames as u32 - u.plan.rigid_end) as u64).sum();
+    let parts = FileParts { ctx, scene, faces, rbs: &rbs, tree: &tree, uns: &uns, un_groups, block_frames: opts.block_frames, blocks, units: &opts.units, eps: opts.eps };
+    let bytes = write_file(&parts, on_block)?;
+    Ok(CodedFile { bytes, rbs: rbs.len(), crbs: tree.crbs.len(), uns: uns.len(), un_stored_node_frames, live_crbs_per_frame: tree.live_per_frame(scene.frames) })
+}
+
+/// Share of the scene's nodes that [`estimate_unassigned`] codes.
+const ESTIMATE_SHARE: f64 = 1.0 / 16.0;
+
+/// Nodes the estimate codes, at least; a scene of no more is coded in full instead.
+const ESTIMATE_MIN_NODES: usize = 2048;
+
+/// Runs of nodes the sample is made of: enough to be spread over the scene's regions, whose
+/// motions differ.
+const ESTIMATE_RUNS: usize = 16;
+
+/// How the sample of [`estimate_unassigned`] takes a scene of `nodes` nodes: runs of `.0` nodes,
+/// one every `.1`. `None`: the scene is small enough to code in full.
+fn sample_nodes(nodes: usize) -> Option<(usize, usize)> {
+    let target = ((nodes as f64 * ESTIMATE_SHARE) as usize).max(ESTIMATE_MIN_NODES);
+    (target < nodes).then(|| (target / ESTIMATE_RUNS, nodes / target))
+}
+
+/// The size of `scene`'s file with every node unassigned (`un_grid` and `reference`: the
+/// context's before any coding), estimated by coding a sample in full: every frame of runs of
+/// nodes consecutive in the UN coding order (neighbours in space, so that most have the
+/// neighbours they would predict from in the whole scene), `sampled.0` nodes one run in every
+/// `sampled.1`. The sample's bytes scale by nodes. On the shared datasets this errs 5–32 % high
+/// (a run's edge loses its neighbours), never low.
+fn estimate_unassigned(scene: &Scene, opts: &EncodeOptions, un_grid: &PositionGrid, reference: &[[f32; 3]], (run, every): (usize, usize)) -> crate::error::Result<usize> {
+    let all: Vec<u32> = (0..scene.nodes as u32).collect();
+    let order = crb_decoder::tables::un_coding_order(opts.profile, un_grid, reference.as_flattened(), &all)
+        .ok_or_else(|| EncodeError::Verification("a node leaves the position grid".into()))?;
+    let mut sampled: Vec<usize> = order.chunks(run).step_by(every).flatten().map(|&n| n as usize).collect();
+    sampled.sort_unstable();
+    let sample = scene.subset(0..scene.frames, &sampled);
+    let mut ctx = Context::new(&sample, opts.eps, opts.profile)?;
+    let faces = code_faces(&ctx, &sample);
     let blocks = block_layout(scene.frames as u32, opts.first_block_frames, opts.block_frames);
-    let coded = clock.steps(blocks.len());
-    let parts = FileParts { ctx: &ctx, scene, faces: faces.as_ref(), rbs: &rbs, tree: &tree, uns: &uns, un_groups, block_frames: opts.block_frames, blocks: &blocks, units: &opts.units, eps: opts.eps };
-    let bytes = write_file(&parts, &|| coded.step())?;
-    clock.next();
-    // Verification decodes every stored position: free the encoder's working state (the
-    // node-major trajectories, the UN plans) first, so they are not held at once.
-    let un_count = uns.len();
-    drop(uns);
-    drop(ctx);
-    let verified = clock.steps(scene.frames);
-    let errors = verify(&bytes, scene, opts.eps, &|| verified.step())?;
-    clock.next();
-    let report = EncodeReport {
-        nodes: scene.nodes,
-        frames: scene.frames,
-        rbs: rbs.len(),
-        crbs: tree.crbs.len(),
-        uns: un_count,
-        un_stored_node_frames,
-        srbs: found.srbs,
-        bytes: bytes.len(),
-        compression_factor: scene.raw_bytes() as f64 / bytes.len() as f64,
-        errors,
-        stage_seconds: clock.times,
-        total_seconds: start.elapsed().as_secs_f64(),
-        live_crbs_per_frame: tree.live_per_frame(scene.frames),
-        backend: backend.name(),
-    };
-    Ok(Encoded { bytes, report })
+    let file = write_decomposition(&mut ctx, &sample, opts, faces.as_ref(), Decomposed::unassigned(sample.nodes), &blocks, &|| ())?;
+    Ok((file.bytes.len() as f64 * scene.nodes as f64 / sampled.len() as f64).round() as usize)
 }
 
 /// Times the stages of [`STAGES`] and tells `on_stage` as each starts.

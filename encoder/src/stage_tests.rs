@@ -198,14 +198,15 @@ fn un_tracks_code_the_same_whatever_their_window() {
 
 /// Compact motions and heap pages handed back change no byte: a cut of fem_bunny (hundreds of
 /// small bodies, most of them dissolved, and UNs that follow the tree) encodes the same with
-/// low memory on and off.
+/// low memory on and off (kept as rigid bodies, which low memory is about, although every
+/// node unassigned codes this cut smaller).
 #[test]
 fn low_memory_writes_the_same_file() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets/fem_bunny/positions.npy");
     let scene = crate::input::load(&root, &crate::input::InputOptions::default()).unwrap();
     let nodes: Vec<usize> = (0..scene.nodes).step_by(2).collect();
     let cut = scene.subset(200..320, &nodes);
-    let encode_with = |low_memory| encode(&cut, &EncodeOptions { low_memory: Some(low_memory), backend: crate::BackendChoice::Cpu, ..Default::default() }).unwrap();
+    let encode_with = |low_memory| encode(&cut, &EncodeOptions { low_memory: Some(low_memory), backend: crate::BackendChoice::Cpu, decomposition: crate::Decomposition::RigidBodies, ..Default::default() }).unwrap();
     let (on, off) = (encode_with(true), encode_with(false));
     assert!(on.report.rbs >= 3 && on.report.uns > 1000 && on.report.srbs > 10 * on.report.rbs, "{:?}", (on.report.rbs, on.report.uns, on.report.srbs));
     assert!(on.bytes == off.bytes, "{} bytes against {}", on.bytes.len(), off.bytes.len());
@@ -238,5 +239,45 @@ fn the_un_grid_is_finer_where_motion_is_smooth_against_eps() {
         let step = crb_decoder::CrbFile::parse(&out.bytes).unwrap().header().un_grid.step;
         assert!(step <= largest * 1.000_001, "{step} against {largest}");
         assert_eq!(step < largest * 0.95, finer, "smooth {finer}: step {step}, largest {largest}");
+    }
+}
+
+/// A sheet of `side × side` nodes under a travelling wave: locally near-rigid for a few frames,
+/// so the encoder finds many small, short-lived bodies.
+fn waving_sheet(side: usize, frames: usize) -> Scene {
+    let mut positions = Vec::with_capacity(frames * side * side * 3);
+    for f in 0..frames {
+        for i in 0..side * side {
+            let (x, y) = ((i % side) as f32 * 0.02, (i / side) as f32 * 0.02);
+            positions.extend_from_slice(&[x, y, 0.05 * (6.0 * x - 0.25 * f as f32).sin() * (1.0 + y)]);
+        }
+    }
+    Scene { frames, nodes: side * side, positions: positions.into(), frame_rate: 30.0, ..Default::default() }
+}
+
+#[test]
+fn the_default_decomposition_is_the_smaller_file_of_the_rigid_bodies_and_of_none() {
+    use crate::{Decomposition, UnassignedCost};
+    // 900 nodes: the alternative is coded in full; 3600: estimated from a sample first.
+    for (name, scene, eps) in [("boxes", three_boxes_moving_apart(40), 0.002), ("sheet", waving_sheet(30, 24), 0.004), ("big sheet", waving_sheet(60, 24), 0.004)] {
+        let with = |decomposition| encode(&scene, &EncodeOptions { eps, decomposition, ..Default::default() }).unwrap();
+        let (chosen, rigid, none) = (with(Decomposition::Smallest), with(Decomposition::RigidBodies), with(Decomposition::Unassigned));
+        assert_eq!(none.report.rbs, 0, "{name}");
+        assert_eq!(none.report.uns, scene.nodes, "{name}");
+        assert!(rigid.report.rbs > 0, "{name}: {:?}", rigid.report);
+        assert!(decoded_max_error(&none.bytes, &scene) <= eps, "{name}");
+        assert!(chosen.bytes.len() <= rigid.bytes.len(), "{name}: {} > {}", chosen.bytes.len(), rigid.bytes.len());
+        assert_eq!(chosen.report.decomposition == Decomposition::Unassigned, chosen.report.rbs == 0, "{name}");
+        match chosen.report.unassigned_bytes {
+            Some(UnassignedCost::Exact(bytes)) => {
+                assert_eq!(bytes, none.bytes.len(), "{name}");
+                assert_eq!(chosen.bytes.len(), rigid.bytes.len().min(none.bytes.len()), "{name}");
+            }
+            Some(UnassignedCost::Estimated(_)) => assert!(scene.nodes > 2048, "{name}: a small scene is costed exactly"),
+            None => panic!("{name}: the alternative was not costed"),
+        }
+        if name == "boxes" {
+            assert_eq!(chosen.bytes, rigid.bytes, "three rigid boxes code smaller as rigid bodies");
+        }
     }
 }

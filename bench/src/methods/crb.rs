@@ -1,5 +1,6 @@
-//! crb itself, through the encoder library: `--profile paper` (what Ma et al. 2014 store) and
-//! the default profile (quantised, delta coded, deflated).
+//! crb itself, through the encoder library: `--profile paper` (what Ma et al. 2014 store), the
+//! default profile (quantised, entropy coded), and the default profile with no rigid bodies
+//! (every node unassigned: the reference line that the default must never be larger than).
 //!
 //! In: the scene and ε. Out: the `.crb` file bytes and the encoder's report (RB, CRB and UN
 //! counts, seconds per stage, live CRBs per frame). Decoding goes through the real decoder
@@ -8,24 +9,29 @@
 use anyhow::{bail, Result};
 use crb_decoder::CrbFile;
 use crb_encoder::scene::Scene;
-use crb_encoder::{EncodeOptions, Profile};
+use crb_encoder::{Decomposition, EncodeOptions, Profile};
 
 use super::{Budget, Encoded, Method, MethodInfo, Shape};
 
-/// crb with one profile.
+/// crb with one profile and decomposition.
 pub struct Crb {
     profile: Profile,
+    decomposition: Decomposition,
     name: &'static str,
 }
 
 impl Crb {
     /// `--profile paper`.
     pub fn paper() -> Crb {
-        Crb { profile: Profile::Paper, name: crate::report::CRB_PAPER }
+        Crb { profile: Profile::Paper, decomposition: Decomposition::RigidBodies, name: crate::report::CRB_PAPER }
     }
     /// The default profile.
     pub fn default_profile() -> Crb {
-        Crb { profile: Profile::Default, name: crate::report::CRB_DEFAULT }
+        Crb { profile: Profile::Default, decomposition: Decomposition::default(), name: crate::report::CRB_DEFAULT }
+    }
+    /// The default profile with every node unassigned.
+    pub fn no_rigid_bodies() -> Crb {
+        Crb { profile: Profile::Default, decomposition: Decomposition::Unassigned, name: crate::report::CRB_NO_RBS }
     }
 }
 
@@ -35,7 +41,7 @@ impl Method for Crb {
     }
 
     fn encode(&self, scene: &Scene, eps: f64, _budget: &Budget) -> Result<Encoded> {
-        let out = crb_encoder::encode(scene, &EncodeOptions { eps, profile: self.profile, ..Default::default() })?;
+        let out = crb_encoder::encode(scene, &EncodeOptions { eps, profile: self.profile, decomposition: self.decomposition, ..Default::default() })?;
         let r = out.report;
         let info = MethodInfo {
             rbs: Some(r.rbs),

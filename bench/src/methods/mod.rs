@@ -145,6 +145,7 @@ pub fn all() -> Vec<Box<dyn Method>> {
         Box::new(rbd_its::RbdIts),
         Box::new(crb::Crb::paper()),
         Box::new(crb::Crb::default_profile()),
+        Box::new(crb::Crb::no_rigid_bodies()),
     ]
 }
 
