@@ -15,7 +15,7 @@ use anyhow::{anyhow, Context as _};
 use clap::{Parser, Subcommand};
 use crb_decoder::{CrbFile, Limits, StreamDecoder};
 use crb_encoder::input::{self, InputOptions};
-use crb_encoder::{atomic_file, encode, gltf_export, output, procedural, verify, BackendChoice, EncodeError, EncodeReport, EncodeRequest, RequestError, Scene, Spelling};
+use crb_encoder::{atomic_file, encode, gltf_export, output, procedural, verify, BackendChoice, EncodeError, EncodeReport, EncodeRequest, RequestError, Scene, Spelling, UnassignedCost};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -409,8 +409,13 @@ fn run_encode(scene: &Scene, source: &str, out_path: &Path, args: &EncodeArgs) -
 }
 
 fn summary(r: &EncodeReport, seconds: f64) -> String {
+    // The rigid bodies found were dropped where every node unassigned coded smaller.
+    let chosen = match r.unassigned_bytes {
+        Some(UnassignedCost::Exact(_)) if r.rbs == 0 => " (every node unassigned: smaller than the rigid bodies found)",
+        _ => "",
+    };
     format!(
-        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}\n",
+        "{} nodes × {} frames: {} RBs, {} CRBs, {} UNs{chosen}; {} bytes, compression {:.1}:1; max error {:.6} (ε {}); {:.2} s on {}\n",
         r.nodes, r.frames, r.rbs, r.crbs, r.uns, r.bytes, r.compression_factor, r.errors.max_error, r.eps, seconds, r.backend
     )
 }
