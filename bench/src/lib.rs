@@ -29,8 +29,8 @@
 //! let m = Its;
 //! let enc = m.encode(&scene, 0.01, &crb_bench::methods::Budget::unlimited()).unwrap();
 //! let dec = m.decode(&enc.bytes, Shape::of(&scene)).unwrap();
-//! let err = crb_bench::measure::measure(&scene.positions, &dec, 0.01);
-//! assert!(err.max <= 0.01);
+//! let err = crb_bench::measure::measure(&scene, &dec, 0.01);
+//! assert!(err.stats.max_error <= 0.01);
 //! ```
 #![deny(missing_docs)]
 

@@ -223,15 +223,15 @@ pub fn markdown(res: &Results, meta: &Meta, fig_rel: &str, fig_prefix: &str) -> 
     let mut head: Vec<String> = lossy.iter().map(|m| m.to_string()).collect();
     head.extend(crbs.iter().map(|c| format!("ratio {c} / RBD+ITS")));
     rows(&mut md, &head, &|d, e| {
-        let mut v: Vec<String> = lossy.iter().map(|m| cell(res.get(d, m, e), |r| num(r.errors_mm.as_ref().map(|x| x.mean), 2))).collect();
+        let mut v: Vec<String> = lossy.iter().map(|m| cell(res.get(d, m, e), |r| num(r.errors_mm.as_ref().map(|x| x.stats.mean_error), 2))).collect();
         for c in &crbs {
-            v.push(ratio_vs(d, e, c, &|a, b| a.errors_mm.as_ref().unwrap().mean / b.errors_mm.as_ref().unwrap().mean, false));
+            v.push(ratio_vs(d, e, c, &|a, b| a.errors_mm.as_ref().unwrap().stats.mean_error / b.errors_mm.as_ref().unwrap().stats.mean_error, false));
         }
         v
     });
     let _ = writeln!(md, "Maximum error (mm), checked against ε on every node-frame (⚠ marks a violation):\n");
     rows(&mut md, &lossy.iter().map(|m| m.to_string()).collect::<Vec<_>>(), &|d, e| {
-        lossy.iter().map(|m| cell(res.get(d, m, e), |r| num(r.errors_mm.as_ref().map(|x| x.max), 2))).collect()
+        lossy.iter().map(|m| cell(res.get(d, m, e), |r| num(r.errors_mm.as_ref().map(|x| x.stats.max_error), 2))).collect()
     });
 
     // Table 2.

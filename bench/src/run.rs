@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use crb_encoder::scene::Scene;
 use serde::Serialize;
 
-use crate::measure::{measure, ErrorStats};
+use crate::measure::{measure, Errors};
 use crate::methods::{self, Budget, Method, MethodInfo, Shape, TimedOut};
 
 /// What to run and how.
@@ -104,8 +104,8 @@ pub struct Record {
     pub bytes: Option<u64>,
     /// frames × nodes × 12 / bytes.
     pub compression_factor: Option<f64>,
-    /// Errors in millimetres (`max`, `mean`, `rms`; histogram over `[0, ε]`).
-    pub errors_mm: Option<ErrorStats>,
+    /// Errors in millimetres (`max_error`, `mean_error`, `rms_error`; histogram over `[0, ε]`).
+    pub errors_mm: Option<Errors>,
     /// Encode wall time, seconds (the time-out for a time-out).
     pub encode_s: Option<f64>,
     /// Decode wall time of all frames, seconds.
@@ -219,7 +219,7 @@ fn progress(cfg: &Config, msg: std::fmt::Arguments) {
 
 /// What one finished encode and decode measured: bytes, encode and decode seconds, errors
 /// (scene units) and the method's report.
-pub type Measured = (u64, f64, f64, ErrorStats, MethodInfo);
+pub type Measured = (u64, f64, f64, Errors, MethodInfo);
 
 /// Encodes, decodes and measures one method on one scene.
 pub fn measure_one(m: &dyn Method, scene: &Scene, eps: f64, budget: Budget) -> (Status, Option<Measured>) {
@@ -243,8 +243,8 @@ pub fn measure_one(m: &dyn Method, scene: &Scene, eps: f64, budget: Budget) -> (
     if dec.len() != scene.positions.len() {
         return (Status::Failed { message: format!("decode gave {} values, expected {}", dec.len(), scene.positions.len()) }, None);
     }
-    let stats = measure(&scene.positions, &dec, eps);
-    let ok = if m.lossless() { stats.inexact == 0 } else { stats.max <= eps };
+    let stats = measure(scene, &dec, eps);
+    let ok = if m.lossless() { stats.inexact == 0 } else { stats.stats.max_error <= eps };
     let status = if ok { Status::Ok } else { Status::BoundViolated };
     (status, Some((enc.bytes.len() as u64, encode_s, decode_s, stats, enc.info)))
 }
@@ -312,7 +312,7 @@ pub fn run_methods(datasets: &[Dataset], cfg: &Config, all: &[Box<dyn Method>]) 
                 if let Some((bytes, enc_s, dec_s, st, info)) = out {
                     r.bytes = Some(bytes);
                     r.compression_factor = Some(s.raw_bytes() as f64 / bytes.max(1) as f64);
-                    r.errors_mm = Some(ErrorStats { max: st.max * mm, mean: st.mean * mm, rms: st.rms * mm, ..st });
+                    r.errors_mm = Some(st.scaled(mm));
                     r.encode_s = Some(enc_s);
                     r.decode_s = Some(dec_s);
                     r.encode_node_frames_per_s = Some(node_frames / enc_s.max(1e-9));
@@ -346,8 +346,8 @@ pub fn outcome(r: &Record) -> String {
                 "{}factor {:.2}, max {:.3} mm, mean {:.3} mm, encode {:.2} s, decode {:.3} s",
                 if *st == Status::BoundViolated { "BOUND VIOLATED: " } else { "" },
                 r.compression_factor.unwrap(),
-                e.max,
-                e.mean,
+                e.stats.max_error,
+                e.stats.mean_error,
                 r.encode_s.unwrap(),
                 r.decode_s.unwrap()
             )

@@ -1,26 +1,13 @@
 //! Small synthetic scenes for tests: rigid motion, noise and a node that drifts.
 //!
-//! Deterministic (a fixed linear congruential generator), so a failing test fails every time.
+//! Deterministic (the seeded [`SplitMix64`]), so a failing test fails every time.
 
+use crb_decoder::rng::SplitMix64;
 use crb_encoder::scene::Scene;
 
-/// A tiny deterministic random source.
-pub struct Lcg(u64);
-
-impl Lcg {
-    /// Seeded generator.
-    pub fn new(seed: u64) -> Lcg {
-        Lcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407))
-    }
-    /// Uniform in `[0, 1)`.
-    pub fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in `[-a, a)`.
-    pub fn sym(&mut self, a: f64) -> f64 {
-        (self.next_f64() * 2.0 - 1.0) * a
-    }
+/// Uniform in `[-a, a)`.
+fn sym(rng: &mut SplitMix64, a: f64) -> f64 {
+    (rng.next_f64() * 2.0 - 1.0) * a
 }
 
 fn rot(axis: [f64; 3], angle: f64, p: [f64; 3]) -> [f64; 3] {
@@ -55,10 +42,10 @@ impl Default for Recipe {
 
 /// A scene in metres, about 2 m across: two rigid bodies, noisy, one drifting node, particles.
 pub fn scene(r: Recipe, seed: u64) -> Scene {
-    let mut rng = Lcg::new(seed);
-    let body = |rng: &mut Lcg| -> Vec<[f64; 3]> { (0..r.per_body).map(|_| [rng.sym(0.5), rng.sym(0.3), rng.sym(0.4)]).collect() };
+    let mut rng = SplitMix64::new(seed);
+    let body = |rng: &mut SplitMix64| -> Vec<[f64; 3]> { (0..r.per_body).map(|_| [sym(rng, 0.5), sym(rng, 0.3), sym(rng, 0.4)]).collect() };
     let (b1, b2) = (body(&mut rng), body(&mut rng));
-    let mut walk: Vec<[f64; 3]> = (0..r.particles).map(|_| [rng.sym(1.0), rng.sym(1.0), rng.sym(1.0)]).collect();
+    let mut walk: Vec<[f64; 3]> = (0..r.particles).map(|_| [sym(&mut rng, 1.0), sym(&mut rng, 1.0), sym(&mut rng, 1.0)]).collect();
     let nodes = 2 * r.per_body + r.particles + usize::from(r.drift != 0.0);
     let mut positions = Vec::with_capacity(r.frames * nodes * 3);
     for f in 0..r.frames {
@@ -74,7 +61,7 @@ pub fn scene(r: Recipe, seed: u64) -> Scene {
         }
         for w in walk.iter_mut() {
             for c in w.iter_mut() {
-                *c += rng.sym(0.02);
+                *c += sym(&mut rng, 0.02);
             }
             frame.push(*w);
         }
@@ -84,7 +71,7 @@ pub fn scene(r: Recipe, seed: u64) -> Scene {
         }
         for p in frame {
             for c in p {
-                positions.push((c + rng.sym(r.noise)) as f32);
+                positions.push((c + sym(&mut rng, r.noise)) as f32);
             }
         }
     }

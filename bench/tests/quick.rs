@@ -24,7 +24,7 @@ fn quick_mode_runs_every_method_and_writes_the_report() {
         assert_eq!(r.status, Status::Ok, "{} at {:?} mm: {}", r.method, r.eps_mm, run::outcome(r));
         let e = r.errors_mm.as_ref().unwrap();
         if let Some(eps) = r.eps_mm {
-            assert!(e.max <= eps, "{}: {} mm > {eps} mm", r.method, e.max);
+            assert!(e.stats.max_error <= eps, "{}: {} mm > {eps} mm", r.method, e.stats.max_error);
         } else {
             assert_eq!(e.inexact, 0);
         }

@@ -227,10 +227,9 @@ fn sigkill_during_encode_or_decode_leaves_the_old_file_or_a_complete_new_one() {
     let old_crb = std::fs::read(&old_crb).unwrap();
     std::fs::write(&out, &old_crb).unwrap();
     let (mut saw_old, mut saw_new) = (0, 0);
-    let mut seed = u64::from(std::process::id());
+    let mut rng = crb_decoder::rng::SplitMix64::new(u64::from(std::process::id()));
     for attempt in 0..12 {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let jitter = (seed >> 33) as f64 / f64::from(1u32 << 31);
+        let jitter = rng.next_f64();
         let (mut cmd, time) = if attempt % 2 == 0 { (encode(&out), encode_time) } else { (decode(&npy), decode_time) };
         let mut child = cmd.stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
         std::thread::sleep(time.mul_f64(1.2 * jitter));

@@ -13,17 +13,13 @@
 use std::time::Instant;
 
 use crb_decoder::range_coder::{Previous, RangeDecoder, RangeEncoder, ResidualContext, ResidualModel, UnModels};
+use crb_decoder::rng::SplitMix64;
 
 /// Residuals: zero with probability `zero`, else ± a magnitude of 1 + a geometric number of
-/// further bits (each with probability `grow`), from a fixed xorshift seed.
+/// further bits (each with probability `grow`), from a fixed seed.
 fn residuals(n: usize, zero: f64, grow: f64) -> Vec<i64> {
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = SplitMix64::new(1);
+    let mut next = move || rng.next_f64();
     (0..n)
         .map(|_| {
             if next() < zero {

@@ -36,6 +36,7 @@ pub mod header;
 pub mod limits;
 pub mod node_prediction;
 pub mod range_coder;
+pub mod rng;
 pub mod tables;
 pub mod transform;
 /// The wasm-bindgen boundary for the browser (wasm32 only; `web-viewer/build-wasm.sh`).

@@ -534,15 +534,8 @@ mod tests {
 
     #[test]
     fn radix_sort_is_a_stable_sort_by_key() {
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let items: Vec<(u64, u32)> = (0..2000u32)
-            .map(|i| {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                ((x % 50) << (i % 3 * 20), i)
-            })
-            .collect();
+        let mut rng = crate::rng::SplitMix64::new(1);
+        let items: Vec<(u64, u32)> = (0..2000u32).map(|i| (rng.below(50) << (i % 3 * 20), i)).collect();
         let mut expected = items.clone();
         expected.sort_by_key(|&(k, _)| k);
         assert_eq!(radix_sort_by_key(items), expected);

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use crb_decoder::format::VERSION_MAJOR;
+use crb_decoder::rng::SplitMix64;
 use crb_decoder::{CrbFile, ErrorKind, Limits, StreamDecoder};
 
 fn vectors() -> PathBuf {
@@ -325,13 +326,8 @@ fn fix_all_crcs(b: &mut [u8]) {
 
 #[test]
 fn random_bit_flips_never_panic() {
-    let mut seed = 0x1234_5678_u64;
-    let mut next = || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        seed
-    };
+    let mut rng = SplitMix64::new(0x1234_5678);
+    let mut next = || rng.next_u64();
     for (name, _) in checksums() {
         let bytes = std::fs::read(vectors().join(&name)).unwrap();
         for _ in 0..300 {
@@ -354,14 +350,9 @@ fn random_bit_flips_never_panic() {
 
 #[test]
 fn random_bytes_are_an_error() {
-    let mut seed = 99u64;
+    let mut rng = SplitMix64::new(99);
     for len in [0usize, 1, 12, 100, 5000] {
-        let bytes: Vec<u8> = (0..len)
-            .map(|_| {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (seed >> 56) as u8
-            })
-            .collect();
+        let bytes: Vec<u8> = (0..len).map(|_| (rng.next_u64() >> 56) as u8).collect();
         assert!(CrbFile::parse(&bytes).is_err());
         let mut with_signature = crb_decoder::format::SIGNATURE.to_vec();
         with_signature.extend_from_slice(&[1, 0, 0, 0]);

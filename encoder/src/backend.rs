@@ -16,8 +16,8 @@ use rayon::prelude::*;
 use crate::context::Context;
 use crate::error::EncodeError;
 use crate::error_eval::{first_miss, motion_keeps, node_fits, node_fits_frame, pair_rigid};
+use crate::model::Body;
 use crate::rigid_fit::{fit_motion, fit_motion_while, Motion, Transforms};
-use crate::srb_construction::Body;
 
 /// Which backend `encode` should use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
@@ -187,28 +187,5 @@ impl Backend for CpuBackend {
                     .map(|f| f as u32)
             })
             .collect())
-    }
-}
-
-/// The backend for `choice` on a scene of `nodes` × `frames`.
-pub fn select(choice: BackendChoice, nodes: usize, frames: usize) -> Result<Box<dyn Backend>, EncodeError> {
-    match choice {
-        BackendChoice::Cpu => Ok(Box::new(CpuBackend)),
-        #[cfg(feature = "gpu")]
-        BackendChoice::Gpu => Ok(Box::new(crate::gpu::GpuBackend::new()?)),
-        #[cfg(not(feature = "gpu"))]
-        BackendChoice::Gpu => Err(EncodeError::NoGpuAdapter("this crb was built without the `gpu` feature".to_string())),
-        BackendChoice::Auto => {
-            if nodes.saturating_mul(frames) < AUTO_MIN_NODE_FRAMES {
-                return Ok(Box::new(CpuBackend));
-            }
-            #[cfg(feature = "gpu")]
-            if let Ok(gpu) = crate::gpu::GpuBackend::new() {
-                if !gpu.is_software() {
-                    return Ok(Box::new(gpu));
-                }
-            }
-            Ok(Box::new(CpuBackend))
-        }
     }
 }

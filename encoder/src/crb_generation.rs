@@ -11,44 +11,7 @@ use crate::backend::{Backend, DivisionAsk};
 use crate::context::Context;
 use crate::error::EncodeError;
 use crate::error_eval::node_fits_frame;
-use crate::srb_construction::Body;
-
-/// One composite rigid body.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct CrbNode {
-    /// The CRB it was divided from.
-    pub parent: Option<u32>,
-    /// First live frame.
-    pub ts: u32,
-    /// Last live frame.
-    pub te: u32,
-    /// Its RBs, the seed first.
-    pub rbs: Vec<u32>,
-    /// The RB whose transforms the CRB uses.
-    pub seed: u32,
-}
-
-/// The CRB tree, in creation order (so ordered by start frame, parents before children).
-#[derive(Clone, Debug, Default)]
-pub struct CrbTree {
-    /// All CRBs.
-    pub crbs: Vec<CrbNode>,
-    /// Children of each CRB.
-    pub children: Vec<Vec<u32>>,
-}
-
-impl CrbTree {
-    /// Number of CRBs live at each frame (the paper's Figure 14).
-    pub fn live_per_frame(&self, frames: usize) -> Vec<u32> {
-        let mut live = vec![0u32; frames];
-        for c in &self.crbs {
-            for f in c.ts..=c.te {
-                live[f as usize] += 1;
-            }
-        }
-        live
-    }
-}
+use crate::model::{Body, CrbNode, CrbTree};
 
 /// Algorithm 5: the groups of `members` at frame `f`, each led by its first RB: an RB joins
 /// the first group whose leader's transform at `f` keeps all its nodes within ε.

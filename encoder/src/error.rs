@@ -56,18 +56,6 @@ pub enum EncodeError {
     Verification(String),
 }
 
-#[cfg(feature = "gpu")]
-impl From<crate::gpu::device::GpuError> for EncodeError {
-    fn from(e: crate::gpu::device::GpuError) -> EncodeError {
-        use crate::gpu::device::GpuError;
-        match e {
-            // Both happen while opening the device: there is no usable adapter.
-            GpuError::NoAdapter { .. } | GpuError::Device(_) => EncodeError::NoGpuAdapter(e.to_string()),
-            _ => EncodeError::Gpu(e.to_string()),
-        }
-    }
-}
-
 /// Short for results of the encoder library.
 pub type Result<T, E = EncodeError> = std::result::Result<T, E>;
 

@@ -3,13 +3,12 @@
 //! decoder's own predictions, deflated per section. Paper profile: the raw floats the paper
 //! stores, uncompressed.
 
-use crb_decoder::bytes::{put_svarint, put_uvarint};
+use crb_decoder::bytes::put_uvarint;
 use crb_decoder::container::{pack_body, write_section};
 use crb_decoder::format::{flags, tag, Profile, SIGNATURE, VERSION_MAJOR, VERSION_MINOR};
 use crb_decoder::frames::{predict_position, predict_transform, FrameData};
-use crb_decoder::node_prediction::NodePredictor;
 use crb_decoder::range_coder::{Previous, RangeEncoder, ResidualContext, ResidualModel, TransformModels, UnModels};
-use crb_decoder::transform::{Affine, PositionGrid, QuantTransform};
+use crb_decoder::transform::{Affine, QuantTransform};
 use crb_decoder::{Crb, Header, Tables, Un};
 
 use std::ops::Range;
@@ -17,10 +16,10 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::context::Context;
-use crate::crb_generation::CrbTree;
-use crate::scene::Scene;
-use crate::srb_construction::Body;
 use crate::face_coding::CodedFaces;
+use crate::model::{Body, CrbNode, CrbTree};
+use crate::reference_coding::node_section;
+use crate::scene::Scene;
 use crate::un_prediction::{CodedUn, TrackSnapper, TrackWindow};
 
 /// Everything the file is made from.
@@ -107,7 +106,7 @@ pub fn write_file(parts: &FileParts<'_>, on_block: &(dyn Fn() + Sync)) -> crate:
     let mut tables = Tables { reference: ctx.reference.as_flattened().to_vec(), ..Tables::default() };
     section(&mut out, tag::CRBT, &crb_section(parts.tree, &mut tables));
     section(&mut out, tag::UNOD, &un_section(parts.uns, parts.un_groups, ctx.profile, &mut tables));
-    let seed_track = |crb: &crate::crb_generation::CrbNode| -> (Vec<Affine>, Vec<_>) {
+    let seed_track = |crb: &CrbNode| -> (Vec<Affine>, Vec<_>) {
         let m = &parts.rbs[crb.seed as usize].motion;
         let range = crb.ts as usize..=crb.te as usize;
         let quant = if m.quant().is_empty() { Vec::new() } else { m.quant()[range.clone()].to_vec() };
@@ -167,24 +166,6 @@ fn header(parts: &FileParts<'_>) -> Header {
         block_frames: parts.block_frames,
         flags: if scene.faces.is_some() { flags::HAS_FACES } else { 0 } | if scene.colors.is_some() { flags::HAS_COLORS } else { 0 },
     }
-}
-
-/// NODE (SPEC §5): raw floats (paper) or grid coordinates as differences from their
-/// prediction through `faces` (SPEC §5.1).
-pub fn node_section(profile: Profile, grid: &PositionGrid, reference: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<u8> {
-    let mut raw = Vec::new();
-    match profile {
-        Profile::Paper => reference.iter().for_each(|p| put_f32s(&mut raw, p)),
-        Profile::Default => {
-            let q: Vec<[i32; 3]> = reference.iter().map(|p| grid.nearest(*p).expect("reference positions lie on the grid")).collect();
-            let predictor = NodePredictor::new(q.len(), faces);
-            for (i, g) in q.iter().enumerate() {
-                let prediction = predictor.predict(i, &q[..i]);
-                (0..3).for_each(|a| put_svarint(&mut raw, i64::from(g[a]) - prediction[a]));
-            }
-        }
-    }
-    raw
 }
 
 /// RBOD (SPEC §8): each RB's sorted nodes.

@@ -9,7 +9,9 @@
 //! One module per stage, in pipeline order: [`kd_tree`], [`srb_construction`],
 //! [`srb_combination`], [`un_compression1`], [`crb_generation`], [`un_compression2`],
 //! [`un_prediction`], [`reference_coding`] and [`face_coding`] and [`file_writer`] (entropy
-//! coding), [`verify`]; [`pipeline`] runs them.
+//! coding), [`verify`]; [`pipeline`] runs them. What they pass between each other (bodies, the
+//! CRB tree, the plans of unassigned nodes) is in [`model`], below every stage; no module
+//! imports one above it (`module_graph_tests`).
 //! The heavy stages ask their error tests through a [`backend::Backend`]: the CPU (rayon), or
 //! with feature `gpu` (on by default) wgpu compute kernels in `gpu`, whose binary32 answers
 //! are only filters that the CPU confirms with the decoder's arithmetic.
@@ -39,6 +41,8 @@ mod heap;
 pub mod gpu;
 pub mod input;
 pub mod kd_tree;
+mod mapped;
+pub mod model;
 pub mod output;
 pub mod pipeline;
 pub mod procedural;
@@ -53,6 +57,8 @@ pub mod un_compression2;
 pub mod un_prediction;
 pub mod verify;
 
+#[cfg(test)]
+mod module_graph_tests;
 #[cfg(test)]
 mod stage_tests;
 

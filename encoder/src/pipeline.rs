@@ -9,15 +9,15 @@ use crb_decoder::container::pack_body;
 use crb_decoder::{CrbFile, Profile};
 use serde::Serialize;
 
-use crate::backend::{Backend, BackendChoice};
+use crate::backend::{Backend, BackendChoice, CpuBackend, AUTO_MIN_NODE_FRAMES};
 use crate::context::Context;
 use crate::error::EncodeError;
-use crate::file_writer::{block_layout, node_section, write_file, FileParts};
+use crate::file_writer::{block_layout, write_file, FileParts};
 use crate::kd_tree::{build_leaves, DEFAULT_LEAF_SIZE};
+use crate::model::{Body, CrbTree};
+use crate::reference_coding::node_section;
 use crate::scene::Scene;
 use crate::srb_combination::DEFAULT_GRID;
-use crate::crb_generation::CrbTree;
-use crate::srb_construction::Body;
 use crate::un_prediction::CodedUn;
 use crate::verify::{measure_reporting, ErrorStats};
 use crate::{crb_generation, face_coding, heap, reference_coding, srb_combination, srb_construction, un_compression1, un_compression2, un_prediction};
@@ -57,7 +57,7 @@ pub struct EncodeOptions {
     pub units: String,
     /// Called as each stage starts and as long stages progress.
     pub on_stage: Option<StageCallback>,
-    /// CPU, GPU or auto (see [`crate::backend::select`]).
+    /// CPU, GPU or auto (see [`select_backend`]).
     pub backend: BackendChoice,
     /// Whether to trade some encode time for memory: motions held compact through the body
     /// stages and freed heap pages handed back between stages. `None`: on for scenes of at
@@ -212,8 +212,32 @@ fn check_inputs(scene: &Scene, opts: &EncodeOptions) -> Result<(), EncodeError> 
 /// Encodes `scene` and verifies the result: the returned bytes decode to within `opts.eps` of
 /// the scene at every node and frame, or this returns an error.
 pub fn encode(scene: &Scene, opts: &EncodeOptions) -> crate::error::Result<Encoded> {
-    let mut backend = crate::backend::select(opts.backend, scene.nodes, scene.frames)?;
+    let mut backend = select_backend(opts.backend, scene.nodes, scene.frames)?;
     encode_with(scene, opts, &mut *backend)
+}
+
+/// The backend for `choice` on a scene of `nodes` × `frames`. Here rather than in `backend`:
+/// `gpu` implements [`Backend`], so only a module above both may name both.
+pub fn select_backend(choice: BackendChoice, nodes: usize, frames: usize) -> Result<Box<dyn Backend>, EncodeError> {
+    match choice {
+        BackendChoice::Cpu => Ok(Box::new(CpuBackend)),
+        #[cfg(feature = "gpu")]
+        BackendChoice::Gpu => Ok(Box::new(crate::gpu::GpuBackend::new()?)),
+        #[cfg(not(feature = "gpu"))]
+        BackendChoice::Gpu => Err(EncodeError::NoGpuAdapter("this crb was built without the `gpu` feature".to_string())),
+        BackendChoice::Auto => {
+            if nodes.saturating_mul(frames) < AUTO_MIN_NODE_FRAMES {
+                return Ok(Box::new(CpuBackend));
+            }
+            #[cfg(feature = "gpu")]
+            if let Ok(gpu) = crate::gpu::GpuBackend::new() {
+                if !gpu.is_software() {
+                    return Ok(Box::new(gpu));
+                }
+            }
+            Ok(Box::new(CpuBackend))
+        }
+    }
 }
 
 /// [`encode`] on a given backend (`opts.backend` is not consulted): tests inject a configured

@@ -2,28 +2,10 @@
 //! small scenes the stage tests are built from. They are the project's own, so the demo and
 //! the tests need no outside data.
 
+use crb_decoder::rng::SplitMix64;
 use glam::{Quat, Vec3};
 
 use crate::scene::Scene;
-
-/// Deterministic pseudo-random numbers in [0, 1) (SplitMix64), so scenes are reproducible.
-pub struct Rng(u64);
-
-impl Rng {
-    /// A generator with this seed.
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed)
-    }
-
-    /// Next value in [0, 1).
-    pub fn next_f32(&mut self) -> f32 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
 
 /// Points on the surface of an axis-aligned box of half-size `half` centred at the origin,
 /// `per_edge`² per face.
@@ -113,7 +95,7 @@ pub fn demo_scene() -> Scene {
     let rigid = rigid_scene(&parts, frames);
     // A 40 × 40 sheet with a travelling wave.
     let sheet = 40;
-    let mut rng = Rng::new(7);
+    let mut rng = SplitMix64::new(7);
     let particles = 800;
     let seeds: Vec<(Vec3, Vec3)> = (0..particles)
         .map(|_| {

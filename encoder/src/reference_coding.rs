@@ -7,17 +7,20 @@
 //! prediction from the nodes before it (SPEC §5.1), so each RB node moves, within its slack, as
 //! close to its prediction as it can: smaller differences, fewer bytes. UNs keep their positions
 //! (their stored tracks and predictions were made from them).
+//!
+//! [`node_section`] codes the reference positions as `NODE` holds them: the size this stage
+//! weighs, and the bytes `file_writer` writes.
 
+use crb_decoder::bytes::put_svarint;
 use crb_decoder::container::pack_body;
 use crb_decoder::node_prediction::NodePredictor;
+use crb_decoder::transform::PositionGrid;
 use crb_decoder::Profile;
 use rayon::prelude::*;
 
 use crate::context::Context;
-use crate::crb_generation::CrbTree;
 use crate::error_eval::dist2;
-use crate::file_writer::node_section;
-use crate::srb_construction::Body;
+use crate::model::{Body, CrbTree};
 
 /// The reference positions to write: `ctx.reference` with each RB node moved within its slack
 /// towards its prediction through `faces`, or `None` where that does not make `NODE` smaller
@@ -80,4 +83,22 @@ pub fn place_references(ctx: &Context, rbs: &[Body], tree: &CrbTree, faces: &[[u
     }
     let size = |reference: &[[f32; 3]]| pack_body(&node_section(Profile::Default, grid, reference, faces), true).len();
     (size(&placed) < size(&ctx.reference)).then_some(placed)
+}
+
+/// NODE (SPEC §5): raw floats (paper) or grid coordinates as differences from their
+/// prediction through `faces` (SPEC §5.1).
+pub fn node_section(profile: Profile, grid: &PositionGrid, reference: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<u8> {
+    let mut raw = Vec::new();
+    match profile {
+        Profile::Paper => reference.iter().flatten().for_each(|v| raw.extend_from_slice(&v.to_le_bytes())),
+        Profile::Default => {
+            let q: Vec<[i32; 3]> = reference.iter().map(|p| grid.nearest(*p).expect("reference positions lie on the grid")).collect();
+            let predictor = NodePredictor::new(q.len(), faces);
+            for (i, g) in q.iter().enumerate() {
+                let prediction = predictor.predict(i, &q[..i]);
+                (0..3).for_each(|a| put_svarint(&mut raw, i64::from(g[a]) - prediction[a]));
+            }
+        }
+    }
+    raw
 }

@@ -2,7 +2,7 @@
 
 use std::ops::{Deref, DerefMut, Range};
 
-use crate::input::mapped::MappedFloats;
+use crate::mapped::MappedFloats;
 
 /// A time-varying set of nodes (mesh vertices or particles) with optional mesh data.
 #[derive(Clone, Debug, Default)]

@@ -11,7 +11,7 @@ use crate::context::Context;
 use crate::error::EncodeError;
 use crate::scene::bounding_box;
 use crate::error_eval::motion_keeps;
-use crate::srb_construction::Body;
+use crate::model::Body;
 
 /// Default grid resolution per axis (the paper's 64³).
 pub const DEFAULT_GRID: usize = 64;

@@ -15,16 +15,8 @@
 use crate::backend::Backend;
 use crate::context::Context;
 use crate::error::EncodeError;
+use crate::model::Body;
 use crate::rigid_fit::{Motion, Transforms};
-
-/// A rigid body being built: its nodes and its motion.
-#[derive(Clone, Debug)]
-pub struct Body {
-    /// Node indices; the first is the representative node.
-    pub nodes: Vec<u32>,
-    /// Transforms per frame.
-    pub motion: Motion,
-}
 
 /// Seed nodes tried per body before a leaf's remaining nodes are given up.
 pub const SEED_ATTEMPTS: usize = 4;

@@ -105,7 +105,7 @@ fn node_that_follows_its_crb_until_frame_k_then_drifts_is_stored_from_k() {
 
 #[test]
 fn free_particles_are_stored_within_the_bound_in_both_profiles() {
-    let mut rng = crate::procedural::Rng::new(3);
+    let mut rng = crb_decoder::rng::SplitMix64::new(3);
     let (frames, nodes) = (30, 200);
     let mut positions = Vec::new();
     let seeds: Vec<[f32; 3]> = (0..nodes).map(|_| [rng.next_f32(), rng.next_f32(), rng.next_f32()]).collect();
@@ -142,11 +142,8 @@ fn reference_positions_spend_the_rigid_fit_slack_only_where_node_gets_smaller() 
     let pose = || -> Box<dyn Fn(usize) -> (Quat, Vec3)> { Box::new(|f| (Quat::from_rotation_y(0.02 * f as f32), Vec3::new(0.01 * f as f32, 0.0, 0.0))) };
     // A lattice (points 6 cm apart in order) and a scatter of points in the same box.
     let lattice = rigid_scene(&[RigidPart { points: box_points(Vec3::splat(0.3), 11), pose: pose() }], 30);
-    let mut seed = 7u64;
-    let mut next = move || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (seed >> 40) as f32 / (1u64 << 24) as f32 * 0.6 - 0.3
-    };
+    let mut rng = crb_decoder::rng::SplitMix64::new(7);
+    let mut next = move || rng.next_f32() * 0.6 - 0.3;
     let scatter = rigid_scene(&[RigidPart { points: (0..500).map(|_| Vec3::new(next(), next(), next())).collect(), pose: pose() }], 30);
     for (scene, eps, placed) in [(&lattice, 0.05, false), (&scatter, 0.1, true)] {
         let n = scene.nodes;
@@ -216,7 +213,7 @@ fn low_memory_writes_the_same_file() {
 /// particles jumping several ε a frame on the coarsest. Either way every node keeps the bound.
 #[test]
 fn the_un_grid_is_finer_where_motion_is_smooth_against_eps() {
-    let mut rng = crate::procedural::Rng::new(11);
+    let mut rng = crb_decoder::rng::SplitMix64::new(11);
     let (frames, nodes, eps) = (40, 400, 0.01);
     let seeds: Vec<[f32; 3]> = (0..nodes).map(|_| [rng.next_f32(), rng.next_f32(), rng.next_f32()]).collect();
     let scene_of = |at: &mut dyn FnMut(usize, &[f32; 3]) -> [f32; 3]| {

@@ -7,9 +7,10 @@ use rayon::prelude::*;
 use crate::backend::{Backend, CpuBackend};
 use crate::context::Context;
 use crate::error::EncodeError;
+use crate::model::Body;
 use crate::rigid_fit::Transforms;
 use crate::spatial_hash::SpatialHash;
-use crate::srb_construction::{grow_body, Body};
+use crate::srb_construction::grow_body;
 
 /// Rigid bodies tried per unassigned node, nearest first.
 const MAX_CANDIDATE_BODIES: usize = 8;

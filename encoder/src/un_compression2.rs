@@ -2,24 +2,11 @@
 //! root as far as it stays within ε under the CRBs' transforms; from the first frame where it
 //! does not, its positions are stored.
 
-
 use crate::backend::{Backend, Query};
 use crate::context::Context;
-use crate::crb_generation::CrbTree;
 use crate::error::EncodeError;
 use crate::rigid_fit::Transforms;
-use crate::srb_construction::Body;
-
-/// Where an unassigned node follows the tree and where its stored positions begin.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct UnPlan {
-    /// Node index.
-    pub node: u32,
-    /// CRBs followed, root first.
-    pub path: Vec<u32>,
-    /// Frames `0..rigid_end` follow the path; positions are stored from `rigid_end` on.
-    pub rigid_end: u32,
-}
+use crate::model::{Body, CrbTree, UnPlan};
 
 /// Most first-miss questions asked in one batch. A node asks one per child of its CRB, and a
 /// CRB that divides early in a large scene can have thousands of children: one batch for

@@ -19,9 +19,7 @@ use rayon::prelude::*;
 
 use crate::context::Context;
 use crate::error::EncodeError;
-use crate::crb_generation::CrbTree;
-use crate::srb_construction::Body;
-use crate::un_compression2::UnPlan;
+use crate::model::{Body, CrbTree, UnPlan};
 
 /// Earlier nodes (in coding order) tried as the reference of a neighbour predictor.
 const REFERENCE_WINDOW: usize = 16;
@@ -598,11 +596,8 @@ mod tests {
 
     #[test]
     fn snap_never_leaves_the_ball() {
-        let mut seed = 12345u64;
-        let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crb_decoder::rng::SplitMix64::new(12345);
+        let mut next = || rng.next_f64();
         for _ in 0..10000 {
             let x = [next() * 20.0 - 10.0, next() * 20.0 - 10.0, next() * 20.0 - 10.0];
             let pred = [0, 1, 2].map(|a| (x[a] + next() * 4.0 - 2.0).round() as i64);

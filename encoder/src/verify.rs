@@ -8,15 +8,20 @@ use serde::Serialize;
 use crate::error::EncodeError;
 use crate::scene::Scene;
 
-/// Error statistics of a decoded file against its input, scene units.
+/// Error statistics of a decoded scene against its input, scene units: the one error measure of
+/// the project (the encoder's verification, `crb verify`, the bench).
+///
+/// The NaN rule, chosen so that NaN never passes as within ε: a node-frame whose distance is NaN
+/// or infinite (a decoded or original coordinate is) is counted in `non_finite` and makes
+/// `max_error`, `mean_error` and `rms_error` infinite, so any `max_error <= eps` test fails. (A
+/// plain `d > max` fold would skip NaN, and a NaN sum would make a comparison false both ways.)
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct ErrorStats {
-    /// Largest distance over all node-frames; infinite when a decoded coordinate is NaN or
-    /// infinite, so it is over any bound.
+    /// Largest distance over all node-frames; infinite when any distance is not finite.
     pub max_error: f64,
-    /// Mean distance.
+    /// Mean distance; infinite when any distance is not finite.
     pub mean_error: f64,
-    /// Root mean square distance.
+    /// Root mean square distance; infinite when any distance is not finite.
     pub rms_error: f64,
     /// Where the largest distance is (the first non-finite node when there are any):
     /// (frame, node).
@@ -35,10 +40,51 @@ struct FrameStats {
     non_finite: u64,
 }
 
+impl FrameStats {
+    /// Adds node `i` at squared distance `d2` (the NaN rule of [`ErrorStats`]).
+    fn add(&mut self, i: usize, d2: f64) {
+        if !d2.is_finite() {
+            if self.non_finite == 0 {
+                self.worst = i;
+            }
+            self.non_finite += 1;
+            self.max = f64::INFINITY;
+            return;
+        }
+        let d = d2.sqrt();
+        if d > self.max && self.non_finite == 0 {
+            (self.max, self.worst) = (d, i);
+        }
+        self.sum += d;
+        self.sum2 += d2;
+    }
+}
+
+/// The whole scene's figures from its frames' (in frame order) of `nodes` nodes each.
+fn combine(per_frame: &[FrameStats], nodes: usize) -> ErrorStats {
+    let mut stats = ErrorStats::default();
+    let (mut sum, mut sum2) = (0.0, 0.0);
+    for (f, s) in per_frame.iter().enumerate() {
+        // `>` keeps the first frame with an infinite error as the worst.
+        if s.max > stats.max_error {
+            (stats.max_error, stats.worst) = (s.max, (f, s.worst));
+        }
+        sum += s.sum;
+        sum2 += s.sum2;
+        stats.non_finite += s.non_finite;
+    }
+    let count = (per_frame.len() * nodes) as f64;
+    if stats.non_finite > 0 {
+        (stats.mean_error, stats.rms_error) = (f64::INFINITY, f64::INFINITY);
+    } else if count > 0.0 {
+        (stats.mean_error, stats.rms_error) = (sum / count, (sum2 / count).sqrt());
+    }
+    stats
+}
+
 /// Decodes `file` frame by frame (in parallel) and measures it against `scene` as given: in
 /// float64 against [`Scene::positions_f64`] when the input was float64, so no narrowing term
-/// is needed. A NaN or infinite distance counts as an infinite error (a plain `d > max` would
-/// let NaN through).
+/// is needed.
 pub fn measure(file: &CrbFile, scene: &Scene) -> Result<ErrorStats, EncodeError> {
     measure_reporting(file, scene, &|| {})
 }
@@ -61,23 +107,7 @@ pub fn measure_reporting(file: &CrbFile, scene: &Scene, on_frame: &(dyn Fn() + S
                 let mut s = FrameStats::default();
                 for (i, p) in buf.chunks_exact(3).enumerate() {
                     let x = scene.original_position(f, i);
-                    let d2: f64 = (0..3).map(|a| (f64::from(p[a]) - x[a]).powi(2)).sum();
-                    if !d2.is_finite() {
-                        if s.non_finite == 0 {
-                            s.worst = i;
-                        }
-                        s.non_finite += 1;
-                        continue;
-                    }
-                    let d = d2.sqrt();
-                    if d > s.max && s.non_finite == 0 {
-                        (s.max, s.worst) = (d, i);
-                    }
-                    s.sum += d;
-                    s.sum2 += d2;
-                }
-                if s.non_finite > 0 {
-                    s.max = f64::INFINITY;
+                    s.add(i, (0..3).map(|a| (f64::from(p[a]) - x[a]).powi(2)).sum());
                 }
                 scene.positions.release(f * scene.nodes * 3..(f + 1) * scene.nodes * 3);
                 on_frame();
@@ -85,21 +115,29 @@ pub fn measure_reporting(file: &CrbFile, scene: &Scene, on_frame: &(dyn Fn() + S
             },
         )
         .collect();
-    let count = (scene.frames * scene.nodes) as f64;
-    let mut stats = ErrorStats::default();
-    let (mut sum, mut sum2) = (0.0, 0.0);
-    for (f, s) in per_frame.iter().enumerate() {
-        // `>` keeps the first frame with an infinite error as the worst.
-        if s.max > stats.max_error {
-            (stats.max_error, stats.worst) = (s.max, (f, s.worst));
-        }
-        sum += s.sum;
-        sum2 += s.sum2;
-        stats.non_finite += s.non_finite;
-    }
-    stats.mean_error = if stats.non_finite > 0 { f64::INFINITY } else { sum / count };
-    stats.rms_error = if stats.non_finite > 0 { f64::INFINITY } else { (sum2 / count).sqrt() };
-    Ok(stats)
+    Ok(combine(&per_frame, scene.nodes))
+}
+
+/// Measures `decoded` against `original`, both frame-major float32 `[frames × nodes × 3]`, as
+/// [`measure`] does a file: for positions decoded by other means (the bench's baseline codecs).
+///
+/// Panics if the lengths differ or are not a multiple of `nodes × 3` (the caller checks shapes).
+pub fn measure_positions(original: &[f32], decoded: &[f32], nodes: usize) -> ErrorStats {
+    assert_eq!(original.len(), decoded.len());
+    let frame = (nodes * 3).max(1);
+    assert_eq!(original.len() % frame, 0);
+    let per_frame: Vec<FrameStats> = original
+        .par_chunks(frame)
+        .zip(decoded.par_chunks(frame))
+        .map(|(a, b)| {
+            let mut s = FrameStats::default();
+            for (i, (p, q)) in a.chunks_exact(3).zip(b.chunks_exact(3)).enumerate() {
+                s.add(i, (0..3).map(|k| (f64::from(p[k]) - f64::from(q[k])).powi(2)).sum());
+            }
+            s
+        })
+        .collect();
+    combine(&per_frame, nodes)
 }
 
 #[cfg(test)]
@@ -129,5 +167,17 @@ mod tests {
         shifted.positions_f64 = Some(scene.positions.iter().map(|&v| f64::from(v) + 0.004).collect());
         let shifted_error = measure(&file, &shifted).unwrap().max_error;
         assert!(shifted_error > exact + 0.004, "{shifted_error} vs {exact}");
+    }
+
+    #[test]
+    fn nan_positions_are_never_within_eps() {
+        let original = [0.0f32, 0.0, 0.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 3.0, 3.0, 3.0];
+        let mut decoded = original;
+        decoded[3 * 3 + 2] = 3.001;
+        let stats = measure_positions(&original, &decoded, 2);
+        assert!((stats.max_error - 0.001).abs() < 1e-6 && stats.worst == (1, 1), "{stats:?}");
+        decoded[1] = f32::NAN;
+        let stats = measure_positions(&original, &decoded, 2);
+        assert_eq!((stats.max_error, stats.mean_error, stats.rms_error, stats.worst, stats.non_finite), (f64::INFINITY, f64::INFINITY, f64::INFINITY, (0, 0), 1));
     }
 }

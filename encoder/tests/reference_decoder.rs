@@ -7,27 +7,20 @@
 mod reference;
 
 use crb_decoder::face_connectivity::same_triangles;
+use crb_decoder::rng::SplitMix64;
 use crb_decoder::CrbFile;
 use crb_encoder::{encode, EncodeOptions, Profile, Scene};
 
-/// xorshift64*: a seeded generator, so a failing scene can be rebuilt from its seed.
-struct Rng(u64);
-
-impl Rng {
-    /// Uniform in [-1, 1).
-    fn uniform(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 23) as f32) - 1.0
-    }
+/// Uniform in [-1, 1), from a seeded generator, so a failing scene can be rebuilt from its seed.
+fn uniform(rng: &mut SplitMix64) -> f32 {
+    rng.next_f32() * 2.0 - 1.0
 }
 
 /// Two rigid boxes (one turning about z while it drifts, one sliding) and a cloud of
 /// particles on noisy random walks; the boxes' layers are meshed as grids (runs that FACE
 /// codes as copies), the particles joined by random triangles (literals).
 fn random_scene(seed: u64, frames: usize) -> Scene {
-    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut rng = SplitMix64::new(seed);
     let cube = |n: usize, spacing: f32, at: [f32; 3]| -> Vec<[f32; 3]> {
         let mut v = Vec::new();
         for i in 0..n * n * n {
@@ -37,8 +30,8 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
     };
     let a = cube(5, 0.1, [0.0, 0.0, 0.0]);
     let b = cube(4, 0.12, [1.0, 0.2, 0.0]);
-    let mut particles: Vec<[f32; 3]> = (0..40).map(|_| [rng.uniform(), rng.uniform(), rng.uniform() + 1.0]).collect();
-    let (spin, drift) = (0.05 * rng.uniform(), [0.03 * rng.uniform(), 0.03 * rng.uniform(), 0.01]);
+    let mut particles: Vec<[f32; 3]> = (0..40).map(|_| [uniform(&mut rng), uniform(&mut rng), uniform(&mut rng) + 1.0]).collect();
+    let (spin, drift) = (0.05 * uniform(&mut rng), [0.03 * uniform(&mut rng), 0.03 * uniform(&mut rng), 0.01]);
     let nodes = a.len() + b.len() + particles.len();
     let mut positions = Vec::with_capacity(frames * nodes * 3);
     for f in 0..frames {
@@ -52,7 +45,7 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
         }
         for p in &mut particles {
             for x in p.iter_mut() {
-                *x += 0.04 * rng.uniform();
+                *x += 0.04 * uniform(&mut rng);
             }
             positions.extend(*p);
         }
@@ -68,7 +61,7 @@ fn random_scene(seed: u64, frames: usize) -> Scene {
         }
     }
     let first_particle = (a.len() + b.len()) as f32;
-    let particle = |rng: &mut Rng| (first_particle + (rng.uniform() + 1.0) * 0.5 * particles.len() as f32) as u32;
+    let particle = |rng: &mut SplitMix64| (first_particle + (uniform(rng) + 1.0) * 0.5 * particles.len() as f32) as u32;
     for _ in 0..30 {
         faces.push([particle(&mut rng), particle(&mut rng), particle(&mut rng)]);
     }

@@ -2,7 +2,7 @@
 //! fails later): a `.npy` or `.pc2` header, or a zip's directory and its first frame's vertex
 //! count; and the scene's size against `--max-node-frames`. The full parse is the encode's.
 
-use std::io::{self, BufRead, BufReader, Read};
+use std::io::{self, BufReader, Read};
 use std::path::Path;
 
 use crate::encode_process::frame_entries;
@@ -63,53 +63,9 @@ fn zip_shape(path: &Path) -> Result<(usize, usize), Rejection> {
         Ok(e) => e,
         Err(e) => return reject(format!("{first} in the zip: {e}")),
     };
-    let text = BufReader::new(entry.take(FRAME_PEEK_BYTES));
-    let nodes = if first.to_ascii_lowercase().ends_with(".ply") { ply_vertices(text) } else { obj_vertices(text) };
+    let nodes = crb_encoder::input::frame_nodes(&first, BufReader::new(entry.take(FRAME_PEEK_BYTES)));
     match nodes {
         Ok(n) => Ok((frames.len(), n)),
         Err(m) => reject(format!("{first} in the zip: {m}")),
-    }
-}
-
-/// The `element vertex N` count of a PLY header.
-fn ply_vertices(mut text: impl BufRead) -> Result<usize, String> {
-    let mut line = Vec::new();
-    for _ in 0..1000 {
-        line.clear();
-        if text.read_until(b'\n', &mut line).map_err(|e| e.to_string())? == 0 {
-            break;
-        }
-        let words: Vec<&[u8]> = line.split(|b| b.is_ascii_whitespace()).filter(|w| !w.is_empty()).collect();
-        match words[..] {
-            [b"element", b"vertex", n] => return std::str::from_utf8(n).ok().and_then(|n| n.parse().ok()).ok_or_else(|| "bad vertex count in the PLY header".to_string()),
-            [b"end_header"] => break,
-            _ => {}
-        }
-    }
-    Err("not a PLY file with vertices (no `element vertex` in its header)".into())
-}
-
-/// The `v` lines of an OBJ file.
-fn obj_vertices(text: impl BufRead) -> Result<usize, String> {
-    let mut count = 0;
-    for line in text.split(b'\n') {
-        let line = line.map_err(|e| e.to_string())?;
-        if line.starts_with(b"v ") || line.starts_with(b"v\t") {
-            count += 1;
-        }
-    }
-    Ok(count)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn vertex_counts_of_frames() {
-        let ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 251\nproperty float x\nend_header\n\x00\x01";
-        assert_eq!(ply_vertices(&ply[..]), Ok(251));
-        assert!(ply_vertices(&b"ply\nend_header\n"[..]).is_err());
-        assert_eq!(obj_vertices(&b"# x\nv 0 0 0\nvn 0 0 1\nv\t1 0 0\nf 1 2 3\n"[..]), Ok(2));
     }
 }

@@ -164,12 +164,12 @@ impl Method for Generic {
     }
 
     fn decode(&self, bytes: &[u8], shape: Shape) -> Result<Vec<f32>> {
-        let mut r = Reader::new(bytes);
+        let mut r = Reader::new(bytes, "generic stream");
         expect_header(&mut r, MAGIC, shape.frames, shape.nodes)?;
         let origin = [r.f64()?, r.f64()?, r.f64()?];
         let step = r.f64()?;
         let backend = r.u8()?;
-        let body = r.take(r.remaining())?;
+        let body = r.bytes(r.remaining())?;
         // Largest valid payload: an order byte per node and 10-byte varints everywhere.
         let limit = (shape.nodes + shape.len() * 10) as u64;
         let mut payload = Vec::new();
@@ -194,8 +194,8 @@ impl Method for Generic {
         if payload.len() as u64 > limit {
             bail!("payload larger than any valid stream");
         }
-        let mut p = Reader::new(&payload);
-        let orders = p.take(shape.nodes)?.to_vec();
+        let mut p = Reader::new(&payload, "generic payload");
+        let orders = p.bytes(shape.nodes)?.to_vec();
         let (frames, nodes) = (shape.frames, shape.nodes);
         let mut out = vec![0f32; shape.len()];
         let mut first = vec![[0i64; 3]; nodes];

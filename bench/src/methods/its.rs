@@ -16,7 +16,7 @@ use crb_encoder::scene::Scene;
 use rayon::prelude::*;
 
 use super::{dist, node_major, Budget, Encoded, Method, Shape};
-use crate::bytes::{expect_header, varint_len, write_header, Reader, Writer};
+use crate::bytes::{expect_header, varint_len, write_header, ReadExt, Reader, Writer};
 
 const MAGIC: &[u8; 4] = b"ITS1";
 
@@ -135,7 +135,7 @@ impl Method for Its {
     }
 
     fn decode(&self, bytes: &[u8], shape: Shape) -> Result<Vec<f32>> {
-        let mut r = Reader::new(bytes);
+        let mut r = Reader::new(bytes, "ITS stream");
         expect_header(&mut r, MAGIC, shape.frames, shape.nodes)?;
         let mut out = vec![0f32; shape.len()];
         for i in 0..shape.nodes {

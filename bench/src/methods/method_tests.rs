@@ -13,11 +13,11 @@ fn check(m: &dyn Method, s: &Scene, eps: f64) -> (Encoded, Vec<f32>) {
     let enc = m.encode(s, eps, &Budget::unlimited()).unwrap_or_else(|e| panic!("{}: {e}", m.name()));
     let dec = m.decode(&enc.bytes, Shape::of(s)).unwrap_or_else(|e| panic!("{}: {e}", m.name()));
     assert_eq!(dec.len(), s.positions.len());
-    let st = measure(&s.positions, &dec, eps);
+    let st = measure(s, &dec, eps);
     if m.lossless() {
         assert_eq!(st.inexact, 0, "{} is not lossless", m.name());
     } else {
-        assert!(st.max <= eps, "{} at ε={eps}: max error {}", m.name(), st.max);
+        assert!(st.stats.max_error <= eps, "{} at ε={eps}: max error {}", m.name(), st.stats.max_error);
     }
     // Decoding is a function of the bytes alone.
     assert_eq!(m.decode(&enc.bytes, Shape::of(s)).unwrap(), dec);

@@ -36,7 +36,7 @@ use rayon::prelude::*;
 
 use super::its::{read_track, simplify, track_len, write_track};
 use super::{dist, probe_order, Budget, Encoded, Method, Shape};
-use crate::bytes::{expect_header, varint_len, write_header, Reader, Writer};
+use crate::bytes::{expect_header, varint_len, write_header, ReadExt, Reader, Writer};
 use crate::rigid::Stored;
 use crb_encoder::context::Context;
 use crb_encoder::rigid_fit::fit_motion;
@@ -251,7 +251,7 @@ impl Method for RbdIts {
         if frames == 0 {
             bail!("no frames");
         }
-        let mut r = Reader::new(bytes);
+        let mut r = Reader::new(bytes, "RBD+ITS stream");
         expect_header(&mut r, MAGIC, frames, nodes)?;
         let n_bodies = r.index(nodes / 3 + 1, "body count")?;
         let mut of = Vec::with_capacity(nodes);

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 
 use super::its::{read_track, simplify, write_track};
 use super::{dist, node_major, probe_order, Budget, Encoded, Method, Shape};
-use crate::bytes::{expect_header, write_header, Reader, Writer};
+use crate::bytes::{expect_header, write_header, ReadExt, Reader, Writer};
 
 const MAGIC: &[u8; 4] = b"TCI1";
 
@@ -104,7 +104,7 @@ impl Method for TcIts {
     }
 
     fn decode(&self, bytes: &[u8], shape: Shape) -> Result<Vec<f32>> {
-        let mut r = Reader::new(bytes);
+        let mut r = Reader::new(bytes, "TC+ITS stream");
         expect_header(&mut r, MAGIC, shape.frames, shape.nodes)?;
         let n_clusters = r.index(shape.nodes + 1, "cluster count")?;
         let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_clusters];

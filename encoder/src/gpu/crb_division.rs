@@ -11,8 +11,8 @@ use super::error_kernel::NONE;
 use crate::backend::DivisionAsk;
 use crate::context::Context;
 use crate::error_eval::node_fits_frame;
+use crate::model::Body;
 use crate::rigid_fit::Transforms;
-use crate::srb_construction::Body;
 
 /// Uniforms of one dispatch. Must be kept in sync with `DivisionParams` in crb_division.wgsl.
 #[repr(C)]

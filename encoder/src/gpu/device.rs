@@ -8,6 +8,7 @@
 use wgpu::util::DeviceExt;
 
 use crate::context::Context;
+use crate::error::EncodeError;
 
 /// Workgroup size of every kernel in this module tree. 64 is a multiple of every vendor's
 /// SIMD width (32 on NVIDIA, 32/64 on AMD, 8–16 on Intel, 8 for lavapipe's llvmpipe lanes) and
@@ -44,6 +45,18 @@ pub enum GpuError {
     /// A buffer could not be read back.
     #[error("GPU read-back failed: {0}")]
     ReadBack(String),
+}
+
+/// Converted here, where the GPU error is defined, so the encoder's error type does not depend
+/// on the GPU module.
+impl From<GpuError> for EncodeError {
+    fn from(e: GpuError) -> EncodeError {
+        match e {
+            // Both happen while opening the device: there is no usable adapter.
+            GpuError::NoAdapter { .. } | GpuError::Device(_) => EncodeError::NoGpuAdapter(e.to_string()),
+            _ => EncodeError::Gpu(e.to_string()),
+        }
+    }
 }
 
 /// Device, queue and what the adapter allows.

@@ -25,8 +25,8 @@ use crate::backend::{Backend, DivisionAsk, Query};
 use crate::context::Context;
 use crate::error::EncodeError;
 use crate::error_eval::pair_rigid;
+use crate::model::Body;
 use crate::rigid_fit::{fit_motion, Motion, Transforms};
-use crate::srb_construction::Body;
 use device::{Gpu, GpuError, GpuScene};
 use error_kernel::{ErrorKernel, NONE};
 

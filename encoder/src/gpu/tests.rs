@@ -4,6 +4,7 @@
 //! Adapter policy: with `CI=true` a missing adapter fails the test; elsewhere the test prints
 //! why it skips and passes.
 
+use crb_decoder::rng::SplitMix64;
 use crb_decoder::transform::Affine;
 use glam::{Quat, Vec3};
 
@@ -15,7 +16,6 @@ use super::GpuBackend;
 use crate::backend::Backend as _;
 use crate::context::Context;
 use crate::error_eval::{first_miss, pair_rigid};
-use crate::procedural::Rng;
 use crate::rigid_fit::Transforms;
 use crate::{encode, encode_with, BackendChoice, EncodeOptions, Profile, Scene};
 
@@ -38,7 +38,7 @@ fn test_gpu(test: &str) -> Option<Gpu> {
 /// Nodes on a few rigid clusters moving apart with some jitter, so error tests land on both
 /// sides of ε, often close to it.
 fn random_scene(frames: usize, nodes: usize, seed: u64) -> Scene {
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let mut r = || rng.next_f32();
     let base: Vec<Vec3> = (0..nodes).map(|_| Vec3::new(r(), r(), r()) * 2.0 - Vec3::ONE).collect();
     let jitter: Vec<Vec3> = (0..nodes * frames).map(|_| (Vec3::new(r(), r(), r()) - Vec3::splat(0.5)) * 0.004).collect();
@@ -82,7 +82,7 @@ fn error_kernel_matches_its_twin_and_the_exact_test_across_chunks() {
     let motions = cluster_motions(frames);
     let refs: Vec<Transforms> = motions.iter().map(|m| Transforms::Held(m)).collect();
     let rows = error_kernel::motion_rows(&refs);
-    let mut rng = Rng::new(11);
+    let mut rng = SplitMix64::new(11);
     let queries: Vec<Query> = (0..40_000)
         .map(|_| {
             let node = (rng.next_f32() * nodes as f32) as u32 % nodes as u32;
@@ -166,7 +166,7 @@ fn srb_kernels_match_their_twins() {
     let ctx = Context::new(&scene, 0.004, Profile::Default).unwrap();
     let gs = GpuScene::upload(gpu, &ctx, Some(16 << 10)).unwrap();
     let kernel = SrbKernel::new(&gs.gpu.device);
-    let mut rng = Rng::new(2);
+    let mut rng = SplitMix64::new(2);
     let mut pick = || (rng.next_f32() * nodes as f32) as u32 % nodes as u32;
     let pairs: Vec<[u32; 2]> = (0..20_000).map(|_| [pick(), pick()]).collect();
     let lo = (ctx.eps - gs.margin(ctx.eps)) as f32 * (1.0 - 1e-6);
@@ -219,10 +219,10 @@ fn crb_division_matches_its_twin_and_the_cpu_tree() {
     let got = kernel.earliest(&gs, frames as u32, &uploaded, &queries, 37, lo2).unwrap();
     assert_eq!(got, crb_division::division_frames_cpu(&ctx, &rows, &queries, 37, lo2));
     // Whole CRB trees: bodies of one cluster each, several per cluster, as RBs.
-    let bodies: Vec<crate::srb_construction::Body> = (0..12u32)
+    let bodies: Vec<crate::model::Body> = (0..12u32)
         .map(|b| {
             let nodes: Vec<u32> = (0..nodes as u32).filter(|n| n % 4 == b % 4 && (n / 4) % 3 == b / 4).collect();
-            crate::srb_construction::Body { nodes, motion: crate::rigid_fit::Motion::from_affines(motions[(b % 4) as usize].clone()) }
+            crate::model::Body { nodes, motion: crate::rigid_fit::Motion::from_affines(motions[(b % 4) as usize].clone()) }
         })
         .collect();
     let cpu = crate::crb_generation::generate(&ctx, &crate::backend::CpuBackend, &bodies).unwrap();

@@ -20,7 +20,6 @@
 //! finite coordinates, face indices in range, one colour per node.
 
 mod gltf;
-pub(crate) mod mapped;
 pub(crate) mod mdd;
 pub(crate) mod npy;
 mod obj;
@@ -256,6 +255,18 @@ pub fn shape(path: &Path) -> Result<(usize, usize)> {
         Some("npy") => npy::positions_shape(path),
         Some("pc2") => pc2::shape(path),
         _ => Err(InputError::new(path, InputErrorKind::UnknownFormat)),
+    }
+}
+
+/// The node count of a per-frame `.ply` or `.obj` file named `name` (its extension says which),
+/// from a reader over its bytes, reading no more than that needs: the PLY header, checked as
+/// [`load`] checks it, or the OBJ's `v` lines, unparsed. For checks before the full read (the
+/// service's upload check); [`load`] still validates everything.
+pub fn frame_nodes(name: &str, text: impl io::BufRead) -> std::result::Result<usize, InputErrorKind> {
+    match extension(Path::new(name)).as_deref() {
+        Some("ply") => ply::vertex_count(text),
+        Some("obj") => Ok(obj::vertex_count(text)?),
+        _ => Err(InputErrorKind::UnknownFormat),
     }
 }
 
@@ -596,6 +607,16 @@ pub(crate) mod tests {
             s += "3 0 1 2\n";
         }
         s
+    }
+
+    #[test]
+    fn frame_nodes_reads_a_ply_header_or_counts_obj_vertices() {
+        let ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 251\nproperty float x\nend_header\n\x00\x01";
+        assert_eq!(frame_nodes("f.PLY", &ply[..]).unwrap(), 251);
+        assert!(frame_nodes("f.ply", &b"ply\nend_header\n"[..]).is_err());
+        assert!(frame_nodes("f.ply", &b"ply\nformat ascii 1.0\nelement face 2\nproperty list uchar int vertex_index\nend_header\n"[..]).is_err());
+        assert_eq!(frame_nodes("f.obj", &b"# x\nv 0 0 0\nvn 0 0 1\nv\t1 0 0\nf 1 2 3\n"[..]).unwrap(), 2);
+        assert!(matches!(frame_nodes("f.vtk", &b""[..]), Err(InputErrorKind::UnknownFormat)));
     }
 
     #[test]

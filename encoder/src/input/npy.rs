@@ -9,8 +9,8 @@
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::mapped::MappedFloats;
 use super::{narrow, InputError, InputErrorKind, Result};
+use crate::mapped::MappedFloats;
 use crate::scene::{Positions, Scene};
 
 /// Every `.npy` file starts with these 6 bytes.

@@ -9,6 +9,16 @@ use std::path::Path;
 
 use super::{fan, narrow, Frame, InputError, InputErrorKind, Result};
 
+/// The number of vertices: the lines whose first word is `v`, as [`read`] takes them, counted
+/// without parsing them.
+pub(super) fn vertex_count(text: impl std::io::BufRead) -> std::io::Result<usize> {
+    let mut count = 0;
+    for line in text.split(b'\n') {
+        count += usize::from(line?.split(|c| c.is_ascii_whitespace()).find(|w| !w.is_empty()) == Some(b"v"));
+    }
+    Ok(count)
+}
+
 /// Reads one frame from `path`. Colours are kept only when every vertex has them.
 pub(super) fn read(path: &Path) -> Result<Frame> {
     let bytes = super::read_all(path)?;

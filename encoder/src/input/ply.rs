@@ -6,6 +6,7 @@
 //! vertex and sizes buffers from header counts, while frames from SPH and FEM tools hold tens of
 //! thousands of vertices each and the counts here must be checked against the file first.
 
+use std::io::{BufRead, Read};
 use std::path::Path;
 use std::str::SplitAsciiWhitespace;
 
@@ -134,6 +135,25 @@ impl Body<'_> {
             Body::Binary { bytes, at } => (bytes.len() - *at) as u64,
         }
     }
+}
+
+/// Most header bytes [`vertex_count`] reads before it gives up on finding `end_header`.
+const MAX_HEADER_BYTES: u64 = 1 << 20;
+
+/// The `vertex` element's count, from the header alone (the checks of [`read`]'s header).
+pub(super) fn vertex_count(text: impl BufRead) -> std::result::Result<usize, InputErrorKind> {
+    let mut header = Vec::new();
+    let mut text = text.take(MAX_HEADER_BYTES);
+    loop {
+        let start = header.len();
+        if text.read_until(b'\n', &mut header)? == 0 || header[start..].trim_ascii() == b"end_header" {
+            break;
+        }
+    }
+    let (elements, _, _) = parse_header(&header)?;
+    let vertex = elements.iter().find(|e| e.name == "vertex");
+    let count = vertex.ok_or_else(|| InputErrorKind::Malformed("the header has no vertex element".into()))?.count;
+    usize::try_from(count).map_err(|_| InputErrorKind::Malformed(format!("vertex count {count} is too large")))
 }
 
 /// Reads one frame from `path`.
