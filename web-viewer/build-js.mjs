@@ -6,7 +6,7 @@
 //   renderer arrives in one request, preloadable by name)
 //   decoder-worker.js    the decoder Worker with the wasm-bindgen glue, one file
 //   crb_decoder_bg.wasm  the decoder (web-viewer/pkg, from build-wasm.sh; not rebuilt here)
-//   crb-player.d.ts, package.json (`exports`, types first), README.md
+//   crb-player.d.ts and the crb-decoder.d.ts it imports, package.json (`exports`, types first), README.md
 // Everything is minified and found relative to crb-player.js (import.meta.url), so the folder
 // works as it is from any static server, and from a bundler as the `crb-player` package.
 // three.js is bundled, not a peer dependency: the player patches three's shader chunks by
@@ -48,7 +48,8 @@ await esbuild.build( {
 } );
 await esbuild.build( { ...common, entryPoints: [ path.join( src, 'decoder-worker.js' ) ], outfile: path.join( dist, 'decoder-worker.js' ) } );
 fs.copyFileSync( path.join( here, 'pkg', 'crb_decoder_bg.wasm' ), path.join( dist, 'crb_decoder_bg.wasm' ) );
-fs.copyFileSync( path.join( src, 'crb-player.d.ts' ), path.join( dist, 'crb-player.d.ts' ) );
+// crb-player.d.ts takes the header's type from the decoder's declaration.
+for ( const types of [ 'crb-player.d.ts', 'crb-decoder.d.ts' ] ) fs.copyFileSync( path.join( src, types ), path.join( dist, types ) );
 fs.writeFileSync( path.join( dist, 'package.json' ), JSON.stringify( {
 	name: 'crb-player',
 	version,

@@ -51,6 +51,24 @@ pub enum ErrorKind {
     BadRequest(String),
 }
 
+impl ErrorKind {
+    /// The variant's name in kebab case (`"truncated"`, `"unsupported-version"`): what crosses
+    /// the WebAssembly boundary as the JavaScript error's `kind`, so the viewer sorts errors
+    /// without reading their messages (`CrbDecoderErrorKind` in web-viewer/src/crb-decoder.d.ts).
+    pub fn code(&self) -> &'static str {
+        match self {
+            ErrorKind::BadSignature => "bad-signature",
+            ErrorKind::UnsupportedVersion { .. } => "unsupported-version",
+            ErrorKind::Truncated(_) => "truncated",
+            ErrorKind::TrailingBytes(_) => "trailing-bytes",
+            ErrorKind::Checksum { .. } => "checksum",
+            ErrorKind::Malformed(_) => "malformed",
+            ErrorKind::LimitExceeded { .. } => "limit-exceeded",
+            ErrorKind::BadRequest(_) => "bad-request",
+        }
+    }
+}
+
 impl Error {
     /// What went wrong.
     pub fn kind(&self) -> &ErrorKind {

@@ -33,6 +33,8 @@ pub mod format;
 pub mod frame_window;
 pub mod frames;
 pub mod header;
+#[cfg(any(target_arch = "wasm32", test))]
+mod header_json;
 pub mod limits;
 pub mod node_prediction;
 pub mod range_coder;

@@ -8,18 +8,33 @@
 //! caller's array *into* wasm memory before the call only to overwrite it.
 //!
 //! Every method that can fail returns `Result<_, JsValue>` whose error is a JavaScript `Error`
-//! with the decoder's lower-case message (`"truncated file: …"`), prefixed `crb-decoder: `.
+//! with the decoder's lower-case message (`"truncated file: …"`), prefixed `crb-decoder: `, and
+//! a `kind` property naming the [`crate::ErrorKind`] ([`crate::ErrorKind::code`]: `"truncated"`,
+//! `"unsupported-version"`, …), so JavaScript sorts errors by data, not by their wording.
 //!
 //! Trust: every entry point is safe for untrusted input; a hostile file gives an error, never a
 //! panic or an out-of-bounds read (all reads are bounds-checked in the decoder proper).
 
 use wasm_bindgen::prelude::*;
 
-use crate::{CrbFile, Limits, StreamDecoder};
+use crate::header_json::header_json;
+use crate::{CrbFile, Error, Limits, StreamDecoder};
 
-/// Turns a decoder error into a JavaScript `Error`.
-fn js_error(e: impl std::fmt::Display) -> JsValue {
-    JsError::new(&format!("crb-decoder: {e}")).into()
+// `JsError` can carry only a message; setting `kind` on it would need js-sys.
+#[wasm_bindgen(inline_js = "export function crbError(message, kind) { const e = new Error(message); e.kind = kind; return e; }")]
+extern "C" {
+    #[wasm_bindgen(js_name = crbError)]
+    fn crb_error(message: &str, kind: &str) -> JsValue;
+}
+
+/// Turns a decoder error into a JavaScript `Error` with its `kind`.
+fn js_error(e: &Error) -> JsValue {
+    crb_error(&format!("crb-decoder: {e}"), e.kind().code())
+}
+
+/// The error of a call made in the wrong state.
+fn bad_request(message: &str) -> JsValue {
+    js_error(&Error::bad_request(message))
 }
 
 enum State {
@@ -28,11 +43,11 @@ enum State {
     /// A push failed (corrupt or malformed data). The frames parsed before the failure stay
     /// readable: the decoder only counts a frame ready once all of it is in, and a block's
     /// CRC is checked before any of it is parsed. Pushing and finishing give the error.
-    Broken(StreamDecoder, String),
+    Broken(StreamDecoder, Error),
     /// The whole file is in and checked.
     Complete(CrbFile),
     /// A push or finish failed: the handle only answers with that error from now on.
-    Failed(String),
+    Failed(Error),
 }
 
 /// An open `.crb` file, whole or still streaming in.
@@ -71,7 +86,7 @@ impl CrbDecoder {
     /// Opens a complete file held in `bytes` (copied into wasm memory by the binding).
     #[wasm_bindgen(js_name = fromBytes)]
     pub fn from_bytes(bytes: &[u8]) -> Result<CrbDecoder, JsValue> {
-        Ok(CrbDecoder::with_state(State::Complete(CrbFile::parse(bytes).map_err(js_error)?)))
+        Ok(CrbDecoder::with_state(State::Complete(CrbFile::parse(bytes).map_err(|e| js_error(&e))?)))
     }
 
     fn with_state(state: State) -> CrbDecoder {
@@ -85,17 +100,17 @@ impl CrbDecoder {
         match &mut self.state {
             State::Streaming(s) => {
                 if let Err(e) = s.push(chunk) {
-                    let msg = e.to_string();
-                    let State::Streaming(s) = std::mem::replace(&mut self.state, State::Failed(String::new())) else {
+                    let error = js_error(&e);
+                    let State::Streaming(s) = std::mem::replace(&mut self.state, State::Failed(e.clone())) else {
                         unreachable!()
                     };
-                    self.state = State::Broken(s, msg.clone());
-                    return Err(js_error(msg));
+                    self.state = State::Broken(s, e);
+                    return Err(error);
                 }
                 Ok(())
             }
-            State::Complete(_) => Err(js_error("bad request: push after the file was complete")),
-            State::Broken(_, msg) | State::Failed(msg) => Err(js_error(msg)),
+            State::Complete(_) => Err(bad_request("push after the file was complete")),
+            State::Broken(_, e) | State::Failed(e) => Err(js_error(e)),
         }
     }
 
@@ -106,21 +121,21 @@ impl CrbDecoder {
     pub fn finish(&mut self) -> Result<(), JsValue> {
         if let State::Streaming(s) = &self.state {
             if !s.is_complete() {
-                return Err(js_error("truncated file: the stream ended before the END_ section (SPEC §3)"));
+                return Err(js_error(&Error::truncated("the stream ended before the END_ section (SPEC §3)")));
             }
         }
-        let state = std::mem::replace(&mut self.state, State::Failed(String::new()));
+        let state = std::mem::replace(&mut self.state, State::Failed(Error::bad_request(String::new())));
         self.state = match state {
             // Decoded on demand: the stream keeps the blocks.
             State::Streaming(s) if s.window_frames().is_some() => State::Streaming(s),
             State::Streaming(s) => match s.into_file() {
                 Ok(file) => State::Complete(file),
-                Err(e) => State::Failed(e.to_string()),
+                Err(e) => State::Failed(e),
             },
             other => other,
         };
         match &self.state {
-            State::Broken(_, msg) | State::Failed(msg) => Err(js_error(msg)),
+            State::Broken(_, e) | State::Failed(e) => Err(js_error(e)),
             _ => Ok(()),
         }
     }
@@ -175,49 +190,17 @@ impl CrbDecoder {
     #[wasm_bindgen(js_name = decodeAhead)]
     pub fn decode_ahead(&mut self) -> Result<bool, JsValue> {
         match &mut self.state {
-            State::Streaming(s) | State::Broken(s, _) => s.decode_ahead().map_err(js_error),
+            State::Streaming(s) | State::Broken(s, _) => s.decode_ahead().map_err(|e| js_error(&e)),
             State::Complete(_) => Ok(false),
-            State::Failed(msg) => Err(js_error(msg)),
+            State::Failed(e) => Err(js_error(e)),
         }
     }
 
-    /// The header as JSON text (`frames`, `nodes`, `eps`, `frameRate`, `units`, `bboxMin`,
-    /// `bboxMax`, `rbCount`, `crbCount`, `unCount`, `profile`, `hasFaces`, `hasColors`,
-    /// `sections`: `[[name, bytes], …]`). JSON keeps the boundary free of js-sys.
+    /// The header as JSON text ([`header_json`]; its keys are `CrbHeader` of
+    /// `web-viewer/src/crb-decoder.d.ts`). JSON keeps the boundary free of js-sys.
     #[wasm_bindgen(js_name = headerJson)]
     pub fn header_json(&self) -> Result<String, JsValue> {
-        let file = self.file()?;
-        let h = file.header();
-        let v3 = |v: [f32; 3]| format!("[{},{},{}]", json_f64(v[0].into()), json_f64(v[1].into()), json_f64(v[2].into()));
-        let mut sections = String::from("[");
-        for (i, (name, bytes)) in file.section_sizes().iter().enumerate() {
-            if i > 0 {
-                sections.push(',');
-            }
-            sections.push_str(&format!("[{},{}]", json_string(name), bytes));
-        }
-        sections.push(']');
-        Ok(format!(
-            concat!(
-                "{{\"frames\":{},\"nodes\":{},\"eps\":{},\"frameRate\":{},\"units\":{},",
-                "\"bboxMin\":{},\"bboxMax\":{},\"rbCount\":{},\"crbCount\":{},\"unCount\":{},",
-                "\"profile\":{},\"hasFaces\":{},\"hasColors\":{},\"sections\":{}}}"
-            ),
-            h.frames,
-            h.nodes,
-            json_f64(h.eps),
-            json_f64(h.frame_rate.into()),
-            json_string(&h.units),
-            v3(h.bbox_min),
-            v3(h.bbox_max),
-            h.rb_count,
-            h.crb_count,
-            h.un_count,
-            json_string(h.profile.name()),
-            file.faces().is_some(),
-            file.colors().is_some(),
-            sections,
-        ))
+        Ok(header_json(self.file()?))
     }
 
     /// RB index of every node (`0xFFFFFFFF` for an unassigned node), a copy.
@@ -255,7 +238,7 @@ impl CrbDecoder {
         let file = load(&mut self.state, f)?;
         let n = file.header().nodes as usize * 3;
         self.positions.resize(n, 0.0);
-        file.frame_into(f, &mut self.positions).map_err(js_error)
+        file.frame_into(f, &mut self.positions).map_err(|e| js_error(&e))
     }
 
     /// Address of the position buffer in wasm memory (`f32` units are `ptr / 4`).
@@ -270,7 +253,7 @@ impl CrbDecoder {
     pub fn decode_transforms(&mut self, f: u32) -> Result<(), JsValue> {
         let file = load(&mut self.state, f)?;
         self.transforms.resize(file.header().rb_count as usize * 12, 0.0);
-        file.rb_transforms_into(f, &mut self.transforms).map_err(js_error)
+        file.rb_transforms_into(f, &mut self.transforms).map_err(|e| js_error(&e))
     }
 
     /// Address of the transform buffer in wasm memory.
@@ -285,7 +268,7 @@ impl CrbDecoder {
     pub fn decode_un_positions(&mut self, f: u32) -> Result<(), JsValue> {
         let file = load(&mut self.state, f)?;
         self.un_positions.resize(file.header().un_count as usize * 3, 0.0);
-        file.un_positions_into(f, &mut self.un_positions).map_err(js_error)
+        file.un_positions_into(f, &mut self.un_positions).map_err(|e| js_error(&e))
     }
 
     /// Address of the UN position buffer in wasm memory.
@@ -300,7 +283,7 @@ impl CrbDecoder {
     pub fn decode_rb_crb(&mut self, f: u32) -> Result<u32, JsValue> {
         let file = load(&mut self.state, f)?;
         self.rb_crb.resize(file.header().rb_count as usize, 0);
-        file.rb_crb_into(f, &mut self.rb_crb).map_err(js_error)?;
+        file.rb_crb_into(f, &mut self.rb_crb).map_err(|e| js_error(&e))?;
         Ok(file.live_crb_count(f))
     }
 
@@ -336,7 +319,7 @@ impl CrbDecoder {
 fn load(state: &mut State, f: u32) -> Result<&CrbFile, JsValue> {
     if let State::Streaming(s) | State::Broken(s, _) = state {
         if s.window_frames().is_some() {
-            s.load_frame(f).map_err(js_error)?;
+            s.load_frame(f).map_err(|e| js_error(&e))?;
         }
     }
     file_of(state)
@@ -344,36 +327,9 @@ fn load(state: &mut State, f: u32) -> Result<&CrbFile, JsValue> {
 
 fn file_of(state: &State) -> Result<&CrbFile, JsValue> {
     match state {
-        State::Streaming(s) => s.file().ok_or_else(|| js_error("bad request: the header has not arrived yet")),
-        State::Broken(s, msg) => s.file().ok_or_else(|| js_error(msg)),
+        State::Streaming(s) => s.file().ok_or_else(|| bad_request("the header has not arrived yet")),
+        State::Broken(s, e) => s.file().ok_or_else(|| js_error(e)),
         State::Complete(f) => Ok(f),
-        State::Failed(msg) => Err(js_error(msg)),
+        State::Failed(e) => Err(js_error(e)),
     }
-}
-
-/// A finite number as JSON (JSON has no NaN or infinity; the header parser refuses them).
-/// `Display` (never an exponent, shortest round-trip digits) shares its code with the
-/// decoder's own messages, where `Debug` would bring a second float formatter.
-fn json_f64(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v}")
-    } else {
-        "null".to_string()
-    }
-}
-
-/// A string as a JSON literal.
-fn json_string(s: &str) -> String {
-    let mut out = String::with_capacity(s.len() + 2);
-    out.push('"');
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
-        }
-    }
-    out.push('"');
-    out
 }

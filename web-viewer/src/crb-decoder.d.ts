@@ -1,10 +1,32 @@
 /**
  * Types of crb-decoder.js, the WebAssembly `.crb` decoder. See the module's doc comment for
- * the trust statement and size constraints. Errors are `Error`s whose message starts with
- * `crb-decoder: `.
+ * the trust statement and size constraints. Errors are `CrbDecoderError`s: their message starts
+ * with `crb-decoder: `, and the decoder's own carry its error kind.
  */
 
-/** The file header, plus the section sizes of what has arrived. */
+/**
+ * The decoder's error kinds (`ErrorKind::code` in decoder-wasm/src/error.rs; a test there
+ * checks this list against the Rust enum).
+ */
+export type CrbDecoderErrorKind =
+	| 'bad-signature'
+	| 'unsupported-version'
+	| 'truncated'
+	| 'trailing-bytes'
+	| 'checksum'
+	| 'malformed'
+	| 'limit-exceeded'
+	| 'bad-request';
+
+/** What the decoder throws; `kind` is absent on errors of the JavaScript wrapper itself. */
+export interface CrbDecoderError extends Error {
+	kind?: CrbDecoderErrorKind;
+}
+
+/**
+ * The file header, plus the section sizes of what has arrived: `headerJson()` of
+ * decoder-wasm/src/wasm.rs, parsed (a test there checks its keys against this declaration).
+ */
 export interface CrbHeader {
 	/** Number of time steps. */
 	frames: number;

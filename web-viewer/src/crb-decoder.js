@@ -15,7 +15,8 @@
  *
  * Trust: safe for untrusted input. A malformed, corrupt or truncated file makes the call throw
  * an `Error` whose message starts with `crb-decoder: ` followed by the decoder's lower-case
- * reason; it never reads out of bounds. A handle that threw in `push`/`finish` stays failed.
+ * reason, and whose `kind` says which it is, as data (`CrbDecoderErrorKind`, from the Rust
+ * `ErrorKind`); it never reads out of bounds. A handle that threw in `push`/`finish` stays failed.
  *
  * Size constraints: `out` buffers must hold at least nodes×3 (frameInto), rbCount×12
  * (rbTransformsInto), unCount×3 (unPositionsInto) or rbCount (rbCrbInto) elements.
@@ -36,11 +37,13 @@ const SIMD_PROBE = new Uint8Array([
 let wasmExports = null;
 let readyPromise = null;
 
-/** Wraps an error thrown by the wasm side (already prefixed) or by us. */
+/** Wraps an error thrown by the wasm side (already prefixed, with its `kind`) or by us. */
 function decoderError( e ) {
 
 	const message = e instanceof Error ? e.message : String( e );
-	return new Error( message.startsWith( 'crb-decoder: ' ) ? message : 'crb-decoder: ' + message );
+	const error = new Error( message.startsWith( 'crb-decoder: ' ) ? message : 'crb-decoder: ' + message );
+	if ( e?.kind ) error.kind = e.kind;
+	return error;
 
 }
 

@@ -22,11 +22,23 @@
  * streaming compilation, while the worker starts and the file's first bytes arrive).
  *
  * Errors are `Error`s whose message starts with the module that raised them
- * (`crb-decoder: truncated file: …`); `CrbLoader.errorType()` sorts them for people.
+ * (`crb-decoder: truncated file: …`); the decoder's also carry its error `kind` as data
+ * (`'truncated'`, `'unsupported-version'`, …). `CrbLoader.errorType()` sorts them for people.
  */
 import { CrbAssets } from './crb-assets.js';
 
 let decoderModule = null;
+/** `CrbLoader.errorType` of each decoder error kind (`CrbDecoderErrorKind`, crb-decoder.d.ts). */
+const DECODER_ERROR_TYPES = {
+	'bad-signature': 'format',
+	'unsupported-version': 'version',
+	'truncated': 'truncated',
+	'trailing-bytes': 'corrupt',
+	'checksum': 'corrupt',
+	'malformed': 'corrupt',
+	'limit-exceeded': 'too-large',
+	'bad-request': 'decoder',
+};
 /** The id of the worker's unasked first frame (requests count from 1). */
 const PREFETCH_ID = 0;
 
@@ -57,16 +69,16 @@ class CrbLoader extends EventTarget {
 	/**
 	 * What kind of failure an error from a loader or player is: 'unsupported' (no WebGL or no
 	 * WebAssembly SIMD here), 'network' (HTTP, fetch), 'truncated', 'format' (not a .crb),
-	 * 'corrupt' (CRC or malformed data), or 'decoder' (anything else).
+	 * 'version' (a .crb of a format this player does not read), 'corrupt' (CRC, malformed data,
+	 * bytes after the end), 'too-large' (over the decoder's memory budget), or 'decoder'
+	 * (anything else). A decoder error is sorted by its `kind`; only the others by message.
 	 */
 	static errorType( error ) {
 
+		if ( error?.kind ) return DECODER_ERROR_TYPES[ error.kind ] ?? 'decoder';
 		const m = error instanceof Error ? error.message : String( error );
 		if ( /WebGL|WebAssembly SIMD/.test( m ) ) return 'unsupported';
 		if ( /HTTP \d|Failed to fetch|NetworkError|network/i.test( m ) ) return 'network';
-		if ( /truncated/.test( m ) ) return 'truncated';
-		if ( /bad signature|not a \.crb/.test( m ) ) return 'format';
-		if ( /CRC|corrupt|malformed/i.test( m ) ) return 'corrupt';
 		return 'decoder';
 
 	}
@@ -308,6 +320,7 @@ class CrbLoader extends EventTarget {
 			case 'error': {
 
 				const error = new Error( msg.message );
+				if ( msg.kind ) error.kind = msg.kind;
 				const p = msg.id !== undefined ? this._pending.get( msg.id ) : undefined;
 				if ( p ) {
 

@@ -1,5 +1,8 @@
 // Types of the `<crb-player>` package (crb-player.js, crb-player-element.js).
 
+import type { CrbHeader } from './crb-decoder.js';
+export type { CrbHeader };
+
 /** `load`: the file's header is in (frames may still be streaming). */
 export interface CrbLoadDetail {
 	header: CrbHeader;
@@ -23,26 +26,9 @@ export interface CrbFrameDetail {
 
 /** `error`: the file could not be (fully) opened; the frames before the damage stay playable. */
 export interface CrbErrorDetail {
-	type: 'unsupported' | 'network' | 'truncated' | 'format' | 'corrupt' | 'decoder';
+	type: 'unsupported' | 'network' | 'truncated' | 'format' | 'version' | 'corrupt' | 'too-large' | 'decoder';
 	/** The decoder's own message, prefixed with the module that raised it (`crb-decoder: …`). */
 	message: string;
-}
-
-export interface CrbHeader {
-	frames: number;
-	nodes: number;
-	eps: number;
-	frameRate: number;
-	units: string;
-	bboxMin: [number, number, number];
-	bboxMax: [number, number, number];
-	rbCount: number;
-	crbCount: number;
-	unCount: number;
-	profile: string;
-	hasFaces: boolean;
-	hasColors: boolean;
-	sections: [string, number][];
 }
 
 export interface CrbPlayerStats {

@@ -25,7 +25,9 @@ const TAP_SLOP_PX = 10;
 const ERROR_TEXT = {
 	truncated: 'This file is incomplete (truncated).',
 	format: 'This is not a .crb file.',
+	version: 'This .crb file is of a format version this player does not read.',
 	corrupt: 'This file is corrupt.',
+	'too-large': 'This file needs more memory than the player may use.',
 	network: 'Could not open this file.',
 	decoder: 'Could not open this file.',
 	unsupported: 'This browser cannot play .crb files.',

@@ -27,7 +27,8 @@
  *   {type: 'frames', framesReady}          more frames decodable
  *   {type: 'complete', bytes}              the whole file arrived and checked
  *   {type: 'frame', id, frame, rbTex, unTex, positions, rbCrb, normals, liveCrb, decodeMs}
- *   {type: 'error', message, id?}          message starts with the module name
+ *   {type: 'error', message, kind?, id?}   message starts with the module name; kind: the
+ *                                          decoder's error kind (crb-decoder.d.ts), if it was one
  * Every ArrayBuffer sent is transferred, not copied.
  */
 import { CrbDecoder } from './crb-decoder.js';
@@ -98,7 +99,7 @@ class DecoderWorker {
 		} catch ( e ) {
 
 			const message = e instanceof Error ? e.message : String( e );
-			this._post( { type: 'error', message: message.startsWith( 'crb-' ) ? message : 'decoder-worker: ' + message, id: msg.id } );
+			this._post( { type: 'error', message: message.startsWith( 'crb-' ) ? message : 'decoder-worker: ' + message, kind: e?.kind, id: msg.id } );
 
 		}
 
@@ -262,7 +263,7 @@ class DecoderWorker {
 
 		} catch ( e ) {
 
-			this._post( { type: 'error', message: e.message } );
+			this._post( { type: 'error', message: e.message, kind: e.kind } );
 
 		} finally {
 
