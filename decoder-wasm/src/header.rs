@@ -93,67 +93,51 @@ impl Header {
         }
     }
 
-    /// Parses and validates a `HEAD` body.
+    /// Parses and validates a `HEAD` body: each field as it is read (so the first bad field is
+    /// the one named), then the grids and the counts, which only mean something together.
     pub fn parse(body: &[u8], version_minor: u16) -> Result<Header> {
         let mut r = Reader::new(body, "HEAD section");
-        let profile_code = r.u8()?;
-        let profile = Profile::from_code(profile_code)
-            .ok_or_else(|| Error::malformed(format!("unknown profile {profile_code} (SPEC §4)")))?;
-        let flags = r.u8()?;
-        if flags & !(flags::HAS_FACES | flags::HAS_COLORS) != 0 {
-            return Err(Error::malformed(format!("unknown header flags {flags:#04x} (SPEC §4)")));
-        }
-        let frames = r.u32()?;
-        let nodes = r.u32()?;
-        if frames == 0 || frames > MAX_FRAMES {
-            return Err(Error::malformed(format!("frame count {frames} outside 1..={MAX_FRAMES} (SPEC §4)")));
-        }
-        if nodes == 0 || nodes > MAX_NODES {
-            return Err(Error::malformed(format!("node count {nodes} outside 1..={MAX_NODES} (SPEC §4)")));
-        }
-        let eps = r.f64()?;
-        if !(eps > 0.0 && eps.is_finite()) {
-            return Err(Error::malformed(format!("error bound {eps} is not a positive number (SPEC §4)")));
-        }
-        let frame_rate = r.f32()?;
-        if !(frame_rate > 0.0 && frame_rate.is_finite()) {
-            return Err(Error::malformed(format!("frame rate {frame_rate} is not positive (SPEC §4)")));
-        }
-        let units_len = usize::from(r.u8()?);
-        if units_len > MAX_UNITS_BYTES {
-            return Err(Error::malformed(format!("unit name of {units_len} bytes, over {MAX_UNITS_BYTES} (SPEC §4)")));
-        }
-        let units = std::str::from_utf8(r.bytes(units_len)?)
-            .map_err(|_| Error::malformed("unit name is not UTF-8 (SPEC §4)"))?
-            .to_string();
-        let mut bbox = [0f32; 6];
-        for v in &mut bbox {
-            *v = r.f32()?;
-            if !v.is_finite() {
-                return Err(Error::malformed("bounding box is not finite (SPEC §4)"));
-            }
-        }
-        let mut grid = || -> Result<PositionGrid> {
-            let origin = [r.f64()?, r.f64()?, r.f64()?];
-            let step = r.f64()?;
-            Ok(PositionGrid { origin, step })
+        let (profile, flags) = read_profile_and_flags(&mut r)?;
+        let (frames, nodes) = read_shape(&mut r)?;
+        let (eps, frame_rate) = read_rates(&mut r)?;
+        let units = read_units(&mut r)?;
+        let (bbox_min, bbox_max) = read_bbox(&mut r)?;
+        let node_grid = read_position_grid(&mut r)?;
+        let un_grid = read_position_grid(&mut r)?;
+        let transform_grid = TransformGrid { rotation_step: r.f64()?, translation_step: r.f64()?, pivot: [r.f64()?, r.f64()?, r.f64()?] };
+        // Fields are read in the order written.
+        let header = Header {
+            version_minor,
+            profile,
+            frames,
+            nodes,
+            eps,
+            frame_rate,
+            units,
+            bbox_min,
+            bbox_max,
+            node_grid,
+            un_grid,
+            transform_grid,
+            rb_count: r.u32()?,
+            crb_count: r.u32()?,
+            un_count: r.u32()?,
+            block_frames: r.u32()?,
+            flags,
         };
-        let node_grid = grid()?;
-        let un_grid = grid()?;
-        let transform_grid = TransformGrid {
-            rotation_step: r.f64()?,
-            translation_step: r.f64()?,
-            pivot: [r.f64()?, r.f64()?, r.f64()?],
-        };
-        let rb_count = r.u32()?;
-        let crb_count = r.u32()?;
-        let un_count = r.u32()?;
-        let block_frames = r.u32()?;
         r.finish()?;
+        header.check_grids()?;
+        header.check_counts()?;
+        Ok(header)
+    }
 
+    /// The quantisation grids of the default profile: positive finite steps, an identity the
+    /// rotation grid can hold, finite origins and pivot.
+    fn check_grids(&self) -> Result<()> {
+        let (node_grid, un_grid, transform_grid) = (&self.node_grid, &self.un_grid, &self.transform_grid);
         let finite = |v: f64| v.is_finite();
         let steps_ok = |s: f64| s > 0.0 && s.is_finite();
-        if profile == Profile::Default
+        if self.profile == Profile::Default
             && !(steps_ok(node_grid.step)
                 && steps_ok(un_grid.step)
                 && steps_ok(transform_grid.rotation_step)
@@ -164,7 +148,7 @@ impl Header {
         }
         // The roots' frame-0 transform has w = round(1 / rotation step) (SPEC §11.2): it must be
         // a grid value like every other, not a float-to-int cast that saturates.
-        if profile == Profile::Default && (1.0 / transform_grid.rotation_step).round() > f64::from(i32::MAX) {
+        if self.profile == Profile::Default && (1.0 / transform_grid.rotation_step).round() > f64::from(i32::MAX) {
             return Err(Error::malformed(format!(
                 "rotation step {} is too small: the identity round(1 / step) does not fit 32 bits (SPEC §4)",
                 transform_grid.rotation_step
@@ -173,6 +157,12 @@ impl Header {
         if !node_grid.origin.iter().chain(&un_grid.origin).chain(&transform_grid.pivot).all(|&v| finite(v)) {
             return Err(Error::malformed("grid origin or pivot is not finite (SPEC §4)"));
         }
+        Ok(())
+    }
+
+    /// The table sizes against the node count and each other, and the block length.
+    fn check_counts(&self) -> Result<()> {
+        let (nodes, rb_count, crb_count, un_count) = (self.nodes, self.rb_count, self.crb_count, self.un_count);
         if rb_count > nodes || un_count > nodes {
             return Err(Error::malformed(format!(
                 "{rb_count} rigid bodies and {un_count} unassigned nodes for {nodes} nodes (SPEC §4)"
@@ -181,27 +171,75 @@ impl Header {
         if (rb_count == 0) != (crb_count == 0) {
             return Err(Error::malformed("rigid bodies without composite rigid bodies or the reverse (SPEC §4)"));
         }
-        if block_frames == 0 {
+        if self.block_frames == 0 {
             return Err(Error::malformed("block of zero frames (SPEC §4)"));
         }
-        Ok(Header {
-            version_minor,
-            profile,
-            frames,
-            nodes,
-            eps,
-            frame_rate,
-            units,
-            bbox_min: [bbox[0], bbox[1], bbox[2]],
-            bbox_max: [bbox[3], bbox[4], bbox[5]],
-            node_grid,
-            un_grid,
-            transform_grid,
-            rb_count,
-            crb_count,
-            un_count,
-            block_frames,
-            flags,
-        })
+        Ok(())
     }
+}
+
+/// The profile byte and the flags byte, each a value the spec defines.
+fn read_profile_and_flags(r: &mut Reader<'_>) -> Result<(Profile, u8)> {
+    let profile_code = r.u8()?;
+    let profile = Profile::from_code(profile_code)
+        .ok_or_else(|| Error::malformed(format!("unknown profile {profile_code} (SPEC §4)")))?;
+    let flags = r.u8()?;
+    if flags & !(flags::HAS_FACES | flags::HAS_COLORS) != 0 {
+        return Err(Error::malformed(format!("unknown header flags {flags:#04x} (SPEC §4)")));
+    }
+    Ok((profile, flags))
+}
+
+/// Frames and nodes, each within the format's limits.
+fn read_shape(r: &mut Reader<'_>) -> Result<(u32, u32)> {
+    let frames = r.u32()?;
+    let nodes = r.u32()?;
+    if frames == 0 || frames > MAX_FRAMES {
+        return Err(Error::malformed(format!("frame count {frames} outside 1..={MAX_FRAMES} (SPEC §4)")));
+    }
+    if nodes == 0 || nodes > MAX_NODES {
+        return Err(Error::malformed(format!("node count {nodes} outside 1..={MAX_NODES} (SPEC §4)")));
+    }
+    Ok((frames, nodes))
+}
+
+/// The error bound and the frame rate, both positive and finite.
+fn read_rates(r: &mut Reader<'_>) -> Result<(f64, f32)> {
+    let eps = r.f64()?;
+    if !(eps > 0.0 && eps.is_finite()) {
+        return Err(Error::malformed(format!("error bound {eps} is not a positive number (SPEC §4)")));
+    }
+    let frame_rate = r.f32()?;
+    if !(frame_rate > 0.0 && frame_rate.is_finite()) {
+        return Err(Error::malformed(format!("frame rate {frame_rate} is not positive (SPEC §4)")));
+    }
+    Ok((eps, frame_rate))
+}
+
+/// The unit name: a length byte, then at most [`MAX_UNITS_BYTES`] of UTF-8.
+fn read_units(r: &mut Reader<'_>) -> Result<String> {
+    let units_len = usize::from(r.u8()?);
+    if units_len > MAX_UNITS_BYTES {
+        return Err(Error::malformed(format!("unit name of {units_len} bytes, over {MAX_UNITS_BYTES} (SPEC §4)")));
+    }
+    Ok(std::str::from_utf8(r.bytes(units_len)?).map_err(|_| Error::malformed("unit name is not UTF-8 (SPEC §4)"))?.to_string())
+}
+
+/// The bounding box, min then max corner, every coordinate finite.
+fn read_bbox(r: &mut Reader<'_>) -> Result<([f32; 3], [f32; 3])> {
+    let mut bbox = [0f32; 6];
+    for v in &mut bbox {
+        *v = r.f32()?;
+        if !v.is_finite() {
+            return Err(Error::malformed("bounding box is not finite (SPEC §4)"));
+        }
+    }
+    Ok(([bbox[0], bbox[1], bbox[2]], [bbox[3], bbox[4], bbox[5]]))
+}
+
+/// A position grid: origin, then step (checked with the others in `check_grids`).
+fn read_position_grid(r: &mut Reader<'_>) -> Result<PositionGrid> {
+    let origin = [r.f64()?, r.f64()?, r.f64()?];
+    let step = r.f64()?;
+    Ok(PositionGrid { origin, step })
 }

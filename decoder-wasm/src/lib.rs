@@ -162,15 +162,10 @@ impl ParseState {
         Ok(pos)
     }
 
+    /// Takes one section: counted, skipped if ancillary and unknown, checked to be the one the
+    /// stage expects, then parsed into the tables or frames.
     fn section(&mut self, s: &Section<'_>) -> Result<()> {
-        let size = (s.payload.len() + format::SECTION_OVERHEAD_BYTES) as u64;
-        match self.sizes.iter_mut().find(|(name, _)| *name == s.name()) {
-            Some((_, total)) => *total += size,
-            None => self.sizes.push((s.name(), size)),
-        }
-        if let Some(file) = &mut self.file {
-            file.section_sizes = self.sizes.clone();
-        }
+        self.count_size(s);
         // Skip what we do not know but may ignore (SPEC §3).
         let known = [tag::HEAD, tag::NODE, tag::COLR, tag::FACE, tag::RBOD, tag::CRBT, tag::UNOD, tag::FRAM, tag::END];
         if !known.contains(&s.tag) {
@@ -188,7 +183,47 @@ impl ParseState {
             return Ok(());
         }
         let h = self.header.clone().expect("header parsed in an earlier stage");
-        // Optional sections are skipped in the order when the header says they are absent.
+        self.expect(s, &h)?;
+        if s.tag == tag::END {
+            if !s.payload.is_empty() {
+                return Err(Error::malformed("END_ section is not empty (SPEC §3)"));
+            }
+            self.stage = Stage::Done;
+            return Ok(());
+        }
+        let body = unpack_body(s, &mut self.budget)?;
+        let body_bytes = body.len() as u64;
+        if self.stage == Stage::Frames {
+            if let Some(window) = &mut self.window {
+                // Kept, and still charged: decoded when asked for.
+                window.add_block(body, &h)?;
+                if window.arrived() == h.frames {
+                    self.stage = Stage::End;
+                }
+                return Ok(());
+            }
+        }
+        self.parse_body(&body, &h)?;
+        // The inflated body was temporary: what it decoded into is charged separately.
+        self.budget.release(body_bytes);
+        Ok(())
+    }
+
+    /// Adds the section's bytes to its tag's total in the section sizes.
+    fn count_size(&mut self, s: &Section<'_>) {
+        let size = (s.payload.len() + format::SECTION_OVERHEAD_BYTES) as u64;
+        match self.sizes.iter_mut().find(|(name, _)| *name == s.name()) {
+            Some((_, total)) => *total += size,
+            None => self.sizes.push((s.name(), size)),
+        }
+        if let Some(file) = &mut self.file {
+            file.section_sizes = self.sizes.clone();
+        }
+    }
+
+    /// Fails unless `s` is the section the stage expects, after the stages of optional
+    /// sections the header says are absent.
+    fn expect(&mut self, s: &Section<'_>, h: &Header) -> Result<()> {
         if self.stage == Stage::Faces && !h.has_faces() {
             self.stage = Stage::Nodes;
         }
@@ -204,7 +239,7 @@ impl ParseState {
             Stage::Uns => tag::UNOD,
             Stage::Frames => tag::FRAM,
             Stage::End => tag::END,
-            Stage::Preamble | Stage::Header | Stage::Done => unreachable!("handled above"),
+            Stage::Preamble | Stage::Header | Stage::Done => unreachable!("handled by the caller"),
         };
         if s.tag != expected {
             return Err(Error::malformed(format!(
@@ -213,66 +248,53 @@ impl ParseState {
                 container::tag_name(expected)
             )));
         }
-        if s.tag == tag::END {
-            if !s.payload.is_empty() {
-                return Err(Error::malformed("END_ section is not empty (SPEC §3)"));
-            }
-            self.stage = Stage::Done;
-            return Ok(());
-        }
-        let body = unpack_body(s, &mut self.budget)?;
-        let body_bytes = body.len() as u64;
+        Ok(())
+    }
+
+    /// Parses the inflated `body` of the stage's section and moves to the next stage; after
+    /// `UNOD`, the file is made, ready for its frames.
+    fn parse_body(&mut self, body: &[u8], h: &Header) -> Result<()> {
         let t = &mut self.tables;
         let b = &mut self.budget;
         match self.stage {
             Stage::Faces => {
-                tables::parse_faces(&body, h.nodes, b, t)?;
+                tables::parse_faces(body, h.nodes, b, t)?;
                 self.stage = Stage::Nodes;
             }
             Stage::Nodes => {
-                tables::parse_nodes(&body, &h, b, t)?;
+                tables::parse_nodes(body, h, b, t)?;
                 self.stage = Stage::Colors;
             }
             Stage::Colors => {
-                tables::parse_colors(&body, &h, b, t)?;
+                tables::parse_colors(body, h, b, t)?;
                 self.stage = Stage::RigidBodies;
             }
             Stage::RigidBodies => {
-                tables::parse_rigid_bodies(&body, &h, b, t)?;
+                tables::parse_rigid_bodies(body, h, b, t)?;
                 self.stage = Stage::CrbTree;
             }
             Stage::CrbTree => {
-                tables::parse_crb_tree(&body, &h, b, t)?;
+                tables::parse_crb_tree(body, h, b, t)?;
                 self.stage = Stage::Uns;
             }
             Stage::Uns => {
-                tables::parse_uns(&body, &h, b, t)?;
+                tables::parse_uns(body, h, b, t)?;
                 let tables = std::mem::take(t);
-                self.window = ParseState::window_for(self.frame_memory, &h, &tables);
-                let frames = FrameData::new(&h, &tables, b, self.windowed || self.window.is_some())?;
+                self.window = ParseState::window_for(self.frame_memory, h, &tables);
+                let frames = FrameData::new(h, &tables, b, self.windowed || self.window.is_some())?;
                 let un_nodes = tables.uns.iter().map(|u| u.node).collect();
-                self.file = Some(CrbFile { header: h, tables, frames, un_nodes, section_sizes: self.sizes.clone() });
+                self.file = Some(CrbFile { header: h.clone(), tables, frames, un_nodes, section_sizes: self.sizes.clone() });
                 self.stage = Stage::Frames;
             }
             Stage::Frames => {
-                if let Some(window) = &mut self.window {
-                    // Kept, and still charged: decoded when asked for.
-                    window.add_block(body, &h)?;
-                    if window.arrived() == h.frames {
-                        self.stage = Stage::End;
-                    }
-                    return Ok(());
-                }
                 let file = self.file.as_mut().expect("tables parsed before frames");
-                file.frames.parse_block(&body, &file.header, &file.tables, b)?;
+                file.frames.parse_block(body, &file.header, &file.tables, b)?;
                 if file.frames.frames_ready == file.header.frames {
                     self.stage = Stage::End;
                 }
             }
-            _ => unreachable!("handled above"),
+            _ => unreachable!("handled by the caller"),
         }
-        // The inflated body was temporary: what it decoded into is charged separately.
-        self.budget.release(body_bytes);
         Ok(())
     }
 }
