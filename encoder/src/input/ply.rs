@@ -6,7 +6,7 @@
 //! vertex and sizes buffers from header counts, while frames from SPH and FEM tools hold tens of
 //! thousands of vertices each and the counts here must be checked against the file first.
 
-use std::io::{BufRead, Read};
+use std::io::BufRead;
 use std::path::Path;
 use std::str::SplitAsciiWhitespace;
 
