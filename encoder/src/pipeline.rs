@@ -453,10 +453,10 @@ fn write_decomposition(ctx: &mut Context, scene: &Scene, opts: &EncodeOptions, f
 }
 
 /// Share of the scene's nodes that [`estimate_unassigned`] codes.
-const ESTIMATE_SHARE: f64 = 1.0 / 16.0;
+const ESTIMATE_SHARE: f64 = 1.0 / 32.0;
 
 /// Nodes the estimate codes, at least; a scene of no more is coded in full instead.
-const ESTIMATE_MIN_NODES: usize = 2048;
+const ESTIMATE_MIN_NODES: usize = 1024;
 
 /// Runs of nodes the sample is made of: enough to be spread over the scene's regions, whose
 /// motions differ.
@@ -473,7 +473,7 @@ fn sample_nodes(nodes: usize) -> Option<(usize, usize)> {
 /// context's before any coding), estimated by coding a sample in full: every frame of runs of
 /// nodes consecutive in the UN coding order (neighbours in space, so that most have the
 /// neighbours they would predict from in the whole scene), `sampled.0` nodes one run in every
-/// `sampled.1`. The sample's bytes scale by nodes. On the shared datasets this errs 5–32 % high
+/// `sampled.1`. The sample's bytes scale by nodes. On the shared datasets this errs 7–31 % high
 /// (a run's edge loses its neighbours), never low.
 fn estimate_unassigned(scene: &Scene, opts: &EncodeOptions, un_grid: &PositionGrid, reference: &[[f32; 3]], (run, every): (usize, usize)) -> crate::error::Result<usize> {
     let all: Vec<u32> = (0..scene.nodes as u32).collect();

@@ -270,7 +270,7 @@ fn the_default_decomposition_is_the_smaller_file_of_the_rigid_bodies_and_of_none
                 assert_eq!(bytes, none.bytes.len(), "{name}");
                 assert_eq!(chosen.bytes.len(), rigid.bytes.len().min(none.bytes.len()), "{name}");
             }
-            Some(UnassignedCost::Estimated(_)) => assert!(scene.nodes > 2048, "{name}: a small scene is costed exactly"),
+            Some(UnassignedCost::Estimated(_)) => assert!(scene.nodes > 1024, "{name}: a small scene is costed exactly"),
             None => panic!("{name}: the alternative was not costed"),
         }
         if name == "boxes" {
