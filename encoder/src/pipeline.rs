@@ -320,15 +320,15 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
     let mut unassigned_bytes = None;
     if decomposition == Decomposition::Smallest && file.rbs > 0 {
         // A scene of few nodes is coded in full at once: its sample would be the scene.
-        let estimate = match sample_nodes(ctx.nodes) {
+        let code_in_full = match sample_nodes(ctx.nodes) {
             Some(sampled) => {
                 let estimate = estimate_unassigned(scene, opts, &initial.0, &initial.1, sampled)?;
                 unassigned_bytes = Some(UnassignedCost::Estimated(estimate));
-                estimate as f64
+                (estimate as f64) < file.bytes.len() as f64 * CONFIRM_ESTIMATE_BELOW
             }
-            None => 0.0,
+            None => true,
         };
-        if estimate < file.bytes.len() as f64 * CONFIRM_ESTIMATE_BELOW {
+        if code_in_full {
             (ctx.un_grid, ctx.reference) = initial;
             let coded = clock.steps(blocks.len());
             let everything = Decomposed::unassigned(ctx.nodes);
@@ -370,8 +370,8 @@ pub fn encode_with(scene: &Scene, opts: &EncodeOptions, backend: &mut dyn Backen
 
 /// How much larger than the file of the rigid bodies the estimate of the all-unassigned file
 /// may be for the encoder still to code that file in full and compare: the estimate errs
-/// high. On fem_bunny at 50 mm it is 1.06× the rigid file and the exact one 0.85×; at 10 mm
-/// 1.13× (exact 1.07×), not confirmed.
+/// high. On fem_bunny at 50 mm it comes under 1.1× and the exact file is 0.85× the rigid one;
+/// at 10 mm it is 1.15× (the exact file 1.07×), not confirmed.
 const CONFIRM_ESTIMATE_BELOW: f64 = 1.1;
 
 /// A decomposition ready to code: the RBs kept, their CRB tree, and each UN's plan.
