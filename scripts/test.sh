@@ -33,7 +33,7 @@ bash scripts/test-python.sh
 step "encoder service (crb serve / crb worker over HTTP, PostgreSQL, schemathesis)"
 CRB_BIN="$PWD/target/release/crb" bash scripts/test-service.sh
 
-step "fuzzing the decoder (CRB_FUZZ_SECONDS per target, default 60)"
+step "fuzzing the decoder and the readers (CRB_FUZZ_SECONDS per target, default 30, one target per core)"
 bash scripts/fuzz.sh
 
 echo "all tests passed"

@@ -36,7 +36,7 @@ fn files_written_by_meshio_and_vtk_load_and_round_trip_within_eps() {
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let expected: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("expected.json")).unwrap()).unwrap();
     let expected = expected.as_object().unwrap();
-    assert_eq!(expected.len(), 9);
+    assert_eq!(expected.len(), 13);
     let eps = 1e-3;
     for (name, want) in expected {
         let frames: Vec<Vec<[f64; 3]>> = serde_json::from_value(want["frames"].clone()).unwrap();

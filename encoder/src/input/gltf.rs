@@ -110,6 +110,65 @@ fn check_accessors(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Re
     Ok(())
 }
 
+/// Refuses an accessor whose element type or component type is not what its use reads: the
+/// `gltf` crate's readers take both from the use (a POSITION is three floats), and would read
+/// another shape's bytes as that one's. Channels whose target path the crate does not know
+/// (an extension's, such as `pointer`) are skipped by [`read_clips`], so not checked here.
+fn check_uses(path: &Path, doc: &gltf::Document) -> Result<()> {
+    use gltf::accessor::{DataType as T, Dimensions as D};
+    use gltf::json::validation::Checked;
+    let want = |a: gltf::Accessor<'_>, dims: &[D], types: &[T], what: &str| {
+        if dims.contains(&a.dimensions()) && types.contains(&a.data_type()) {
+            Ok(())
+        } else {
+            Err(malformed(path, format!("accessor {} ({what}) holds {:?} of {:?}, not {dims:?} of {types:?}", a.index(), a.dimensions(), a.data_type())))
+        }
+    };
+    const FLOAT: &[T] = &[T::F32];
+    // Rotations and morph weights may be normalized integers, weights unsigned ones.
+    const SIGNED_NORMALIZED: &[T] = &[T::F32, T::I8, T::U8, T::I16, T::U16];
+    const UNSIGNED_NORMALIZED: &[T] = &[T::F32, T::U8, T::U16];
+    for mesh in doc.meshes() {
+        for prim in mesh.primitives() {
+            for (semantic, a) in prim.attributes() {
+                match semantic {
+                    gltf::Semantic::Positions => want(a, &[D::Vec3], FLOAT, "POSITION")?,
+                    gltf::Semantic::Joints(_) => want(a, &[D::Vec4], &[T::U8, T::U16], "JOINTS")?,
+                    gltf::Semantic::Weights(_) => want(a, &[D::Vec4], UNSIGNED_NORMALIZED, "WEIGHTS")?,
+                    gltf::Semantic::Colors(_) => want(a, &[D::Vec3, D::Vec4], UNSIGNED_NORMALIZED, "COLOR")?,
+                    _ => {}
+                }
+            }
+            if let Some(a) = prim.indices() {
+                want(a, &[D::Scalar], &[T::U8, T::U16, T::U32], "indices")?;
+            }
+            for target in prim.morph_targets() {
+                if let Some(a) = target.positions() {
+                    want(a, &[D::Vec3], FLOAT, "morph target POSITION")?;
+                }
+            }
+        }
+    }
+    for skin in doc.skins() {
+        if let Some(a) = skin.inverse_bind_matrices() {
+            want(a, &[D::Mat4], FLOAT, "inverseBindMatrices")?;
+        }
+    }
+    for (anim, json) in doc.animations().zip(&doc.as_json().animations) {
+        for (ch, channel) in anim.channels().zip(&json.channels) {
+            let output = ch.sampler().output();
+            want(ch.sampler().input(), &[D::Scalar], FLOAT, "animation input")?;
+            match channel.target.path {
+                Checked::Valid(Property::Translation | Property::Scale) => want(output, &[D::Vec3], FLOAT, "translations or scales")?,
+                Checked::Valid(Property::Rotation) => want(output, &[D::Vec4], SIGNED_NORMALIZED, "rotations")?,
+                Checked::Valid(Property::MorphTargetWeights) => want(output, &[D::Scalar], SIGNED_NORMALIZED, "morph weights")?,
+                Checked::Invalid => {}
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Whether an end offset computed with checked arithmetic is missing (overflow) or past `limit`.
 fn past(end: Option<usize>, limit: usize) -> bool {
     !matches!(end, Some(e) if e <= limit)
@@ -228,6 +287,7 @@ fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
     let doc = gltf.document;
     let buffers = load_buffers(path, &doc, gltf.blob)?;
     check_accessors(path, &doc, &buffers)?;
+    check_uses(path, &doc)?;
     Ok((doc, buffers))
 }
 
@@ -249,10 +309,14 @@ impl Clip {
 fn read_clips(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<Vec<Clip>> {
     let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
     let mut clips = Vec::new();
-    for anim in doc.animations() {
+    for (anim, json) in doc.animations().zip(&doc.as_json().animations) {
         let mut channels = Vec::new();
         let mut duration = 0f64;
-        for ch in anim.channels() {
+        for (ch, channel) in anim.channels().zip(&json.channels) {
+            // A path of an extension's (KHR_animation_pointer's `pointer`) moves nothing read here.
+            if channel.target.path == gltf::json::validation::Checked::Invalid {
+                continue;
+            }
             let r = ch.reader(get);
             let times: Vec<f32> = r.read_inputs().ok_or_else(|| malformed(path, format!("animation {}: a sampler input is unreadable", anim.index())))?.collect();
             if times.is_empty() || times.iter().any(|t| !t.is_finite() || *t < 0.0) || times.windows(2).any(|w| w[1] < w[0]) {
@@ -578,6 +642,35 @@ mod tests {
         let p = dir.path().join(name);
         std::fs::write(&p, bytes).unwrap();
         p
+    }
+
+    /// A file the `read_gltf` / `read_glb` fuzz targets found, from `fuzz/corpus/regressions`.
+    fn regression(dir: &tempfile::TempDir, target: &str, name: &str) -> PathBuf {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus/regressions");
+        write(dir, name, &std::fs::read(root.join(target).join(name)).unwrap())
+    }
+
+    #[test]
+    fn rotation_output_is_vec3_is_refused_naming_the_accessor() {
+        // A rotation channel's output is three floats a key, which the gltf crate read as four.
+        let dir = tempfile::tempdir().unwrap();
+        let path = regression(&dir, "read_gltf", "rotation_output_is_vec3.gltf");
+        let e = load(&path, &opts()).err().expect("refused").to_string();
+        assert!(e.contains("accessor 4 (rotations) holds Vec3 of F32, not [Vec4]"), "{e}");
+    }
+
+    #[test]
+    fn channel_path_unknown_is_skipped_and_the_rest_plays() {
+        // "rotavion": no path of glTF's; an extension's path moves nothing crb reads either.
+        let dir = tempfile::tempdir().unwrap();
+        let path = regression(&dir, "read_glb", "channel_path_unknown.glb");
+        let scene = load(&path, &opts()).unwrap();
+        assert_eq!((scene.frames, scene.nodes), (31, 4));
+        // The translation channel still plays: joint node 3 goes from (0, 1, 0) to (1, 1, 0) by
+        // 0.5 s, and moves vertex 2 half as far (weights 0.5, 0.5); vertex 0 follows node 2 only.
+        let moved = |n: usize| (0..3).map(|k| scene.position(15, n)[k] - scene.position(0, n)[k]).collect::<Vec<_>>();
+        assert_eq!(moved(0), [0.0, 0.0, 0.0]);
+        assert!((moved(2)[0] - 0.5).abs() < 1e-5 && moved(2)[1].abs() < 1e-5, "{:?}", moved(2));
     }
 
     #[test]

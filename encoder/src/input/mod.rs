@@ -9,6 +9,7 @@
 //!   (skinning and morph targets evaluated in world space, [`gltf`](self::gltf) module);
 //! - a directory or a glob pattern of per-frame `.ply` or `.obj` files, in natural order
 //!   (`frame2` before `frame10`), faces and colours taken from the first frame;
+//! - a `.zip` of per-frame `.ply` or `.obj` files, likewise ([`zip`](self::zip) module);
 //! - VTK frames likewise: a directory or glob of legacy `.vtk` or XML `.vtu` / `.vtp` files, one
 //!   such file, or a `.pvd` collection listing them by timestep (see [`vtk`] and [`pvd`]).
 //!
@@ -29,6 +30,7 @@ pub(crate) mod pvd;
 mod vtk;
 mod vtk_appended;
 mod vtk_legacy;
+mod zip;
 
 use std::cmp::Ordering;
 use std::fs::File;
@@ -223,7 +225,7 @@ pub enum InputErrorKind {
     },
     /// The path names no format crb reads.
     #[error(
-        "unknown input format (expected .npy, .pc2, .mdd, .pvd, .glb, .gltf, a directory or a glob of .ply, .obj, .vtk, .vtu, .vtp, .pvtu or .pvtp frames)"
+        "unknown input format (expected .npy, .pc2, .mdd, .pvd, .glb, .gltf, a directory, a glob or a .zip of .ply or .obj frames, or a directory or a glob of .vtk, .vtu, .vtp, .pvtu or .pvtp frames)"
     )]
     UnknownFormat,
 }
@@ -248,12 +250,14 @@ struct Frame {
 }
 
 /// Frames and nodes of the `.npy` or `.pc2` scene at `path`, read from its header alone (and
-/// checked against the file's size): what a server checks of an upload before queueing it.
-/// Other formats need their frames parsed and answer `UnknownFormat`.
+/// checked against the file's size), or of the `.zip` of frames at `path`, read from its
+/// directory and its first frame's header: what a server checks of an upload before queueing
+/// it. Other formats need their frames parsed and answer `UnknownFormat`.
 pub fn shape(path: &Path) -> Result<(usize, usize)> {
     match extension(path).as_deref() {
         Some("npy") => npy::positions_shape(path),
         Some("pc2") => pc2::shape(path),
+        Some("zip") => zip::shape(path),
         _ => Err(InputError::new(path, InputErrorKind::UnknownFormat)),
     }
 }
@@ -296,6 +300,8 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
         let files = pvd::read(path)?;
         load_frames(&files, &mut scene)?;
         files
+    } else if extension(path).as_deref() == Some("zip") {
+        zip::read(path, &mut scene)?
     } else {
         match extension(path).as_deref() {
             Some("npy") => {

@@ -1,6 +1,7 @@
 //! VTK frames in, through the `vtkio` crate: legacy `.vtk` (ascii or big-endian binary, pared
 //! down first by [`vtk_legacy`](super::vtk_legacy)) and XML `.vtu` (UnstructuredGrid) and `.vtp`
-//! (PolyData) files, inline, base64, appended or zlib-compressed data, and parallel `.pvtu` /
+//! (PolyData) files, inline, base64 or raw appended data, uncompressed or compressed with any of
+//! VTK's compressors (zlib, LZ4, LZMA), and parallel `.pvtu` /
 //! `.pvtp` files, whose pieces are joined ([`read_parallel`]).
 //!
 //! What is read: the points (any numeric type), and the cells that are surfaces or solids with
@@ -17,8 +18,9 @@
 //! index it returns is checked here before use, never trusted. It drops point data whose size
 //! does not match the points, so such a colour array gives no colours rather than an error.
 //! vtkio allocates a compressed array's declared uncompressed size before it inflates it, so
-//! those headers are read here first and a size beyond zlib's largest expansion of the whole
-//! file is refused (an allocation failure would abort the process, past any `catch_unwind`).
+//! those headers are read here first and a size beyond the compressor's largest expansion of
+//! the whole file is refused (an allocation failure would abort the process, past any
+//! `catch_unwind`).
 
 use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -202,13 +204,31 @@ fn parse_xml(bytes: &[u8]) -> std::result::Result<Vtk, InputErrorKind> {
     Vtk::parse_xml(&bytes[..]).map_err(|e| InputErrorKind::Malformed(format!("not a valid VTK file: {}", one_line(&e.to_string()))))
 }
 
-/// deflate's largest expansion, bytes out per byte in: no zlib block inflates further.
+/// deflate's largest expansion, bytes out per byte in: no zlib block inflates further, and no
+/// LZ4 block either (at most 255 out per byte in).
 const ZLIB_MAX_RATIO: u64 = 1032;
 
+/// What an LZMA-compressed array may declare beyond [`ZLIB_MAX_RATIO`] times the file: LZMA has
+/// no useful bound of its own (a run of zeros shrinks thousands of times), so a small file may
+/// still hold a large constant array, up to this much.
+const LZMA_ALLOWANCE: u64 = 64 << 20;
+
+/// The most uncompressed bytes an array of `compressor` (the VTKFile attribute) may declare in a
+/// file of `len` bytes, and the compressor's name for messages.
+fn inflate_limit(compressor: &str, len: u64) -> (u64, &'static str) {
+    let ratio = ZLIB_MAX_RATIO.saturating_mul(len);
+    match compressor {
+        "vtkLZ4DataCompressor" => (ratio, "LZ4"),
+        "vtkLZMADataCompressor" => (ratio.max(LZMA_ALLOWANCE), "LZMA"),
+        _ => (ratio, "zlib"),
+    }
+}
+
 /// Refuses a compressed array whose block header (`[nb][nu][np]`, VTK's compressed layout)
-/// declares more uncompressed bytes than zlib could inflate the whole file to: vtkio allocates
-/// the declared size before decompressing, and an allocation that fails aborts the process.
-/// Headers it cannot find are left to vtkio, which then fails on them.
+/// declares more uncompressed bytes than its compressor could inflate the whole file to
+/// ([`inflate_limit`]): vtkio allocates the declared size before decompressing, and an
+/// allocation that fails aborts the process. Headers it cannot find are left to vtkio, which
+/// then fails on them.
 fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKind> {
     use base64::Engine as _;
     use quick_xml::events::Event;
@@ -216,7 +236,7 @@ fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKin
     let attr = |e: &quick_xml::events::BytesStart<'_>, name: &str| {
         e.try_get_attribute(name).ok().flatten().map(|a| String::from_utf8_lossy(&a.value).into_owned())
     };
-    let (mut header_bytes, mut big_endian) = (4usize, false);
+    let (mut header_bytes, mut big_endian, mut compressor) = (4usize, false, String::new());
     // Each compressed array's header, base64 (inline) or where it starts in the appended data.
     let mut inline: Vec<(String, Vec<u8>)> = Vec::new();
     let mut appended: Vec<(String, u64)> = Vec::new();
@@ -230,9 +250,8 @@ fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKin
         match &event {
             Event::Start(e) | Event::Empty(e) => match e.local_name().as_ref() {
                 b"VTKFile" => {
-                    if attr(e, "compressor").is_none() {
-                        return Ok(());
-                    }
+                    let Some(name) = attr(e, "compressor") else { return Ok(()) };
+                    compressor = name;
                     header_bytes = if attr(e, "header_type").as_deref() == Some("UInt64") { 8 } else { 4 };
                     big_endian = attr(e, "byte_order").as_deref() == Some("BigEndian");
                 }
@@ -272,7 +291,7 @@ fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKin
             headers.extend(header.map(|h| (name, h)));
         }
     }
-    let limit = ZLIB_MAX_RATIO.saturating_mul(bytes.len() as u64);
+    let (limit, algorithm) = inflate_limit(&compressor, bytes.len() as u64);
     for (name, header) in headers {
         let num = |i: usize| {
             let b = &header[i * header_bytes..(i + 1) * header_bytes];
@@ -300,7 +319,7 @@ fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKin
         let declared = block.checked_mul(blocks.saturating_sub(1)).and_then(|n| n.checked_add(last));
         if blocks > bytes.len() as u64 || declared.is_none_or(|n| n > limit) {
             return Err(InputErrorKind::Malformed(format!(
-                "compressed array {name:?} declares {blocks} blocks of {block} bytes, more than zlib can inflate this {}-byte file to",
+                "compressed array {name:?} declares {blocks} blocks of {block} bytes, more than {algorithm} can inflate this {}-byte file to",
                 bytes.len()
             )));
         }
@@ -770,6 +789,10 @@ mod tests {
         let huge = base64::engine::general_purpose::STANDARD.encode(huge) + "eHg=";
         std::fs::write(&path, format!("{}{huge}{tail}", head.replace("UInt32", "UInt64"))).unwrap();
         assert_err(load(&path, &InputOptions::default()), &["f.vtp", "more than zlib can inflate"]);
+        // LZMA may declare up to 64 MiB in a small file, not 2^46 bytes.
+        let lzma = head.replace("UInt32", "UInt64").replace("vtkZLibDataCompressor", "vtkLZMADataCompressor");
+        std::fs::write(&path, format!("{lzma}{huge}{tail}")).unwrap();
+        assert_err(load(&path, &InputOptions::default()), &["f.vtp", "more than LZMA can inflate"]);
         // An empty array: 0 blocks of 32768 bytes, the last of 0.
         let empty: Vec<u8> = [0u32, 32768, 0].iter().flat_map(|v| v.to_le_bytes()).collect();
         std::fs::write(&path, format!("{head}{}{tail}", base64::engine::general_purpose::STANDARD.encode(empty))).unwrap();

@@ -52,7 +52,7 @@ pub(super) fn inline_raw(bytes: &[u8]) -> Result<Cow<'_, [u8]>, InputErrorKind> 
                 big_endian = attribute(&e, "byte_order").as_deref() == Some("BigEndian");
                 compressed = match attribute(&e, "compressor").as_deref() {
                     None | Some("") => false,
-                    Some("vtkZLibDataCompressor") => true,
+                    Some("vtkZLibDataCompressor" | "vtkLZ4DataCompressor" | "vtkLZMADataCompressor") => true,
                     // Only raw data is rewritten; vtkio names the compressor it lacks.
                     Some(_) => return Ok(Cow::Borrowed(bytes)),
                 };

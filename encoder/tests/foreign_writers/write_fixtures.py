@@ -102,16 +102,21 @@ expected["vtk_hexes.vtu"] = {"frames": [points.tolist()], "triangles": 48}
 # headers; and as PolyData (the block's surface through vtkGeometryFilter), uncompressed:
 # PolyData always has empty Verts, Lines and Strips arrays, and vtkio cannot read an empty
 # compressed array.
-for name, configure in [
-    ("vtk_raw_zlib_uint64.vtu", lambda w: w.SetHeaderTypeToUInt64()),
-    ("vtk_raw_none_uint32.vtu", lambda w: (w.SetCompressorTypeToNone(), w.SetHeaderTypeToUInt32())),
+# Then VTK's other two compressors, LZ4 and LZMA, raw appended and inline base64.
+for name, encode, configure in [
+    ("vtk_raw_zlib_uint64.vtu", False, lambda w: w.SetHeaderTypeToUInt64()),
+    ("vtk_raw_none_uint32.vtu", False, lambda w: (w.SetCompressorTypeToNone(), w.SetHeaderTypeToUInt32())),
+    ("vtk_raw_lz4.vtu", False, lambda w: w.SetCompressorTypeToLZ4()),
+    ("vtk_raw_lzma_uint64.vtu", False, lambda w: (w.SetCompressorTypeToLZMA(), w.SetHeaderTypeToUInt64())),
+    ("vtk_base64_lz4.vtu", True, lambda w: (w.SetCompressorTypeToLZ4(), w.SetDataModeToBinary())),
+    ("vtk_base64_lzma.vtu", True, lambda w: (w.SetCompressorTypeToLZMA(), w.SetDataModeToBinary())),
 ]:
-    raw = vtk.vtkXMLUnstructuredGridWriter()
-    raw.SetFileName(str(out / name))
-    raw.SetInputData(grid)
-    raw.SetEncodeAppendedData(False)
-    configure(raw)
-    raw.Write()
+    writer = vtk.vtkXMLUnstructuredGridWriter()
+    writer.SetFileName(str(out / name))
+    writer.SetInputData(grid)
+    writer.SetEncodeAppendedData(encode)
+    configure(writer)
+    writer.Write()
     expected[name] = {"frames": [points.tolist()], "triangles": 48}
 surface = vtk.vtkGeometryFilter()
 surface.SetInputData(grid)

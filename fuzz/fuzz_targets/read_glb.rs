@@ -1,0 +1,7 @@
+//! A binary glTF (`.glb`): its JSON, buffers, skins, morph targets and animations, sampled.
+#![no_main]
+
+#[global_allocator]
+static BUDGET: crb_fuzz::Budgeted = crb_fuzz::Budgeted;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| crb_fuzz::read_as("scene.glb", data, &[]));

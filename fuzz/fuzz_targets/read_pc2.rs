@@ -1,0 +1,7 @@
+//! `.pc2` point caches (Blender, 3ds Max), as uploaded to the service.
+#![no_main]
+
+#[global_allocator]
+static BUDGET: crb_fuzz::Budgeted = crb_fuzz::Budgeted;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| crb_fuzz::read_as("scene.pc2", data, &[]));
