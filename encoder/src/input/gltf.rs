@@ -34,6 +34,14 @@ use crate::scene::Scene;
 
 /// Most node-frames read (positions held in memory, 12 bytes each): 2^28 is 3 GiB.
 const MAX_NODE_FRAMES: u64 = 1 << 28;
+/// Node-frames any file may be sampled into (96 MiB of positions, such as 10,000 vertices for
+/// 800 frames); a larger file may have [`NODE_FRAMES_PER_BYTE`] per byte, up to
+/// [`MAX_NODE_FRAMES`]. A glTF file's animation is sampled, not stored, so without this a
+/// kilobyte file of a few hundred vertices and a key at hour 9 would fill gigabytes.
+const NODE_FRAMES_FLOOR: u64 = 1 << 23;
+/// Node-frames a file may be sampled into per byte of it: 256 is a minute of a 50,000-vertex
+/// character at 30 fps from a 3 MB file, several times what real files ask.
+const NODE_FRAMES_PER_BYTE: u64 = 256;
 /// Most frames an animation may be sampled into.
 const MAX_FRAMES: u64 = 1 << 20;
 /// Deepest node hierarchy followed (a cycle would be infinitely deep).
@@ -268,17 +276,11 @@ pub(crate) fn animations(path: &Path) -> Result<Vec<AnimationInfo>> {
 }
 
 /// Reads the file at `path` and runs `f` on its bytes, a panic of the `gltf` crate turned into
-/// an error.
+/// an error (it indexes and subtracts on unchecked values while it parses and validates).
 fn guarded<T>(path: &Path, f: impl FnOnce(&[u8]) -> Result<T>) -> Result<T> {
-    let bytes = std::fs::read(path).map_err(|e| InputError::new(path, InputErrorKind::Io(e)))?;
-    if bytes.is_empty() {
-        return Err(InputError::new(path, InputErrorKind::Empty));
-    }
+    let bytes = super::read_all(path)?;
     // The checks of `open` make the readers safe; this only turns a missed case into an error.
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&bytes))) {
-        Ok(r) => r,
-        Err(_) => Err(malformed(path, "glTF data the reader could not follow")),
-    }
+    super::quietly(|| f(&bytes)).unwrap_or_else(|| Err(malformed(path, "glTF data the reader could not follow")))
 }
 
 /// The parsed document and its buffers, every accessor checked to lie inside its buffer.
@@ -511,8 +513,15 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
     if total == 0 {
         return Err(InputError::new(path, InputErrorKind::NoNodes));
     }
-    if frames.saturating_mul(total as u64) > MAX_NODE_FRAMES {
-        return Err(unsupported(path, format!("{total} vertices × {frames} frames is over the limit of {MAX_NODE_FRAMES} node-frames")));
+    let limit = (bytes.len() as u64).saturating_mul(NODE_FRAMES_PER_BYTE).clamp(NODE_FRAMES_FLOOR, MAX_NODE_FRAMES);
+    if frames.saturating_mul(total as u64) > limit {
+        return Err(unsupported(
+            path,
+            format!(
+                "{total} vertices × {frames} frames is over the limit of {limit} node-frames for a file of {} bytes (choose a shorter animation or a lower frame rate)",
+                bytes.len()
+            ),
+        ));
     }
     let ibms: Vec<Vec<DMat4>> = doc
         .skins()
@@ -674,6 +683,18 @@ mod tests {
     }
 
     #[test]
+    fn length_below_header_and_position_accessor_missing_are_errors_without_a_panic_message() {
+        // The gltf crate panics on both while it parses (a GLB length under its own header
+        // subtracted; a POSITION index looked up before it is checked): caught and quiet.
+        let dir = tempfile::tempdir().unwrap();
+        for (target, name) in [("read_glb", "length_below_header.glb"), ("read_gltf", "position_accessor_missing.gltf")] {
+            let path = regression(&dir, target, name);
+            let e = load(&path, &opts()).err().expect("refused").to_string();
+            assert!(e.starts_with(&path.display().to_string()) && e.contains("glTF"), "{name}: {e}");
+        }
+    }
+
+    #[test]
     fn round_trip_glb_crb_glb_stays_within_eps() {
         let eps = 0.01;
         let file1 = encode_file(&procedural::demo_scene(), eps);
@@ -803,6 +824,19 @@ mod tests {
             views.join(","),
             bin.len()
         )
+    }
+
+    #[test]
+    fn a_small_file_sampled_into_more_node_frames_than_its_budget_is_refused() {
+        // 18 vertices for the 1 s of "Slide": at a million fps, 1,000,001 frames (under the
+        // frame limit) and 18 M node-frames, more than a 2 KB file may fill (2^23); at 100,000
+        // fps, 1.8 M.
+        let dir = tempfile::tempdir().unwrap();
+        let path = write(&dir, "scene.gltf", scene_gltf().as_bytes());
+        let e = load(&path, &InputOptions { frame_rate: Some(1e6), ..opts() }).err().expect("refused").to_string();
+        assert!(e.contains("18 vertices × 1000001 frames is over the limit of 8388608 node-frames") && e.contains("lower frame rate"), "{e}");
+        let scene = load(&path, &InputOptions { frame_rate: Some(1e5), ..opts() }).unwrap();
+        assert_eq!((scene.nodes, scene.frames), (18, 100_001));
     }
 
     /// Linear interpolation of `values` keyed at `times`, held before the first and after the

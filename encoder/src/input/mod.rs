@@ -562,6 +562,36 @@ fn fan(corners: &[u32], out: &mut Vec<[u32; 3]>) {
     }
 }
 
+thread_local! {
+    /// Set while [`quietly`] runs on this thread: a dependency's panics are expected, and caught.
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, which calls a parser crate that trusts its input in places (vtkio, gltf), turning a
+/// panic into `None`. A hook, installed once, stays silent for a panic raised inside a
+/// dependency's source on a thread inside `quietly`: the reader turns it into an error, and the
+/// panic message would only repeat the error in worse words. Every other panic, crb's own
+/// included (a bug, caught all the same), goes to the hook that was there before, which prints
+/// it, or under a fuzzer reports it.
+fn quietly<T>(f: impl FnOnce() -> T) -> Option<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            // Dependencies are built from cargo's registry or git checkouts, or a vendor folder.
+            let file = info.location().map_or("", |l| l.file());
+            let dependency = ["/registry/src/", "/git/checkouts/", "vendor/"].iter().any(|d| file.contains(d));
+            if !(dependency && QUIET.with(std::cell::Cell::get)) {
+                previous(info);
+            }
+        }));
+    });
+    let was = QUIET.with(|q| q.replace(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(was));
+    result.ok()
+}
+
 /// Bytes converted per read, so a big point cache is never held twice in memory.
 const CHUNK_BYTES: usize = 1 << 20;
 

@@ -13,7 +13,7 @@
 //! floats in [0, 1]; anything else leaves the frame without colours.
 //!
 //! `vtkio` trusts its input in places (slices and `unwrap`s on header values of compressed and
-//! binary arrays), so its parse runs under [`std::panic::catch_unwind`] and a panic becomes an
+//! binary arrays), so its parse runs under [`quietly`](super::quietly) and a panic becomes an
 //! [`InputErrorKind::Malformed`] error (without a panic message on stderr); every count and
 //! index it returns is checked here before use, never trusted. It drops point data whose size
 //! does not match the points, so such a colour array gives no colours rather than an error.
@@ -23,13 +23,12 @@
 //! `catch_unwind`).
 
 use std::collections::HashMap;
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
 use vtkio::model::{Attribute, CellType, DataSet, Piece, VertexNumbers};
 use vtkio::{IOBuffer, Vtk};
 
-use super::{fan, narrow, Frame, InputError, InputErrorKind, Result};
+use super::{fan, narrow, quietly, Frame, InputError, InputErrorKind, Result};
 
 /// Point-data names taken as per-node colours, compared lower-cased.
 const COLOR_NAMES: [&str; 5] = ["rgb", "color", "colors", "colour", "colours"];
@@ -325,30 +324,6 @@ fn check_compressed_sizes(bytes: &[u8]) -> std::result::Result<(), InputErrorKin
         }
     }
     Ok(())
-}
-
-thread_local! {
-    /// Set while [`quietly`] runs `vtkio` on this thread: its panics are expected, and caught.
-    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Runs `f`, turning a panic into `None` without the panic message a panic prints: a hook,
-/// installed once, stays silent for panics on threads inside `quietly` and hands every other
-/// panic to the hook that was there before.
-fn quietly<T>(f: impl FnOnce() -> T) -> Option<T> {
-    static HOOK: std::sync::Once = std::sync::Once::new();
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !QUIET.with(std::cell::Cell::get) {
-                previous(info);
-            }
-        }));
-    });
-    let was = QUIET.with(|q| q.replace(true));
-    let result = catch_unwind(AssertUnwindSafe(f));
-    QUIET.with(|q| q.set(was));
-    result.ok()
 }
 
 /// The first line of a message (vtkio's can span several).
