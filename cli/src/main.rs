@@ -94,7 +94,7 @@ impl clap::Args for RequestArgs {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Encode a scene (.npy, .pc2, .mdd, .pvd, .glb/.gltf, a directory or glob of .ply/.obj/.vtk/.vtu/.vtp frames) into a .crb file.
+    /// Encode a scene (.npy, .pc2, .mdd, .pvd, .glb/.gltf, a directory or glob of .ply/.obj/.vtk/.vtu/.vtp frames, a .zip of .ply/.obj frames) into a .crb file.
     Encode {
         /// Input scene.
         input: PathBuf,

@@ -2,7 +2,7 @@
 
 import os
 from collections.abc import Callable, Iterator
-from typing import Literal, Optional, Union
+from typing import List, Literal, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -180,3 +180,16 @@ def open(source: Union[str, os.PathLike[str], bytes], frame_memory: Optional[int
     behind), and only a window of frames is held, so iterating costs what a whole parse does.
     A bad file raises ``crb.FormatError``, naming the path; a missing one
     ``FileNotFoundError``."""
+
+def read_scene(
+    path: str,
+    animation: Union[str, int, None] = None,
+    frame_rate: Optional[float] = None,
+    faces: Optional[str] = None,
+    colors: Optional[str] = None,
+    topology: Optional[str] = None,
+) -> Tuple[npt.NDArray[np.float32], Optional[npt.NDArray[np.int32]], Optional[npt.NDArray[np.uint8]], float]:
+    """The core of ``crb.read``: ``(positions, faces, colors, frame_rate)``."""
+
+def list_animations(path: str) -> List[Tuple[int, Optional[str], float]]:
+    """The core of ``crb.animations``: ``(index, name, duration)`` of each animation."""

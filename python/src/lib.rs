@@ -24,7 +24,7 @@ use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
 use crb_decoder::{CrbFile, Limits, StreamDecoder};
-use crb_encoder::input::InputErrorKind;
+use crb_encoder::input::{AnimationChoice, InputErrorKind, InputOptions};
 use crb_encoder::pipeline::{StageCallback, STAGES};
 use crb_encoder::{EncodeError, EncodeOptions, EncodeRequest, Encoded, RequestError, Scene};
 use numpy::ndarray::{Array2, Array3};
@@ -454,6 +454,72 @@ fn decode<'py>(py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyArray3<f32
     all_frames(py, &parse(py, data, None)?)
 }
 
+/// The scene arrays [`read`] returns: positions, faces, colours, frame rate.
+type SceneArrays<'py> = (Bound<'py, PyArray3<f32>>, Option<Bound<'py, PyArray2<i32>>>, Option<Bound<'py, PyArray2<u8>>>, f32);
+
+/// The exception for a scene file that [`input::load`](crb_encoder::input::load) refuses:
+/// `OSError` (its subclass for the errno, `FileNotFoundError` and so on) when it cannot be
+/// read, else `crb.InputError` with the reader's message, which names the file.
+fn read_error(py: Python<'_>, e: &crb_encoder::input::InputError) -> PyErr {
+    match e.kind() {
+        InputErrorKind::Io(io) => PyOSError::new_err((io.raw_os_error().unwrap_or(0), e.to_string(), e.path().to_path_buf())),
+        _ => input_error(py, e.to_string()),
+    }
+}
+
+/// `animation=` as the readers take it: `None` the first, `"all"` every one, else a name or an
+/// index (an `int`, or a `str` that names none).
+fn animation_choice(animation: Option<&Bound<'_, PyAny>>) -> PyResult<AnimationChoice> {
+    let Some(a) = animation else { return Ok(AnimationChoice::First) };
+    if let Ok(index) = a.cast::<PyInt>() {
+        let index: u64 = index.extract().map_err(|_| input_error(a.py(), format!("animation must be an index from 0, not {index}")))?;
+        return Ok(AnimationChoice::Named(index.to_string()));
+    }
+    let name: String = a.extract().map_err(|_| PyTypeError::new_err(format!("animation must be a name, an index or \"all\", not {}", type_name(a))))?;
+    Ok(name.parse::<AnimationChoice>().unwrap_or_else(|never| match never {}))
+}
+
+/// `crb.read`'s core (see `crb/_scene.py`): the scene at `path` in any format `crb encode`
+/// reads, as `(positions, faces, colors, frame_rate)`, read with the GIL released.
+#[pyfunction]
+#[pyo3(signature = (path, animation=None, frame_rate=None, faces=None, colors=None, topology=None))]
+fn read_scene<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    animation: Option<&Bound<'py, PyAny>>,
+    frame_rate: Option<f32>,
+    faces: Option<PathBuf>,
+    colors: Option<PathBuf>,
+    topology: Option<PathBuf>,
+) -> PyResult<SceneArrays<'py>> {
+    if let Some(fps) = frame_rate.filter(|r| !(*r > 0.0 && r.is_finite())) {
+        return Err(input_error(py, format!("frame_rate must be a positive number of frames per second, not {fps}")));
+    }
+    let opts = InputOptions { faces, colors, topology, frame_rate, animation: animation_choice(animation)? };
+    let scene = py.detach(|| crb_encoder::input::load(&path, &opts)).map_err(|e| read_error(py, &e))?;
+    let (frames, nodes) = (scene.frames, scene.nodes);
+    let positions = py.detach(|| (0..frames).flat_map(|f| scene.frame(f).iter().copied()).collect::<Vec<f32>>());
+    let positions = Array3::from_shape_vec((frames, nodes, 3), positions).map_err(|e| internal_error(py, e.to_string()))?.into_pyarray(py);
+    // Node indices are below the node count, which a scene keeps under 2^31.
+    let faces = match &scene.faces {
+        Some(t) => Some(Array2::from_shape_vec((t.len(), 3), t.iter().flatten().map(|&v| v as i32).collect()).map_err(|e| internal_error(py, e.to_string()))?.into_pyarray(py)),
+        None => None,
+    };
+    let colors = match &scene.colors {
+        Some(c) => Some(Array2::from_shape_vec((c.len(), 3), c.iter().flatten().copied().collect()).map_err(|e| internal_error(py, e.to_string()))?.into_pyarray(py)),
+        None => None,
+    };
+    Ok((positions, faces, colors, scene.frame_rate))
+}
+
+/// `crb.animations`' core: `(index, name, duration)` of each animation of the `.glb` / `.gltf`
+/// at `path`, in file order.
+#[pyfunction]
+fn list_animations(py: Python<'_>, path: PathBuf) -> PyResult<Vec<(usize, Option<String>, f64)>> {
+    let list = py.detach(|| crb_encoder::input::animations(&path)).map_err(|e| read_error(py, &e))?;
+    Ok(list.into_iter().map(|a| (a.index, a.name, a.duration)).collect())
+}
+
 /// Decoded positions [`open`] holds at most by default: a file whose positions take more is
 /// decoded on demand (256 MiB: a laptop's comfort, a quarter of the 184k-particle, 405-frame
 /// benchmark scene).
@@ -662,6 +728,8 @@ fn _crb(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(encode_report, m)?)?;
     m.add_function(wrap_pyfunction!(decode, m)?)?;
     m.add_function(wrap_pyfunction!(open, m)?)?;
+    m.add_function(wrap_pyfunction!(read_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(list_animations, m)?)?;
     m.add_class::<File>()?;
     m.add_class::<Frames>()?;
     m.add_class::<EncodeReport>()?;
