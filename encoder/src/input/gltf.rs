@@ -44,6 +44,15 @@ const NODE_FRAMES_FLOOR: u64 = 1 << 23;
 const NODE_FRAMES_PER_BYTE: u64 = 256;
 /// Most frames an animation may be sampled into.
 const MAX_FRAMES: u64 = 1 << 20;
+/// Whether a file that requires the extension `name` can still be read: those of materials,
+/// textures, lights and metadata change only what crb does not read.
+fn reads_with(name: &str) -> bool {
+    ["KHR_materials_", "KHR_texture_", "EXT_texture_", "MSFT_texture_"].iter().any(|p| name.starts_with(p))
+        || matches!(name, "KHR_lights_punctual" | "EXT_lights_image_based" | "KHR_xmp_json_ld")
+}
+
+/// Validation errors a message lists; the rest are counted.
+const LISTED_ERRORS: usize = 3;
 /// Deepest node hierarchy followed (a cycle would be infinitely deep).
 const MAX_DEPTH: usize = 256;
 
@@ -285,8 +294,31 @@ fn guarded<T>(path: &Path, f: impl FnOnce(&[u8]) -> Result<T>) -> Result<T> {
 
 /// The parsed document and its buffers, every accessor checked to lie inside its buffer.
 fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| malformed(path, format!("not a valid glTF 2.0 file: {e}")))?;
-    let doc = gltf.document;
+    let not_gltf = |e: gltf::Error| malformed(path, format!("not a valid glTF 2.0 file: {e}"));
+    let gltf = gltf::Gltf::from_slice_without_validation(bytes).map_err(not_gltf)?;
+    // Before validation: a compressed file's accessors have no buffer views, and validation
+    // would list every one of them instead of the reason.
+    if let Some(name) = gltf.document.extensions_required().find(|e| !reads_with(e)) {
+        let why = match name {
+            "KHR_draco_mesh_compression" | "EXT_meshopt_compression" => "compressed meshes, which crb does not decode",
+            "KHR_mesh_quantization" => "quantized (integer) vertex attributes, which crb does not read",
+            _ => "an extension crb does not read",
+        };
+        return Err(unsupported(path, format!("the file requires {name} ({why}); export it without that extension")));
+    }
+    // What is left required changes nothing read here; the gltf crate's validation would
+    // refuse those it has no support for.
+    let mut json = gltf.document.into_json();
+    json.extensions_required.clear();
+    let doc = gltf::Document::from_json(json).map_err(|e| match e {
+        gltf::Error::Validation(errors) => {
+            let listed: Vec<String> = errors.iter().take(LISTED_ERRORS).map(|(at, e)| format!("{at}: {e}")).collect();
+            let more = errors.len().saturating_sub(LISTED_ERRORS);
+            let more = if more > 0 { format!("; and {more} more") } else { String::new() };
+            malformed(path, format!("not a valid glTF 2.0 file: {}{more}", listed.join("; ")))
+        }
+        e => not_gltf(e),
+    })?;
     let buffers = load_buffers(path, &doc, gltf.blob)?;
     check_accessors(path, &doc, &buffers)?;
     check_uses(path, &doc)?;
@@ -824,6 +856,24 @@ mod tests {
             views.join(","),
             bin.len()
         )
+    }
+
+    #[test]
+    fn a_required_extension_is_named_in_one_short_line_and_invalid_files_list_three_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let requiring = |name: &str| scene_gltf().replacen(r#"{"asset":"#, &format!(r#"{{"extensionsUsed":["{name}"],"extensionsRequired":["{name}"],"asset":"#), 1);
+        // Draco's accessors have no buffer views; the reason comes before validation's list.
+        let draco = requiring("KHR_draco_mesh_compression").replace(r#""bufferView":1,"#, "");
+        let e = load(&write(&dir, "draco.gltf", draco.as_bytes()), &opts()).err().expect("refused").to_string();
+        assert!(e.contains("requires KHR_draco_mesh_compression (compressed meshes") && e.len() < 300, "{e}");
+        let e = load(&write(&dir, "other.gltf", requiring("EXT_mesh_gpu_instancing").as_bytes()), &opts()).err().expect("refused").to_string();
+        assert!(e.contains("requires EXT_mesh_gpu_instancing (an extension crb does not read)"), "{e}");
+        // A material extension changes nothing crb reads.
+        let scene = load(&write(&dir, "variants.gltf", requiring("KHR_materials_variants").as_bytes()), &opts()).unwrap();
+        assert_eq!(scene.nodes, 18);
+        let broken = scene_gltf().replace(r#""componentType":5126"#, r#""componentType":1"#);
+        let e = load(&write(&dir, "broken.gltf", broken.as_bytes()), &opts()).err().expect("refused").to_string();
+        assert!(e.contains("not a valid glTF 2.0 file: accessors[0].componentType") && e.ends_with("and 4 more"), "{e}");
     }
 
     #[test]
