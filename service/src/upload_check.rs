@@ -25,7 +25,8 @@ pub fn check(path: &Path, format: SceneFormat, size: u64, max_node_frames: Optio
     }
     let (frames, nodes) = match crb_encoder::input::shape(path) {
         Ok(shape) => shape,
-        Err(e) if matches!(e.kind(), InputErrorKind::Io(_)) => return Err(Rejection::Io(io::Error::other(e.to_string()))),
+        // The server's own copy unreadable; a zip entry's bad deflate stream is the scene's.
+        Err(e) if matches!(e.kind(), InputErrorKind::Io(_)) && e.path() == path => return Err(Rejection::Io(io::Error::other(e.to_string()))),
         // The error names the server's temporary file: keep what follows it, and the entry
         // of a zip's frame.
         Err(e) => {
