@@ -628,6 +628,17 @@ def _zip_of(files: dict[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
+def _zip_with_bad_deflate() -> bytes:
+    """A zip whose one frame's deflate stream starts with a block of the reserved type."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("f0.ply", ply_bytes(small_scene()[0]))
+    data = bytearray(buf.getvalue())
+    start = 30 + len("f0.ply")  # the entry's data follows its 30-byte local header and name
+    data[start:start + 4] = b"\xff" * 4
+    return bytes(data)
+
+
 BAD_SCENES = {
     "npy-not-npy": ("npy", b"this is not a .npy file at all" * 10),
     "npy-truncated-header": ("npy", b"\x93NUMPY\x01\x00\x76\x00{'descr': '<f4'"),
@@ -644,6 +655,7 @@ BAD_SCENES = {
     "zip-is-npy": ("zip", npy_bytes(small_scene())),
     "zip-no-ply": ("zip", _zip_of({"readme.txt": b"no frames here", "a.csv": b"1,2,3"})),
     "zip-empty-archive": ("zip", _zip_of({})),
+    "zip-bad-deflate": ("zip", _zip_with_bad_deflate()),
     "npy-empty-body": ("npy", b""),
     "pc2-empty-body": ("pc2", b""),
     "zip-empty-body": ("zip", b""),
