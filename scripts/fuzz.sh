@@ -49,7 +49,7 @@ fuzz_one() {
     done
     if "$bin/$target" "${dirs[@]}" -max_total_time="$seconds" -timeout=30 -rss_limit_mb=3072 \
         -artifact_prefix="fuzz/artifacts/$target/" >"$log" 2>&1; then
-        echo "==> $target: no crashes in ${seconds}s ($(grep -o '#[0-9]*' "$log" | tail -1 | tr -d '#') runs)"
+        echo "==> $target: no crashes in ${seconds}s ($(sed -n 's/^Done \([0-9]*\) runs.*/\1/p' "$log") runs)"
     else
         echo "==> $target: FAILED (log: $log)"
         tail -n 30 "$log"
