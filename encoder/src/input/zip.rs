@@ -74,10 +74,10 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<Vec<PathBuf>> {
     let dir = tempfile::tempdir().map_err(io_error)?;
     let budget = size.saturating_mul(MAX_UNZIP_RATIO);
     let mut written = 0u64;
+    let names: Vec<PathBuf> = frames.iter().map(|(name, _)| path.join(name)).collect();
     let mut files = Vec::with_capacity(frames.len());
-    for (name, i) in &frames {
-        let at = path.join(name);
-        let fail = |kind| InputError::new(&at, kind);
+    for ((name, i), at) in frames.iter().zip(&names) {
+        let fail = |kind| InputError::new(at, kind);
         let mut entry = archive.by_index(*i).map_err(|e| fail(InputErrorKind::Malformed(e.to_string())))?;
         let file = dir.path().join(name);
         let mut out = File::create(&file).map_err(io_error)?;
@@ -89,7 +89,6 @@ pub(super) fn read(path: &Path, scene: &mut Scene) -> Result<Vec<PathBuf>> {
         }
         files.push(file);
     }
-    let names: Vec<PathBuf> = frames.iter().map(|(name, _)| path.join(name)).collect();
     super::load_frames(&files, scene).map_err(|e| match files.iter().position(|f| *f == e.path) {
         Some(f) => InputError { path: names[f].clone(), kind: e.kind },
         None => e,
