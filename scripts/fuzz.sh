@@ -25,8 +25,9 @@ fi
 
 # One build of every target. cargo-fuzz's default build is optimised with debug assertions and
 # overflow checks on, which is what should catch arithmetic on file values. No sanitizer: the
-# workspace forbids unsafe code, so what is hunted is panics, overflow, hangs and memory, and
-# AddressSanitizer would only slow every run down.
+# workspace denies unsafe code (but for a memory map and meshoptimizer's decoders, fuzzed
+# upstream), so what is hunted is panics, overflow, hangs and memory, and AddressSanitizer
+# would only slow every run down.
 echo "==> building the fuzz targets"
 cargo +nightly fuzz build --fuzz-dir fuzz --sanitizer none
 bin="fuzz/target/$(rustc -vV | sed -n 's/^host: //p')/release"

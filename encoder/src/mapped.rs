@@ -1,5 +1,6 @@
 //! Float32 arrays read in place from a memory-mapped file, so that a scene as large as memory
-//! is not copied into it. The one place the encoder uses `unsafe`.
+//! is not copied into it. One of the few places the encoder uses `unsafe` (the workspace
+//! lints list them).
 
 #![allow(unsafe_code)]
 

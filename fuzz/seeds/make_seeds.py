@@ -5,6 +5,10 @@ VTK's own writers, meshio), so the fuzzer starts from what a stranger would uplo
 Usage: target/readers-venv/bin/python fuzz/seeds/make_seeds.py (the venv that
 scripts/readers-venv.sh makes, with numpy, meshio and vtk). Deterministic: rerunning it
 rewrites the same files, except where a tool stamps its version.
+
+The compressed glb seeds (read_glb/draco_by_gltf_pipeline.glb, meshopt_by_gltfpack.glb,
+quantized_by_gltfpack.glb) are files that encoder/tests/foreign_writers/write_gltf_fixtures.py
+has the npm tools write (draco.glb, meshopt_cc.glb, quantized_normalized.glb), copied in.
 """
 
 import base64

@@ -17,6 +17,11 @@
 //! first of them is). Faces come from TRIANGLES / TRIANGLE_STRIP / TRIANGLE_FAN primitives,
 //! colours from `COLOR_0` (linear in glTF, stored as sRGB bytes).
 //!
+//! Compressed and quantized geometry is read too: `KHR_draco_mesh_compression` and
+//! `EXT_meshopt_compression` (decoded by [`gltf_codecs`]) and `KHR_mesh_quantization`'s integer
+//! positions and morph targets. Draco and meshopt tools reorder vertices; nodes follow the
+//! order the file stores.
+//!
 //! Safe for untrusted input: buffers are resolved here (the GLB chunk, base64 `data:` URIs, or
 //! relative files beside a `.gltf`, never an absolute path or one leaving its directory), and
 //! every accessor is checked against its buffer before it is read; problems are one-line
@@ -29,7 +34,7 @@ use glam::{DMat4, DQuat, DVec3};
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::{Interpolation, Property};
 
-use super::{AnimationChoice, AnimationInfo, InputError, InputErrorKind, Result};
+use super::{gltf_codecs, AnimationChoice, AnimationInfo, InputError, InputErrorKind, Result};
 use crate::scene::Scene;
 
 /// Most node-frames read (positions held in memory, 12 bytes each): 2^28 is 3 GiB.
@@ -44,11 +49,13 @@ const NODE_FRAMES_FLOOR: u64 = 1 << 23;
 const NODE_FRAMES_PER_BYTE: u64 = 256;
 /// Most frames an animation may be sampled into.
 const MAX_FRAMES: u64 = 1 << 20;
-/// Whether a file that requires the extension `name` can still be read: those of materials,
-/// textures, lights and metadata change only what crb does not read.
+/// Whether a file that requires the extension `name` can still be read: the compressed and
+/// quantized geometry of [`gltf_codecs`] and [`read_vec3`], and those of materials, textures,
+/// lights and metadata, which change only what crb does not read.
 fn reads_with(name: &str) -> bool {
     ["KHR_materials_", "KHR_texture_", "EXT_texture_", "MSFT_texture_"].iter().any(|p| name.starts_with(p))
         || matches!(name, "KHR_lights_punctual" | "EXT_lights_image_based" | "KHR_xmp_json_ld")
+        || [gltf_codecs::MESHOPT, gltf_codecs::DRACO, gltf_codecs::QUANTIZATION].contains(&name)
 }
 
 /// Validation errors a message lists; the rest are counted.
@@ -64,29 +71,32 @@ fn unsupported(path: &Path, msg: impl Into<String>) -> InputError {
     InputError::new(path, InputErrorKind::Unsupported(msg.into()))
 }
 
-/// The data of every buffer, resolved.
-fn load_buffers(path: &Path, doc: &gltf::Document, blob: Option<Vec<u8>>) -> Result<Vec<Vec<u8>>> {
+/// The data of every buffer of `doc` (not yet validated), resolved. A meshopt fallback buffer
+/// has none: only compressed views, decoded by [`gltf_codecs`], point into it.
+fn load_buffers(path: &Path, doc: &gltf::json::Root, blob: Option<Vec<u8>>) -> Result<Vec<Vec<u8>>> {
     let mut blob = blob;
     let mut out = Vec::new();
-    for b in doc.buffers() {
-        let data = match b.source() {
-            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| malformed(path, format!("buffer {} is the GLB binary chunk, which is missing", b.index())))?,
-            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+    for (i, b) in doc.buffers.iter().enumerate() {
+        let data = match b.uri.as_deref() {
+            None if gltf_codecs::is_fallback(b) => Vec::new(),
+            None => blob.take().ok_or_else(|| malformed(path, format!("buffer {i} is the GLB binary chunk, which is missing")))?,
+            Some(uri) if uri.starts_with("data:") => {
                 use base64::Engine as _;
-                let (_, data) = uri.split_once(";base64,").ok_or_else(|| unsupported(path, format!("buffer {}: only base64 data: URIs are read", b.index())))?;
-                base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| malformed(path, format!("buffer {}: bad base64: {e}", b.index())))?
+                let (_, data) = uri.split_once(";base64,").ok_or_else(|| unsupported(path, format!("buffer {i}: only base64 data: URIs are read")))?;
+                base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| malformed(path, format!("buffer {i}: bad base64: {e}")))?
             }
-            gltf::buffer::Source::Uri(uri) => {
+            Some(_) if gltf_codecs::is_fallback(b) => Vec::new(),
+            Some(uri) => {
                 let rel = Path::new(uri);
                 if uri.contains(':') || !rel.components().all(|c| matches!(c, Component::Normal(_) | Component::CurDir)) {
-                    return Err(unsupported(path, format!("buffer {}: uri {uri:?} is not a relative path inside the file's directory", b.index())));
+                    return Err(unsupported(path, format!("buffer {i}: uri {uri:?} is not a relative path inside the file's directory")));
                 }
                 let file = path.parent().unwrap_or(Path::new(".")).join(rel);
                 std::fs::read(&file).map_err(|e| InputError::new(&file, InputErrorKind::Io(e)))?
             }
         };
-        if (data.len() as u64) < b.length() as u64 {
-            return Err(InputError::new(path, InputErrorKind::Truncated(format!("buffer {} holds {} bytes, {} declared", b.index(), data.len(), b.length()))));
+        if (data.len() as u64) < b.byte_length.0 && !gltf_codecs::is_fallback(b) {
+            return Err(InputError::new(path, InputErrorKind::Truncated(format!("buffer {i} holds {} bytes, {} declared", data.len(), b.byte_length.0))));
         }
         out.push(data);
     }
@@ -145,11 +155,13 @@ fn check_uses(path: &Path, doc: &gltf::Document) -> Result<()> {
     // Rotations and morph weights may be normalized integers, weights unsigned ones.
     const SIGNED_NORMALIZED: &[T] = &[T::F32, T::I8, T::U8, T::I16, T::U16];
     const UNSIGNED_NORMALIZED: &[T] = &[T::F32, T::U8, T::U16];
+    // KHR_mesh_quantization's positions: integers, normalized or not.
+    const QUANTIZED: &[T] = &[T::F32, T::I8, T::U8, T::I16, T::U16];
     for mesh in doc.meshes() {
         for prim in mesh.primitives() {
             for (semantic, a) in prim.attributes() {
                 match semantic {
-                    gltf::Semantic::Positions => want(a, &[D::Vec3], FLOAT, "POSITION")?,
+                    gltf::Semantic::Positions => want(a, &[D::Vec3], QUANTIZED, "POSITION")?,
                     gltf::Semantic::Joints(_) => want(a, &[D::Vec4], &[T::U8, T::U16], "JOINTS")?,
                     gltf::Semantic::Weights(_) => want(a, &[D::Vec4], UNSIGNED_NORMALIZED, "WEIGHTS")?,
                     gltf::Semantic::Colors(_) => want(a, &[D::Vec3, D::Vec4], UNSIGNED_NORMALIZED, "COLOR")?,
@@ -161,7 +173,7 @@ fn check_uses(path: &Path, doc: &gltf::Document) -> Result<()> {
             }
             for target in prim.morph_targets() {
                 if let Some(a) = target.positions() {
-                    want(a, &[D::Vec3], FLOAT, "morph target POSITION")?;
+                    want(a, &[D::Vec3], &[T::F32, T::I8, T::I16], "morph target POSITION")?;
                 }
             }
         }
@@ -299,16 +311,13 @@ fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
     // Before validation: a compressed file's accessors have no buffer views, and validation
     // would list every one of them instead of the reason.
     if let Some(name) = gltf.document.extensions_required().find(|e| !reads_with(e)) {
-        let why = match name {
-            "KHR_draco_mesh_compression" | "EXT_meshopt_compression" => "compressed meshes, which crb does not decode",
-            "KHR_mesh_quantization" => "quantized (integer) vertex attributes, which crb does not read",
-            _ => "an extension crb does not read",
-        };
-        return Err(unsupported(path, format!("the file requires {name} ({why}); export it without that extension")));
+        return Err(unsupported(path, format!("the file requires {name}, an extension crb does not read; export it without that extension")));
     }
+    let mut json = gltf.document.into_json();
+    let mut buffers = load_buffers(path, &json, gltf.blob)?;
+    gltf_codecs::decompress(path, &mut json, &mut buffers, bytes.len())?;
     // What is left required changes nothing read here; the gltf crate's validation would
     // refuse those it has no support for.
-    let mut json = gltf.document.into_json();
     json.extensions_required.clear();
     let doc = gltf::Document::from_json(json).map_err(|e| match e {
         gltf::Error::Validation(errors) => {
@@ -319,7 +328,6 @@ fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
         }
         e => not_gltf(e),
     })?;
-    let buffers = load_buffers(path, &doc, gltf.blob)?;
     check_accessors(path, &doc, &buffers)?;
     check_uses(path, &doc)?;
     Ok((doc, buffers))
@@ -485,11 +493,12 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
             let part_index = match shared.get(&key) {
                 Some(&p) => p,
                 None => {
-                    let base: Vec<[f32; 3]> = r.read_positions().ok_or_else(|| unsupported(path, format!("mesh {} primitive {}: no POSITION", mesh.index(), prim.index())))?.collect();
+                    let positions = prim.get(&gltf::Semantic::Positions).ok_or_else(|| unsupported(path, format!("mesh {} primitive {}: no POSITION", mesh.index(), prim.index())))?;
+                    let base = read_vec3(&positions, &buffers);
                     let n = base.len();
                     let mut targets = Vec::new();
-                    for (k, t) in r.read_morph_targets().enumerate() {
-                        let d: Vec<[f32; 3]> = t.0.map(|i| i.collect()).unwrap_or_else(|| vec![[0.0; 3]; n]);
+                    for (k, t) in prim.morph_targets().enumerate() {
+                        let d: Vec<[f32; 3]> = t.positions().map_or_else(|| vec![[0.0; 3]; n], |a| read_vec3(&a, &buffers));
                         if d.len() != n {
                             return Err(malformed(path, format!("mesh {} morph target {k}: {} deltas for {n} vertices", mesh.index(), d.len())));
                         }
@@ -651,6 +660,32 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
     scene.faces = Some(faces);
     scene.colors = any_color.then(|| colors.into_iter().map(|c| c.unwrap_or([255, 255, 255])).collect());
     Ok(())
+}
+
+/// The three-component values of `a` (checked by [`check_accessors`] and [`check_uses`]), as
+/// floats: float32, or integers as they are, or normalized integers mapped to [0, 1] or
+/// [-1, 1] (`KHR_mesh_quantization`; the gltf crate's readers take float32 positions only).
+fn read_vec3(a: &gltf::Accessor<'_>, buffers: &[Vec<u8>]) -> Vec<[f32; 3]> {
+    use gltf::accessor::DataType as T;
+    let view = a.view().expect("check_accessors refuses accessors without a view");
+    let data = &buffers[view.buffer().index()][view.offset() + a.offset()..];
+    let (size, stride) = (a.data_type().size(), view.stride().unwrap_or(a.size()));
+    let normalized = a.normalized();
+    let value = |b: &[u8]| -> f32 {
+        match a.data_type() {
+            T::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            T::I8 if normalized => (f32::from(b[0] as i8) / 127.0).max(-1.0),
+            T::U8 if normalized => f32::from(b[0]) / 255.0,
+            T::I16 if normalized => (f32::from(i16::from_le_bytes([b[0], b[1]])) / 32767.0).max(-1.0),
+            T::U16 if normalized => f32::from(u16::from_le_bytes([b[0], b[1]])) / 65535.0,
+            T::I8 => f32::from(b[0] as i8),
+            T::U8 => f32::from(b[0]),
+            T::I16 => f32::from(i16::from_le_bytes([b[0], b[1]])),
+            T::U16 => f32::from(u16::from_le_bytes([b[0], b[1]])),
+            T::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
+        }
+    };
+    (0..a.count()).map(|i| std::array::from_fn(|k| value(&data[i * stride + k * size..]))).collect()
 }
 
 /// Linear [0, 1] → sRGB byte.
@@ -862,12 +897,11 @@ mod tests {
     fn a_required_extension_is_named_in_one_short_line_and_invalid_files_list_three_errors() {
         let dir = tempfile::tempdir().unwrap();
         let requiring = |name: &str| scene_gltf().replacen(r#"{"asset":"#, &format!(r#"{{"extensionsUsed":["{name}"],"extensionsRequired":["{name}"],"asset":"#), 1);
-        // Draco's accessors have no buffer views; the reason comes before validation's list.
-        let draco = requiring("KHR_draco_mesh_compression").replace(r#""bufferView":1,"#, "");
-        let e = load(&write(&dir, "draco.gltf", draco.as_bytes()), &opts()).err().expect("refused").to_string();
-        assert!(e.contains("requires KHR_draco_mesh_compression (compressed meshes") && e.len() < 300, "{e}");
-        let e = load(&write(&dir, "other.gltf", requiring("EXT_mesh_gpu_instancing").as_bytes()), &opts()).err().expect("refused").to_string();
-        assert!(e.contains("requires EXT_mesh_gpu_instancing (an extension crb does not read)"), "{e}");
+        // An unknown extension's accessors may have no buffer views; the reason comes before
+        // validation's list.
+        let other = requiring("EXT_mesh_gpu_instancing").replace(r#""bufferView":1,"#, "");
+        let e = load(&write(&dir, "other.gltf", other.as_bytes()), &opts()).err().expect("refused").to_string();
+        assert!(e.contains("requires EXT_mesh_gpu_instancing, an extension crb does not read") && e.len() < 300, "{e}");
         // A material extension changes nothing crb reads.
         let scene = load(&write(&dir, "variants.gltf", requiring("KHR_materials_variants").as_bytes()), &opts()).unwrap();
         assert_eq!(scene.nodes, 18);

@@ -21,6 +21,7 @@
 //! finite coordinates, face indices in range, one colour per node.
 
 mod gltf;
+mod gltf_codecs;
 pub(crate) mod mdd;
 pub(crate) mod npy;
 mod obj;
