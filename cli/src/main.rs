@@ -273,7 +273,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             args.request.validated()?;
             let inputs: Vec<&Path> = [Some(&input), faces.as_ref(), colors.as_ref(), topology.as_ref()].into_iter().flatten().map(PathBuf::as_path).collect();
             refuse_overwriting_inputs(&output, &inputs)?;
-            let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate, animation: animation.unwrap_or_default() })?;
+            let scene = input::load(&input, &InputOptions { faces, colors, topology, frame_rate, animation: animation.unwrap_or_default(), self_contained: false })?;
             run_encode(&scene, &input.display().to_string(), &output, &args)
         }
         Command::Decode { input, output, force } => run_decode(&input, &output, force),

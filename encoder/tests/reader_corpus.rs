@@ -55,7 +55,7 @@ fn read(target: &str, file: &Path, dir: &Path) -> Result<crb_encoder::Scene, Str
     if target == "read_pvd" {
         std::fs::copy(corpus().join("read_vtu/triangle.vtu"), dir.join("frame.vtu")).unwrap();
     }
-    let _ = shape(&path);
+    let _ = shape(&path, &InputOptions::default());
     load(&path, &InputOptions::default()).map_err(|e| e.to_string())
 }
 

@@ -106,7 +106,7 @@ pub fn read_as(name: &str, data: &[u8], companions: &[(&str, &[u8])]) {
     std::fs::write(&path, data).expect("the input file");
     LIVE.store(0, Ordering::Relaxed);
     LIMIT.store(BASE_BUDGET.saturating_add(data.len().saturating_mul(BUDGET_PER_BYTE)), Ordering::Relaxed);
-    let _ = input::shape(&path);
+    let _ = input::shape(&path, &InputOptions::default());
     let loaded = input::load(&path, &InputOptions::default());
     LIMIT.store(usize::MAX, Ordering::Relaxed);
     if let Ok(scene) = loaded {

@@ -495,7 +495,7 @@ fn read_scene<'py>(
     if let Some(fps) = frame_rate.filter(|r| !(*r > 0.0 && r.is_finite())) {
         return Err(input_error(py, format!("frame_rate must be a positive number of frames per second, not {fps}")));
     }
-    let opts = InputOptions { faces, colors, topology, frame_rate, animation: animation_choice(animation)? };
+    let opts = InputOptions { faces, colors, topology, frame_rate, animation: animation_choice(animation)?, self_contained: false };
     let scene = py.detach(|| crb_encoder::input::load(&path, &opts)).map_err(|e| read_error(py, &e))?;
     let (frames, nodes) = (scene.frames, scene.nodes);
     let positions = py.detach(|| (0..frames).flat_map(|f| scene.frame(f).iter().copied()).collect::<Vec<f32>>());

@@ -75,6 +75,17 @@ def test_gltf_animations_are_listed_and_chosen_by_name_index_or_all(tmp_path):
         crb.read(path, animation="Jump")
 
 
+def test_draco_compressed_glb_reads_and_encodes_within_eps():
+    # Written by gltf-pipeline with Google's draco3d encoder (fuzz/seeds/make_seeds.py).
+    path = Path(__file__).resolve().parents[2] / "fuzz" / "corpus" / "read_glb" / "draco_by_gltf_pipeline.glb"
+    assert crb.animations(path) == [crb.Animation(0, "move", 0.5)]
+    scene = crb.read(path)
+    assert scene.positions.shape == (16, 111, 3) and scene.faces.shape == (154, 3)
+    data = crb.encode(scene.positions, eps=0.001, faces=scene.faces)
+    decoded = crb.decode(data)
+    assert np.linalg.norm(decoded - scene.positions, axis=2).max() <= 0.001
+
+
 def test_zip_of_obj_frames_reads_in_natural_order(tmp_path):
     path = tmp_path / "frames.zip"
     with zipfile.ZipFile(path, "w") as z:

@@ -118,6 +118,8 @@ type ApiResult<T> = Result<T, ApiError>;
 
 /// Characters of a job id from a request that a message repeats: a real id has 32.
 const SHOWN_ID_CHARS: usize = 64;
+/// Longest animation name a job may ask for (it is echoed in the job's error when missing).
+const MAX_ANIMATION_CHARS: usize = 256;
 /// Characters of an error text from outside the API's handlers (a rejection, the hosted page)
 /// that [`json_errors`] keeps.
 const SHOWN_ERROR_CHARS: usize = 300;
@@ -246,6 +248,12 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 pub struct CreateQuery {
     /// How the body is stored.
     format: SceneFormat,
+    /// For `format=glb`: the animation that plays, by name or index (from 0), or `all` (every
+    /// clip at once); the file's first by default.
+    animation: Option<String>,
+    /// Frames a second: the rate a `.glb` is sampled at, and every result's playback rate
+    /// (default 30).
+    frame_rate: Option<String>,
     /// Every other key, sorted by name, so that of several bad ones the same is answered.
     #[serde(flatten)]
     #[param(ignore)]
@@ -258,7 +266,21 @@ impl CreateQuery {
         let request = EncodeRequest::from_pairs(self.options).map_err(bad)?;
         // Refused now rather than after the upload; `eps_rel` is checked again with the scene.
         request.validate().map_err(bad)?;
-        Ok(JobParams { format: self.format, request })
+        let refuse = |m: String| Err(ApiError::new(StatusCode::BAD_REQUEST, m));
+        if self.animation.is_some() && self.format != SceneFormat::Glb {
+            return refuse(format!("animation: a .{} upload has one motion; only format=glb has animations to choose from", self.format.extension()));
+        }
+        if let Some(a) = self.animation.as_deref().filter(|a| a.chars().count() > MAX_ANIMATION_CHARS) {
+            return refuse(format!("animation: a name of {} characters; at most {MAX_ANIMATION_CHARS}", a.chars().count()));
+        }
+        let frame_rate = match self.frame_rate {
+            None => None,
+            Some(v) => match v.trim().parse::<f32>() {
+                Ok(r) if r.is_finite() && r > 0.0 => Some(r),
+                _ => return refuse(format!("frame_rate: {:?} is not a positive number of frames a second", shorten(&v, SHOWN_ID_CHARS))),
+            },
+        };
+        Ok(JobParams { format: self.format, animation: self.animation, frame_rate, request })
     }
 }
 
@@ -297,7 +319,9 @@ fn document_options(openapi: &mut utoipa::openapi::OpenApi) {
 /// Submit a scene to encode.
 ///
 /// The body is the scene: a `.npy` `[frames, nodes, 3]` float32/float64, a `.pc2` point cache,
-/// or a zip of per-frame `.ply`/`.obj` files (taken in name order). It is streamed to storage,
+/// a zip of per-frame `.ply`/`.obj` files (taken in natural name order), or a self-contained
+/// `.glb` (skins, morph targets and node animation sampled at `frame_rate`; `animation` picks
+/// the clip; Draco, meshopt and quantized meshes read). It is streamed to storage,
 /// never held in memory; the job is on disk before the answer.
 #[utoipa::path(post, path = "/v1/jobs", tag = "jobs", params(CreateQuery),
     request_body(content = Vec<u8>, content_type = "application/octet-stream", description = "The scene file"),
@@ -329,8 +353,8 @@ async fn create_job(State(app): State<Arc<App>>, query: Result<Query<CreateQuery
     let size = receive(body, &staged, limits.max_upload).await?;
     app.bytes_in.fetch_add(size, Ordering::Relaxed);
     let path = staged.to_path_buf();
-    let (format, max) = (params.format, limits.max_node_frames);
-    let checked = tokio::task::spawn_blocking(move || upload_check::check(&path, format, size, max)).await.map_err(|e| ApiError::unavailable(e.into()))?;
+    let (checked_params, max) = (params.clone(), limits.max_node_frames);
+    let checked = tokio::task::spawn_blocking(move || upload_check::check(&path, &checked_params, size, max)).await.map_err(|e| ApiError::unavailable(e.into()))?;
     checked.map_err(|e| match e {
         upload_check::Rejection::Scene(m) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m),
         upload_check::Rejection::Io(e) => ApiError::unavailable(e.into()),

@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use crb_encoder::input::{self, InputOptions};
+use crb_encoder::input;
 use crb_encoder::{atomic_file, EncodeError, EncodeReport};
 
 use crate::job::JobParams;
@@ -121,7 +121,7 @@ fn encode(job: &EncodeJob) -> Result<EncodeReport, Failure> {
     let p = &job.params;
     emit(&Report::Progress { stage: "reading".into(), percent: 0.0 });
     let upload = PathBuf::from(format!("upload.{}", p.format.extension()));
-    let scene = input::load(&upload, &InputOptions::default()).map_err(|e| Failure::rejected(e.to_string()))?;
+    let scene = input::load(&upload, &p.input_options()).map_err(|e| Failure::rejected(e.to_string()))?;
     let node_frames = scene.frames as u64 * scene.nodes as u64;
     if let Some(max) = job.max_node_frames.filter(|&m| node_frames > m) {
         return Err(Failure::rejected(format!(

@@ -2,6 +2,7 @@
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use crb_encoder::input::{AnimationChoice, InputOptions};
 use crb_encoder::{BackendChoice, EncodeReport, EncodeRequest};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -90,6 +91,9 @@ pub enum SceneFormat {
     Pc2,
     /// A zip of per-frame `.ply` or `.obj` files, in name order.
     Zip,
+    /// Binary glTF 2.0 (`.glb`), self-contained: its meshes, skins, morph targets and node
+    /// animation, sampled at `frame_rate`; Draco, meshopt and quantized meshes included.
+    Glb,
 }
 
 impl SceneFormat {
@@ -99,6 +103,7 @@ impl SceneFormat {
             SceneFormat::Npy => "npy",
             SceneFormat::Pc2 => "pc2",
             SceneFormat::Zip => "zip",
+            SceneFormat::Glb => "glb",
         }
     }
 }
@@ -109,10 +114,34 @@ impl SceneFormat {
 pub struct JobParams {
     /// How the scene is stored.
     pub format: SceneFormat,
+    /// For a `.glb`: the animation that plays (name, index from 0, or `all`); the first when
+    /// `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub animation: Option<String>,
+    /// Frames a second: a `.glb`'s sampling rate, and the rate every result plays at; 30
+    /// when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_rate: Option<f32>,
     /// The encode options, checked as the encoder checks them (`eps_rel` resolves only once the
     /// scene is read).
     #[serde(flatten)]
     pub request: EncodeRequest,
+}
+
+impl JobParams {
+    /// How the upload is read: as the job asks, and self-contained (an upload sits beside
+    /// other people's; a glTF buffer naming a file beside it is refused).
+    pub fn input_options(&self) -> InputOptions {
+        InputOptions {
+            frame_rate: self.frame_rate,
+            animation: self.animation.as_deref().map_or(AnimationChoice::First, |a| {
+                let Ok(choice) = a.parse();
+                choice
+            }),
+            self_contained: true,
+            ..InputOptions::default()
+        }
+    }
 }
 
 /// A job as the database holds it.
@@ -172,6 +201,10 @@ pub struct JobView {
     /// Requested hardware: cpu, gpu or auto.
     #[schema(value_type = String)]
     pub backend: BackendChoice,
+    /// The `.glb` animation asked for, when given.
+    pub animation: Option<String>,
+    /// Frames a second asked for, when given (30 otherwise).
+    pub frame_rate: Option<f32>,
     /// While running: starting, reading, the encoder's stages (srb_construction … verification), writing.
     pub stage: Option<String>,
     /// While running: percent of the whole encode done.
@@ -212,6 +245,8 @@ impl From<&JobRecord> for JobView {
             block_frames: asked.block_frames,
             first_block_frames: asked.first_block_frames,
             backend: asked.backend,
+            animation: r.params.animation.clone(),
+            frame_rate: r.params.frame_rate,
             stage: if running { r.stage.clone() } else { None },
             percent: if running { Some(r.percent.unwrap_or(0.0)) } else { None },
             attempts: r.attempts,

@@ -481,7 +481,7 @@ mod tests {
     use crb_encoder::{BackendChoice, EncodeRequest};
 
     fn params() -> JobParams {
-        JobParams { format: SceneFormat::Npy, request: EncodeRequest { eps: Some(0.01), backend: BackendChoice::Cpu, ..EncodeRequest::default() } }
+        JobParams { format: SceneFormat::Npy, animation: None, frame_rate: None, request: EncodeRequest { eps: Some(0.01), backend: BackendChoice::Cpu, ..EncodeRequest::default() } }
     }
 
     async fn queue(dir: &tempfile::TempDir) -> Queue {

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use crb_encoder::input::InputErrorKind;
 
-use crate::job::SceneFormat;
+use crate::job::JobParams;
 
 /// Why an upload is not queued.
 pub enum Rejection {
@@ -18,12 +18,13 @@ pub enum Rejection {
 }
 
 /// Checks the upload at `path` of `size` bytes.
-pub fn check(path: &Path, format: SceneFormat, size: u64, max_node_frames: Option<u64>) -> Result<(), Rejection> {
+pub fn check(path: &Path, params: &JobParams, size: u64, max_node_frames: Option<u64>) -> Result<(), Rejection> {
     let reject = |m: String| Err(Rejection::Scene(m));
     if size == 0 {
         return reject("the upload is empty".into());
     }
-    let (frames, nodes) = match crb_encoder::input::shape(path) {
+    let format = params.format;
+    let (frames, nodes) = match crb_encoder::input::shape(path, &params.input_options()) {
         Ok(shape) => shape,
         // The server's own copy unreadable; a zip entry's bad deflate stream is the scene's.
         Err(e) if matches!(e.kind(), InputErrorKind::Io(_)) && e.path() == path => return Err(Rejection::Io(io::Error::other(e.to_string()))),

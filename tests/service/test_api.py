@@ -8,6 +8,7 @@ import json
 import math
 import re
 import socket
+import struct
 import time
 import zipfile
 import zlib
@@ -43,7 +44,7 @@ RFC3339 = re.compile(
 )
 JOB_KEYS = {
     "id", "state", "format", "eps", "eps_rel", "profile", "block_frames", "first_block_frames",
-    "backend", "stage",
+    "backend", "animation", "frame_rate", "stage",
     "percent", "attempts", "max_attempts", "created_at", "started_at", "finished_at",
     "upload_bytes", "report", "error", "result_url",
 }
@@ -67,7 +68,9 @@ def check_job(job: dict, **expect) -> dict:
     assert JOB_KEYS <= job.keys(), f"missing keys {JOB_KEYS - job.keys()} in {job}"
     assert HEX32.match(job["id"]), job["id"]
     assert job["state"] in ("queued", "running", "done", "failed"), f"state {job['state']!r}"
-    assert job["format"] in ("npy", "pc2", "zip"), job
+    assert job["format"] in ("npy", "pc2", "zip", "glb"), job
+    assert job["animation"] is None or isinstance(job["animation"], str), job
+    assert job["frame_rate"] is None or is_num(job["frame_rate"]), job
     assert job["eps"] is None or is_num(job["eps"]), job
     assert job["eps_rel"] is None or is_num(job["eps_rel"]), job
     assert (job["eps"] is None) != (job["eps_rel"] is None), job
@@ -254,6 +257,42 @@ def test_post_npy_float64(start_server, tmp_path):
     assert (done["report"]["frames"], done["report"]["nodes"]) == (5, 150), done
     # verify measures a float64 original in float64
     assert_verifies(s.result(job["id"]), path, 0.002, tmp_path)
+
+
+# A real Draco-compressed glb (gltf-pipeline, Google's draco3d encoder): an animated skinned
+# hierarchy of 111 vertices, one clip "move" of 0.5 s (see fuzz/seeds/make_seeds.py).
+DRACO_GLB = REPO / "fuzz" / "corpus" / "read_glb" / "draco_by_gltf_pipeline.glb"
+
+
+def test_post_glb_draco_encodes_its_animation_within_eps(start_server, tmp_path):
+    s = start_server("--workers", "1")
+    body = DRACO_GLB.read_bytes()
+    job = check_job(s.submit(body, "glb", eps=0.001, animation="move"), eps=0.001, animation="move", frame_rate=None)
+    done = check_job(s.wait(job["id"]), state="done", attempts=1)
+    assert (done["report"]["frames"], done["report"]["nodes"]) == (16, 111), done["report"]
+    path = tmp_path / "scene.glb"
+    path.write_bytes(body)
+    assert_verifies(s.result(job["id"]), path, 0.001, tmp_path)
+    # Sampled at another rate: 0.5 s at 15 fps is frames 0..7 and one more at the last key.
+    slow = s.wait(s.submit(body, "glb", eps=0.001, frame_rate=15)["id"])
+    assert slow["state"] == "done" and slow["report"]["frames"] == 9, slow
+
+
+def test_glb_upload_errors_name_the_problem(front):
+    body = DRACO_GLB.read_bytes()
+    before = total(front)
+    message = check_error(front.post(body, "glb", eps=0.01, animation="Walk"), 422)
+    assert "no animation named \"Walk\"" in message and "move" in message, message
+    # A buffer in another file would be read from beside the upload: refused.
+    (length,) = struct.unpack_from("<I", body, 12)
+    doc = json.loads(body[20 : 20 + length])
+    doc["buffers"][0]["uri"] = "neighbour.bin"
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    external = struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(text)) + struct.pack("<II", len(text), 0x4E4F534A) + text
+    message = check_error(front.post(external, "glb", eps=0.01), 422)
+    assert 'uri "neighbour.bin" names another file' in message, message
+    assert total(front) == before, "a rejected POST created a job"
 
 
 def test_post_pc2(start_server, tiny, tmp_path):
@@ -499,6 +538,11 @@ def test_delete_running_job_cancels_it(start_server, slow_scene, tiny, tmp_path)
         {"format": "npy", "eps": 0.01, "first_block_frames": 0},
         {"format": "npy", "eps": 0.01, "first_block_frames": 17},
         {"format": "npy", "eps": 0.01, "block_frames": 4, "first_block_frames": 8},
+        {"format": "npy", "eps": 0.01, "animation": "Walk"},
+        {"format": "glb", "eps": 0.01, "animation": "x" * 300},
+        {"format": "glb", "eps": 0.01, "frame_rate": 0},
+        {"format": "glb", "eps": 0.01, "frame_rate": "fast"},
+        {"format": "npy", "eps": 0.01, "frame_rate": "inf"},
     ],
     ids=lambda p: "&".join(f"{k}={v}" for k, v in p.items()),
 )
@@ -659,6 +703,10 @@ BAD_SCENES = {
     "npy-empty-body": ("npy", b""),
     "pc2-empty-body": ("pc2", b""),
     "zip-empty-body": ("zip", b""),
+    "glb-not-glb": ("glb", b"glTF but not really a binary glTF file" * 8),
+    "glb-is-npy": ("glb", npy_bytes(small_scene())),
+    "glb-cut-short": ("glb", DRACO_GLB.read_bytes()[:3000]),
+    "glb-empty-body": ("glb", b""),
 }
 
 
@@ -668,6 +716,14 @@ def test_bad_scene_is_422(front, case):
     before = total(front)
     check_error(front.post(body, fmt, eps=0.01), 422)
     assert total(front) == before, "a rejected POST created a job"
+
+
+def test_glb_over_max_node_frames_is_422(start_server):
+    # 111 vertices × 16 frames = 1,776 node-frames.
+    s = start_server("--workers", "0", "--max-node-frames", "1776")
+    assert s.post(DRACO_GLB.read_bytes(), "glb", eps=0.01).status_code == 202
+    message = check_error(s.post(DRACO_GLB.read_bytes(), "glb", eps=0.01, frame_rate=60), 422)
+    assert "--max-node-frames 1776" in message, message
 
 
 @pytest.mark.parametrize("fmt", ["npy", "pc2", "zip"])

@@ -1,4 +1,4 @@
-// The page `crb serve` hosts at /: upload a scene (.npy, .pc2 or a .zip of .ply/.obj frames),
+// The page `crb serve` hosts at /: upload a scene (.npy, .pc2, .glb or a .zip of .ply/.obj frames),
 // watch its encode and play the result in a <crb-player>. Written against the service's HTTP
 // API (docs: /v1/openapi.json):
 //   POST /v1/jobs?format=F&eps=E|eps_rel=R&profile=P   the scene as the raw body (XMLHttpRequest,
@@ -23,7 +23,7 @@ const POLL_MS = 500;
 /** Polling again after a network error (ms). */
 const RETRY_MS = 2000;
 const RECENT_LIMIT = 20;
-const FORMATS = { npy: 'npy', pc2: 'pc2', zip: 'zip' };
+const FORMATS = { npy: 'npy', pc2: 'pc2', zip: 'zip', glb: 'glb' };
 /** ε field values each mode starts with (eps_rel: a fraction of the bounding-box diagonal). */
 const EPS_DEFAULTS = { eps_rel: '0.001', eps: '0.01' };
 /** The encoder's stages (Job.stage), as the page names them. */
@@ -170,7 +170,7 @@ function selectScene( file ) {
 	scene = file;
 	$( 'file-name' ).textContent = `${file.name} (${formatBytes( file.size )})`;
 	const ok = formatOf( file.name ) !== null;
-	showFormError( ok ? null : `${file.name}: pick a .npy, .pc2 or .zip file` );
+	showFormError( ok ? null : `${file.name}: pick a .npy, .pc2, .glb or .zip file` );
 	$( 'encode-button' ).disabled = ! ok || uploading !== null;
 
 }
@@ -271,7 +271,7 @@ function upload() {
 	const file = scene;
 	if ( ! file || uploading ) return;
 	const format = formatOf( file.name );
-	if ( ! format ) return showFormError( `${file.name}: pick a .npy, .pc2 or .zip file` );
+	if ( ! format ) return showFormError( `${file.name}: pick a .npy, .pc2, .glb or .zip file` );
 	const value = Number( $( 'eps-input' ).value );
 	if ( ! ( value > 0 && Number.isFinite( value ) ) ) return showFormError( 'ε must be a number above 0' );
 	showFormError( null );

@@ -34,7 +34,7 @@ use glam::{DMat4, DQuat, DVec3};
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::{Interpolation, Property};
 
-use super::{gltf_codecs, AnimationChoice, AnimationInfo, InputError, InputErrorKind, Result};
+use super::{gltf_codecs, AnimationChoice, AnimationInfo, InputError, InputErrorKind, InputOptions, Result, DEFAULT_FRAME_RATE};
 use crate::scene::Scene;
 
 /// Most node-frames read (positions held in memory, 12 bytes each): 2^28 is 3 GiB.
@@ -72,8 +72,9 @@ fn unsupported(path: &Path, msg: impl Into<String>) -> InputError {
 }
 
 /// The data of every buffer of `doc` (not yet validated), resolved. A meshopt fallback buffer
-/// has none: only compressed views, decoded by [`gltf_codecs`], point into it.
-fn load_buffers(path: &Path, doc: &gltf::json::Root, blob: Option<Vec<u8>>) -> Result<Vec<Vec<u8>>> {
+/// has none: only compressed views, decoded by [`gltf_codecs`], point into it. With
+/// `self_contained`, a buffer in a file of its own is refused.
+fn load_buffers(path: &Path, doc: &gltf::json::Root, blob: Option<Vec<u8>>, self_contained: bool) -> Result<Vec<Vec<u8>>> {
     let mut blob = blob;
     let mut out = Vec::new();
     for (i, b) in doc.buffers.iter().enumerate() {
@@ -86,6 +87,9 @@ fn load_buffers(path: &Path, doc: &gltf::json::Root, blob: Option<Vec<u8>>) -> R
                 base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| malformed(path, format!("buffer {i}: bad base64: {e}")))?
             }
             Some(_) if gltf_codecs::is_fallback(b) => Vec::new(),
+            Some(uri) if self_contained => {
+                return Err(unsupported(path, format!("buffer {i}: uri {uri:?} names another file; only a self-contained file is read here (a .glb, or buffers as data: URIs)")));
+            }
             Some(uri) => {
                 let rel = Path::new(uri);
                 if uri.contains(':') || !rel.components().all(|c| matches!(c, Component::Normal(_) | Component::CurDir)) {
@@ -283,15 +287,15 @@ struct Part {
 }
 
 /// Reads a `.glb` or `.gltf` at `path` into `scene`, sampled at `scene.frame_rate`, playing
-/// the animations `animation` picks.
-pub(crate) fn read(path: &Path, scene: &mut Scene, animation: &AnimationChoice) -> Result<()> {
-    guarded(path, |bytes| read_inner(path, bytes, scene, animation))
+/// the animations `opts` picks.
+pub(crate) fn read(path: &Path, scene: &mut Scene, opts: &InputOptions) -> Result<()> {
+    guarded(path, |bytes| read_inner(path, bytes, scene, opts))
 }
 
 /// The animations of the `.glb` or `.gltf` at `path`, in file order.
 pub(crate) fn animations(path: &Path) -> Result<Vec<AnimationInfo>> {
     guarded(path, |bytes| {
-        let (doc, buffers) = open(path, bytes)?;
+        let (doc, buffers) = open(path, bytes, false)?;
         Ok(read_clips(path, &doc, &buffers)?.iter().enumerate().map(|(index, c)| c.info(index)).collect())
     })
 }
@@ -305,7 +309,7 @@ fn guarded<T>(path: &Path, f: impl FnOnce(&[u8]) -> Result<T>) -> Result<T> {
 }
 
 /// The parsed document and its buffers, every accessor checked to lie inside its buffer.
-fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
+fn open(path: &Path, bytes: &[u8], self_contained: bool) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
     let not_gltf = |e: gltf::Error| malformed(path, format!("not a valid glTF 2.0 file: {e}"));
     let gltf = gltf::Gltf::from_slice_without_validation(bytes).map_err(not_gltf)?;
     // Before validation: a compressed file's accessors have no buffer views, and validation
@@ -314,7 +318,7 @@ fn open(path: &Path, bytes: &[u8]) -> Result<(gltf::Document, Vec<Vec<u8>>)> {
         return Err(unsupported(path, format!("the file requires {name}, an extension crb does not read; export it without that extension")));
     }
     let mut json = gltf.document.into_json();
-    let mut buffers = load_buffers(path, &json, gltf.blob)?;
+    let mut buffers = load_buffers(path, &json, gltf.blob, self_contained)?;
     gltf_codecs::decompress(path, &mut json, &mut buffers, bytes.len())?;
     // What is left required changes nothing read here; the gltf crate's validation would
     // refuse those it has no support for.
@@ -439,49 +443,59 @@ fn sample_times(path: &Path, duration: f64, fps: f64) -> Result<Vec<f64>> {
     Ok(times)
 }
 
-fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &AnimationChoice) -> Result<()> {
-    let (doc, buffers) = open(path, bytes)?;
-    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
-    let fps = f64::from(scene.frame_rate);
-    if !(fps > 0.0 && fps.is_finite()) {
-        return Err(unsupported(path, format!("frame rate {fps} is not positive")));
-    }
+/// The default scene's node tree in pre-order (each parent before its children): its roots in
+/// file order, each followed depth first by its children in file order. Vertices are numbered
+/// in this order, so it is the one a reader of the file predicts.
+struct Tree {
+    /// Node indices in pre-order.
+    order: Vec<usize>,
+    /// Each node's parent (`usize::MAX` for a root or a node outside the scene).
+    parent: Vec<usize>,
+    /// Whether each node is in the scene.
+    seen: Vec<bool>,
+}
 
-    // The scene's node tree in pre-order (each parent before its children): the scene's roots
-    // in file order, each followed depth first by its children in file order. Vertices are
-    // numbered in this order, so it is the one a reader of the file predicts.
+fn scene_tree(path: &Path, doc: &gltf::Document) -> Result<Tree> {
     let gscene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or_else(|| malformed(path, "the file has no scene"))?;
     let node_count = doc.nodes().count();
-    let mut order = Vec::new();
-    let mut parent = vec![usize::MAX; node_count];
-    let mut seen = vec![false; node_count];
+    let mut tree = Tree { order: Vec::new(), parent: vec![usize::MAX; node_count], seen: vec![false; node_count] };
     // Pushed in reverse so that they pop in file order.
     let mut stack: Vec<(gltf::Node<'_>, usize, usize)> = gscene.nodes().map(|n| (n, usize::MAX, 0)).collect();
     stack.reverse();
     while let Some((n, p, depth)) = stack.pop() {
-        if seen[n.index()] || depth > MAX_DEPTH {
+        if tree.seen[n.index()] || depth > MAX_DEPTH {
             return Err(malformed(path, format!("node {} is reached twice or too deep in the scene tree (a cycle?)", n.index())));
         }
-        seen[n.index()] = true;
-        parent[n.index()] = p;
-        order.push(n.index());
+        tree.seen[n.index()] = true;
+        tree.parent[n.index()] = p;
+        tree.order.push(n.index());
         let first_child = stack.len();
         stack.extend(n.children().map(|c| (c, n.index(), depth + 1)));
         stack[first_child..].reverse();
     }
+    Ok(tree)
+}
+
+/// Every mesh instance of the scene, with the faces and colours of its vertices.
+struct Meshes {
+    /// One part per node with a mesh and per distinct vertex-attribute set, in node order.
+    parts: Vec<Part>,
+    faces: Vec<[u32; 3]>,
+    /// Per vertex, in sRGB bytes, when any part has `COLOR_0`.
+    colors: Option<Vec<[u8; 3]>>,
+    /// Vertices in all.
+    total: usize,
+}
+
+fn mesh_parts(path: &Path, doc: &gltf::Document, tree: &Tree, buffers: &[Vec<u8>]) -> Result<Meshes> {
+    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
     let nodes: Vec<gltf::Node<'_>> = doc.nodes().collect();
-
-    let (channels, duration) = choose(path, read_clips(path, &doc, &buffers)?, animation)?;
-    let times = sample_times(path, duration, fps)?;
-    let frames = times.len() as u64;
-
-    // Mesh instances: one part per node with a mesh and per distinct vertex-attribute set.
     let mut parts: Vec<Part> = Vec::new();
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut colors: Vec<Option<[u8; 3]>> = Vec::new();
     let mut any_color = false;
     let mut total = 0usize;
-    for &ni in &order {
+    for &ni in &tree.order {
         let node = &nodes[ni];
         let Some(mesh) = node.mesh() else { continue };
         let mut shared: HashMap<String, usize> = HashMap::new();
@@ -494,11 +508,11 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
                 Some(&p) => p,
                 None => {
                     let positions = prim.get(&gltf::Semantic::Positions).ok_or_else(|| unsupported(path, format!("mesh {} primitive {}: no POSITION", mesh.index(), prim.index())))?;
-                    let base = read_vec3(&positions, &buffers);
+                    let base = read_vec3(&positions, buffers);
                     let n = base.len();
                     let mut targets = Vec::new();
                     for (k, t) in prim.morph_targets().enumerate() {
-                        let d: Vec<[f32; 3]> = t.positions().map_or_else(|| vec![[0.0; 3]; n], |a| read_vec3(&a, &buffers));
+                        let d: Vec<[f32; 3]> = t.positions().map_or_else(|| vec![[0.0; 3]; n], |a| read_vec3(&a, buffers));
                         if d.len() != n {
                             return Err(malformed(path, format!("mesh {} morph target {k}: {} deltas for {n} vertices", mesh.index(), d.len())));
                         }
@@ -554,18 +568,50 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
     if total == 0 {
         return Err(InputError::new(path, InputErrorKind::NoNodes));
     }
-    let limit = (bytes.len() as u64).saturating_mul(NODE_FRAMES_PER_BYTE).clamp(NODE_FRAMES_FLOOR, MAX_NODE_FRAMES);
+    let colors = any_color.then(|| colors.into_iter().map(|c| c.unwrap_or([255, 255, 255])).collect());
+    Ok(Meshes { parts, faces, colors, total })
+}
+
+/// Refuses `total` vertices sampled into `frames` frames when that is over what a file of
+/// `file_bytes` may be sampled into (see [`NODE_FRAMES_PER_BYTE`]).
+fn check_budget(path: &Path, file_bytes: usize, frames: u64, total: usize) -> Result<()> {
+    let limit = (file_bytes as u64).saturating_mul(NODE_FRAMES_PER_BYTE).clamp(NODE_FRAMES_FLOOR, MAX_NODE_FRAMES);
     if frames.saturating_mul(total as u64) > limit {
         return Err(unsupported(
             path,
-            format!(
-                "{total} vertices × {frames} frames is over the limit of {limit} node-frames for a file of {} bytes (choose a shorter animation or a lower frame rate)",
-                bytes.len()
-            ),
+            format!("{total} vertices × {frames} frames is over the limit of {limit} node-frames for a file of {file_bytes} bytes (choose a shorter animation or a lower frame rate)"),
         ));
     }
-    let ibms: Vec<Vec<DMat4>> = doc
-        .skins()
+    Ok(())
+}
+
+/// The sample times of the animations `animation` picks, at `fps`.
+fn chosen_times(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>], animation: &AnimationChoice, fps: f64) -> Result<(Vec<Channel>, Vec<f64>)> {
+    if !(fps > 0.0 && fps.is_finite()) {
+        return Err(unsupported(path, format!("frame rate {fps} is not positive")));
+    }
+    let (channels, duration) = choose(path, read_clips(path, doc, buffers)?, animation)?;
+    Ok((channels, sample_times(path, duration, fps)?))
+}
+
+/// Frames and vertices the file would be read into, without sampling it (the service's check
+/// of an upload before it is queued).
+pub(crate) fn shape(path: &Path, opts: &InputOptions) -> Result<(usize, usize)> {
+    guarded(path, |bytes| {
+        let (doc, buffers) = open(path, bytes, opts.self_contained)?;
+        let tree = scene_tree(path, &doc)?;
+        let fps = f64::from(opts.frame_rate.unwrap_or(DEFAULT_FRAME_RATE));
+        let (_, times) = chosen_times(path, &doc, &buffers, &opts.animation, fps)?;
+        let meshes = mesh_parts(path, &doc, &tree, &buffers)?;
+        check_budget(path, bytes.len(), times.len() as u64, meshes.total)?;
+        Ok((times.len(), meshes.total))
+    })
+}
+
+/// Each skin's inverse bind matrices (the identity for a skin without them).
+fn inverse_binds(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<Vec<Vec<DMat4>>> {
+    let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
+    doc.skins()
         .map(|s| {
             let joints = s.joints().count();
             match s.reader(get).read_inverse_bind_matrices() {
@@ -579,12 +625,19 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
                 None => Ok(vec![DMat4::IDENTITY; joints]),
             }
         })
-        .collect::<Result<_>>()?;
-    let skin_joints: Vec<Vec<usize>> = doc.skins().map(|s| s.joints().map(|j| j.index()).collect()).collect();
+        .collect()
+}
 
-    // Sample every frame.
-    let rest: Vec<Trs> = nodes
-        .iter()
+fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, opts: &InputOptions) -> Result<()> {
+    let (doc, buffers) = open(path, bytes, opts.self_contained)?;
+    let tree = scene_tree(path, &doc)?;
+    let (channels, times) = chosen_times(path, &doc, &buffers, &opts.animation, f64::from(scene.frame_rate))?;
+    let meshes = mesh_parts(path, &doc, &tree, &buffers)?;
+    check_budget(path, bytes.len(), times.len() as u64, meshes.total)?;
+    let ibms = inverse_binds(path, &doc, &buffers)?;
+    let skin_joints: Vec<Vec<usize>> = doc.skins().map(|s| s.joints().map(|j| j.index()).collect()).collect();
+    let rest: Vec<Trs> = doc
+        .nodes()
         .map(|n| match n.transform() {
             gltf::scene::Transform::Matrix { matrix } => (DVec3::ZERO, DQuat::IDENTITY, DVec3::ONE, Some(DMat4::from_cols_array_2d(&matrix.map(|c| c.map(f64::from))))),
             gltf::scene::Transform::Decomposed { translation, rotation, scale } => (
@@ -595,71 +648,96 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, animation: &Animatio
             ),
         })
         .collect();
-    let mut positions = Vec::with_capacity(frames as usize * total * 3);
-    let mut world = vec![DMat4::IDENTITY; node_count];
+    let skins = Skins { inverse_binds: ibms, joints: skin_joints };
+    let mut positions = Vec::with_capacity(times.len() * meshes.total * 3);
+    let mut world = vec![DMat4::IDENTITY; rest.len()];
     for &t in &times {
-        let mut trs = rest.clone();
-        let mut weights: HashMap<usize, Vec<f64>> = HashMap::new();
-        for ch in &channels {
-            let v = ch.sample(t);
-            let e = &mut trs[ch.node];
-            match ch.property {
-                Property::Translation => e.0 = DVec3::new(v[0], v[1], v[2]),
-                Property::Rotation => e.1 = DQuat::from_xyzw(v[0], v[1], v[2], v[3]).normalize(),
-                Property::Scale => e.2 = DVec3::new(v[0], v[1], v[2]),
-                Property::MorphTargetWeights => {
-                    weights.insert(ch.node, v);
-                }
-            }
+        let weights = pose(&tree, &rest, &channels, t, &mut world);
+        for part in &meshes.parts {
+            part.place(&world, weights.get(&part.node), &skins, &tree.seen, &mut positions);
         }
-        for &ni in &order {
-            let (tr, rot, sc, m) = trs[ni];
-            let local = m.unwrap_or_else(|| DMat4::from_scale_rotation_translation(sc, rot, tr));
-            world[ni] = if parent[ni] == usize::MAX { local } else { world[parent[ni]] * local };
-        }
-        for part in &parts {
-            let w: Vec<f64> = match weights.get(&part.node) {
-                Some(w) => (0..part.targets.len()).map(|k| w.get(k).copied().unwrap_or(0.0)).collect(),
-                None => part.default_weights.iter().map(|&x| f64::from(x)).collect(),
-            };
-            let joint_mats: Option<Vec<DMat4>> =
-                part.skin.as_ref().map(|(s, _, _)| skin_joints[*s].iter().zip(&ibms[*s]).map(|(&j, ibm)| if seen[j] { world[j] * *ibm } else { *ibm }).collect());
-            for (v, b) in part.base.iter().enumerate() {
-                let mut p = DVec3::from_array(b.map(f64::from));
-                for (k, d) in part.targets.iter().enumerate() {
-                    if w[k] != 0.0 {
-                        p += w[k] * DVec3::from_array(d[v].map(f64::from));
-                    }
-                }
-                let out = match (&part.skin, &joint_mats) {
-                    (Some((_, j, wt)), Some(m)) => {
-                        let mut acc = DVec3::ZERO;
-                        let mut sum = 0.0;
-                        for k in 0..4 {
-                            let wk = f64::from(wt[v][k]);
-                            if wk != 0.0 {
-                                acc += wk * m[j[v][k] as usize].transform_point3(p);
-                                sum += wk;
-                            }
-                        }
-                        if sum > 0.0 {
-                            acc / sum
-                        } else {
-                            world[part.node].transform_point3(p)
-                        }
-                    }
-                    _ => world[part.node].transform_point3(p),
-                };
-                positions.extend_from_slice(&[out.x as f32, out.y as f32, out.z as f32]);
+    }
+    scene.frames = times.len();
+    scene.nodes = meshes.total;
+    scene.positions = positions.into();
+    scene.faces = Some(meshes.faces);
+    scene.colors = meshes.colors;
+    Ok(())
+}
+
+/// Every skin's inverse bind matrices and joint nodes.
+struct Skins {
+    inverse_binds: Vec<Vec<DMat4>>,
+    joints: Vec<Vec<usize>>,
+}
+
+/// Sets `world` to every node's world matrix at time `t` of `channels` over the `rest` pose,
+/// and returns the animated morph weights, by node.
+fn pose(tree: &Tree, rest: &[Trs], channels: &[Channel], t: f64, world: &mut [DMat4]) -> HashMap<usize, Vec<f64>> {
+    let mut trs = rest.to_vec();
+    let mut weights: HashMap<usize, Vec<f64>> = HashMap::new();
+    for ch in channels {
+        let v = ch.sample(t);
+        let e = &mut trs[ch.node];
+        match ch.property {
+            Property::Translation => e.0 = DVec3::new(v[0], v[1], v[2]),
+            Property::Rotation => e.1 = DQuat::from_xyzw(v[0], v[1], v[2], v[3]).normalize(),
+            Property::Scale => e.2 = DVec3::new(v[0], v[1], v[2]),
+            Property::MorphTargetWeights => {
+                weights.insert(ch.node, v);
             }
         }
     }
-    scene.frames = frames as usize;
-    scene.nodes = total;
-    scene.positions = positions.into();
-    scene.faces = Some(faces);
-    scene.colors = any_color.then(|| colors.into_iter().map(|c| c.unwrap_or([255, 255, 255])).collect());
-    Ok(())
+    for &ni in &tree.order {
+        let (tr, rot, sc, m) = trs[ni];
+        let local = m.unwrap_or_else(|| DMat4::from_scale_rotation_translation(sc, rot, tr));
+        world[ni] = if tree.parent[ni] == usize::MAX { local } else { world[tree.parent[ni]] * local };
+    }
+    weights
+}
+
+impl Part {
+    /// Appends the part's vertices, posed: morphed by `weights` (its node's animated weights,
+    /// else its defaults), then skinned, or moved by its node's `world` matrix. Joints outside
+    /// the scene (`seen` false) keep their inverse bind matrix alone.
+    fn place(&self, world: &[DMat4], weights: Option<&Vec<f64>>, skins: &Skins, seen: &[bool], out: &mut Vec<f32>) {
+        let w: Vec<f64> = match weights {
+            Some(w) => (0..self.targets.len()).map(|k| w.get(k).copied().unwrap_or(0.0)).collect(),
+            None => self.default_weights.iter().map(|&x| f64::from(x)).collect(),
+        };
+        let joint_mats: Option<Vec<DMat4>> = self
+            .skin
+            .as_ref()
+            .map(|(s, _, _)| skins.joints[*s].iter().zip(&skins.inverse_binds[*s]).map(|(&j, ibm)| if seen[j] { world[j] * *ibm } else { *ibm }).collect());
+        for (v, b) in self.base.iter().enumerate() {
+            let mut p = DVec3::from_array(b.map(f64::from));
+            for (k, d) in self.targets.iter().enumerate() {
+                if w[k] != 0.0 {
+                    p += w[k] * DVec3::from_array(d[v].map(f64::from));
+                }
+            }
+            let placed = match (&self.skin, &joint_mats) {
+                (Some((_, j, wt)), Some(m)) => {
+                    let mut acc = DVec3::ZERO;
+                    let mut sum = 0.0;
+                    for k in 0..4 {
+                        let wk = f64::from(wt[v][k]);
+                        if wk != 0.0 {
+                            acc += wk * m[j[v][k] as usize].transform_point3(p);
+                            sum += wk;
+                        }
+                    }
+                    if sum > 0.0 {
+                        acc / sum
+                    } else {
+                        world[self.node].transform_point3(p)
+                    }
+                }
+                _ => world[self.node].transform_point3(p),
+            };
+            out.extend_from_slice(&[placed.x as f32, placed.y as f32, placed.z as f32]);
+        }
+    }
 }
 
 /// The three-component values of `a` (checked by [`check_accessors`] and [`check_uses`]), as

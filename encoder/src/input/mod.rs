@@ -62,6 +62,9 @@ pub struct InputOptions {
     /// Which animations of a `.glb` / `.gltf` play; the first by default. Other formats hold
     /// one motion, and refuse any other choice.
     pub animation: AnimationChoice,
+    /// Refuse what a file names outside itself (a glTF buffer's relative uri): set by a server,
+    /// whose uploads sit beside other people's files.
+    pub self_contained: bool,
 }
 
 /// Which animations of a glTF file play (glTF files often hold several clips that drive the
@@ -250,12 +253,16 @@ struct Frame {
     narrowing_error: f64,
 }
 
-/// Frames and nodes of the `.npy` or `.pc2` scene at `path`, read from its header alone (and
-/// checked against the file's size), or of the `.zip` of frames at `path`, read from its
-/// directory and its first frame's header: what a server checks of an upload before queueing
-/// it. Other formats need their frames parsed and answer `UnknownFormat`.
-pub fn shape(path: &Path) -> Result<(usize, usize)> {
+/// Frames and nodes the scene at `path` would be read into, found without reading it whole:
+/// what a server checks of an upload before queueing it. A `.npy` or `.pc2` from its header
+/// alone (checked against the file's size); a `.zip` of frames from its directory and its first
+/// frame's header; a `.glb` or `.gltf` from its document, meshes and animations as `opts`
+/// choose them (`animation`, `frame_rate`), without sampling them, within the reader's budget.
+/// Other formats need their frames parsed and answer `UnknownFormat`.
+pub fn shape(path: &Path, opts: &InputOptions) -> Result<(usize, usize)> {
     match extension(path).as_deref() {
+        Some("glb" | "gltf") => gltf::shape(path, opts),
+        _ if opts.animation != AnimationChoice::First => Err(animation_outside_gltf(path)),
         Some("npy") => npy::positions_shape(path),
         Some("pc2") => pc2::shape(path),
         Some("zip") => zip::shape(path),
@@ -275,6 +282,11 @@ pub fn frame_nodes(name: &str, text: impl io::BufRead) -> std::result::Result<us
     }
 }
 
+/// The error for an animation chosen in a file of another format than glTF.
+fn animation_outside_gltf(path: &Path) -> InputError {
+    InputError::new(path, InputErrorKind::Unsupported("an animation can only be chosen in .glb and .gltf files".into()))
+}
+
 /// Reads the scene at `path`, detecting its format from the path (see the [module docs](self)).
 ///
 /// Returns a scene with at least one frame and one node, finite coordinates, face indices below
@@ -289,8 +301,7 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
     let mut companion_colors = None;
     let gltf_input = matches!(extension(path).as_deref(), Some("glb" | "gltf"));
     if opts.animation != AnimationChoice::First && !gltf_input {
-        let kind = InputErrorKind::Unsupported("an animation can only be chosen in .glb and .gltf files".into());
-        return Err(InputError::new(path, kind));
+        return Err(animation_outside_gltf(path));
     }
     // The file each frame came from, for error messages: one for single-file formats.
     let sources = if path.is_dir() || (!path.exists() && is_glob(path)) {
@@ -315,7 +326,7 @@ pub fn load(path: &Path, opts: &InputOptions) -> Result<Scene> {
             }
             Some("pc2") => pc2::read(path, &mut scene)?,
             Some("mdd") => mdd::read(path, &mut scene)?,
-            Some("glb" | "gltf") => gltf::read(path, &mut scene, &opts.animation)?,
+            Some("glb" | "gltf") => gltf::read(path, &mut scene, opts)?,
             Some("ply" | "obj" | "vtk" | "vtu" | "vtp" | "pvtu" | "pvtp") => load_frames(&[path.to_path_buf()], &mut scene)?,
             _ => return Err(unknown_format(path)),
         }
