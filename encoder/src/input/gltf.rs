@@ -809,7 +809,7 @@ mod tests {
         // A rotation channel's output is three floats a key, which the gltf crate read as four.
         let dir = tempfile::tempdir().unwrap();
         let path = regression(&dir, "read_gltf", "rotation_output_is_vec3.gltf");
-        let e = load(&path, &opts()).err().expect("refused").to_string();
+        let e = load(&path, &opts()).expect_err("refused").to_string();
         assert!(e.contains("accessor 4 (rotations) holds Vec3 of F32, not [Vec4]"), "{e}");
     }
 
@@ -834,7 +834,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         for (target, name) in [("read_glb", "length_below_header.glb"), ("read_gltf", "position_accessor_missing.gltf")] {
             let path = regression(&dir, target, name);
-            let e = load(&path, &opts()).err().expect("refused").to_string();
+            let e = load(&path, &opts()).expect_err("refused").to_string();
             assert!(e.starts_with(&path.display().to_string()) && e.contains("glTF"), "{name}: {e}");
         }
     }
@@ -978,13 +978,13 @@ mod tests {
         // An unknown extension's accessors may have no buffer views; the reason comes before
         // validation's list.
         let other = requiring("EXT_mesh_gpu_instancing").replace(r#""bufferView":1,"#, "");
-        let e = load(&write(&dir, "other.gltf", other.as_bytes()), &opts()).err().expect("refused").to_string();
+        let e = load(&write(&dir, "other.gltf", other.as_bytes()), &opts()).expect_err("refused").to_string();
         assert!(e.contains("requires EXT_mesh_gpu_instancing, an extension crb does not read") && e.len() < 300, "{e}");
         // A material extension changes nothing crb reads.
         let scene = load(&write(&dir, "variants.gltf", requiring("KHR_materials_variants").as_bytes()), &opts()).unwrap();
         assert_eq!(scene.nodes, 18);
         let broken = scene_gltf().replace(r#""componentType":5126"#, r#""componentType":1"#);
-        let e = load(&write(&dir, "broken.gltf", broken.as_bytes()), &opts()).err().expect("refused").to_string();
+        let e = load(&write(&dir, "broken.gltf", broken.as_bytes()), &opts()).expect_err("refused").to_string();
         assert!(e.contains("not a valid glTF 2.0 file: accessors[0].componentType") && e.ends_with("and 4 more"), "{e}");
     }
 
@@ -995,7 +995,7 @@ mod tests {
         // fps, 1.8 M.
         let dir = tempfile::tempdir().unwrap();
         let path = write(&dir, "scene.gltf", scene_gltf().as_bytes());
-        let e = load(&path, &InputOptions { frame_rate: Some(1e6), ..opts() }).err().expect("refused").to_string();
+        let e = load(&path, &InputOptions { frame_rate: Some(1e6), ..opts() }).expect_err("refused").to_string();
         assert!(e.contains("18 vertices × 1000001 frames is over the limit of 8388608 node-frames") && e.contains("lower frame rate"), "{e}");
         let scene = load(&path, &InputOptions { frame_rate: Some(1e5), ..opts() }).unwrap();
         assert_eq!((scene.nodes, scene.frames), (18, 100_001));

@@ -322,7 +322,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(name);
         std::fs::write(&path, bytes).unwrap();
-        load(&path, &opts()).err().expect("refused").to_string()
+        load(&path, &opts()).expect_err("refused").to_string()
     }
 
     #[test]
@@ -385,7 +385,9 @@ mod tests {
         let scene = load(&dir.path().join("ok.gltf"), &opts()).unwrap();
         assert_eq!((scene.nodes, scene.faces.as_deref()), (3, Some(&[[0, 1, 2]][..])));
         assert_eq!(scene.position(0, 1), [1.0, 0.0, 0.0]);
-        let cases: [(&str, fn(&mut Value), &str); 7] = [
+        // (file name, how its positions' extension object is spoiled, what the error says)
+        type Case = (&'static str, fn(&mut Value), &'static str);
+        let cases: [Case; 7] = [
             ("mode", |e| e["mode"] = json!("SPIRAL"), "buffer view 0 (EXT_meshopt_compression): unknown mode \"SPIRAL\""),
             ("stride", |e| e["byteStride"] = json!(6), "byteStride 6 of ATTRIBUTES is not a multiple of 4"),
             ("count", |e| e["count"] = json!(1u64 << 40), "decodes to more data than a file of this size may"),

@@ -31,8 +31,11 @@ pub const MAX_ENTRIES: usize = 100_000;
 /// Bytes of the first frame read to find its vertex count: a PLY header, or an OBJ's `v` lines.
 const FRAME_PEEK_BYTES: u64 = 256 << 20;
 
+/// An opened zip, its frames' names and entry indices in the order they play, and its size.
+type Frames = (ZipArchive<File>, Vec<(String, usize)>, u64);
+
 /// The frames of the zip at `path`: their names and entry indices, in the order they play.
-fn frames(path: &Path) -> Result<(ZipArchive<File>, Vec<(String, usize)>, u64)> {
+fn frames(path: &Path) -> Result<Frames> {
     let (file, size) = super::open(path)?;
     let malformed = |m: String| InputError::new(path, InputErrorKind::Malformed(m));
     let mut archive = ZipArchive::new(file).map_err(|e| malformed(format!("not a readable zip: {e}")))?;
@@ -154,7 +157,7 @@ mod tests {
     }
 
     fn error(path: &Path) -> String {
-        load(path, &InputOptions::default()).err().expect("refused").to_string()
+        load(path, &InputOptions::default()).expect_err("refused").to_string()
     }
 
     #[test]
