@@ -151,8 +151,13 @@ enum Command {
     Verify {
         /// The .crb file.
         input: PathBuf,
-        /// The original scene it was encoded from (float64 .npy is measured in float64).
+        /// The original scene it was encoded from (float64 .npy is measured in float64; a
+        /// .glb/.gltf is sampled at the .crb's frame rate).
         original: PathBuf,
+        /// For a .glb/.gltf original: the animation it was encoded with (as `crb encode
+        /// --animation` takes it).
+        #[arg(long)]
+        animation: Option<input::AnimationChoice>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -278,7 +283,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Decode { input, output, force } => run_decode(&input, &output, force),
         Command::Inspect { input, json } => run_inspect(&input, json),
-        Command::Verify { input, original, json } => run_verify(&input, &original, json),
+        Command::Verify { input, original, animation, json } => run_verify(&input, &original, animation.unwrap_or_default(), json),
         Command::Export { input, output, embed, meshopt, json } => run_export(&input, &output, embed, meshopt, json),
         Command::Serve(args) => Ok(runtime()?.block_on(crb_service::serve(args))?),
         Command::Worker(args) => Ok(runtime()?.block_on(crb_service::work(args))?),
@@ -521,9 +526,10 @@ fn run_inspect(input: &Path, json: bool) -> Result<(), Failure> {
     emit(&s)
 }
 
-fn run_verify(input: &Path, original: &Path, json: bool) -> Result<(), Failure> {
+fn run_verify(input: &Path, original: &Path, animation: input::AnimationChoice, json: bool) -> Result<(), Failure> {
     let file = read_crb(input)?;
-    let scene = input::load(original, &InputOptions::default())?;
+    // A glTF original is sampled, so at the rate it was encoded at.
+    let scene = input::load(original, &InputOptions { frame_rate: Some(file.header().frame_rate), animation, ..InputOptions::default() })?;
     let stats = verify::measure(&file, &scene).with_context(|| format!("{} against {}", input.display(), original.display()))?;
     let eps = file.header().eps;
     let ok = stats.max_error <= eps;

@@ -276,6 +276,7 @@ def test_post_glb_draco_encodes_its_animation_within_eps(start_server, tmp_path)
     # Sampled at another rate: 0.5 s at 15 fps is frames 0..7 and one more at the last key.
     slow = s.wait(s.submit(body, "glb", eps=0.001, frame_rate=15)["id"])
     assert slow["state"] == "done" and slow["report"]["frames"] == 9, slow
+    assert_verifies(s.result(slow["id"]), path, 0.001, tmp_path)  # verify samples at the file's rate
 
 
 def test_glb_upload_errors_name_the_problem(front):
