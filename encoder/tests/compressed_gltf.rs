@@ -12,36 +12,21 @@
 //! root, which `scripts/test.sh` runs first); without them the test says so and passes, except
 //! with `CI=true`, where it fails.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
 use crb_decoder::CrbFile;
 use crb_encoder::input::{load, InputOptions};
 use crb_encoder::{encode, EncodeOptions};
 
-/// The readers' Python and the npm tools' folder, or `None` (after saying why) outside CI.
-fn tools() -> Option<(PathBuf, PathBuf)> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let venv = root.join("target/readers-venv/bin/python");
-    let python = std::env::var_os("CRB_READERS_PYTHON").map(PathBuf::from).unwrap_or(venv);
-    let bin = root.join("node_modules/.bin");
-    let missing: Vec<String> = [python.clone(), bin.join("gltf-pipeline"), bin.join("gltfpack")]
-        .iter()
-        .filter(|p| !p.exists())
-        .map(|p| p.display().to_string())
-        .collect();
-    if missing.is_empty() {
-        return Some((python, bin));
-    }
-    let ci = std::env::var("CI").is_ok_and(|v| v == "true" || v == "1");
-    assert!(!ci, "CI=true and no {}: run scripts/readers-venv.sh and npm ci", missing.join(", "));
-    eprintln!("skipped: no {} (run scripts/readers-venv.sh and npm ci)", missing.join(", "));
-    None
-}
-
 #[test]
 fn draco_meshopt_and_quantized_files_from_their_tools_load_within_eps() {
-    let Some((python, bin)) = tools() else { return };
+    let (python, bin) = (common::readers_python(), common::root().join("node_modules/.bin"));
+    if !common::have(&[&python, &bin.join("gltf-pipeline"), &bin.join("gltfpack")], "run scripts/readers-venv.sh and npm ci") {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/foreign_writers/write_gltf_fixtures.py");
     let run = Command::new(&python).arg(&script).arg(dir.path()).arg(&bin).output().unwrap();

@@ -7,29 +7,21 @@
 //! `target/readers-venv` (made by `scripts/readers-venv.sh`, which `scripts/test.sh` runs).
 //! Without either the test says so and passes, except with `CI=true`, where it fails.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
 use crb_decoder::CrbFile;
 use crb_encoder::input::{load, InputOptions};
 use crb_encoder::{encode, EncodeOptions};
 
-/// The Python with meshio and vtk, or `None` (after saying why) outside CI.
-fn python() -> Option<PathBuf> {
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/readers-venv/bin/python");
-    let python = std::env::var_os("CRB_READERS_PYTHON").map(PathBuf::from).unwrap_or(venv);
-    if python.is_file() {
-        return Some(python);
-    }
-    let ci = std::env::var("CI").is_ok_and(|v| v == "true" || v == "1");
-    assert!(!ci, "CI=true and no {}: run scripts/readers-venv.sh", python.display());
-    eprintln!("skipped: no {} with meshio and vtk (run scripts/readers-venv.sh)", python.display());
-    None
-}
-
 #[test]
 fn files_written_by_meshio_and_vtk_load_and_round_trip_within_eps() {
-    let Some(python) = python() else { return };
+    let python = common::readers_python();
+    if !common::have(&[&python], "run scripts/readers-venv.sh") {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/foreign_writers/write_fixtures.py");
     let run = Command::new(&python).arg(&script).arg(dir.path()).output().unwrap();
