@@ -492,8 +492,8 @@ fn read_scene<'py>(
     colors: Option<PathBuf>,
     topology: Option<PathBuf>,
 ) -> PyResult<SceneArrays<'py>> {
-    if let Some(fps) = frame_rate.filter(|r| !(*r > 0.0 && r.is_finite())) {
-        return Err(input_error(py, format!("frame_rate must be a positive number of frames per second, not {fps}")));
+    if let Some(Err(why)) = frame_rate.map(crb_encoder::input::check_frame_rate) {
+        return Err(input_error(py, format!("frame_rate {why}")));
     }
     let opts = InputOptions { faces, colors, topology, frame_rate, animation: animation_choice(animation)?, self_contained: false };
     let scene = py.detach(|| crb_encoder::input::load(&path, &opts)).map_err(|e| read_error(py, &e))?;

@@ -266,18 +266,18 @@ impl CreateQuery {
         let request = EncodeRequest::from_pairs(self.options).map_err(bad)?;
         // Refused now rather than after the upload; `eps_rel` is checked again with the scene.
         request.validate().map_err(bad)?;
-        let refuse = |m: String| Err(ApiError::new(StatusCode::BAD_REQUEST, m));
+        let refuse = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
         if self.animation.is_some() && self.format != SceneFormat::Glb {
-            return refuse(format!("animation: a .{} upload has one motion; only format=glb has animations to choose from", self.format.extension()));
+            return Err(refuse(format!("animation: a .{} upload has one motion; only format=glb has animations to choose from", self.format.extension())));
         }
         if let Some(a) = self.animation.as_deref().filter(|a| a.chars().count() > MAX_ANIMATION_CHARS) {
-            return refuse(format!("animation: a name of {} characters; at most {MAX_ANIMATION_CHARS}", a.chars().count()));
+            return Err(refuse(format!("animation: a name of {} characters; at most {MAX_ANIMATION_CHARS}", a.chars().count())));
         }
         let frame_rate = match self.frame_rate {
             None => None,
             Some(v) => match v.trim().parse::<f32>() {
-                Ok(r) if r.is_finite() && r > 0.0 => Some(r),
-                _ => return refuse(format!("frame_rate: {:?} is not a positive number of frames a second", shorten(&v, SHOWN_ID_CHARS))),
+                Ok(r) => Some(crb_encoder::input::check_frame_rate(r).map_err(|why| refuse(format!("frame_rate {why}")))?),
+                Err(_) => return Err(refuse(format!("frame_rate must be a number, not {:?}", shorten(&v, SHOWN_ID_CHARS)))),
             },
         };
         Ok(JobParams { format: self.format, animation: self.animation, frame_rate, request })

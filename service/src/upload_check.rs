@@ -1,6 +1,7 @@
 //! What `POST /v1/jobs` checks of an upload before queueing it (a `422` instead of a job that
-//! fails later): a `.npy` or `.pc2` header, or a zip's directory and its first frame's vertex
-//! count; and the scene's size against `--max-node-frames`. The full parse is the encode's.
+//! fails later): a `.npy` or `.pc2` header, a zip's directory and its first frame's vertex
+//! count, or a `.glb`'s document, meshes and chosen animation (not sampled); and the scene's
+//! size against `--max-node-frames`. The full parse is the encode's.
 
 use std::io;
 use std::path::Path;

@@ -34,7 +34,7 @@ use glam::{DMat4, DQuat, DVec3};
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::{Interpolation, Property};
 
-use super::{gltf_codecs, AnimationChoice, AnimationInfo, InputError, InputErrorKind, InputOptions, Result, DEFAULT_FRAME_RATE};
+use super::{gltf_codecs, malformed, unsupported, AnimationChoice, AnimationInfo, InputError, InputErrorKind, InputOptions, Result, DEFAULT_FRAME_RATE};
 use crate::scene::Scene;
 
 /// Most node-frames read (positions held in memory, 12 bytes each): 2^28 is 3 GiB.
@@ -63,14 +63,6 @@ const LISTED_ERRORS: usize = 3;
 /// Deepest node hierarchy followed (a cycle would be infinitely deep).
 const MAX_DEPTH: usize = 256;
 
-fn malformed(path: &Path, msg: impl Into<String>) -> InputError {
-    InputError::new(path, InputErrorKind::Malformed(msg.into()))
-}
-
-fn unsupported(path: &Path, msg: impl Into<String>) -> InputError {
-    InputError::new(path, InputErrorKind::Unsupported(msg.into()))
-}
-
 /// The data of every buffer of `doc` (not yet validated), resolved. A meshopt fallback buffer
 /// has none: only compressed views, decoded by [`gltf_codecs`], point into it. With
 /// `self_contained`, a buffer in a file of its own is refused.
@@ -78,15 +70,16 @@ fn load_buffers(path: &Path, doc: &gltf::json::Root, blob: Option<Vec<u8>>, self
     let mut blob = blob;
     let mut out = Vec::new();
     for (i, b) in doc.buffers.iter().enumerate() {
+        let fallback = gltf_codecs::is_fallback(b);
         let data = match b.uri.as_deref() {
-            None if gltf_codecs::is_fallback(b) => Vec::new(),
+            None if fallback => Vec::new(),
             None => blob.take().ok_or_else(|| malformed(path, format!("buffer {i} is the GLB binary chunk, which is missing")))?,
             Some(uri) if uri.starts_with("data:") => {
                 use base64::Engine as _;
                 let (_, data) = uri.split_once(";base64,").ok_or_else(|| unsupported(path, format!("buffer {i}: only base64 data: URIs are read")))?;
                 base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| malformed(path, format!("buffer {i}: bad base64: {e}")))?
             }
-            Some(_) if gltf_codecs::is_fallback(b) => Vec::new(),
+            Some(_) if fallback => Vec::new(),
             Some(uri) if self_contained => {
                 return Err(unsupported(path, format!("buffer {i}: uri {uri:?} names another file; only a self-contained file is read here (a .glb, or buffers as data: URIs)")));
             }
@@ -99,7 +92,7 @@ fn load_buffers(path: &Path, doc: &gltf::json::Root, blob: Option<Vec<u8>>, self
                 std::fs::read(&file).map_err(|e| InputError::new(&file, InputErrorKind::Io(e)))?
             }
         };
-        if (data.len() as u64) < b.byte_length.0 && !gltf_codecs::is_fallback(b) {
+        if (data.len() as u64) < b.byte_length.0 && !fallback {
             return Err(InputError::new(path, InputErrorKind::Truncated(format!("buffer {i} holds {} bytes, {} declared", data.len(), b.byte_length.0))));
         }
         out.push(data);
@@ -608,10 +601,11 @@ pub(crate) fn shape(path: &Path, opts: &InputOptions) -> Result<(usize, usize)> 
     })
 }
 
-/// Each skin's inverse bind matrices (the identity for a skin without them).
-fn inverse_binds(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<Vec<Vec<DMat4>>> {
+/// Every skin's joints and inverse bind matrices (the identity for a skin without them).
+fn skins(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<Skins> {
     let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(Vec::as_slice);
-    doc.skins()
+    let inverse_binds = doc
+        .skins()
         .map(|s| {
             let joints = s.joints().count();
             match s.reader(get).read_inverse_bind_matrices() {
@@ -625,7 +619,9 @@ fn inverse_binds(path: &Path, doc: &gltf::Document, buffers: &[Vec<u8>]) -> Resu
                 None => Ok(vec![DMat4::IDENTITY; joints]),
             }
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    let joints = doc.skins().map(|s| s.joints().map(|j| j.index()).collect()).collect();
+    Ok(Skins { inverse_binds, joints })
 }
 
 fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, opts: &InputOptions) -> Result<()> {
@@ -634,8 +630,7 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, opts: &InputOptions)
     let (channels, times) = chosen_times(path, &doc, &buffers, &opts.animation, f64::from(scene.frame_rate))?;
     let meshes = mesh_parts(path, &doc, &tree, &buffers)?;
     check_budget(path, bytes.len(), times.len() as u64, meshes.total)?;
-    let ibms = inverse_binds(path, &doc, &buffers)?;
-    let skin_joints: Vec<Vec<usize>> = doc.skins().map(|s| s.joints().map(|j| j.index()).collect()).collect();
+    let skins = skins(path, &doc, &buffers)?;
     let rest: Vec<Trs> = doc
         .nodes()
         .map(|n| match n.transform() {
@@ -648,7 +643,6 @@ fn read_inner(path: &Path, bytes: &[u8], scene: &mut Scene, opts: &InputOptions)
             ),
         })
         .collect();
-    let skins = Skins { inverse_binds: ibms, joints: skin_joints };
     let mut positions = Vec::with_capacity(times.len() * meshes.total * 3);
     let mut world = vec![DMat4::IDENTITY; rest.len()];
     for &t in &times {

@@ -24,7 +24,7 @@ use gltf::json::validation::Checked;
 use gltf::json::{self, Index};
 use serde::Deserialize;
 
-use super::{InputError, InputErrorKind, Result};
+use super::{malformed, unsupported, Result};
 
 /// The extension names, as files spell them.
 pub(super) use crate::gltf_meshopt::EXTENSION as MESHOPT;
@@ -35,10 +35,6 @@ pub(super) const QUANTIZATION: &str = "KHR_mesh_quantization";
 /// budget per byte), at least 64 MiB and at most 2 GiB.
 fn decoded_limit(file_bytes: usize) -> u64 {
     (file_bytes as u64).saturating_mul(256).clamp(64 << 20, 2 << 30)
-}
-
-fn malformed(path: &Path, msg: impl Into<String>) -> InputError {
-    InputError::new(path, InputErrorKind::Malformed(msg.into()))
 }
 
 /// Whether a buffer holds no data of its own: meshopt's fallback, which only compressed views
@@ -92,9 +88,7 @@ fn slice<'a>(path: &Path, buffers: &'a [Vec<u8>], index: usize, offset: usize, l
 
 /// Takes `bytes` from the budget, or refuses the file.
 fn spend(path: &Path, budget: &mut u64, bytes: u64, what: &str) -> Result<()> {
-    *budget = budget.checked_sub(bytes).ok_or_else(|| {
-        InputError::new(path, InputErrorKind::Unsupported(format!("{what} decodes to more data than a file of this size may ({bytes} bytes)")))
-    })?;
+    *budget = budget.checked_sub(bytes).ok_or_else(|| unsupported(path, format!("{what} decodes to more data than a file of this size may ({bytes} bytes)")))?;
     Ok(())
 }
 

@@ -282,9 +282,30 @@ pub fn frame_nodes(name: &str, text: impl io::BufRead) -> std::result::Result<us
     }
 }
 
+/// Checks a frame rate a user asked for (`--fps`, `frame_rate=`): a positive, finite number of
+/// frames per second. The message leaves out the option's name, which each front end spells
+/// its own way.
+pub fn check_frame_rate(rate: f32) -> std::result::Result<f32, String> {
+    if rate > 0.0 && rate.is_finite() {
+        Ok(rate)
+    } else {
+        Err(format!("must be a positive number of frames per second, not {rate}"))
+    }
+}
+
+/// The error for a file at `path` that breaks its format's rules in a way `msg` says.
+fn malformed(path: &Path, msg: impl Into<String>) -> InputError {
+    InputError::new(path, InputErrorKind::Malformed(msg.into()))
+}
+
+/// The error for a valid file at `path` holding what crb does not read (`msg` says what).
+fn unsupported(path: &Path, msg: impl Into<String>) -> InputError {
+    InputError::new(path, InputErrorKind::Unsupported(msg.into()))
+}
+
 /// The error for an animation chosen in a file of another format than glTF.
 fn animation_outside_gltf(path: &Path) -> InputError {
-    InputError::new(path, InputErrorKind::Unsupported("an animation can only be chosen in .glb and .gltf files".into()))
+    unsupported(path, "an animation can only be chosen in .glb and .gltf files")
 }
 
 /// Reads the scene at `path`, detecting its format from the path (see the [module docs](self)).

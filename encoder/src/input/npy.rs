@@ -9,7 +9,7 @@
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::{narrow, InputError, InputErrorKind, Result};
+use super::{malformed, narrow, unsupported, InputError, InputErrorKind, Result};
 use crate::mapped::MappedFloats;
 use crate::scene::{Positions, Scene};
 
@@ -180,14 +180,6 @@ pub(crate) fn header(descr: &str, shape: &[usize]) -> Vec<u8> {
     out
 }
 
-fn unsupported(path: &Path, message: String) -> InputError {
-    InputError::new(path, InputErrorKind::Unsupported(message))
-}
-
-fn malformed(path: &Path, message: impl Into<String>) -> InputError {
-    InputError::new(path, InputErrorKind::Malformed(message.into()))
-}
-
 /// Opens `path`, parses its header and checks that the data it declares is exactly what
 /// follows it in the file.
 fn open(path: &Path) -> Result<Array> {
@@ -232,7 +224,7 @@ fn open(path: &Path) -> Result<Array> {
     if fortran_order {
         return Err(unsupported(
             path,
-            "fortran-order array (save it in C order, e.g. numpy.ascontiguousarray)".into(),
+            "fortran-order array (save it in C order, e.g. numpy.ascontiguousarray)",
         ));
     }
     let dtype = parse_descr(&descr).ok_or_else(|| unsupported(path, format!("dtype {descr}")))?;
